@@ -1,0 +1,20 @@
+"""Typed configuration dataclasses, YAML loading and user-facing errors."""
+
+from .base import ConfigError, SwarmgenError, from_dict, load_yaml, require, to_dict, to_json
+from .render import RenderConfig
+from .scene import ClassSpec, NeighborhoodConfig, SceneConfig, SunConfig
+from .trajectory import (
+    AttitudeConfig,
+    CameraConfig,
+    FormationConfig,
+    JitterConfig,
+    PathConfig,
+    TrajectoryConfig,
+)
+
+__all__ = [
+    "AttitudeConfig", "CameraConfig", "ClassSpec", "ConfigError", "FormationConfig",
+    "JitterConfig", "NeighborhoodConfig", "PathConfig", "RenderConfig", "SceneConfig",
+    "SunConfig", "SwarmgenError", "TrajectoryConfig", "from_dict", "load_yaml", "require",
+    "to_dict", "to_json",
+]

@@ -1,0 +1,108 @@
+"""Scene configuration: the procedural neighbourhood and its semantic class table."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .base import require
+
+
+@dataclass(frozen=True)
+class ClassSpec:
+    """One semantic class: integer id (0..254), name and display colour (RGB 0..255)."""
+
+    id: int
+    name: str
+    color: tuple[int, int, int]
+
+    def __post_init__(self):
+        require(0 <= self.id <= 254, f"classes: id {self.id} out of range; use 0..254 (255 is reserved)")
+        require(all(0 <= c <= 255 for c in self.color), f"classes.{self.name}: colour values must be 0..255")
+
+
+DEFAULT_CLASSES = (
+    ClassSpec(0, "background", (0, 0, 0)),
+    ClassSpec(1, "building", (220, 60, 50)),
+    ClassSpec(2, "road", (128, 64, 128)),
+    ClassSpec(3, "vegetation", (60, 180, 60)),
+    ClassSpec(4, "vehicle", (30, 90, 230)),
+)
+
+
+@dataclass(frozen=True)
+class SunConfig:
+    """Directional sun: azimuth (degrees clockwise from north = +y) and elevation."""
+
+    azimuth: float = 135.0
+    elevation: float = 50.0
+    intensity: float = 0.8
+    ambient: float = 0.35
+
+    def __post_init__(self):
+        require(0 < self.elevation <= 90, "sun.elevation: must be in (0, 90] degrees")
+        require(0 <= self.intensity <= 2 and 0 <= self.ambient <= 1, "sun: intensity in [0,2], ambient in [0,1]")
+
+
+@dataclass(frozen=True)
+class NeighborhoodConfig:
+    """Parameters of the ``neighborhood`` generator (lengths in metres)."""
+
+    size: tuple[float, float] = (440.0, 440.0)
+    block: tuple[float, float] = (90.0, 60.0)
+    road_width: float = 9.0
+    sidewalk_width: float = 2.0
+    kerb_height: float = 0.15
+    lot_width: tuple[float, float] = (16.0, 24.0)
+    house_footprint: tuple[float, float] = (8.0, 14.0)
+    house_height: tuple[float, float] = (3.0, 7.0)
+    large_building_fraction: float = 0.1
+    trees_per_lot: tuple[int, int] = (0, 4)
+    street_tree_spacing: float = 14.0
+    hedge_probability: float = 0.4
+    parked_car_probability: float = 0.5
+    cars_per_road_km: float = 25.0
+    truck_fraction: float = 0.15
+    park_fraction: float = 0.12
+
+    def __post_init__(self):
+        require(min(self.size) >= 50, "neighborhood.size: must be at least 50 m per side")
+        require(min(self.block) > 2 * self.lot_width[0] / 2, "neighborhood.block: blocks too small for lots")
+        require(self.road_width > 0 and self.sidewalk_width >= 0, "neighborhood: road/sidewalk widths must be positive")
+        for name in ("lot_width", "house_footprint", "house_height", "trees_per_lot"):
+            lo, hi = getattr(self, name)
+            require(0 <= lo <= hi, f"neighborhood.{name}: need 0 <= low <= high, got {lo}, {hi}")
+        for name in ("large_building_fraction", "hedge_probability", "parked_car_probability",
+                     "truck_fraction", "park_fraction"):
+            v = getattr(self, name)
+            require(0 <= v <= 1, f"neighborhood.{name}: must be in [0, 1], got {v}")
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """A scene spec: which generator, its seed (null = the dataset seed), parameters,
+    the class table and lighting."""
+
+    generator: str = "neighborhood"
+    seed: int | None = None
+    neighborhood: NeighborhoodConfig = field(default_factory=NeighborhoodConfig)
+    classes: tuple[ClassSpec, ...] = DEFAULT_CLASSES
+    sun: SunConfig = field(default_factory=SunConfig)
+    ground_texture_resolution: float = 0.25
+
+    def __post_init__(self):
+        ids = [c.id for c in self.classes]
+        names = [c.name for c in self.classes]
+        require(len(set(ids)) == len(ids), "classes: ids must be unique")
+        require(len(set(names)) == len(names), "classes: names must be unique")
+        need = {"background", "building", "road", "vegetation", "vehicle"}
+        missing = sorted(need - set(names))
+        if missing:
+            require(False, f"classes: missing class {missing[0]!r}; the generator needs {sorted(need)}")
+        require(0.05 <= self.ground_texture_resolution <= 2.0,
+                "ground_texture_resolution: metres per texel must be in [0.05, 2]")
+
+    def class_id(self, name: str) -> int:
+        for c in self.classes:
+            if c.name == name:
+                return c.id
+        raise KeyError(name)

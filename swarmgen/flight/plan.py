@@ -1,0 +1,120 @@
+"""The flight plan: every drone's camera pose at every frame.
+
+Random draws, all from the one ``rng`` passed to :func:`plan_flight`, in this fixed
+order and independent of the frames requested: position jitter (n_drones * 3
+series, drone-major, axes x, y, z), then yaw, pitch and roll jitter (n_drones
+series each), each via :func:`~swarmgen.flight.jitter.smooth_bounded_noise`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config.trajectory import TrajectoryConfig
+from .camera import camera_rotation, intrinsics, quaternion_wxyz, world_from_camera
+from .formation import formation_positions, grid_angle, grid_index, grid_offsets, grid_shape
+from .jitter import smooth_bounded_noise
+from .path import centre_path, path_heading
+
+PITCH_LIMIT = 89.9  # degrees; keeps the optical axis off the vertical
+
+
+@dataclass(frozen=True, eq=False)
+class FlightPlan:
+    """Camera poses of N drones over F frames (arrays are not copied; treat as read-only).
+
+    times : (F,) float64, seconds
+    positions : (F, N, 3) float64, metres, world (camera centres)
+    rotations : (F, N, 3, 3) float64, world_from_camera rotation
+    quaternions : (F, N, 4) float64, unit (w, x, y, z), w >= 0, same rotations
+    world_from_camera : (F, N, 4, 4) float64
+    attitude : (F, N, 3) float64, degrees, (yaw, pitch, roll) actually used
+    K : (3, 3) float64, pixels
+    width, height : int, pixels
+    grid_index : (N, 2) int64, (row, col) of each drone in the formation grid
+    frame_index : (F,) int64, index k of each frame in the full flight
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    quaternions: np.ndarray
+    world_from_camera: np.ndarray
+    attitude: np.ndarray
+    K: np.ndarray
+    width: int
+    height: int
+    grid_index: np.ndarray
+    frame_index: np.ndarray
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.times.shape[0])
+
+    @property
+    def n_drones(self) -> int:
+        return int(self.grid_index.shape[0])
+
+    def frames(self, start: int | None = None, stop: int | None = None) -> "FlightPlan":
+        """Frames ``start:stop`` of this plan (positions within it, Python slice rules)."""
+        s = slice(start, stop)
+        return FlightPlan(self.times[s], self.positions[s], self.rotations[s], self.quaternions[s],
+                          self.world_from_camera[s], self.attitude[s], self.K, self.width,
+                          self.height, self.grid_index, self.frame_index[s])
+
+
+def plan_flight(cfg: TrajectoryConfig, rng: np.random.Generator,
+                frames: slice | None = None) -> FlightPlan:
+    """Plan the flight: frame k of cfg.frames is at t_k = k * cfg.duration / cfg.frames.
+
+    positions = centre_path(t) + Rz(grid_angle(t)) @ grid offset + position jitter
+    yaw   = unwrapped heading of the centre velocity + yaw_offset + yaw jitter
+    pitch = clip(mid + half * sin(2 pi t / pitch_period) + pitch jitter, -89.9, 89.9)
+    roll  = sign * roll_by_column + roll jitter, sign = +1 for columns right of the
+            grid's middle (larger gx), -1 left of it, 0 on the middle column of an
+            odd-width grid.
+
+    Parameters
+    ----------
+    cfg : TrajectoryConfig
+    rng : np.random.Generator, consumed identically whatever ``frames`` is
+    frames : slice of range(cfg.frames) or None for all; the result equals
+        ``plan_flight(cfg, same_rng_state).frames(...)`` bit for bit.
+
+    Returns
+    -------
+    FlightPlan with F = len(range(cfg.frames)[frames]), N = cfg.drones
+    """
+    n, fc, att, jit = cfg.drones, cfg.formation, cfg.attitude, cfg.jitter
+    k_all = np.arange(cfg.frames, dtype=np.int64)
+    k = k_all if frames is None else k_all[frames]
+    t = k * (cfg.duration / cfg.frames)
+
+    # Random draws: fixed order, evaluated only at the requested times.
+    noise = lambda count, amp: smooth_bounded_noise(t, count, amp, jit.max_frequency, jit.components, rng)
+    pos_jitter = noise(3 * n, np.tile(np.asarray(jit.position, np.float64), n)).reshape(-1, n, 3)
+    yaw_j, pitch_j, roll_j = noise(n, jit.yaw), noise(n, jit.pitch), noise(n, jit.roll)
+
+    rows, cols = grid_shape(n, fc.rows, fc.cols)
+    index = grid_index(n, rows, cols)
+    positions = formation_positions(centre_path(t, cfg.path), grid_angle(t, fc),
+                                    grid_offsets(n, rows, cols, fc.spacing)) + pos_jitter
+
+    # Unwrapping needs every earlier frame: compute on the full grid, then index.
+    heading = np.rad2deg(path_heading(k_all * (cfg.duration / cfg.frames), cfg.path))[k]
+    yaw = heading[:, None] + att.yaw_offset + yaw_j
+    lo, hi = att.pitch_range
+    base_pitch = (lo + hi) / 2.0 + (hi - lo) / 2.0 * np.sin(2.0 * np.pi * t / att.pitch_period)
+    pitch = np.clip(base_pitch[:, None] + pitch_j, -PITCH_LIMIT, PITCH_LIMIT)
+    side = np.sign(index[:, 1] - (cols - 1) / 2.0)
+    roll = side * att.roll_by_column + roll_j
+
+    R = camera_rotation(yaw, pitch, roll)
+    cam = cfg.camera
+    return FlightPlan(times=t, positions=positions, rotations=R, quaternions=quaternion_wxyz(R),
+                      world_from_camera=world_from_camera(positions, R),
+                      attitude=np.stack([yaw, pitch, roll], axis=-1),
+                      K=intrinsics(cam.width, cam.height, cam.fov), width=cam.width,
+                      height=cam.height, grid_index=index, frame_index=k)

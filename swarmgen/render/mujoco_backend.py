@@ -1,0 +1,168 @@
+"""MuJoCo backend: the scene compiled to an MjSpec model, rendered offscreen.
+
+One geom per scene part (its index in the model is the part index), all static in
+the world body, collisions off.  Each view takes two passes sharing one
+``mjv_updateScene``:
+
+1. RGB through a multisampled context (anti-aliased colour);
+2. segmentation (``mjRND_SEGMENT | mjRND_IDCOLOR``: flat colour = scene-geom index)
+   through a context with multisampling OFF, reading colour and depth together, so
+   ids are never blended at borders and depth is sampled at the pixel centre.
+
+Depth is read with ``mjDEPTH_ZEROFAR`` (reversed-z, best precision far away) and
+converted to metres: z = near * far / (d * (far - near) + near).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import CameraConfig
+from ..scene import Scene
+from .view import View, ids_to_labels
+
+
+def _flip_uv(uv: np.ndarray) -> np.ndarray:
+    # MuJoCo stores texture rows top-first but samples texcoord v downwards from row 0
+    return np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)
+
+
+def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
+    """Compile ``scene`` into an ``MjModel`` with one fixed camera named ``cam``."""
+    import mujoco
+
+    spec = mujoco.MjSpec()
+    spec.modelname = "swarmgen_scene"
+    vis = spec.visual
+    vis.headlight.active = 0
+    vis.quality.shadowsize = 4096 if shadows == "map" else 0
+    vis.quality.offsamples = 4
+    vis.global_.offwidth = camera.width
+    vis.global_.offheight = camera.height
+    vis.map.znear = camera.near
+    vis.map.zfar = camera.far
+    spec.stat.extent = 1.0  # znear/zfar are multiples of the extent: make them metres
+    spec.stat.center = [0, 0, 0]
+
+    for name in scene.textures:
+        img = np.ascontiguousarray(scene.texture(name, shadows))
+        tex = spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D,
+                               width=img.shape[1], height=img.shape[0], nchannel=3)
+        tex.data = img.tobytes()
+        mat = spec.add_material(name=name, specular=0.0, shininess=0.0, reflectance=0.0)
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.55, 0.7, 0.9], rgb2=[0.85, 0.9, 0.95], width=256, height=256)
+
+    for i, part in enumerate(scene.parts):
+        mesh = spec.add_mesh(name=f"m{i}")
+        mesh.uservert = part.vertices.astype(np.float32).ravel()
+        mesh.userface = part.faces.astype(np.int32).ravel()
+        mesh.usertexcoord = _flip_uv(part.uv).astype(np.float32).ravel()
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+        spec.worldbody.add_geom(name=f"g{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"m{i}",
+                                material=part.texture, contype=0, conaffinity=0, group=0)
+
+    sun = scene.sun
+    spec.worldbody.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                             pos=(scene.sun_direction * 500).tolist(),
+                             dir=(-scene.sun_direction).tolist(), castshadow=shadows == "map",
+                             diffuse=[sun.intensity] * 3, ambient=[sun.ambient] * 3,
+                             specular=[0, 0, 0])
+    vfov = 2 * np.degrees(np.arctan(camera.height / 2 / _focal(camera)))
+    spec.worldbody.add_camera(name="cam", fovy=vfov)
+    return spec.compile()
+
+
+def _focal(camera: CameraConfig) -> float:
+    return camera.width / 2 / np.tan(np.radians(camera.fov) / 2)
+
+
+class MujocoRenderer:
+    """Renders :class:`View` records of one scene with ``mujoco`` (see module doc)."""
+
+    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked"):
+        import mujoco
+
+        self._mj = mujoco
+        self.camera = camera
+        self.model = m = build_model(scene, camera, shadows)
+        self.data = mujoco.MjData(m)
+        mujoco.mj_forward(m, self.data)  # needed before update_scene (else black)
+        self._gl = mujoco.GLContext(camera.width, camera.height)
+        self._gl.make_current()
+        self._ctx_rgb = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_150)
+        m.vis.quality.offsamples = 0
+        self._ctx_seg = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_150)
+        self._ctx_seg.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        for ctx in (self._ctx_rgb, self._ctx_seg):
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, ctx)
+        self._scn = mujoco.MjvScene(m, maxgeom=m.ngeom + 100)
+        self._opt = mujoco.MjvOption()
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = 0
+        self._rect = mujoco.MjrRect(0, 0, camera.width, camera.height)
+        h, w = camera.height, camera.width
+        self._rgb = np.empty((h, w, 3), np.uint8)
+        self._idc = np.empty((h, w, 3), np.uint8)
+        self._depth = np.empty((h, w), np.float32)
+        self._class_of_part = np.array([p.class_id for p in scene.parts], np.uint8)
+        self._instance_of_part = np.array([p.instance_id for p in scene.parts], np.uint16)
+        self._lut = None
+
+    def _scene_lut(self) -> np.ndarray:
+        """Scene-geom index -> part index (-1 for non-part geoms); the scene is static,
+        so the order of ``scn.geoms`` is the same every frame."""
+        mj = self._mj
+        scn = self._scn
+        lut = np.full(scn.ngeom + 1, -1, np.int64)
+        for i in range(scn.ngeom):
+            g = scn.geoms[i]
+            if g.objtype == mj.mjtObj.mjOBJ_GEOM:
+                lut[i + 1] = g.objid
+        return lut
+
+    def render(self, world_from_camera: np.ndarray) -> View:
+        mj, m, d = self._mj, self.model, self.data
+        R = np.asarray(world_from_camera, float)[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # CV -> GL axes
+        d.cam_xpos[0] = world_from_camera[:3, 3]
+        d.cam_xmat[0] = R.ravel()
+        self._gl.make_current()
+        mj.mjv_updateScene(m, d, self._opt, None, self._cam, mj.mjtCatBit.mjCAT_ALL, self._scn)
+        if self._lut is None or len(self._lut) != self._scn.ngeom + 1:
+            self._lut = self._scene_lut()
+        flags = self._scn.flags
+        flags[mj.mjtRndFlag.mjRND_SEGMENT] = 0
+        flags[mj.mjtRndFlag.mjRND_IDCOLOR] = 0
+        # each context has its own offscreen framebuffer; bind it before drawing
+        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx_rgb)
+        mj.mjr_render(self._rect, self._scn, self._ctx_rgb)
+        mj.mjr_readPixels(self._rgb, None, self._rect, self._ctx_rgb)
+        flags[mj.mjtRndFlag.mjRND_SEGMENT] = 1
+        flags[mj.mjtRndFlag.mjRND_IDCOLOR] = 1
+        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx_seg)
+        mj.mjr_render(self._rect, self._scn, self._ctx_seg)
+        mj.mjr_readPixels(self._idc, self._depth, self._rect, self._ctx_seg)
+
+        c = self.camera
+        idc = self._idc[::-1].astype(np.int64)  # GL rows are bottom-first
+        code = idc[..., 0] | (idc[..., 1] << 8) | (idc[..., 2] << 16)  # 0 = background
+        part = self._lut[np.minimum(code, len(self._lut) - 1)]
+        seg, inst = ids_to_labels(part, self._instance_of_part, self._class_of_part)
+        dz = self._depth[::-1]
+        depth = (c.near * c.far / (dz * (c.far - c.near) + c.near)).astype(np.float32)
+        depth[(part < 0) | (depth >= c.far * 0.9999)] = 0.0
+        return View(self._rgb[::-1].copy(), depth, seg, inst)
+
+    def close(self) -> None:
+        for ctx in (self._ctx_rgb, self._ctx_seg):
+            ctx.free()
+        self._gl.free()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

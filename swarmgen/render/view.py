@@ -1,0 +1,51 @@
+"""The one record a render returns, and the renderer interface."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class View:
+    """What one camera sees.
+
+    rgb          : (H, W, 3) uint8, sRGB
+    depth        : (H, W) float32, metres, planar z-depth along the optical axis;
+                   0.0 = invalid (sky, or beyond the camera's far range)
+    segmentation : (H, W) uint8 semantic class id (sky = background class 0)
+    instance     : (H, W) uint16 instance id of the part hit (0 = none, e.g. sky)
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    segmentation: np.ndarray
+    instance: np.ndarray
+
+
+class Renderer(Protocol):
+    """A backend bound to one scene and one camera model (intrinsics, range).
+
+    ``render(world_from_camera)`` takes a (4, 4) float64 pose with OpenCV camera axes
+    (x right, y down, z forward) in the world frame and returns a :class:`View`.
+    """
+
+    def render(self, world_from_camera: np.ndarray) -> View: ...
+
+    def close(self) -> None: ...
+
+
+def ids_to_labels(part_index: np.ndarray, instance_of_part: np.ndarray,
+                  class_of_part: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Map per-pixel part indices (-1 = nothing hit) to (class ids, instance ids).
+
+    part_index : (H, W) int, -1 for no geometry
+    instance_of_part, class_of_part : (n_parts,) lookup tables
+    """
+    hit = part_index >= 0
+    idx = np.where(hit, part_index, 0)
+    seg = np.where(hit, class_of_part[idx], 0).astype(np.uint8)
+    inst = np.where(hit, instance_of_part[idx], 0).astype(np.uint16)
+    return seg, inst

@@ -1,0 +1,92 @@
+"""The scene record: textured triangle meshes with class and instance ids.
+
+The scene knows nothing about renderers.  Every object instance is one :class:`Part`
+(a triangle mesh with per-vertex texture coordinates into one of the scene's
+textures); backends compile parts into their own representation.
+
+Conventions (also in docs/format.md): world frame x east, y north, z up, metres,
+ground at z = 0.  Faces are wound counter-clockwise seen from outside.  Vertices are
+not shared between faces (flat shading, per-face texture placement).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import ClassSpec, SunConfig
+
+
+@dataclass(frozen=True)
+class Part:
+    """One object instance.
+
+    vertices : (V, 3) float64, metres, world
+    faces    : (T, 3) int32 indices into vertices
+    uv       : (V, 2) float32 texture coordinates in [0, 1] (origin bottom-left, glTF-style v up)
+    texture  : key into :attr:`Scene.textures`
+    class_id : semantic class id (see :attr:`Scene.classes`)
+    instance_id : unique per part, 1..65535 (0 is reserved for "no object", e.g. sky)
+    """
+
+    name: str
+    class_id: int
+    instance_id: int
+    vertices: np.ndarray
+    faces: np.ndarray
+    uv: np.ndarray
+    texture: str
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A static scene: parts, textures (H, W, 3) uint8, class table and sun.
+
+    sun_direction : (3,) float64 unit vector from the scene towards the sun, world.
+    bounds        : (2, 3) float64 min / max corner of the map's geometry, metres.
+    shadowed_textures : textures with baked ground shadows (same keys as textures).
+    """
+
+    parts: tuple[Part, ...]
+    textures: dict[str, np.ndarray]
+    classes: tuple[ClassSpec, ...]
+    sun: SunConfig
+    sun_direction: np.ndarray
+    bounds: np.ndarray
+    shadowed_textures: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def texture(self, name: str, shadows: str = "baked") -> np.ndarray:
+        """Texture ``name`` with baked sun shadows when ``shadows == "baked"``."""
+        if shadows == "baked" and name in self.shadowed_textures:
+            return self.shadowed_textures[name]
+        return self.textures[name]
+
+    @property
+    def n_triangles(self) -> int:
+        return int(sum(len(p.faces) for p in self.parts))
+
+    def instance_table(self) -> np.ndarray:
+        """(max_instance + 1,) uint8: class id of every instance id (0 -> background)."""
+        table = np.zeros(max(p.instance_id for p in self.parts) + 1, np.uint8)
+        for p in self.parts:
+            table[p.instance_id] = p.class_id
+        return table
+
+    def class_table(self) -> list[dict]:
+        return [{"id": c.id, "name": c.name, "color": list(c.color)} for c in self.classes]
+
+    def merged(self):
+        """All parts as one trimesh mesh with per-face ``class_id`` / ``instance_id``
+        in ``face_attributes`` (for ray casting and export)."""
+        import trimesh
+
+        offsets = np.cumsum([0] + [len(p.vertices) for p in self.parts])
+        vertices = np.concatenate([p.vertices for p in self.parts])
+        faces = np.concatenate([p.faces + o for p, o in zip(self.parts, offsets)])
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        mesh.face_attributes["class_id"] = np.concatenate(
+            [np.full(len(p.faces), p.class_id, np.uint8) for p in self.parts])
+        mesh.face_attributes["instance_id"] = np.concatenate(
+            [np.full(len(p.faces), p.instance_id, np.uint16) for p in self.parts])
+        return mesh

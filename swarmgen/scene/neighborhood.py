@@ -1,0 +1,343 @@
+"""The ``neighborhood`` generator: a seeded procedural suburb.
+
+Layout: a grid of roads with jittered block sizes; every block is a raised slab
+whose rim is the sidewalk (kerb height), filled with either residential lots
+(lawn, house with gable or hip roof, driveway, parked car, garden trees, hedges),
+a park (lawn and tree clusters) or a commercial lot (large flat-roofed buildings
+over a parking area with parked cars).  Streets carry lane marks, street trees and
+moving traffic (cars and trucks in their lanes).  Beyond the road grid lie fields.
+
+Ground-level surfaces (roads, sidewalks, lawns, driveways, parking, bare ground) all
+sample one top-down painted texture by world (x, y) so lane marks and baked shadows
+line up exactly with the geometry.  Objects sample a swatch atlas.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import SceneConfig
+from . import shapes
+from .lighting import ground_shadow_mask, sun_direction
+from .model import Part, Scene
+from .registry import register
+from .textures import Atlas, GroundMap
+
+# ground paint (RGB)
+ASPHALT, LANE, SIDEWALK = (72, 72, 76), (235, 225, 180), (178, 176, 170)
+DRIVEWAY, PARKING, BARE = (160, 156, 148), (84, 84, 88), (128, 118, 92)
+GRASS = [(86, 128, 58), (98, 140, 62), (78, 118, 52), (106, 136, 70)]
+FIELD = (112, 120, 74)
+
+GROUND_Z = {"ground": 0.0, "road": 0.03}  # heights of ground-level layers above the slab
+LAWN_DZ, DRIVE_DZ = 0.02, 0.04  # heights above the block slab (kerb)
+
+
+def _road_lines(lo: float, hi: float, block: float, road: float, rng) -> np.ndarray:
+    """Centre lines of parallel roads covering [lo, hi] with jittered block sizes."""
+    lines = [lo + road / 2 + rng.uniform(0.3, 0.8) * block]
+    while lines[-1] + road + 0.8 * block < hi - road / 2:
+        lines.append(lines[-1] + road + block * rng.uniform(0.8, 1.2))
+    return np.array(lines)
+
+
+class _Builder:
+    """Collects parts with instance ids and texture coordinates."""
+
+    def __init__(self, cfg: SceneConfig, atlas: Atlas, ground: GroundMap):
+        self.cfg, self.atlas, self.ground = cfg, atlas, ground
+        self.parts: list[Part] = []
+
+    def _part(self, name, cls, vertices, faces, uv, texture):
+        self.parts.append(Part(name, self.cfg.class_id(cls), len(self.parts) + 1,
+                               vertices, faces, uv, texture))
+
+    def add_object(self, name: str, cls: str, pieces: list[shapes.Piece]) -> None:
+        tris, swatch, normals = [], [], []
+        for mesh, kind, var in pieces:
+            tris.append(mesh.triangles)
+            normals.append(mesh.face_normals)
+            swatch.append(np.full(len(mesh.faces), self.atlas.swatch(kind, var)))
+        tri = np.concatenate(tris)
+        uv = self.atlas.face_uv(tri, np.concatenate(normals), np.concatenate(swatch))
+        self._part(name, cls, tri.reshape(-1, 3), np.arange(3 * len(tri), dtype=np.int32).reshape(-1, 3),
+                   uv.reshape(-1, 2), "atlas")
+
+    def add_ground(self, name: str, cls: str, mesh) -> None:
+        tri = mesh.triangles
+        v = tri.reshape(-1, 3)
+        self._part(name, cls, v, np.arange(len(v), dtype=np.int32).reshape(-1, 3),
+                   self.ground.uv(v[:, :2]), "ground")
+
+
+@register("neighborhood")
+def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
+    """Build the neighbourhood scene from ``cfg`` using only ``rng`` for randomness."""
+    nb = cfg.neighborhood
+    W, H = nb.size
+    x_lo, y_lo, x_hi, y_hi = -W / 2, -H / 2, W / 2, H / 2
+    rw, sw, kerb = nb.road_width, nb.sidewalk_width, nb.kerb_height
+    atlas = Atlas()
+    ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
+    b = _Builder(cfg, atlas, ground)
+
+    # bare ground over the whole map, fields beyond it (below, so the map wins)
+    ground.fill_rect(x_lo, y_lo, x_hi, y_hi, BARE, rng, noise=0.25)
+    b.add_ground("ground", "background", shapes.quad(x_lo, y_lo, x_hi, y_hi, 0.0))
+    far = 3000.0
+    field = shapes.quad(-far, -far, far, far, -0.05)
+    b.add_object("fields", "background", [(field, "field", 0)])
+
+    xs = _road_lines(x_lo, x_hi, nb.block[0], rw, rng)
+    ys = _road_lines(y_lo, y_hi, nb.block[1], rw, rng)
+    z_road = GROUND_Z["road"]
+    # --- roads: horizontal roads run the full width; vertical roads stop at them
+    segments = []  # (x0, y0, x1, y1, axis) road rectangles
+    for y in ys:
+        segments.append((x_lo, y - rw / 2, x_hi, y + rw / 2, 0))
+    y_cuts = np.concatenate([[y_lo], np.ravel([(y - rw / 2, y + rw / 2) for y in ys]), [y_hi]]).reshape(-1, 2)
+    for x in xs:
+        for ya, yb in y_cuts:
+            segments.append((x - rw / 2, ya, x + rw / 2, yb, 1))
+    for k, (x0, y0, x1, y1, axis) in enumerate(segments):
+        ground.fill_rect(x0, y0, x1, y1, ASPHALT, rng, noise=0.12)
+        b.add_ground(f"road_{k}", "road", shapes.quad(x0, y0, x1, y1, z_road))
+    for x0, y0, x1, y1, axis in segments:  # dashed centre lines, stopping short of crossings
+        a0, a1 = (x0, x1) if axis == 0 else (y0, y1)
+        c = (y0 + y1) / 2 if axis == 0 else (x0 + x1) / 2
+        cross = xs if axis == 0 else ys
+        for s in np.arange(a0 + 2.0, a1 - 3.0, 9.0):
+            if np.any(np.abs(cross - (s + 1.5)) < rw / 2 + 3.0):
+                continue
+            if axis == 0:
+                ground.fill_rect(s, c - 0.08, s + 3.0, c + 0.08, LANE)
+            else:
+                ground.fill_rect(c - 0.08, s, c + 0.08, s + 3.0, LANE)
+
+    # --- traffic in lanes
+    for k, (x0, y0, x1, y1, axis) in enumerate(segments):
+        length = (x1 - x0) if axis == 0 else (y1 - y0)
+        n = rng.poisson(length * nb.cars_per_road_km / 1000.0)
+        c = (y0 + y1) / 2 if axis == 0 else (x0 + x1) / 2
+        last = {-1: -1e9, 1: -1e9}
+        for s in np.sort(rng.uniform(3, max(3.0, length - 3), n)):
+            lane = 1 if rng.uniform() < 0.5 else -1
+            if s - last[lane] < 9.0:
+                continue
+            last[lane] = s
+            offset = lane * rw / 4
+            if axis == 0:
+                px, py, heading = x0 + s, c - offset, 0.0 if lane > 0 else np.pi
+            else:
+                px, py, heading = c + offset, y0 + s, np.pi / 2 if lane > 0 else -np.pi / 2
+            heading += rng.normal(0, 0.02)
+            _vehicle(b, f"traffic_{k}_{int(s)}", nb, rng, px, py, heading, z_road)
+
+    # --- blocks
+    xb = np.concatenate([[x_lo], xs, [x_hi]])
+    yb = np.concatenate([[y_lo], ys, [y_hi]])
+    for i in range(len(xb) - 1):
+        for j in range(len(yb) - 1):
+            bx0 = xb[i] + (rw / 2 if i > 0 else 0)
+            bx1 = xb[i + 1] - (rw / 2 if i < len(xb) - 2 else 0)
+            by0 = yb[j] + (rw / 2 if j > 0 else 0)
+            by1 = yb[j + 1] - (rw / 2 if j < len(yb) - 2 else 0)
+            edge = i == 0 or j == 0 or i == len(xb) - 2 or j == len(yb) - 2
+            name = f"block_{i}_{j}"
+            if edge:
+                _edge_zone(b, name, nb, rng, bx0, by0, bx1, by1)
+                continue
+            ground.fill_rect(bx0, by0, bx1, by1, SIDEWALK, rng, noise=0.06)
+            b.add_ground(f"{name}_sidewalk", "road", shapes.slab(bx0, by0, bx1, by1, 0.0, kerb))
+            ix0, iy0, ix1, iy1 = bx0 + sw, by0 + sw, bx1 - sw, by1 - sw
+            u = rng.uniform()
+            if u < nb.park_fraction:
+                _park(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
+            elif u < nb.park_fraction + nb.large_building_fraction:
+                _commercial(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
+            else:
+                _residential(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
+            _street_trees(b, name, nb, rng, bx0, by0, bx1, by1, kerb)
+
+    # --- baked sun shadows on the ground texture
+    sun = sun_direction(cfg.sun.azimuth, cfg.sun.elevation)
+    albedo = ground.image()
+    casters = [p.vertices[p.faces] for p in b.parts if p.texture == "atlas" and p.name != "fields"]
+    shadow = ground_shadow_mask(np.concatenate(casters), sun, ground)
+    lit = cfg.sun.intensity * sun[2]
+    # in shadow only the ambient term remains: factor = ambient / (ambient + direct)
+    factor = 1.0 - shadow * (lit / (lit + cfg.sun.ambient))
+    ground.shade(factor.astype(np.float32))
+    textures = {"atlas": atlas.image(rng), "ground": albedo}
+    shadowed = {"ground": ground.image()}
+    allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])
+    bounds = np.array([allv.min(0), allv.max(0)])
+    return Scene(tuple(b.parts), textures, cfg.classes, cfg.sun, sun, bounds, shadowed)
+
+
+def _vehicle(b: _Builder, name, nb, rng, x, y, heading, z) -> None:
+    if rng.uniform() < nb.truck_fraction:
+        pieces = shapes.truck(rng.uniform(6.5, 9.5), rng.uniform(2.3, 2.6), rng.uniform(3.0, 3.8),
+                              int(rng.integers(9)), int(rng.integers(4)))
+    else:
+        pieces = shapes.car(rng.uniform(3.9, 5.0), rng.uniform(1.7, 2.0), rng.uniform(1.4, 1.8),
+                            int(rng.integers(9)))
+    b.add_object(name, "vehicle", shapes.place(pieces, x, y, heading, z))
+
+
+def _tree(b: _Builder, name, rng, x, y, z, scale=1.0) -> None:
+    if rng.uniform() < 0.3:
+        pieces = shapes.conifer(rng.uniform(6, 14) * scale, rng.uniform(1.5, 3.0) * scale, rng,
+                                int(rng.integers(3)))
+    else:
+        pieces = shapes.deciduous_tree(rng.uniform(5, 12) * scale, rng.uniform(2.0, 4.5) * scale, rng,
+                                       int(rng.integers(5)))
+    b.add_object(name, "vegetation", shapes.place(pieces, x, y, rng.uniform(0, 2 * np.pi), z))
+
+
+def _lawn(b: _Builder, name, rng, x0, y0, x1, y1, z) -> None:
+    b.ground.fill_rect(x0, y0, x1, y1, GRASS[int(rng.integers(len(GRASS)))], rng, noise=0.18)
+    b.add_ground(name, "vegetation", shapes.quad(x0, y0, x1, y1, z))
+
+
+def _edge_zone(b: _Builder, name, nb, rng, x0, y0, x1, y1) -> None:
+    """Outskirts between the road grid and the map edge: bare ground and copses."""
+    area = (x1 - x0) * (y1 - y0)
+    for k in range(rng.poisson(area / 600.0)):
+        _tree(b, f"{name}_tree_{k}", rng, rng.uniform(x0, x1), rng.uniform(y0, y1), 0.0)
+    for k in range(rng.poisson(area / 4000.0)):
+        cx, cy = rng.uniform(x0, x1), rng.uniform(y0, y1)
+        w, h = rng.uniform(10, 30, 2)
+        _lawn(b, f"{name}_meadow_{k}", rng, max(x0, cx - w), max(y0, cy - h), min(x1, cx + w),
+              min(y1, cy + h), 0.01 + 0.002 * k)
+
+
+def _street_trees(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
+    inset = nb.sidewalk_width / 2
+    ring = [((x0, y0 + inset), (x1, y0 + inset)), ((x0, y1 - inset), (x1, y1 - inset)),
+            ((x0 + inset, y0), (x0 + inset, y1)), ((x1 - inset, y0), (x1 - inset, y1))]
+    k = 0
+    for (ax, ay), (bx, by) in ring:
+        length = np.hypot(bx - ax, by - ay)
+        for s in np.arange(nb.street_tree_spacing / 2, length - 3, nb.street_tree_spacing):
+            if rng.uniform() < 0.55:
+                f = s / length
+                _tree(b, f"{name}_street_tree_{k}", rng, ax + f * (bx - ax), ay + f * (by - ay), kerb, 0.8)
+                k += 1
+
+
+def _park(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
+    _lawn(b, f"{name}_lawn", rng, x0, y0, x1, y1, kerb + LAWN_DZ)
+    area = (x1 - x0) * (y1 - y0)
+    centres = rng.uniform((x0, y0), (x1, y1), (max(1, int(area / 1500)), 2))
+    for k in range(int(area / 90)):
+        c = centres[rng.integers(len(centres))]
+        x, y = np.clip(c + rng.normal(0, 10, 2), (x0 + 1, y0 + 1), (x1 - 1, y1 - 1))
+        _tree(b, f"{name}_tree_{k}", rng, x, y, kerb, 1.2)
+
+
+def _commercial(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
+    b.ground.fill_rect(x0, y0, x1, y1, PARKING, rng, noise=0.1)
+    b.add_ground(f"{name}_parking", "background", shapes.quad(x0, y0, x1, y1, kerb + LAWN_DZ))
+    w, h = x1 - x0, y1 - y0
+    n = 1 if min(w, h) < 50 else 2
+    along_x = w >= h
+    for k in range(n):  # buildings side by side along the long axis, parking in front
+        if along_x:
+            cx0, cx1 = x0 + k * w / n + 3, x0 + (k + 1) * w / n - 3
+            cy0, cy1 = y0 + h * 0.35, y1 - 3
+        else:
+            cx0, cx1 = x0 + w * 0.35, x1 - 3
+            cy0, cy1 = y0 + k * h / n + 3, y0 + (k + 1) * h / n - 3
+        L, D = (cx1 - cx0) * rng.uniform(0.7, 0.95), (cy1 - cy0) * rng.uniform(0.7, 0.95)
+        pieces = shapes.large_building(L, D, rng.uniform(8, 22), int(rng.integers(10)), int(rng.integers(2)), rng)
+        b.add_object(f"{name}_building_{k}", "building",
+                     shapes.place(pieces, (cx0 + cx1) / 2, (cy0 + cy1) / 2, 0.0, kerb))
+    # parking stalls in the front strip, cars in some of them
+    if along_x:
+        stalls = [(x, y0 + 4.0, np.pi / 2) for x in np.arange(x0 + 4, x1 - 4, 3.0)]
+    else:
+        stalls = [(x0 + 4.0, y, 0.0) for y in np.arange(y0 + 4, y1 - 4, 3.0)]
+    for k, (x, y, hd) in enumerate(stalls):
+        if along_x:
+            b.ground.fill_rect(x - 1.55, y - 2.7, x - 1.45, y + 2.7, LANE)
+        else:
+            b.ground.fill_rect(x - 2.7, y - 1.55, x + 2.7, y - 1.45, LANE)
+        if rng.uniform() < 0.6:
+            _vehicle(b, f"{name}_parked_{k}", nb, rng, x, y, hd + rng.normal(0, 0.03), kerb + LAWN_DZ)
+
+
+def _residential(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
+    """Two rows of lots along the block's long axis, each facing its street."""
+    w, h = x1 - x0, y1 - y0
+    along_x = w >= h
+    length, depth = (w, h / 2) if along_x else (h, w / 2)
+    # rows: (origin, a_dir, b_dir) with b pointing from the street into the lot
+    if along_x:
+        rows = [((x0, y0), (1, 0), (0, 1)), ((x0, y1), (1, 0), (0, -1))]
+    else:
+        rows = [((x0, y0), (0, 1), (1, 0)), ((x1, y0), (0, 1), (-1, 0))]
+    lot = 0
+    for origin, adir, bdir in rows:
+        o, ad, bd = np.array(origin), np.array(adir, float), np.array(bdir, float)
+
+        def world(a, bb):
+            return o + a * ad + bb * bd
+
+        edges = [0.0]
+        while edges[-1] < length:
+            edges.append(edges[-1] + rng.uniform(*nb.lot_width))
+        edges[-1] = length
+        if len(edges) > 2 and edges[-1] - edges[-2] < nb.lot_width[0] * 0.6:
+            edges.pop(-2)
+        heading = np.arctan2(ad[1], ad[0])
+        for a0, a1 in zip(edges[:-1], edges[1:]):
+            lname = f"{name}_lot_{lot}"
+            lot += 1
+            p, q = world(a0, 0), world(a1, depth)
+            _lawn(b, f"{lname}_lawn", rng, min(p[0], q[0]), min(p[1], q[1]), max(p[0], q[0]),
+                  max(p[1], q[1]), kerb + LAWN_DZ)
+            width = a1 - a0
+            setback = rng.uniform(4.0, 7.0)
+            hl = min(rng.uniform(*nb.house_footprint), width - 5.0)
+            hd = min(rng.uniform(*nb.house_footprint), depth - setback - 2.0)
+            if hl < 4 or hd < 4:
+                continue
+            ha = a0 + 1.0 + rng.uniform(0, max(0.0, width - hl - 5.0))  # house start along a
+            hc = world(ha + hl / 2, setback + hd / 2)
+            wall_h = rng.uniform(*nb.house_height)
+            roof = "gable" if rng.uniform() < 0.6 else "hip"
+            pieces = shapes.house(hl, hd, wall_h, rng.uniform(1.5, 3.5), roof,
+                                  int(rng.integers(10)), int(rng.integers(6)))
+            b.add_object(f"{lname}_house", "building", shapes.place(pieces, hc[0], hc[1], heading, kerb))
+            # driveway beside the house towards the street
+            da = ha + hl + 0.5
+            if da + 3.2 <= a1 - 0.3:
+                dlen = setback + hd * 0.6
+                p, q = world(da, 0), world(da + 3.0, dlen)
+                rx0, ry0, rx1, ry1 = min(p[0], q[0]), min(p[1], q[1]), max(p[0], q[0]), max(p[1], q[1])
+                b.ground.fill_rect(rx0, ry0, rx1, ry1, DRIVEWAY, rng, noise=0.08)
+                b.add_ground(f"{lname}_driveway", "background", shapes.quad(rx0, ry0, rx1, ry1, kerb + DRIVE_DZ))
+                if rng.uniform() < nb.parked_car_probability:
+                    c = world(da + 1.5, 3.2)
+                    hd_car = np.arctan2(bd[1], bd[0]) + (np.pi if rng.uniform() < 0.5 else 0)
+                    _vehicle(b, f"{lname}_car", nb, rng, c[0], c[1], hd_car, kerb + DRIVE_DZ)
+            else:
+                da = -100.0
+            # garden trees, kept off the house and the driveway
+            n_trees = int(rng.integers(nb.trees_per_lot[0], nb.trees_per_lot[1] + 1))
+            for k in range(n_trees):
+                for _ in range(10):
+                    ta, tb = rng.uniform(a0 + 1.5, a1 - 1.5), rng.uniform(1.5, depth - 1.5)
+                    in_house = ha - 2 < ta < ha + hl + 2 and setback - 2 < tb < setback + hd + 2
+                    in_drive = da - 1.5 < ta < da + 4.5
+                    if not (in_house or in_drive):
+                        t = world(ta, tb)
+                        _tree(b, f"{lname}_tree_{k}", rng, t[0], t[1], kerb + LAWN_DZ)
+                        break
+            if rng.uniform() < nb.hedge_probability:  # hedge along the lot's side boundary
+                hlen = depth * rng.uniform(0.4, 0.8)
+                c = world(a1 - 0.5, depth - hlen / 2 - 0.5)
+                hedge = shapes.shrub_row(hlen, 0.9, rng.uniform(1.0, 1.8), int(rng.integers(2)))
+                b.add_object(f"{lname}_hedge", "vegetation",
+                             shapes.place(hedge, c[0], c[1], np.arctan2(bd[1], bd[0]), kerb + LAWN_DZ))

@@ -1,0 +1,29 @@
+"""Registry of scene generators, so configs, CLI help and errors list valid names."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..config import ConfigError, SceneConfig
+from .model import Scene
+
+GENERATORS: dict[str, Callable[[SceneConfig, np.random.Generator], Scene]] = {}
+
+
+def register(name: str):
+    def deco(fn):
+        GENERATORS[name] = fn
+        return fn
+    return deco
+
+
+def build_scene(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
+    """Generate the scene described by ``cfg``, drawing all randomness from ``rng``."""
+    from . import neighborhood  # noqa: F401  (registers itself)
+
+    if cfg.generator not in GENERATORS:
+        raise ConfigError(f"generator: unknown scene generator {cfg.generator!r}; "
+                          f"valid: {', '.join(sorted(GENERATORS))}")
+    return GENERATORS[cfg.generator](cfg, rng)

@@ -1,0 +1,39 @@
+"""Dataset storage: HDF5 shards, the dataset manifest, atomic writes and locking.
+
+Depends only on numpy, h5py (hdf5plugin lazily, for blosc) and ``swarmgen.config``.
+"""
+
+from .atomic import DatasetLockedError, DirLock, atomic_write, clean_stale_temps, write_text_atomic
+from .manifest import (
+    MANIFEST_NAME,
+    DatasetConflictError,
+    DatasetError,
+    Manifest,
+    config_hash,
+    init_dataset,
+    load_manifest,
+    missing_shards,
+    record_shard,
+    sha256_file,
+    shard_frames,
+    verify_shards,
+)
+from .shard import (
+    COMPRESSIONS,
+    IMAGE_MODALITIES,
+    REQUIRED_ATTRS,
+    ShardData,
+    ShardError,
+    ShardReader,
+    read_shard,
+    shard_name,
+    write_shard,
+)
+
+__all__ = [
+    "COMPRESSIONS", "IMAGE_MODALITIES", "MANIFEST_NAME", "REQUIRED_ATTRS", "DatasetConflictError",
+    "DatasetError", "DatasetLockedError", "DirLock", "Manifest", "ShardData", "ShardError",
+    "ShardReader", "atomic_write", "clean_stale_temps", "config_hash", "init_dataset",
+    "load_manifest", "missing_shards", "read_shard", "record_shard", "sha256_file",
+    "shard_frames", "shard_name", "verify_shards", "write_shard", "write_text_atomic",
+]

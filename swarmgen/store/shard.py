@@ -1,0 +1,347 @@
+"""The HDF5 shard format: contiguous frames of the whole swarm in one file.
+
+Layout of ``shard-XXXXX.h5`` (F frames, N drones, H x W pixels), all datasets at the root::
+
+    rgb                (F,N,H,W,3) uint8    colour image
+    depth              (F,N,H,W)   float32  planar z-depth in metres; 0.0 = invalid
+                                            (sky / beyond range), never NaN
+    segmentation       (F,N,H,W)   uint8    class id per pixel (see attrs["classes"])
+    instance           (F,N,H,W)   uint16   instance id per pixel, 0 = none
+    position           (F,N,3)     float64  camera position, metres, world frame
+    quaternion         (F,N,4)     float64  (w,x,y,z) rotation world_from_camera
+    world_from_camera  (F,N,4,4)   float64  homogeneous camera-to-world transform
+    time               (F,)        float64  seconds since trajectory start
+    frame_index        (F,)        int64    global frame number in the dataset
+    intrinsics         (3,3)       float64  pinhole K (pixels), shared by all cameras
+
+Image datasets are chunked one frame per chunk, ``chunks=(1,N,H,W[,3])``, and
+compressed with ``none``, ``lzf`` (h5py built-in), ``gzip`` (level 1) or ``blosc``
+(lz4 + byte shuffle, from ``hdf5plugin``); small arrays are stored uncompressed.  Root
+attributes (:data:`REQUIRED_ATTRS` plus any extra JSON-able scalars) hold metadata:
+``format_version``, ``seed``, ``shard_index``, ``frame_start``/``frame_stop`` (global
+frame range, stop exclusive), ``config`` (JSON text of the full config) and ``classes``
+(JSON text: list of ``{"id", "name", "color"}``).
+
+Reading needs only h5py (plus ``import hdf5plugin`` for blosc-compressed shards)::
+
+    import json, h5py
+    import hdf5plugin  # only needed for blosc-compressed shards
+    with h5py.File("data/demo/shard-00000.h5", "r") as f:
+        meta = dict(f.attrs)                       # format_version, seed, frame_start, ...
+        classes = json.loads(f.attrs["classes"])   # [{"id": 0, "name": ..., "color": ...}]
+        K = f["intrinsics"][()]                    # (3,3)
+        for i in range(f["rgb"].shape[0]):         # one chunk read per modality and frame
+            rgb, depth = f["rgb"][i], f["depth"][i]           # (N,H,W,3) u8, (N,H,W) f32 m
+            seg, inst = f["segmentation"][i], f["instance"][i]
+            T = f["world_from_camera"][i]          # (N,4,4)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import h5py
+import numpy as np
+
+from swarmgen import FORMAT_VERSION
+from swarmgen.config.base import SwarmgenError
+
+from .atomic import atomic_write
+
+IMAGE_MODALITIES = ("rgb", "depth", "segmentation", "instance")
+COMPRESSIONS = ("none", "lzf", "gzip", "blosc")
+REQUIRED_ATTRS = ("format_version", "seed", "shard_index", "frame_start", "frame_stop", "config", "classes")
+
+# name -> (dtype, shape template, description); templates use F, N, H, W symbols.
+SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
+    "rgb": (np.dtype(np.uint8), ("F", "N", "H", "W", 3), "colour image, sRGB"),
+    "depth": (np.dtype(np.float32), ("F", "N", "H", "W"), "planar z-depth, metres; 0 = invalid"),
+    "segmentation": (np.dtype(np.uint8), ("F", "N", "H", "W"), "class id per pixel"),
+    "instance": (np.dtype(np.uint16), ("F", "N", "H", "W"), "instance id per pixel; 0 = none"),
+    "position": (np.dtype(np.float64), ("F", "N", 3), "camera position, metres, world frame"),
+    "quaternion": (np.dtype(np.float64), ("F", "N", 4), "(w,x,y,z) world_from_camera rotation"),
+    "world_from_camera": (np.dtype(np.float64), ("F", "N", 4, 4), "camera-to-world transform, metres"),
+    "time": (np.dtype(np.float64), ("F",), "seconds"),
+    "frame_index": (np.dtype(np.int64), ("F",), "global frame number"),
+    "intrinsics": (np.dtype(np.float64), (3, 3), "pinhole K, pixels"),
+}
+
+
+class ShardError(SwarmgenError):
+    """A shard file is missing, unreadable, foreign, or from a newer swarmgen."""
+
+
+def shard_name(index: int) -> str:
+    """File name of shard ``index``: ``shard_name(3) == "shard-00003.h5"``."""
+    return f"shard-{index:05d}.h5"
+
+
+def _plain_attr(key: str, value: Any) -> Any:
+    """Normalise an attribute value to a plain Python scalar/str, or raise ValueError."""
+    if isinstance(value, bytes):
+        return value.decode("utf-8")
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    if isinstance(value, str):
+        return value
+    raise ValueError(
+        f"ShardData.attrs[{key!r}]: expected an int, float, bool or str, got {type(value).__name__}; "
+        "store structured values as JSON text"
+    )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ShardData:
+    """In-memory contents of one shard (see the module docstring for shapes and units).
+
+    Image fields may be ``None`` when read with a ``modalities`` subset; every other field
+    is always present.  Shapes and dtypes are checked on construction (``ValueError``).
+    """
+
+    rgb: np.ndarray | None
+    depth: np.ndarray | None
+    segmentation: np.ndarray | None
+    instance: np.ndarray | None
+    position: np.ndarray
+    quaternion: np.ndarray
+    world_from_camera: np.ndarray
+    time: np.ndarray
+    frame_index: np.ndarray
+    intrinsics: np.ndarray
+    attrs: dict
+
+    def __post_init__(self) -> None:
+        dims: dict[str, int] = {}
+        for name, (dtype, template, _) in SCHEMA.items():
+            arr = getattr(self, name)
+            want = f"dtype {dtype} with shape ({','.join(map(str, template))})"
+            if arr is None and name in IMAGE_MODALITIES:
+                continue
+            if not isinstance(arr, np.ndarray):
+                raise ValueError(f"ShardData.{name}: expected a numpy array of {want}, got {type(arr).__name__}")
+            if arr.dtype != dtype or arr.ndim != len(template):
+                raise ValueError(f"ShardData.{name}: expected {want}, got {arr.dtype} {arr.shape}")
+            for sym, n in zip(template, arr.shape):
+                expected = dims.setdefault(sym, n) if isinstance(sym, str) else sym
+                if n != expected:
+                    bound = ", ".join(f"{k}={v}" for k, v in dims.items())
+                    raise ValueError(f"ShardData.{name}: expected {want} ({bound}), got shape {arr.shape}")
+        if self.depth is not None and not np.all((self.depth >= 0) & (self.depth < np.inf)):
+            raise ValueError("ShardData.depth: values must be finite and >= 0 metres, never NaN (0.0 = invalid)")
+        if not isinstance(self.attrs, dict):
+            raise ValueError(f"ShardData.attrs: expected a dict, got {type(self.attrs).__name__}")
+        missing = [k for k in REQUIRED_ATTRS if k not in self.attrs]
+        if missing:
+            raise ValueError(f"ShardData.attrs: missing required keys {missing}")
+        attrs = {str(k): _plain_attr(str(k), v) for k, v in self.attrs.items()}
+        for key in REQUIRED_ATTRS:
+            want_str = key in ("config", "classes")
+            if want_str != isinstance(attrs[key], str) or (not want_str and type(attrs[key]) is not int):
+                kind = "JSON text" if want_str else "an integer"
+                raise ValueError(f"ShardData.attrs[{key!r}]: expected {kind}, got {attrs[key]!r:.60}")
+        for key in ("config", "classes"):
+            try:
+                json.loads(attrs[key])
+            except ValueError:
+                raise ValueError(f"ShardData.attrs[{key!r}]: not valid JSON text") from None
+        object.__setattr__(self, "attrs", attrs)
+
+    @property
+    def n_frames(self) -> int:
+        return self.position.shape[0]
+
+    @property
+    def n_drones(self) -> int:
+        return self.position.shape[1]
+
+    @property
+    def modalities(self) -> tuple[str, ...]:
+        """Image modalities present (not ``None``)."""
+        return tuple(m for m in IMAGE_MODALITIES if getattr(self, m) is not None)
+
+    @property
+    def image_size(self) -> tuple[int, int] | None:
+        """``(H, W)`` in pixels, or ``None`` if no image modality is present."""
+        for m in self.modalities:
+            return tuple(getattr(self, m).shape[2:4])
+        return None
+
+    @property
+    def nbytes(self) -> int:
+        """Uncompressed size of all arrays, bytes."""
+        return sum(getattr(self, n).nbytes for n in SCHEMA if getattr(self, n) is not None)
+
+
+def _filter_kwargs(compression: str) -> dict:
+    if compression == "none":
+        return {}
+    if compression == "lzf":
+        return {"compression": "lzf"}
+    if compression == "gzip":
+        return {"compression": "gzip", "compression_opts": 1}
+    if compression == "blosc":
+        import hdf5plugin  # lazy: only blosc needs the plugin
+
+        return dict(hdf5plugin.Blosc(cname="lz4", clevel=5, shuffle=hdf5plugin.Blosc.SHUFFLE))
+    raise ValueError(f"compression {compression!r} is not one of {', '.join(COMPRESSIONS)}")
+
+
+def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "lzf") -> Path:
+    """Write ``data`` to ``path`` atomically (appears only when complete); return the path.
+
+    ``compression`` is one of :data:`COMPRESSIONS`.  All four image modalities are
+    required and ``attrs["frame_stop"] - attrs["frame_start"]`` must equal F >= 1.
+    """
+    path = Path(path)
+    filters = _filter_kwargs(compression)
+    if data.modalities != IMAGE_MODALITIES:
+        missing = sorted(set(IMAGE_MODALITIES) - set(data.modalities))
+        raise ValueError(f"write_shard: ShardData lacks image modalities {missing}")
+    n = data.attrs["frame_stop"] - data.attrs["frame_start"]
+    if data.n_frames < 1 or n != data.n_frames:
+        raise ValueError(
+            f"write_shard: {data.n_frames} frames but attrs frame range "
+            f"[{data.attrs['frame_start']}, {data.attrs['frame_stop']}) and at least 1 frame needed"
+        )
+    if data.attrs["format_version"] > FORMAT_VERSION:
+        raise ValueError(f"write_shard: format_version {data.attrs['format_version']} > {FORMAT_VERSION}")
+    with atomic_write(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            for name, (_, _, description) in SCHEMA.items():
+                arr = getattr(data, name)
+                if name in IMAGE_MODALITIES:
+                    ds = f.create_dataset(name, data=arr, chunks=(1,) + arr.shape[1:], **filters)
+                else:
+                    ds = f.create_dataset(name, data=arr)
+                ds.attrs["description"] = description
+            for key, value in data.attrs.items():
+                f.attrs[key] = value
+    return path
+
+
+def _frame_indices(frames: Any, n: int) -> np.ndarray | slice:
+    """Normalise ``frames`` (None, int, slice or sequence of local indices) for ``n`` frames."""
+    if frames is None:
+        return slice(0, n)
+    if isinstance(frames, slice):
+        start, stop, step = frames.indices(n)
+        return slice(start, stop) if step == 1 else np.arange(start, stop, step)
+    idx = np.asarray(frames, dtype=np.int64).reshape(-1)
+    bad = idx[(idx < -n) | (idx >= n)]
+    if bad.size:
+        raise IndexError(f"frame {int(bad[0])} out of range for a shard of {n} frames")
+    idx = np.where(idx < 0, idx + n, idx)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
+class ShardReader:
+    """An open shard, for loaders that read many frames from one file.
+
+    ``with ShardReader(path) as r: r.read(frames=[i], modalities=["rgb"])``.  Opening
+    checks that the file is a swarmgen shard of a supported version (:class:`ShardError`
+    otherwise).  ``attrs`` holds the root attributes as plain Python values.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise ShardError(f"{self.path}: no such shard file; rerun `swarmgen render` to create it")
+        try:
+            import hdf5plugin  # noqa: F401  (registers the blosc filter for reading)
+        except ImportError:  # pragma: no cover - only blosc shards need it
+            pass
+        try:
+            self._f = h5py.File(self.path, "r")
+        except OSError:
+            raise self._error("not an HDF5 file (truncated or foreign)") from None
+        try:
+            raw = dict(self._f.attrs)
+            if "format_version" not in raw:
+                raise self._error("not a swarmgen shard (no format_version attribute)")
+            self.attrs = {k: _plain_attr(k, v) for k, v in raw.items()}
+            version = self.attrs["format_version"]
+            if not isinstance(version, int) or version > FORMAT_VERSION:
+                raise ShardError(
+                    f"{self.path}: shard format_version {version!r} is newer than this swarmgen "
+                    f"supports ({FORMAT_VERSION}); upgrade swarmgen to read it"
+                )
+            missing = [f"dataset {k!r}" for k in SCHEMA if not isinstance(self._f.get(k), h5py.Dataset)]
+            missing += [f"attribute {k!r}" for k in REQUIRED_ATTRS if k not in raw]
+            if missing:
+                raise self._error(f"not a complete swarmgen shard (missing {missing[0]})")
+            self.n_frames = int(self._f["position"].shape[0])
+        except ShardError:
+            self._f.close()
+            raise
+        except (OSError, ValueError, KeyError) as e:
+            self._f.close()
+            raise self._error(f"unreadable shard metadata ({e})") from None
+
+    def _error(self, problem: str) -> ShardError:
+        return ShardError(f"{self.path}: {problem}; delete it and rerun `swarmgen render` to re-create it")
+
+    def read(self, frames: Any = None, modalities: Iterable[str] | None = None) -> ShardData:
+        """Read a :class:`ShardData`.
+
+        ``frames``: None (all), an int, a slice, or a sequence of local frame indices
+        (0..F-1 within this shard, negatives from the end, any order, repeats allowed).
+        ``modalities``: image modalities to read (subset of :data:`IMAGE_MODALITIES`;
+        None = all); the others are ``None``.  Pose/time arrays are always read.
+        """
+        mods = IMAGE_MODALITIES if modalities is None else tuple(modalities)
+        unknown = [m for m in mods if m not in IMAGE_MODALITIES]
+        if unknown:
+            raise ValueError(f"unknown modality {unknown[0]!r}; choose from {', '.join(IMAGE_MODALITIES)}")
+        sel = _frame_indices(frames, self.n_frames)
+        arrays: dict[str, Any] = {}
+        try:
+            for name in SCHEMA:
+                ds = self._f[name]
+                if name in IMAGE_MODALITIES and name not in mods:
+                    arrays[name] = None
+                elif name == "intrinsics":
+                    arrays[name] = ds[()]
+                elif isinstance(sel, slice):
+                    arrays[name] = ds[sel]
+                else:
+                    out = np.empty((len(sel),) + ds.shape[1:], ds.dtype)
+                    for k, i in enumerate(sel):  # chunk-aligned single-frame reads
+                        ds.read_direct(out, np.s_[i], np.s_[k])
+                    arrays[name] = out
+        except OSError as e:
+            raise self._error(f"corrupt data in dataset {name!r} ({e})") from None
+        try:
+            return ShardData(attrs=dict(self.attrs), **arrays)
+        except ValueError as e:
+            raise self._error(f"inconsistent contents ({e})") from None
+
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self) -> "ShardReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_shard(
+    path: str | os.PathLike, frames: Any = None, modalities: Sequence[str] | None = None
+) -> ShardData:
+    """Read shard ``path`` (see :meth:`ShardReader.read` for ``frames``/``modalities``).
+
+    Raises :class:`ShardError` naming the file for a missing, truncated, foreign or
+    too-new file.
+    """
+    with ShardReader(path) as r:
+        return r.read(frames, modalities)
