@@ -1,6 +1,7 @@
 """atomic_write / write_text_atomic / clean_stale_temps / DirLock."""
 
 import os
+import sys
 import signal
 import subprocess
 import textwrap
@@ -10,7 +11,6 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:  # repo root importable without an installed package
 
 from swarmgen.config import SwarmgenError  # noqa: E402
 from swarmgen.store import DatasetLockedError, DirLock, atomic_write, clean_stale_temps, write_text_atomic  # noqa: E402

@@ -2,13 +2,13 @@
 
 import hashlib
 import json
+import sys
 import multiprocessing
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:  # repo root importable without an installed package
 
 from swarmgen import FORMAT_VERSION, __version__  # noqa: E402
 from swarmgen.config import SwarmgenError  # noqa: E402

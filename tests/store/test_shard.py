@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import os
+import sys
 import subprocess
 import textwrap
 from pathlib import Path
@@ -12,7 +13,6 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:  # repo root importable without an installed package
 
 from swarmgen import FORMAT_VERSION  # noqa: E402
 from swarmgen.config import SwarmgenError  # noqa: E402
@@ -99,7 +99,8 @@ def test_hdf5plugin_imported_lazily(tmp_path):
         read_shard({str(tmp_path / "a.h5")!r})
         print("ok")
     """
-    out = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+                         check=True, cwd=Path(__file__).parent)
     assert out.stdout.strip() == "ok"
     write_shard(tmp_path / "b.h5", make_data(), "blosc")
     code = f"""
