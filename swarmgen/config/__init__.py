@@ -1,6 +1,7 @@
 """Typed configuration dataclasses, YAML loading and user-facing errors."""
 
 from .base import ConfigError, SwarmgenError, from_dict, load_yaml, require, to_dict, to_json
+from .dataset import DatasetConfig, rng_for
 from .render import RenderConfig
 from .scene import ClassSpec, NeighborhoodConfig, SceneConfig, SunConfig
 from .trajectory import (
@@ -13,7 +14,7 @@ from .trajectory import (
 )
 
 __all__ = [
-    "AttitudeConfig", "CameraConfig", "ClassSpec", "ConfigError", "FormationConfig",
+    "AttitudeConfig", "CameraConfig", "DatasetConfig", "rng_for", "ClassSpec", "ConfigError", "FormationConfig",
     "JitterConfig", "NeighborhoodConfig", "PathConfig", "RenderConfig", "SceneConfig",
     "SunConfig", "SwarmgenError", "TrajectoryConfig", "from_dict", "load_yaml", "require",
     "to_dict", "to_json",

@@ -1,0 +1,46 @@
+# swarmgen — fresh-machine entry points.  Each target is idempotent and quick when
+# nothing changed (stamp files record what is installed).
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libglu1-mesa
+DEMO_OUT ?= data/demo
+
+.PHONY: install system demo test bench clean-demo
+
+install: $(VENV)/.stamp-python
+
+# Offscreen OpenGL (Mesa: EGL and OSMesa on llvmpipe).  apt only runs if a package is missing.
+$(VENV)/.stamp-system:
+	@missing=$$(for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "installing system packages: $$missing"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing >/dev/null; \
+	fi
+	@[ -d $(VENV) ] || python3 -m venv $(VENV)
+	@touch $@
+
+# pyrender pins PyOpenGL==3.1.0, which breaks MuJoCo's EGL; install it without its
+# pins and give it its other dependencies explicitly (see pyproject's [pyrender] extra).
+$(VENV)/.stamp-python: pyproject.toml $(VENV)/.stamp-system
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -e '.[test]'
+	$(PIP) install -q --no-deps pyrender==0.1.45
+	$(PIP) install -q freetype-py imageio networkx 'pyglet<2' six
+	@touch $@
+
+demo: install
+	$(VENV)/bin/swarmgen render --drones 16 --frames 60 --out $(DEMO_OUT)
+	@echo "demo dataset: $(abspath $(DEMO_OUT)) (manifest.json + shard-*.h5)"
+
+test: install
+	$(VENV)/bin/pytest -q
+
+bench: install
+	$(PY) bench/render.py
+	$(PY) bench/storage.py $(DEMO_OUT)/shard-00000.h5 || echo "(run make demo first for the storage benchmark)"
+
+clean-demo:
+	rm -rf $(DEMO_OUT)

@@ -1,0 +1,148 @@
+"""The ``swarmgen`` command: parse arguments, build a config, call one library function.
+
+Errors in the user's input are one line on stderr (``swarmgen: error: ...``) and exit
+status 2; nothing is written before the input has been validated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from ..config import (
+    DatasetConfig,
+    RenderConfig,
+    SceneConfig,
+    SwarmgenError,
+    TrajectoryConfig,
+    load_yaml,
+)
+from ..config.render import BACKENDS, GL_PLATFORMS, SHADOW_MODES
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _add_scene_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in neighbourhood, "
+                   "as in scenes/neighborhood.yaml)")
+    p.add_argument("--seed", type=_seed, default=0, help="dataset seed; all randomness derives from it (default 0)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="swarmgen", description="Synthetic multi-drone perception datasets.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser("render", help="render a swarm flight into HDF5 shards",
+                       description="Render RGB, planar depth, semantic and instance ids for every drone and "
+                       "frame into DIR/shard-*.h5 with a manifest. Resumable: rerun to finish.")
+    r.add_argument("--out", type=Path, required=True, help="dataset directory")
+    _add_scene_args(r)
+    r.add_argument("--trajectory", type=Path, help="trajectory YAML (default: trajectories/lissajous_grid.yaml values)")
+    r.add_argument("--drones", type=_positive_int, help="number of drones (default from the trajectory: 16)")
+    r.add_argument("--frames", type=_positive_int, help="number of frames (default from the trajectory: 1400)")
+    r.add_argument("--width", type=_positive_int, help="image width in pixels (default 224)")
+    r.add_argument("--height", type=_positive_int, help="image height in pixels (default 224)")
+    r.add_argument("--frames-per-shard", type=_positive_int, default=RenderConfig.frames_per_shard,
+                   help=f"frames per shard file (default {RenderConfig.frames_per_shard})")
+    r.add_argument("--workers", type=_positive_int, default=1, help="local worker processes (default 1)")
+    r.add_argument("--backend", choices=BACKENDS, default=RenderConfig.backend,
+                   help=f"renderer (default {RenderConfig.backend})")
+    r.add_argument("--gl", choices=GL_PLATFORMS, default="auto",
+                   help="offscreen OpenGL platform (default auto: EGL where it works, else OSMesa)")
+    r.add_argument("--shadows", choices=SHADOW_MODES, default=RenderConfig.shadows,
+                   help="sun shadows: baked into the ground texture (free), renderer shadow map, or off")
+    r.add_argument("--compression", choices=("none", "lzf", "gzip", "blosc"), default=RenderConfig.compression,
+                   help=f"HDF5 compression of image arrays (default {RenderConfig.compression})")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    s = sub.add_parser("scene", help="scene tools")
+    ssub = s.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND")
+    e = ssub.add_parser("export", help="write the scene to binary glTF (.glb)")
+    _add_scene_args(e)
+    e.add_argument("--out", type=Path, required=True, help="output .glb file")
+    e.add_argument("--shadows", choices=("baked", "off"), default="baked", help="bake sun shadows into textures")
+    return parser
+
+
+def render_config(args) -> DatasetConfig:
+    """The dataset config of ``swarmgen render`` arguments (YAML files, then flags)."""
+    scene = load_yaml(SceneConfig, args.scene) if args.scene else SceneConfig()
+    traj = load_yaml(TrajectoryConfig, args.trajectory) if args.trajectory else TrajectoryConfig()
+    over = {k: getattr(args, k) for k in ("drones", "frames") if getattr(args, k) is not None}
+    cam = {k: getattr(args, k) for k in ("width", "height") if getattr(args, k) is not None}
+    if cam:
+        over["camera"] = dataclasses.replace(traj.camera, **cam)
+    traj = dataclasses.replace(traj, **over)
+    render = RenderConfig(backend=args.backend, gl=args.gl, shadows=args.shadows,
+                          frames_per_shard=args.frames_per_shard, compression=args.compression)
+    return DatasetConfig(seed=args.seed, scene=scene, trajectory=traj, render=render)
+
+
+def cmd_render(args) -> int:
+    from ..pipeline.render import render_dataset
+
+    cfg = render_config(args)
+    if args.out.exists() and not args.out.is_dir():
+        raise SwarmgenError(f"--out {args.out}: exists and is not a directory; choose a directory path")
+    summary = render_dataset(cfg, args.out, workers=args.workers, progress=not args.no_progress)
+    print(summary.text())
+    return 0
+
+
+def cmd_scene_export(args) -> int:
+    from ..config import rng_for
+    from ..scene import build_scene
+    from ..scene.export import gltf_bytes
+    from ..store.atomic import atomic_write
+
+    cfg = load_yaml(SceneConfig, args.scene) if args.scene else SceneConfig()
+    seed = args.seed if cfg.seed is None else cfg.seed
+    scene = build_scene(cfg, rng_for(seed, "scene"))
+    data = gltf_bytes(scene, args.shadows)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(args.out) as tmp:
+        Path(tmp).write_bytes(data)
+    print(f"wrote {args.out} ({len(scene.parts)} parts, {scene.n_triangles} triangles, {len(data) / 1e6:.1f} MB)")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler = {"render": cmd_render, "scene": cmd_scene_export}[args.command]
+    try:
+        return handler(args)
+    except SwarmgenError as e:
+        print(f"swarmgen: error: {e}", file=sys.stderr)
+        return 2
+    except (PermissionError, IsADirectoryError, NotADirectoryError) as e:
+        print(f"swarmgen: error: {e.filename}: {e.strerror}; choose a path you can write", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("swarmgen: interrupted; finished shards are kept, rerun the same command to resume",
+              file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

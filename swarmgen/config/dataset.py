@@ -1,0 +1,49 @@
+"""The full config of a rendered dataset, and the seeding rule."""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .base import require
+from .render import RenderConfig
+from .scene import SceneConfig
+from .trajectory import TrajectoryConfig
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """Everything that determines a dataset's arrays: seed, scene, flight, rendering.
+
+    Saved (as canonical JSON) in the manifest and in every shard; a rerun into the
+    same directory must have an equal config.
+    """
+
+    seed: int = 0
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+
+    def __post_init__(self):
+        require(0 <= self.seed < 2**63, f"seed: must be a non-negative integer below 2**63, got {self.seed}")
+
+    @property
+    def scene_seed(self) -> int:
+        """The scene's own seed if the scene spec fixes one, else the dataset seed."""
+        return self.seed if self.scene.seed is None else self.scene.seed
+
+    @property
+    def n_shards(self) -> int:
+        return -(-self.trajectory.frames // self.render.frames_per_shard)
+
+
+def rng_for(seed: int, stream: str) -> np.random.Generator:
+    """The generator of one named random stream (``"scene"``, ``"flight"``, ...).
+
+    Streams are independent children of ``seed`` (numpy SeedSequence spawn keys), so
+    adding a new stream never changes the numbers another stream draws.
+    """
+    key = zlib.crc32(stream.encode())
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(key,))))

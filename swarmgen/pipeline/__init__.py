@@ -1,0 +1,1 @@
+"""Jobs that tie subpackages together (render: scene + flight + renderer -> store)."""

@@ -1,0 +1,238 @@
+"""The render job: scene + flight + renderer -> HDF5 shards and a manifest.
+
+Each shard is an independent task, a pure function of (config, shard index):
+:func:`render_shard` can run in any process or on any executor, and writes its file
+atomically.  :func:`render_dataset` schedules the missing shards over local worker
+processes, shows progress and returns a summary.
+
+Concurrency: shards are claimed with a non-blocking ``flock`` on a per-shard claim
+file, so two ``swarmgen render`` commands into one directory split the work instead
+of both rendering it; manifest updates take the dataset lock.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import FORMAT_VERSION, __version__
+from ..config import DatasetConfig, rng_for, to_dict, to_json
+from ..store import (
+    ShardData,
+    init_dataset,
+    load_manifest,
+    missing_shards,
+    record_shard,
+    shard_frames,
+    shard_name,
+    write_shard,
+)
+
+_CACHE: dict = {}  # per-process: (scene key) -> scene, (render key) -> renderer
+
+
+@dataclass(frozen=True)
+class RenderSummary:
+    out: Path
+    views: int  # views rendered by this call
+    shards_rendered: int
+    shards_total: int
+    seconds: float
+    bytes_on_disk: int
+
+    @property
+    def views_per_second(self) -> float:
+        return self.views / self.seconds if self.seconds > 0 else float("nan")
+
+    def text(self) -> str:
+        return (f"{self.views} views in {self.shards_rendered} shards rendered in {self.seconds:.1f} s "
+                f"({self.views_per_second:.1f} views/s); dataset {self.out}: {self.shards_total} shards, "
+                f"{self.bytes_on_disk / 1e6:.1f} MB on disk")
+
+
+def _scene(cfg: DatasetConfig):
+    from ..scene import build_scene
+
+    key = ("scene", to_json(cfg.scene), cfg.scene_seed)
+    if key not in _CACHE:
+        _CACHE[key] = build_scene(cfg.scene, rng_for(cfg.scene_seed, "scene"))
+    return _CACHE[key]
+
+
+def _renderer(cfg: DatasetConfig):
+    from ..render import make_renderer
+
+    key = ("renderer", to_json(cfg.scene), cfg.scene_seed, to_json(cfg.trajectory.camera), to_json(cfg.render))
+    if key not in _CACHE:
+        for k in [k for k in _CACHE if k[0] == "renderer"]:  # one live GL renderer per process
+            _CACHE.pop(k).close()
+        r = cfg.render
+        _CACHE[key] = make_renderer(r.backend, _scene(cfg), cfg.trajectory.camera, r.shadows, r.gl)
+    return _CACHE[key]
+
+
+def shard_attrs(cfg: DatasetConfig, index: int, start: int, stop: int) -> dict:
+    scene = _scene(cfg)
+    return {
+        "format_version": FORMAT_VERSION,
+        "seed": cfg.seed,
+        "shard_index": index,
+        "frame_start": start,
+        "frame_stop": stop,
+        "config": to_json(cfg),
+        "classes": json.dumps(scene.class_table()),
+        "instance_classes": json.dumps(scene.instance_table().tolist()),
+        "swarmgen_version": __version__,
+        "backend": cfg.render.backend,
+        "shadows": cfg.render.shadows,
+    }
+
+
+def render_shard_data(cfg: DatasetConfig, index: int, progress=None) -> ShardData:
+    """Render shard ``index`` of the dataset described by ``cfg`` (no files touched).
+
+    A pure function of (cfg, index): the flight's random draws come from the
+    ``flight`` stream of ``cfg.seed`` and are evaluated at this shard's frames only.
+    """
+    from ..flight import plan_flight
+
+    traj = cfg.trajectory
+    start, stop = shard_frames(traj.frames, cfg.render.frames_per_shard, index)
+    plan = plan_flight(traj, rng_for(cfg.seed, "flight"), frames=slice(start, stop))
+    renderer = _renderer(cfg)
+    F, N, H, W = stop - start, traj.drones, traj.camera.height, traj.camera.width
+    rgb = np.empty((F, N, H, W, 3), np.uint8)
+    depth = np.empty((F, N, H, W), np.float32)
+    seg = np.empty((F, N, H, W), np.uint8)
+    inst = np.empty((F, N, H, W), np.uint16)
+    for f in range(F):
+        for d in range(N):
+            v = renderer.render(plan.world_from_camera[f, d])
+            rgb[f, d], depth[f, d], seg[f, d], inst[f, d] = v.rgb, v.depth, v.segmentation, v.instance
+        if progress is not None:
+            progress(N)
+    return ShardData(rgb=rgb, depth=depth, segmentation=seg, instance=inst,
+                     position=plan.positions, quaternion=plan.quaternions,
+                     world_from_camera=plan.world_from_camera, time=plan.times,
+                     frame_index=plan.frame_index.astype(np.int64), intrinsics=plan.K,
+                     attrs=shard_attrs(cfg, index, start, stop))
+
+
+def render_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progress=None) -> bool:
+    """Render shard ``index`` into ``out`` and record it; False if another process
+    holds its claim (it is being rendered elsewhere)."""
+    out = Path(out)
+    claim = open(out / f".{shard_name(index)}.claim", "a")
+    try:
+        try:
+            fcntl.flock(claim, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+        if index not in missing_shards(out):  # finished by someone else meanwhile
+            return True
+        data = render_shard_data(cfg, index, progress)
+        path = write_shard(out / shard_name(index), data, cfg.render.compression)
+        record_shard(out, index, path)
+        return True
+    finally:
+        claim.close()
+
+
+_QUEUE = None
+
+
+def _init_worker(queue, gl_platform):
+    global _QUEUE
+    _QUEUE = queue
+    os.environ["SWARMGEN_GL"] = gl_platform
+
+
+def _worker(args):
+    cfg, out, index = args
+    return index, render_shard(cfg, out, index, progress=_QUEUE.put)
+
+
+def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
+                   progress: bool = True) -> RenderSummary:
+    """Render every missing shard of ``cfg`` into ``out`` (resumable, see module doc)."""
+    from ..render.gl import configure
+
+    out = Path(out)
+    platform = configure(cfg.render.gl)  # fail before anything is written
+    traj = cfg.trajectory
+    init_dataset(out, to_dict(cfg), cfg.seed, traj.frames, traj.drones, cfg.render.frames_per_shard)
+    todo = missing_shards(out)
+    total_views = 0
+    for i in todo:
+        a, b = shard_frames(traj.frames, cfg.render.frames_per_shard, i)
+        total_views += (b - a) * traj.drones
+    bar = _progress_bar(total_views, progress)
+    t0 = time.perf_counter()
+    done_views = 0
+    try:
+        if workers <= 1 or len(todo) <= 1:
+            def tick(n):
+                bar.update(n)
+            for i in todo:
+                render_shard(cfg, out, i, progress=tick)
+        else:
+            ctx = mp.get_context("spawn")  # fresh processes: no inherited GL state
+            queue = ctx.Queue()
+            with ctx.Pool(min(workers, len(todo)), initializer=_init_worker,
+                          initargs=(queue, platform)) as pool:
+                results = pool.imap_unordered(_worker, [(cfg, str(out), i) for i in todo])
+                pending = len(todo)
+                while pending:
+                    while not queue.empty():
+                        bar.update(queue.get())
+                    try:
+                        results.next(timeout=0.2)
+                        pending -= 1
+                    except mp.TimeoutError:
+                        pass
+                while not queue.empty():
+                    bar.update(queue.get())
+        # shards claimed by a concurrent render: wait for their claims, then re-check
+        for i in missing_shards(out):
+            with open(out / f".{shard_name(i)}.claim", "a") as claim:
+                fcntl.flock(claim, fcntl.LOCK_EX)
+            if i in missing_shards(out):
+                render_shard(cfg, out, i, progress=bar.update)
+    finally:
+        done_views = bar.n
+        bar.close()
+        for k in [k for k in _CACHE if k[0] == "renderer"]:
+            _CACHE.pop(k).close()
+    seconds = time.perf_counter() - t0
+    if not missing_shards(out):  # complete: claim files are no longer needed
+        for claim in out.glob(".shard-*.h5.claim"):
+            claim.unlink(missing_ok=True)
+    m = load_manifest(out)
+    size = sum(s["bytes"] for s in m.shards.values())
+    return RenderSummary(out, done_views, len(todo), m.n_shards, seconds, size)
+
+
+class _NoBar:
+    n = 0
+
+    def update(self, k):
+        self.n += k
+
+    def close(self):
+        pass
+
+
+def _progress_bar(total: int, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="view", dynamic_ncols=True, smoothing=0.1,
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} views [{elapsed}<{remaining}, {rate_fmt}]")
