@@ -1,0 +1,334 @@
+"""pyrender backend: the scene as three merged meshes, rendered offscreen by pyrender.
+
+pyrender does Python work per node and per primitive, so the ~1300 scene parts are
+merged: one textured mesh per scene texture ("atlas", "ground") for colour and one
+id mesh for labels, each a single node.  Each view takes two passes through one
+pyrender ``Renderer`` bound to one GL context (EGL or OSMesa, whichever
+:func:`swarmgen.render.gl.configure` chose):
+
+1. RGB: the textured meshes, flat-shaded (one normal per face), lit by a directional
+   sun and ambient light, drawn into pyrender's 4x multisampled framebuffer and
+   resolved by a blit (anti-aliased colour);
+2. ids: the id mesh (per-vertex colour = part index + 1 in 24-bit RGB) drawn with
+   ``RenderFlags.FLAT`` (no lighting, no textures) straight into the single-sample
+   framebuffer, reading colour and depth together, so ids are never blended at
+   borders and depth is sampled at the pixel centre.
+
+Depth is read from the 24-bit buffer of pass 2 and converted to metres:
+z = 2 n f / (f + n - (2 d - 1) (f - n)); cleared pixels (d = 1) and z >= far are 0.
+
+Patches to pyrender 0.1.45 (all in :class:`_Renderer` / :class:`_ProgramCache`):
+
+* pyrender renders offscreen only through ``OffscreenRenderer``, which on OSMesa skips
+  framebuffers entirely (no MSAA) and on EGL always draws into the multisampled
+  framebuffer, so depth and ids come from a resolved sample off the pixel centre.
+  ``_Renderer`` always renders into pyrender's own framebuffer pair (both platforms
+  support FBOs) and, for the id pass, draws into the single-sample one directly.
+* pyrender keys its shader cache by ``OpenGL.contextdata.getContext()``; on OSMesa
+  PyOpenGL returns a new pointer object per call, so the cache never hits and every
+  draw compiles and leaks a program (~3 MB).  ``_ProgramCache`` drops the context
+  from the key (one cache belongs to one renderer, which owns one context).
+* ``close`` never calls ``eglTerminate``: the EGL display is shared with other
+  contexts in the process (MuJoCo's), and terminating it would break them.
+
+Import shims (:func:`_import_pyrender`): ``np.infty`` (removed in NumPy 2, used by
+pyrender at run time) is restored; networkx 2.2 (pyrender's scene graph) needs
+``collections.Mapping`` & co., ``fractions.gcd`` and NumPy's removed type aliases
+at import time only, so those are added for the import and removed afterwards.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+
+from ..config import CameraConfig
+from ..scene import Scene
+from .view import View, ids_to_labels
+
+#: sky colour (sRGB, written as is): the middle of MuJoCo's gradient skybox
+SKY = (0.63, 0.76, 0.91)
+
+
+def _import_pyrender():
+    """Import pyrender under NumPy 2 / Python >= 3.10 (see the module docstring)."""
+    if "pyrender" in sys.modules:
+        return sys.modules["pyrender"]
+    if "infty" not in np.__dict__:
+        np.infty = np.inf  # pyrender.mesh uses it when computing bounds
+    import collections
+    import collections.abc
+    import fractions
+    import math
+
+    shims = [(collections, name, getattr(collections.abc, name))
+             for name in collections.abc.__all__]
+    shims.append((fractions, "gcd", math.gcd))
+    shims += [(np, name, value) for name, value in
+              {"int": int, "float": float, "bool": bool, "object": object, "str": str,
+               "complex": complex, "float_": np.float64, "complex_": np.complex128,
+               "unicode_": np.str_, "string_": np.bytes_}.items()]
+    added = [(mod, name) for mod, name, _ in shims if name not in vars(mod)]
+    for mod, name, value in shims:
+        if (mod, name) in added:
+            setattr(mod, name, value)
+    try:
+        import pyrender
+    finally:
+        for mod, name in added:
+            delattr(mod, name)
+    return pyrender
+
+
+def _focal(camera: CameraConfig) -> float:
+    return camera.width / 2 / np.tan(np.radians(camera.fov) / 2)
+
+
+def sun_lighting(sun, sun_direction: np.ndarray) -> tuple[float, float]:
+    """pyrender (ambient, directional intensity) matching MuJoCo's brightness.
+
+    MuJoCo shades in sRGB: out = tex * (ambient + intensity * n.l).  pyrender's PBR
+    shader (metallic 0, roughness 1) works in linear light and gamma-encodes:
+    out = (lin(tex) * (A + I * 0.96^2 / pi * n.l)) ^ (1 / 2.2) ~ tex * (...)^(1/2.2).
+    Matching at n.l = 0 and at upward-facing ground (n.l = sun z) gives A and I.
+    """
+    nl = max(float(sun_direction[2]), 0.05)
+    ambient = sun.ambient ** 2.2
+    k = 0.96 * 0.96 / np.pi
+    target = min(sun.ambient + sun.intensity * nl, 1.0) ** 2.2
+    return ambient, max(target - ambient, 0.0) / (k * nl)
+
+
+def _look_along(z_axis: np.ndarray) -> np.ndarray:
+    """(4, 4) pose whose +z axis is ``z_axis`` (a directional light shines along -z)."""
+    z = np.asarray(z_axis, float) / np.linalg.norm(z_axis)
+    helper = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+    return pose
+
+
+def _merge(parts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, faces, uv) of ``parts`` concatenated into one mesh."""
+    offsets = np.cumsum([0] + [len(p.vertices) for p in parts])
+    vertices = np.concatenate([p.vertices for p in parts])
+    faces = np.concatenate([p.faces.astype(np.int64) + o for p, o in zip(parts, offsets)])
+    uv = np.concatenate([p.uv for p in parts]).astype(np.float64)
+    return vertices, faces, uv
+
+
+def id_colors(n_vertices_per_part) -> np.ndarray:
+    """(V, 4) uint8 per-vertex RGBA: (part index + 1) in 24-bit little-endian RGB."""
+    code = np.repeat(np.arange(1, len(n_vertices_per_part) + 1, dtype=np.int64),
+                     n_vertices_per_part)
+    return np.stack([code & 255, (code >> 8) & 255, (code >> 16) & 255,
+                     np.full_like(code, 255)], axis=1).astype(np.uint8)
+
+
+def build_scene(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
+    """``(pyrender.Scene, camera node, colour meshes, id mesh)`` for ``scene``."""
+    import trimesh
+
+    pyrender = _import_pyrender()
+    ambient, intensity = sun_lighting(scene.sun, scene.sun_direction)
+    prs = pyrender.Scene(bg_color=[*SKY, 1.0], ambient_light=[ambient] * 3)
+
+    color_meshes = []
+    for name in scene.textures:
+        parts = [p for p in scene.parts if p.texture == name]
+        if not parts:
+            continue
+        vertices, faces, uv = _merge(parts)
+        tm = trimesh.Trimesh(vertices, faces, process=False,
+                             visual=trimesh.visual.TextureVisuals(uv=uv))
+        image = np.ascontiguousarray(scene.texture(name, shadows))
+        material = pyrender.MetallicRoughnessMaterial(
+            name=name, baseColorTexture=pyrender.Texture(source=image, source_channels="RGB"),
+            baseColorFactor=[1.0, 1.0, 1.0, 1.0], metallicFactor=0.0, roughnessFactor=1.0,
+            alphaMode="OPAQUE", doubleSided=True)
+        mesh = pyrender.Mesh.from_trimesh(tm, material=material, smooth=False)
+        mesh.name = name
+        prs.add(mesh, name=name)
+        color_meshes.append(mesh)
+
+    # id mesh: every vertex of part i carries colour i + 1; no normals (never lit)
+    vertices, faces, _ = _merge(scene.parts)
+    colors = id_colors([len(p.vertices) for p in scene.parts])
+    primitive = pyrender.Primitive(
+        positions=vertices.astype(np.float32), indices=faces.astype(np.uint32),
+        color_0=colors, mode=pyrender.GLTF.TRIANGLES,
+        material=pyrender.MetallicRoughnessMaterial(
+            baseColorFactor=[1.0, 1.0, 1.0, 1.0], alphaMode="OPAQUE", doubleSided=True))
+    id_mesh = pyrender.Mesh([primitive], name="ids", is_visible=False)
+    prs.add(id_mesh, name="ids")
+
+    sun = pyrender.DirectionalLight(color=np.ones(3), intensity=intensity)
+    prs.add(sun, pose=_look_along(scene.sun_direction), name="sun")
+    c = camera
+    f = _focal(c)
+    # pyrender's principal point is in pixel units with pixel centres at i + 0.5
+    # (top-left origin after its row flip); OpenCV's cx = (W - 1) / 2 is W / 2 there
+    cam = pyrender.IntrinsicsCamera(fx=f, fy=f, cx=c.width / 2.0, cy=c.height / 2.0,
+                                    znear=c.near, zfar=c.far)
+    cam_node = prs.add(cam, name="cam")
+    return prs, cam_node, color_meshes, id_mesh
+
+
+def _make_platform(width: int, height: int):
+    """A pyrender platform (GL context) for ``PYOPENGL_PLATFORM`` = egl | osmesa."""
+    name = os.environ.get("PYOPENGL_PLATFORM")
+    if name == "egl":
+        from pyrender.platforms import egl
+        device = egl.get_device_by_index(int(os.environ.get("EGL_DEVICE_ID", "0")))
+        platform = egl.EGLPlatform(width, height, device=device)
+    elif name == "osmesa":
+        from pyrender.platforms.osmesa import OSMesaPlatform
+        platform = OSMesaPlatform(width, height)
+    else:
+        raise RuntimeError(f"pyrender backend: PYOPENGL_PLATFORM must be egl or osmesa, got {name!r}")
+    platform.init_context()
+    platform.make_current()
+    return platform
+
+
+def _renderer_classes():
+    """The patched pyrender classes (defined lazily: pyrender imports OpenGL)."""
+    pyrender = _import_pyrender()
+    from OpenGL import GL
+    from pyrender.shader_program import ShaderProgram, ShaderProgramCache
+
+    class _ProgramCache(ShaderProgramCache):
+        """pyrender's cache without the GL context in the key (see module doc)."""
+
+        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None,
+                        defines=None):
+            defines = defines or {}
+            files = [f for f in (vertex_shader, fragment_shader, geometry_shader) if f]
+            key = tuple(sorted([(os.path.basename(f), 1) for f in files] + list(defines.items())))
+            program = self._program_cache.get(key)
+            if program is None:
+                vs, fs, gs = (os.path.join(self.shader_dir, f) if f else None
+                              for f in (vertex_shader, fragment_shader, geometry_shader))
+                program = self._program_cache[key] = ShaderProgram(
+                    vertex_shader=vs, fragment_shader=fs, geometry_shader=gs, defines=defines)
+            return program
+
+    class _Renderer(pyrender.Renderer):
+        """pyrender's renderer, always offscreen; ``single_sample`` draws the next pass
+        into the single-sample framebuffer (no MSAA) instead of the 4x one, and
+        ``_read_main_framebuffer`` returns raw GL rows (bottom-first): colour (H, W, 3)
+        uint8 and, for single-sample passes, window depth (H, W) float32."""
+
+        single_sample = False
+
+        def __init__(self, width, height):
+            super().__init__(width, height)
+            self._program_cache = _ProgramCache()
+
+        def _configure_forward_pass_viewport(self, flags):
+            super()._configure_forward_pass_viewport(flags)  # creates both FBOs, binds the 4x one
+            if self.single_sample:
+                GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
+
+        def _read_main_framebuffer(self, scene, flags):
+            w, h = self._main_fb_dims
+            if not self.single_sample:  # resolve the multisampled colour
+                GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb_ms)
+                GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
+                GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
+            GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+            color = np.frombuffer(GL.glReadPixels(0, 0, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE),
+                                  np.uint8).reshape(h, w, 3)
+            if not self.single_sample:
+                return color, None
+            depth = np.frombuffer(GL.glReadPixels(0, 0, w, h, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT),
+                                  np.float32).reshape(h, w)
+            return color, depth
+
+    return _Renderer
+
+
+class PyrenderRenderer:
+    """Renders :class:`View` records of one scene with ``pyrender`` (see module doc)."""
+
+    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked"):
+        if os.environ.get("PYOPENGL_PLATFORM") not in ("egl", "osmesa"):
+            from .gl import configure
+            configure("auto")
+        pyrender = _import_pyrender()
+        self._gl = os.environ["PYOPENGL_PLATFORM"]
+        self.camera = camera
+        self.shadows = shadows
+        self.scene, self._cam_node, self._color_meshes, self._id_mesh = build_scene(
+            scene, camera, shadows)
+        self._platform = _make_platform(camera.width, camera.height)
+        self._renderer = _renderer_classes()(camera.width, camera.height)
+        flags = pyrender.RenderFlags
+        self._rgb_flags = flags.OFFSCREEN | (flags.SHADOWS_DIRECTIONAL if shadows == "map" else 0)
+        self._id_flags = flags.OFFSCREEN | flags.FLAT
+        self._class_of_part = np.array([p.class_id for p in scene.parts], np.uint8)
+        self._instance_of_part = np.array([p.instance_id for p in scene.parts], np.uint16)
+        self._gl_from_cv = np.diag([1.0, -1.0, -1.0, 1.0])
+
+    def _draw(self, world_from_camera: np.ndarray):
+        """The two raw passes: (rgb rows, id colour rows, window depth rows), GL
+        bottom-first."""
+        prs, r = self.scene, self._renderer
+        self._platform.make_current()
+        prs.set_pose(self._cam_node, np.asarray(world_from_camera, float) @ self._gl_from_cv)
+        for m in self._color_meshes:
+            m.is_visible = True
+        self._id_mesh.is_visible = False
+        prs.bg_color = [*SKY, 1.0]
+        r.single_sample = False
+        rgb, _ = r.render(prs, self._rgb_flags)
+        for m in self._color_meshes:
+            m.is_visible = False
+        self._id_mesh.is_visible = True
+        prs.bg_color = [0.0, 0.0, 0.0, 1.0]  # id 0 = nothing hit
+        r.single_sample = True
+        idc, dz = r.render(prs, self._id_flags)
+        return rgb, idc, dz
+
+    def render(self, world_from_camera: np.ndarray) -> View:
+        rgb, idc, dz = self._draw(world_from_camera)
+        c = self.camera
+        idc = idc[::-1].astype(np.int64)  # GL rows are bottom-first
+        code = idc[..., 0] | (idc[..., 1] << 8) | (idc[..., 2] << 16)  # 0 = background
+        dz = dz[::-1]
+        part = np.where((dz < 1.0) & (code <= len(self._class_of_part)), code - 1, -1)
+        seg, inst = ids_to_labels(part, self._instance_of_part, self._class_of_part)
+        ndc = 2.0 * dz.astype(np.float64) - 1.0
+        depth = (2.0 * c.near * c.far / (c.far + c.near - ndc * (c.far - c.near))).astype(np.float32)
+        depth[(part < 0) | (depth >= c.far * 0.9999)] = 0.0
+        return View(rgb[::-1].copy(), depth, seg, inst)
+
+    def close(self) -> None:
+        if self._renderer is None:
+            return
+        self._platform.make_current()
+        self._renderer.delete()
+        self._renderer = None
+        if self._gl == "egl":
+            # destroy our context only: eglTerminate would end every context on the
+            # (shared) display
+            from OpenGL import EGL
+            p = self._platform
+            EGL.eglMakeCurrent(p._egl_display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE,
+                               EGL.EGL_NO_CONTEXT)
+            EGL.eglDestroyContext(p._egl_display, p._egl_context)
+            p._egl_context = None
+        else:
+            self._platform.delete_context()
+        self._platform = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
