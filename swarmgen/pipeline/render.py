@@ -74,7 +74,7 @@ def _renderer(cfg: DatasetConfig):
         for k in [k for k in _CACHE if k[0] == "renderer"]:  # one live GL renderer per process
             _CACHE.pop(k).close()
         r = cfg.render
-        _CACHE[key] = make_renderer(r.backend, _scene(cfg), cfg.trajectory.camera, r.shadows, r.gl)
+        _CACHE[key] = make_renderer(r.backend, _scene(cfg), cfg.trajectory.camera, r.shadows, r.gl, r.msaa)
     return _CACHE[key]
 
 

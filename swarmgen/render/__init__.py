@@ -20,7 +20,7 @@ BACKENDS = {
 
 
 def make_renderer(name: str, scene, camera: CameraConfig, shadows: str = "baked",
-                  gl: str = "auto") -> Renderer:
+                  gl: str = "auto", msaa: int = 4) -> Renderer:
     """Build backend ``name`` for ``scene`` (see :data:`BACKENDS`)."""
     from .gl import configure
 
@@ -28,7 +28,7 @@ def make_renderer(name: str, scene, camera: CameraConfig, shadows: str = "baked"
         raise ConfigError(f"backend: unknown renderer {name!r}; valid: {', '.join(BACKENDS)}")
     configure(gl)
     module, cls = BACKENDS[name]
-    return getattr(importlib.import_module(module), cls)(scene, camera, shadows)
+    return getattr(importlib.import_module(module), cls)(scene, camera, shadows, msaa)
 
 
 __all__ = ["BACKENDS", "Renderer", "View", "ids_to_labels", "make_renderer"]

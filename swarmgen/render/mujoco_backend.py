@@ -1,7 +1,7 @@
 """MuJoCo backend: the scene compiled to an MjSpec model, rendered offscreen.
 
-One geom per scene part (its index in the model is the part index), all static in
-the world body, collisions off.  Each view takes two passes sharing one
+One geom per scene part (in :func:`draw_order`), all static in the world body,
+collisions off.  Each view takes two passes sharing one
 ``mjv_updateScene``:
 
 1. RGB through a multisampled context (anti-aliased colour);
@@ -27,7 +27,7 @@ def _flip_uv(uv: np.ndarray) -> np.ndarray:
     return np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)
 
 
-def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
+def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 4):
     """Compile ``scene`` into an ``MjModel`` with one fixed camera named ``cam``."""
     import mujoco
 
@@ -36,7 +36,7 @@ def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
     vis = spec.visual
     vis.headlight.active = 0
     vis.quality.shadowsize = 4096 if shadows == "map" else 0
-    vis.quality.offsamples = 4
+    vis.quality.offsamples = msaa
     vis.global_.offwidth = camera.width
     vis.global_.offheight = camera.height
     vis.map.znear = camera.near
@@ -55,7 +55,8 @@ def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
                      rgb1=[0.55, 0.7, 0.9], rgb2=[0.85, 0.9, 0.95], width=256, height=256)
 
-    for i, part in enumerate(scene.parts):
+    for i in draw_order(scene):
+        part = scene.parts[i]
         mesh = spec.add_mesh(name=f"m{i}")
         mesh.uservert = part.vertices.astype(np.float32).ravel()
         mesh.userface = part.faces.astype(np.int32).ravel()
@@ -75,6 +76,17 @@ def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
     return spec.compile()
 
 
+def draw_order(scene: Scene) -> np.ndarray:
+    """Part indices from the highest top to the lowest.
+
+    Geoms are drawn in model order.  Drawing tall objects first and the stacked ground
+    layers from the top down lets early depth testing reject hidden ground fragments
+    before they are textured (llvmpipe spends most of an RGB pass texturing).
+    """
+    top = np.array([p.vertices[:, 2].max() for p in scene.parts])
+    return np.argsort(-top, kind="stable")
+
+
 def _focal(camera: CameraConfig) -> float:
     return camera.width / 2 / np.tan(np.radians(camera.fov) / 2)
 
@@ -82,12 +94,12 @@ def _focal(camera: CameraConfig) -> float:
 class MujocoRenderer:
     """Renders :class:`View` records of one scene with ``mujoco`` (see module doc)."""
 
-    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked"):
+    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 4):
         import mujoco
 
         self._mj = mujoco
         self.camera = camera
-        self.model = m = build_model(scene, camera, shadows)
+        self.model = m = build_model(scene, camera, shadows, msaa)
         self.data = mujoco.MjData(m)
         mujoco.mj_forward(m, self.data)  # needed before update_scene (else black)
         self._gl = mujoco.GLContext(camera.width, camera.height)
@@ -108,8 +120,9 @@ class MujocoRenderer:
         self._rgb = np.empty((h, w, 3), np.uint8)
         self._idc = np.empty((h, w, 3), np.uint8)
         self._depth = np.empty((h, w), np.float32)
-        self._class_of_part = np.array([p.class_id for p in scene.parts], np.uint8)
-        self._instance_of_part = np.array([p.instance_id for p in scene.parts], np.uint16)
+        order = draw_order(scene)  # model geom g is part order[g]
+        self._class_of_part = np.array([scene.parts[i].class_id for i in order], np.uint8)
+        self._instance_of_part = np.array([scene.parts[i].instance_id for i in order], np.uint16)
         self._lut = None
 
     def _scene_lut(self) -> np.ndarray:
@@ -125,11 +138,17 @@ class MujocoRenderer:
         return lut
 
     def render(self, world_from_camera: np.ndarray) -> View:
+        self.draw(world_from_camera)
+        return self._decode()
+
+    def draw(self, world_from_camera: np.ndarray) -> None:
+        """The GL work of one view (both passes and read-back), without decoding;
+        ``bench/render.py`` times it as the raw rasteriser cost."""
         mj, m, d = self._mj, self.model, self.data
         R = np.asarray(world_from_camera, float)[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # CV -> GL axes
         d.cam_xpos[0] = world_from_camera[:3, 3]
         d.cam_xmat[0] = R.ravel()
-        self._gl.make_current()
+        self._gl.make_current()  # cheap (~10 us); keeps several live renderers safe
         mj.mjv_updateScene(m, d, self._opt, None, self._cam, mj.mjtCatBit.mjCAT_ALL, self._scn)
         if self._lut is None or len(self._lut) != self._scn.ngeom + 1:
             self._lut = self._scene_lut()
@@ -146,6 +165,7 @@ class MujocoRenderer:
         mj.mjr_render(self._rect, self._scn, self._ctx_seg)
         mj.mjr_readPixels(self._idc, self._depth, self._rect, self._ctx_seg)
 
+    def _decode(self) -> View:
         c = self.camera
         idc = self._idc[::-1].astype(np.int64)  # GL rows are bottom-first
         code = idc[..., 0] | (idc[..., 1] << 8) | (idc[..., 2] << 16)  # 0 = background
@@ -157,6 +177,7 @@ class MujocoRenderer:
         return View(self._rgb[::-1].copy(), depth, seg, inst)
 
     def close(self) -> None:
+        self._gl.make_current()  # free our GL objects in our context, not another backend's
         for ctx in (self._ctx_rgb, self._ctx_seg):
             ctx.free()
         self._gl.free()

@@ -1,35 +1,46 @@
 """pyrender backend: the scene as three merged meshes, rendered offscreen by pyrender.
 
-pyrender does Python work per node and per primitive, so the ~1300 scene parts are
+pyrender does Python work per node and per primitive, so the ~1500 scene parts are
 merged: one textured mesh per scene texture ("atlas", "ground") for colour and one
 id mesh for labels, each a single node.  Each view takes two passes through one
 pyrender ``Renderer`` bound to one GL context (EGL or OSMesa, whichever
 :func:`swarmgen.render.gl.configure` chose):
 
 1. RGB: the textured meshes, flat-shaded (one normal per face), lit by a directional
-   sun and ambient light, drawn into pyrender's 4x multisampled framebuffer and
-   resolved by a blit (anti-aliased colour);
+   sun and ambient light, drawn into pyrender's multisampled framebuffer (``msaa``
+   samples, default 4) and resolved by a blit (anti-aliased colour);
 2. ids: the id mesh (per-vertex colour = part index + 1 in 24-bit RGB) drawn with
    ``RenderFlags.FLAT`` (no lighting, no textures) straight into the single-sample
    framebuffer, reading colour and depth together, so ids are never blended at
    borders and depth is sampled at the pixel centre.
 
+Faces are wound counter-clockwise seen from outside (the scene convention), so back
+faces are culled in both passes (nearly halves the shading work; same pixels).
 Depth is read from the 24-bit buffer of pass 2 and converted to metres:
 z = 2 n f / (f + n - (2 d - 1) (f - n)); cleared pixels (d = 1) and z >= far are 0.
 
-Patches to pyrender 0.1.45 (all in :class:`_Renderer` / :class:`_ProgramCache`):
+Patches to pyrender 0.1.45 (subclasses, nothing in pyrender is modified):
 
 * pyrender renders offscreen only through ``OffscreenRenderer``, which on OSMesa skips
   framebuffers entirely (no MSAA) and on EGL always draws into the multisampled
   framebuffer, so depth and ids come from a resolved sample off the pixel centre.
   ``_Renderer`` always renders into pyrender's own framebuffer pair (both platforms
-  support FBOs) and, for the id pass, draws into the single-sample one directly.
+  support FBOs) and, for the id pass, draws into the single-sample one directly; it
+  also re-allocates the multisampled buffers when ``msaa`` is not pyrender's fixed 4
+  (clamped to the driver's ``GL_MAX_SAMPLES``), fits the sun's shadow map to the
+  map's bounds (pyrender's spans every mesh, here a 6 km fields plane) and draws it
+  once (pyrender redraws it every view; sun and scene are static), and its
+  ``__del__`` does nothing (pyrender's frees GL objects in whatever context happens
+  to be current).
 * pyrender keys its shader cache by ``OpenGL.contextdata.getContext()``; on OSMesa
   PyOpenGL returns a new pointer object per call, so the cache never hits and every
-  draw compiles and leaks a program (~3 MB).  ``_ProgramCache`` drops the context
-  from the key (one cache belongs to one renderer, which owns one context).
-* ``close`` never calls ``eglTerminate``: the EGL display is shared with other
-  contexts in the process (MuJoCo's), and terminating it would break them.
+  draw compiles and leaks a program (~3.7 MB per draw measured here).
+  ``_ProgramCache`` drops the context from the key (one cache belongs to one
+  renderer, which owns one context).
+* EGL (``_EGLPlatform``): ``delete_context`` never calls ``eglTerminate`` (the display
+  is shared with other contexts in the process, MuJoCo's, and terminating it would
+  break them), and ``make_current`` re-binds the OpenGL API first (MuJoCo's
+  ``GLContext`` calls ``eglReleaseThread``, which resets it to OpenGL ES).
 
 Import shims (:func:`_import_pyrender`): ``np.infty`` (removed in NumPy 2, used by
 pyrender at run time) is restored; networkx 2.2 (pyrender's scene graph) needs
@@ -39,6 +50,7 @@ at import time only, so those are added for the import and removed afterwards.
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 
@@ -48,8 +60,11 @@ from ..config import CameraConfig
 from ..scene import Scene
 from .view import View, ids_to_labels
 
-#: sky colour (sRGB, written as is): the middle of MuJoCo's gradient skybox
-SKY = (0.63, 0.76, 0.91)
+#: sky colour (sRGB, written as is): MuJoCo's gradient skybox near the horizon
+SKY = (0.70, 0.80, 0.92)
+#: light scale fitted (least squares, 62 views of the default scene) so pyrender's
+#: gamma-encoded output matches MuJoCo's on average; see :func:`sun_lighting`
+LIGHT_GAIN = 0.875
 
 
 def _import_pyrender():
@@ -70,6 +85,11 @@ def _import_pyrender():
               {"int": int, "float": float, "bool": bool, "object": object, "str": str,
                "complex": complex, "float_": np.float64, "complex_": np.complex128,
                "unicode_": np.str_, "string_": np.bytes_}.items()]
+    if "networkx" not in sys.modules:
+        # an earlier failed `import networkx` (trimesh tries it) leaves its submodules
+        # behind; a fresh import would then miss attributes like `networkx.utils`
+        for name in [m for m in sys.modules if m.startswith("networkx.")]:
+            del sys.modules[name]
     added = [(mod, name) for mod, name, _ in shims if name not in vars(mod)]
     for mod, name, value in shims:
         if (mod, name) in added:
@@ -92,13 +112,15 @@ def sun_lighting(sun, sun_direction: np.ndarray) -> tuple[float, float]:
     MuJoCo shades in sRGB: out = tex * (ambient + intensity * n.l).  pyrender's PBR
     shader (metallic 0, roughness 1) works in linear light and gamma-encodes:
     out = (lin(tex) * (A + I * 0.96^2 / pi * n.l)) ^ (1 / 2.2) ~ tex * (...)^(1/2.2).
-    Matching at n.l = 0 and at upward-facing ground (n.l = sun z) gives A and I.
+    Matching at n.l = 0 and at upward-facing ground (n.l = sun z) gives A and I; the
+    gamma curve is concave, so mid n.l (walls, tree sides) and dark texels (the sRGB
+    curve's linear toe) come out brighter, which :data:`LIGHT_GAIN` evens out.
     """
     nl = max(float(sun_direction[2]), 0.05)
     ambient = sun.ambient ** 2.2
     k = 0.96 * 0.96 / np.pi
     target = min(sun.ambient + sun.intensity * nl, 1.0) ** 2.2
-    return ambient, max(target - ambient, 0.0) / (k * nl)
+    return LIGHT_GAIN * ambient, LIGHT_GAIN * max(target - ambient, 0.0) / (k * nl)
 
 
 def _look_along(z_axis: np.ndarray) -> np.ndarray:
@@ -129,7 +151,7 @@ def id_colors(n_vertices_per_part) -> np.ndarray:
                      np.full_like(code, 255)], axis=1).astype(np.uint8)
 
 
-def build_scene(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
+def build_pyrender_scene(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
     """``(pyrender.Scene, camera node, colour meshes, id mesh)`` for ``scene``."""
     import trimesh
 
@@ -149,7 +171,7 @@ def build_scene(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
         material = pyrender.MetallicRoughnessMaterial(
             name=name, baseColorTexture=pyrender.Texture(source=image, source_channels="RGB"),
             baseColorFactor=[1.0, 1.0, 1.0, 1.0], metallicFactor=0.0, roughnessFactor=1.0,
-            alphaMode="OPAQUE", doubleSided=True)
+            alphaMode="OPAQUE", doubleSided=False)
         mesh = pyrender.Mesh.from_trimesh(tm, material=material, smooth=False)
         mesh.name = name
         prs.add(mesh, name=name)
@@ -162,7 +184,7 @@ def build_scene(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
         positions=vertices.astype(np.float32), indices=faces.astype(np.uint32),
         color_0=colors, mode=pyrender.GLTF.TRIANGLES,
         material=pyrender.MetallicRoughnessMaterial(
-            baseColorFactor=[1.0, 1.0, 1.0, 1.0], alphaMode="OPAQUE", doubleSided=True))
+            baseColorFactor=[1.0, 1.0, 1.0, 1.0], alphaMode="OPAQUE", doubleSided=False))
     id_mesh = pyrender.Mesh([primitive], name="ids", is_visible=False)
     prs.add(id_mesh, name="ids")
 
@@ -182,9 +204,28 @@ def _make_platform(width: int, height: int):
     """A pyrender platform (GL context) for ``PYOPENGL_PLATFORM`` = egl | osmesa."""
     name = os.environ.get("PYOPENGL_PLATFORM")
     if name == "egl":
+        from OpenGL import EGL
         from pyrender.platforms import egl
+
+        class _EGLPlatform(egl.EGLPlatform):
+            def make_current(self):
+                # the client API is bound per thread, and others rebind it (MuJoCo's
+                # GLContext calls eglReleaseThread, which resets it to OpenGL ES)
+                EGL.eglBindAPI(EGL.EGL_OPENGL_API)
+                super().make_current()
+
+            def delete_context(self):
+                # destroy our context only: pyrender's eglTerminate would end every
+                # context on the display, which is shared with MuJoCo's
+                if self._egl_context is not None:
+                    if EGL.eglGetCurrentContext() == self._egl_context:
+                        EGL.eglMakeCurrent(self._egl_display, EGL.EGL_NO_SURFACE,
+                                           EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT)
+                    EGL.eglDestroyContext(self._egl_display, self._egl_context)
+                self._egl_context = None
+
         device = egl.get_device_by_index(int(os.environ.get("EGL_DEVICE_ID", "0")))
-        platform = egl.EGLPlatform(width, height, device=device)
+        platform = _EGLPlatform(width, height, device=device)
     elif name == "osmesa":
         from pyrender.platforms.osmesa import OSMesaPlatform
         platform = OSMesaPlatform(width, height)
@@ -195,6 +236,7 @@ def _make_platform(width: int, height: int):
     return platform
 
 
+@functools.lru_cache(maxsize=None)
 def _renderer_classes():
     """The patched pyrender classes (defined lazily: pyrender imports OpenGL)."""
     pyrender = _import_pyrender()
@@ -218,19 +260,62 @@ def _renderer_classes():
             return program
 
     class _Renderer(pyrender.Renderer):
-        """pyrender's renderer, always offscreen; ``single_sample`` draws the next pass
-        into the single-sample framebuffer (no MSAA) instead of the 4x one, and
-        ``_read_main_framebuffer`` returns raw GL rows (bottom-first): colour (H, W, 3)
-        uint8 and, for single-sample passes, window depth (H, W) float32."""
+        """pyrender's renderer, always offscreen, with ``samples``-x MSAA (<= 1: none).
+
+        ``single_sample`` draws the next pass into the single-sample framebuffer
+        instead of the multisampled one; ``render`` then returns raw GL rows
+        (bottom-first): colour (H, W, 3) uint8 and, for single-sample passes, window
+        depth (H, W) float32 (else None)."""
 
         single_sample = False
+        shadow_box = None  # (centre (3,), radius): what the sun's shadow map covers
 
-        def __init__(self, width, height):
+        def __del__(self):
+            # pyrender's __del__ frees GL objects in whatever context is current then
+            # (possibly another renderer's); ours go with our context in close()
+            pass
+
+        def __init__(self, width, height, samples=4):
             super().__init__(width, height)
+            self.samples = int(samples)
             self._program_cache = _ProgramCache()
+            self._shadow_maps_drawn = set()
+
+        def _configure_main_framebuffer(self):
+            fresh = self._main_fb is None
+            super()._configure_main_framebuffer()
+            if fresh:  # the driver's limit (4 on llvmpipe)
+                self.samples = min(self.samples, int(GL.glGetIntegerv(GL.GL_MAX_SAMPLES)))
+            if fresh and self.samples > 1 and self.samples != 4:
+                # pyrender hard-codes 4 samples: re-allocate the multisampled buffers
+                w, h = self._main_fb_dims
+                for rb, fmt in ((self._main_cb_ms, GL.GL_RGBA),
+                                (self._main_db_ms, GL.GL_DEPTH_COMPONENT24)):
+                    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
+                    GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, self.samples, fmt, w, h)
+
+        def _shadow_mapping_pass(self, scene, light_node, flags):
+            # the sun and the scene are static: draw the shadow map once and keep it
+            if light_node not in self._shadow_maps_drawn:
+                super()._shadow_mapping_pass(scene, light_node, flags)
+                self._shadow_maps_drawn.add(light_node)
+
+        def _get_light_cam_matrices(self, scene, light_node, flags):
+            # pyrender fits the sun's shadow camera to the bounding box of all meshes,
+            # here including the 6 km fields plane (4 m shadow texels); fit it to
+            # ``shadow_box`` (the map) instead
+            if self.shadow_box is None or not isinstance(light_node.light,
+                                                         pyrender.DirectionalLight):
+                return super()._get_light_cam_matrices(scene, light_node, flags)
+            centre, radius = self.shadow_box
+            pose = scene.get_pose(light_node).copy()
+            pose[:3, 3] = centre + pose[:3, 2] * radius  # light shines along -z
+            P = light_node.light._get_shadow_camera(radius).get_projection_matrix()
+            return np.linalg.inv(pose), P
 
         def _configure_forward_pass_viewport(self, flags):
-            super()._configure_forward_pass_viewport(flags)  # creates both FBOs, binds the 4x one
+            # makes both framebuffers, binds the multisampled one for drawing
+            super()._configure_forward_pass_viewport(flags)
             if self.single_sample:
                 GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
 
@@ -256,76 +341,75 @@ def _renderer_classes():
 class PyrenderRenderer:
     """Renders :class:`View` records of one scene with ``pyrender`` (see module doc)."""
 
-    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked"):
+    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 4):
         if os.environ.get("PYOPENGL_PLATFORM") not in ("egl", "osmesa"):
             from .gl import configure
             configure("auto")
         pyrender = _import_pyrender()
-        self._gl = os.environ["PYOPENGL_PLATFORM"]
         self.camera = camera
-        self.shadows = shadows
-        self.scene, self._cam_node, self._color_meshes, self._id_mesh = build_scene(
+        self.scene, self._cam_node, self._color_meshes, self._id_mesh = build_pyrender_scene(
             scene, camera, shadows)
         self._platform = _make_platform(camera.width, camera.height)
-        self._renderer = _renderer_classes()(camera.width, camera.height)
+        self._renderer = _renderer_classes()(camera.width, camera.height, msaa)
+        lo, hi = np.asarray(scene.bounds, float)
+        self._renderer.shadow_box = ((lo + hi) / 2, 0.525 * float(np.linalg.norm(hi - lo)))
         flags = pyrender.RenderFlags
         self._rgb_flags = flags.OFFSCREEN | (flags.SHADOWS_DIRECTIONAL if shadows == "map" else 0)
         self._id_flags = flags.OFFSCREEN | flags.FLAT
+        self._gl_from_cv = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV -> OpenGL camera axes
         self._class_of_part = np.array([p.class_id for p in scene.parts], np.uint8)
         self._instance_of_part = np.array([p.instance_id for p in scene.parts], np.uint16)
-        self._gl_from_cv = np.diag([1.0, -1.0, -1.0, 1.0])
+        self._rgb = self._idc = self._dz = None
 
-    def _draw(self, world_from_camera: np.ndarray):
-        """The two raw passes: (rgb rows, id colour rows, window depth rows), GL
-        bottom-first."""
+    def set_pose(self, world_from_camera: np.ndarray) -> None:
+        self.scene.set_pose(self._cam_node, np.asarray(world_from_camera, float) @ self._gl_from_cv)
+
+    def raw_passes(self) -> None:
+        """The two ``pyrender.Renderer.render`` calls for the current pose (GL work and
+        read-back only); ``bench/render_backends.py`` times them as the raw rasteriser."""
         prs, r = self.scene, self._renderer
-        self._platform.make_current()
-        prs.set_pose(self._cam_node, np.asarray(world_from_camera, float) @ self._gl_from_cv)
+        self._platform.make_current()  # cheap; keeps several live renderers safe
         for m in self._color_meshes:
             m.is_visible = True
         self._id_mesh.is_visible = False
         prs.bg_color = [*SKY, 1.0]
-        r.single_sample = False
-        rgb, _ = r.render(prs, self._rgb_flags)
+        r.single_sample = r.samples <= 1
+        self._rgb, _ = r.render(prs, self._rgb_flags)
         for m in self._color_meshes:
             m.is_visible = False
         self._id_mesh.is_visible = True
         prs.bg_color = [0.0, 0.0, 0.0, 1.0]  # id 0 = nothing hit
         r.single_sample = True
-        idc, dz = r.render(prs, self._id_flags)
-        return rgb, idc, dz
+        self._idc, self._dz = r.render(prs, self._id_flags)
+
+    def draw(self, world_from_camera: np.ndarray) -> None:
+        """The GL work of one view (pose, both passes and read-back), without decoding."""
+        self.set_pose(world_from_camera)
+        self.raw_passes()
 
     def render(self, world_from_camera: np.ndarray) -> View:
-        rgb, idc, dz = self._draw(world_from_camera)
+        self.draw(world_from_camera)
+        return self._decode()
+
+    def _decode(self) -> View:
         c = self.camera
-        idc = idc[::-1].astype(np.int64)  # GL rows are bottom-first
+        idc = self._idc[::-1].astype(np.int64)  # GL rows are bottom-first
         code = idc[..., 0] | (idc[..., 1] << 8) | (idc[..., 2] << 16)  # 0 = background
-        dz = dz[::-1]
+        dz = self._dz[::-1]
         part = np.where((dz < 1.0) & (code <= len(self._class_of_part)), code - 1, -1)
         seg, inst = ids_to_labels(part, self._instance_of_part, self._class_of_part)
         ndc = 2.0 * dz.astype(np.float64) - 1.0
         depth = (2.0 * c.near * c.far / (c.far + c.near - ndc * (c.far - c.near))).astype(np.float32)
         depth[(part < 0) | (depth >= c.far * 0.9999)] = 0.0
-        return View(rgb[::-1].copy(), depth, seg, inst)
+        return View(self._rgb[::-1].copy(), depth, seg, inst)
 
     def close(self) -> None:
         if self._renderer is None:
             return
         self._platform.make_current()
         self._renderer.delete()
-        self._renderer = None
-        if self._gl == "egl":
-            # destroy our context only: eglTerminate would end every context on the
-            # (shared) display
-            from OpenGL import EGL
-            p = self._platform
-            EGL.eglMakeCurrent(p._egl_display, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE,
-                               EGL.EGL_NO_CONTEXT)
-            EGL.eglDestroyContext(p._egl_display, p._egl_context)
-            p._egl_context = None
-        else:
-            self._platform.delete_context()
-        self._platform = None
+        self._platform.delete_context()
+        self._renderer = self._platform = None
 
     def __enter__(self):
         return self

@@ -56,7 +56,7 @@ def deciduous_tree(height, crown_radius, rng, foliage_var: int) -> list[Piece]:
     trunk_h = height * rng.uniform(0.3, 0.45)
     trunk = trimesh.creation.cylinder(radius=max(0.12, crown_radius * 0.1), height=trunk_h, sections=6)
     trunk.apply_translation((0, 0, trunk_h / 2))
-    crown = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
+    crown = trimesh.creation.icosphere(subdivisions=0, radius=1.0)
     # squash and roughen the crown so no two trees share a silhouette
     crown.vertices *= rng.uniform(0.8, 1.15, crown.vertices.shape)
     crown.vertices *= (crown_radius, crown_radius, (height - trunk_h) / 2)
