@@ -35,7 +35,7 @@ def main() -> None:
     ap.add_argument("--shadows", default="baked")
     ap.add_argument("--gl", default="auto")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--msaa", type=int, default=4)
+    ap.add_argument("--msaa", type=int, default=0)
     args = ap.parse_args()
 
     cfg = DatasetConfig(render=RenderConfig(shadows=args.shadows, gl=args.gl, msaa=args.msaa))

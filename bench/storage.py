@@ -20,6 +20,7 @@ Needs only ``swarmgen.store`` (and numpy, h5py, hdf5plugin).
 from __future__ import annotations
 
 import argparse
+import sys
 import statistics
 import tempfile
 import time

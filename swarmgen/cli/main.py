@@ -73,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sun shadows: baked into the ground texture (free), renderer shadow map, or off")
     r.add_argument("--compression", choices=("none", "lzf", "gzip", "blosc"), default=RenderConfig.compression,
                    help=f"HDF5 compression of image arrays (default {RenderConfig.compression})")
+    r.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=RenderConfig.msaa,
+                   help="multisample anti-aliasing of RGB (samples per pixel; 0 = off, fastest). Depth and "
+                   "ids are always single-sample")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     s = sub.add_parser("scene", help="scene tools")
@@ -94,7 +97,8 @@ def render_config(args) -> DatasetConfig:
         over["camera"] = dataclasses.replace(traj.camera, **cam)
     traj = dataclasses.replace(traj, **over)
     render = RenderConfig(backend=args.backend, gl=args.gl, shadows=args.shadows,
-                          frames_per_shard=args.frames_per_shard, compression=args.compression)
+                          frames_per_shard=args.frames_per_shard, compression=args.compression,
+                          msaa=args.msaa)
     return DatasetConfig(seed=args.seed, scene=scene, trajectory=traj, render=render)
 
 

@@ -20,8 +20,8 @@ class RenderConfig:
     gl: str = "auto"
     shadows: str = "baked"
     frames_per_shard: int = 50
-    compression: str = "lzf"
-    msaa: int = 4
+    compression: str = "blosc"
+    msaa: int = 0
 
     def __post_init__(self):
         require(self.backend in BACKENDS, f"backend: unknown {self.backend!r}; valid: {', '.join(BACKENDS)}")

@@ -20,7 +20,7 @@ BACKENDS = {
 
 
 def make_renderer(name: str, scene, camera: CameraConfig, shadows: str = "baked",
-                  gl: str = "auto", msaa: int = 4) -> Renderer:
+                  gl: str = "auto", msaa: int = 0) -> Renderer:
     """Build backend ``name`` for ``scene`` (see :data:`BACKENDS`)."""
     from .gl import configure
 

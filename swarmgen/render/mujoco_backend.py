@@ -27,7 +27,7 @@ def _flip_uv(uv: np.ndarray) -> np.ndarray:
     return np.stack([uv[:, 0], 1.0 - uv[:, 1]], axis=1)
 
 
-def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 4):
+def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 0):
     """Compile ``scene`` into an ``MjModel`` with one fixed camera named ``cam``."""
     import mujoco
 
@@ -94,7 +94,7 @@ def _focal(camera: CameraConfig) -> float:
 class MujocoRenderer:
     """Renders :class:`View` records of one scene with ``mujoco`` (see module doc)."""
 
-    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 4):
+    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 0):
         import mujoco
 
         self._mj = mujoco

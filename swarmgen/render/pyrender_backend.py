@@ -341,7 +341,7 @@ def _renderer_classes():
 class PyrenderRenderer:
     """Renders :class:`View` records of one scene with ``pyrender`` (see module doc)."""
 
-    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 4):
+    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 0):
         if os.environ.get("PYOPENGL_PLATFORM") not in ("egl", "osmesa"):
             from .gl import configure
             configure("auto")
