@@ -32,7 +32,7 @@ $(VENV)/.stamp-python: pyproject.toml $(VENV)/.stamp-system
 	@touch $@
 
 demo: install
-	$(VENV)/bin/swarmgen render --drones 16 --frames 60 --out $(DEMO_OUT)
+	$(VENV)/bin/swarmgen render --drones 16 --frames 60 --workers 2 --out $(DEMO_OUT)
 	@echo "demo dataset: $(abspath $(DEMO_OUT)) (manifest.json + shard-*.h5)"
 
 test: install
