@@ -1,0 +1,98 @@
+"""Registry of image corruptions and the seeding rule.
+
+A corruption is a function ``fn(image, severity, rng) -> (corrupted, params)``:
+
+- ``image``: (H, W, 3) uint8 RGB; ``severity``: 1..5 (ImageNet-C levels);
+- ``rng``: the ``numpy.random.Generator`` of this one view (see :func:`view_rng`);
+- returns (H, W, 3) uint8 (rounded, clipped) and a dict of the parameters actually
+  drawn (float values, e.g. ``{"angle": 12.5}``), stored next to the images.
+
+Registered names are what ``swarmgen corrupt --types`` accepts; composite names
+(``mb+sn``) apply their parts in order with one generator.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..config import ConfigError
+
+SEVERITIES = (1, 2, 3, 4, 5)
+CorruptFn = Callable[[np.ndarray, int, np.random.Generator], tuple[np.ndarray, dict]]
+
+
+@dataclass(frozen=True)
+class Corruption:
+    name: str
+    help: str
+    fn: CorruptFn
+    params: tuple[str, ...] = ()  # names of the parameters ``fn`` returns
+
+
+REGISTRY: dict[str, Corruption] = {}
+
+
+def register(name: str, help: str, params: tuple[str, ...] = ()):
+    """Decorator adding ``fn`` to the registry under ``name``."""
+    def deco(fn: CorruptFn) -> CorruptFn:
+        if name in REGISTRY:
+            raise ValueError(f"corruption {name!r} registered twice")
+        REGISTRY[name] = Corruption(name, help, fn, params)
+        return fn
+    return deco
+
+
+def _load_all() -> None:
+    from . import blur, blur_defocus, compression, noise, photometric, weather  # noqa: F401  (they register)
+
+
+def names() -> list[str]:
+    """All registered corruption names, in registration order."""
+    _load_all()
+    return list(REGISTRY)
+
+
+def get(name: str) -> Corruption:
+    """The corruption ``name``; a one-line error listing the valid names otherwise."""
+    _load_all()
+    if name not in REGISTRY:
+        raise ConfigError(f"unknown corruption {name!r}; valid: {', '.join(REGISTRY)}")
+    return REGISTRY[name]
+
+
+def check_severity(severity: int) -> int:
+    if isinstance(severity, bool) or not isinstance(severity, (int, np.integer)) or severity not in SEVERITIES:
+        raise ConfigError(f"intensity {severity!r} out of range; use 1..5")
+    return int(severity)
+
+
+def view_rng(seed: int, frame: int, drone: int, name: str, severity: int) -> np.random.Generator:
+    """The generator of one corrupted view: a pure function of
+    (dataset seed, frame, drone, corruption name, severity)."""
+    key = (zlib.crc32(b"corrupt"), zlib.crc32(name.encode()), int(severity), int(frame), int(drone))
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=key)))
+
+
+def apply(name: str, image: np.ndarray, severity: int, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
+    """Corrupt one (H, W, 3) uint8 image with corruption ``name`` at ``severity``."""
+    c = get(name)
+    check_severity(severity)
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"expected an (H, W, 3) uint8 image, got {image.shape} {image.dtype}")
+    return c.fn(image, int(severity), rng)
+
+
+def corrupt_view(image: np.ndarray, name: str, severity: int, seed: int, frame: int,
+                 drone: int) -> tuple[np.ndarray, dict]:
+    """Corrupt the view (frame, drone) of the dataset with ``seed``: the same call
+    always returns the same bytes, so stored and on-the-fly variants are equal."""
+    return apply(name, image, severity, view_rng(seed, frame, drone, name, severity))
+
+
+def to_uint8(x: np.ndarray) -> np.ndarray:
+    """Round and clip float pixel values (0..255 scale) to uint8."""
+    return np.clip(np.rint(x), 0, 255).astype(np.uint8)
