@@ -42,6 +42,36 @@ def _seed(text: str) -> int:
     return value
 
 
+def _corruption_names() -> str:
+    from ..corrupt import names
+
+    return ", ".join(names())
+
+
+def _name_list(text: str) -> list[str]:
+    from ..corrupt import names
+
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    valid = names()
+    for t in items:
+        if t not in valid:
+            raise argparse.ArgumentTypeError(f"unknown corruption {t!r}; valid: {', '.join(valid)}")
+    if not items:
+        raise argparse.ArgumentTypeError("give at least one corruption name")
+    return list(dict.fromkeys(items))
+
+
+def _level_list(text: str) -> list[int]:
+    try:
+        items = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers 1..5, got {text!r}") from None
+    bad = [i for i in items if not 1 <= i <= 5]
+    if bad or not items:
+        raise argparse.ArgumentTypeError(f"intensities must be in 1..5, got {text!r}")
+    return sorted(set(items))
+
+
 def _add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in neighbourhood, "
                    "as in scenes/neighborhood.yaml)")
@@ -78,6 +108,17 @@ def build_parser() -> argparse.ArgumentParser:
                    "ids are always single-sample")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    c = sub.add_parser("corrupt", help="add corrupted RGB variants (motion blur, noise, weather) to a dataset",
+                       description="Write corrupted copies of every RGB view next to the shards "
+                       "(DIR/variants/TYPE-INTENSITY/). Resumable; the clean shards are never modified.")
+    c.add_argument("dir", type=Path, metavar="DIR", help="dataset directory made by `swarmgen render`")
+    c.add_argument("--types", type=_name_list, default=["mb", "mb+sn"],
+                   help="comma-separated corruption names (default mb,mb+sn); valid: " + _corruption_names())
+    c.add_argument("--intensities", type=_level_list, default=[1, 3, 5],
+                   help="comma-separated intensities 1..5 (default 1,3,5)")
+    c.add_argument("--workers", type=_positive_int, default=1, help="local worker processes (default 1)")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     s = sub.add_parser("scene", help="scene tools")
     ssub = s.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND")
     e = ssub.add_parser("export", help="write the scene to binary glTF (.glb)")
@@ -113,6 +154,15 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_corrupt(args) -> int:
+    from ..pipeline.corrupt import corrupt_dataset
+
+    summary = corrupt_dataset(args.dir, args.types, args.intensities, workers=args.workers,
+                              progress=not args.no_progress)
+    print(summary.text())
+    return 0
+
+
 def cmd_scene_export(args) -> int:
     from ..config import rng_for
     from ..scene import build_scene
@@ -133,7 +183,7 @@ def cmd_scene_export(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    handler = {"render": cmd_render, "scene": cmd_scene_export}[args.command]
+    handler = {"render": cmd_render, "corrupt": cmd_corrupt, "scene": cmd_scene_export}[args.command]
     try:
         return handler(args)
     except SwarmgenError as e:

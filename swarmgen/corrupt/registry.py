@@ -47,7 +47,8 @@ def register(name: str, help: str, params: tuple[str, ...] = ()):
 
 
 def _load_all() -> None:
-    from . import blur, blur_defocus, compression, noise, photometric, weather  # noqa: F401  (they register)
+    # registration order = listing order: the paper's corruptions first
+    from . import blur, noise, blur_defocus, photometric, weather, compression  # noqa: F401, I001
 
 
 def names() -> list[str]:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import fcntl
 import json
-import multiprocessing as mp
 import os
 import time
 from dataclasses import dataclass
@@ -24,6 +23,8 @@ import numpy as np
 
 from .. import FORMAT_VERSION, __version__
 from ..config import DatasetConfig, rng_for, to_dict, to_json
+from .pool import run_tasks
+from .progress import progress_bar
 from ..store import (
     ShardData,
     init_dataset,
@@ -145,20 +146,6 @@ def render_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progres
         claim.close()
 
 
-_QUEUE = None
-
-
-def _init_worker(queue, gl_platform):
-    global _QUEUE
-    _QUEUE = queue
-    os.environ["SWARMGEN_GL"] = gl_platform
-
-
-def _worker(args):
-    cfg, out, index = args
-    return index, render_shard(cfg, out, index, progress=_QUEUE.put)
-
-
 def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
                    progress: bool = True) -> RenderSummary:
     """Render every missing shard of ``cfg`` into ``out`` (resumable, see module doc)."""
@@ -173,32 +160,11 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
     for i in todo:
         a, b = shard_frames(traj.frames, cfg.render.frames_per_shard, i)
         total_views += (b - a) * traj.drones
-    bar = _progress_bar(total_views, progress)
+    bar = progress_bar(total_views, progress)
     t0 = time.perf_counter()
     done_views = 0
     try:
-        if workers <= 1 or len(todo) <= 1:
-            def tick(n):
-                bar.update(n)
-            for i in todo:
-                render_shard(cfg, out, i, progress=tick)
-        else:
-            ctx = mp.get_context("spawn")  # fresh processes: no inherited GL state
-            queue = ctx.Queue()
-            with ctx.Pool(min(workers, len(todo)), initializer=_init_worker,
-                          initargs=(queue, platform)) as pool:
-                results = pool.imap_unordered(_worker, [(cfg, str(out), i) for i in todo])
-                pending = len(todo)
-                while pending:
-                    while not queue.empty():
-                        bar.update(queue.get())
-                    try:
-                        results.next(timeout=0.2)
-                        pending -= 1
-                    except mp.TimeoutError:
-                        pass
-                while not queue.empty():
-                    bar.update(queue.get())
+        run_tasks(render_shard, [(cfg, str(out), i) for i in todo], workers, bar, {"SWARMGEN_GL": platform})
         # shards claimed by a concurrent render: wait for their claims, then re-check
         for i in missing_shards(out):
             with open(out / f".{shard_name(i)}.claim", "a") as claim:
@@ -217,22 +183,3 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
     m = load_manifest(out)
     size = sum(s["bytes"] for s in m.shards.values())
     return RenderSummary(out, done_views, len(todo), m.n_shards, seconds, size)
-
-
-class _NoBar:
-    n = 0
-
-    def update(self, k):
-        self.n += k
-
-    def close(self):
-        pass
-
-
-def _progress_bar(total: int, enabled: bool):
-    if not enabled:
-        return _NoBar()
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit="view", dynamic_ncols=True, smoothing=0.1,
-                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} views [{elapsed}<{remaining}, {rate_fmt}]")

@@ -13,6 +13,9 @@ from .manifest import (
     init_dataset,
     load_manifest,
     missing_shards,
+    missing_variants,
+    record_variant,
+    variant_key,
     record_shard,
     sha256_file,
     shard_frames,
@@ -30,7 +33,11 @@ from .shard import (
     write_shard,
 )
 
+from .variant import VariantData, read_variant, variant_path, write_variant
+
 __all__ = [
+    "VariantData", "missing_variants", "read_variant", "record_variant", "variant_key", "variant_path",
+    "write_variant",
     "COMPRESSIONS", "IMAGE_MODALITIES", "MANIFEST_NAME", "REQUIRED_ATTRS", "DatasetConflictError",
     "DatasetError", "DatasetLockedError", "DirLock", "Manifest", "ShardData", "ShardError",
     "ShardReader", "atomic_write", "clean_stale_temps", "config_hash", "init_dataset",

@@ -87,6 +87,9 @@ class Manifest:
     created: str
     updated: str
     swarmgen_version: str
+    # corrupted RGB sets: key "NAME/INTENSITY" -> {"corruption", "intensity",
+    # "shards": {index: {"file", "sha256", "bytes", "source_sha256"}}}
+    variants: dict = dataclasses.field(default_factory=dict)
 
     # Layout keys compared (besides the config) when re-opening a dataset.
     LAYOUT = ("format_version", "seed", "n_frames", "n_drones", "frames_per_shard")
@@ -94,6 +97,8 @@ class Manifest:
     def to_json(self) -> str:
         d = dataclasses.asdict(self)
         d["shards"] = {str(i): rec for i, rec in sorted(self.shards.items())}
+        d["variants"] = {k: dict(v, shards={str(i): r for i, r in sorted(v["shards"].items())})
+                         for k, v in sorted(self.variants.items())}
         return json.dumps(d, indent=2, sort_keys=True) + "\n"
 
     @classmethod
@@ -111,11 +116,14 @@ class Manifest:
                     f"({FORMAT_VERSION}); upgrade swarmgen"
                 )
             names = [f.name for f in dataclasses.fields(cls)]
-            missing = [k for k in names if k not in d]
+            optional = {"variants"}
+            missing = [k for k in names if k not in d and k not in optional]
             if missing:
                 raise ValueError(f"missing key {missing[0]!r}")
-            d = {k: d[k] for k in names}
+            d = {k: d[k] for k in names if k in d}
             d["shards"] = {int(i): dict(rec) for i, rec in d["shards"].items()}
+            d["variants"] = {k: dict(v, shards={int(i): dict(r) for i, r in v["shards"].items()})
+                             for k, v in d.get("variants", {}).items()}
             return cls(**d)
         except DatasetError:
             raise
@@ -246,6 +254,48 @@ def record_shard(directory: str | os.PathLike, index: int, file_path: str | os.P
         m.updated = _now()
         _save(directory, m)
     return m
+
+
+def variant_key(corruption: str, intensity: int) -> str:
+    """Manifest key of a corrupted set, e.g. ``"mb+sn/3"``."""
+    return f"{corruption}/{intensity}"
+
+
+def record_variant(directory: str | os.PathLike, corruption: str, intensity: int, index: int,
+                   file_path: str | os.PathLike) -> Manifest:
+    """Record the finished variant file of shard ``index`` (inside DIR) under the lock."""
+    directory = Path(directory)
+    file_path = Path(file_path)
+    rel = file_path.resolve().relative_to(directory.resolve())
+    digest, size = sha256_file(file_path), file_path.stat().st_size
+    with DirLock(directory):
+        m = load_manifest(directory)
+        key = variant_key(corruption, intensity)
+        v = m.variants.setdefault(key, {"corruption": corruption, "intensity": int(intensity), "shards": {}})
+        v["shards"][index] = {"file": rel.as_posix(), "sha256": digest, "bytes": size,
+                              "source_sha256": m.shards[index]["sha256"]}
+        m.updated = _now()
+        _save(directory, m)
+    return m
+
+
+def missing_variants(directory: str | os.PathLike, corruption: str, intensity: int) -> list[int]:
+    """Shard indices whose variant (corruption, intensity) is absent, its file missing or
+    resized, or made from a clean shard that has changed since (cheap check)."""
+    directory = Path(directory)
+    m = load_manifest(directory)
+    recs = m.variants.get(variant_key(corruption, intensity), {}).get("shards", {})
+    out = []
+    for i in range(m.n_shards):
+        rec = recs.get(i)
+        try:
+            ok = (rec is not None and (directory / rec["file"]).stat().st_size == rec["bytes"]
+                  and i in m.shards and rec["source_sha256"] == m.shards[i]["sha256"])
+        except OSError:
+            ok = False
+        if not ok:
+            out.append(i)
+    return out
 
 
 def missing_shards(directory: str | os.PathLike) -> list[int]:

@@ -1,0 +1,120 @@
+"""The corrupt job: corrupted RGB variants of every view, stored beside the shards.
+
+Each (shard, corruption, intensity) is written to its own variant file atomically and
+recorded in the manifest with the checksum of the clean shard it came from, so a
+crash never touches the clean shards and a rerun completes only what is missing.
+Every view is a pure function of (dataset seed, frame, drone, corruption, intensity)
+(:func:`swarmgen.corrupt.corrupt_view`), so the result does not depend on workers.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import FORMAT_VERSION, __version__
+from ..config import SwarmgenError
+from ..corrupt import check_severity, corrupt_view, get
+from .pool import run_tasks
+from .progress import progress_bar
+from ..store import (
+    ShardReader,
+    VariantData,
+    load_manifest,
+    missing_shards,
+    missing_variants,
+    record_variant,
+    variant_path,
+    write_variant,
+)
+
+
+@dataclass(frozen=True)
+class CorruptSummary:
+    out: Path
+    views: int
+    files: int
+    seconds: float
+
+    def text(self) -> str:
+        rate = self.views / self.seconds if self.seconds > 0 else float("nan")
+        return (f"{self.views} corrupted views in {self.files} variant files, {self.seconds:.1f} s "
+                f"({rate:.0f} views/s); variants under {self.out / 'variants'}")
+
+
+def validate(directory: Path, types: list[str], intensities: list[int]) -> None:
+    """Check everything before writing anything (one-line SwarmgenError otherwise)."""
+    m = load_manifest(directory)
+    for t in types:
+        get(t)
+    for i in intensities:
+        check_severity(i)
+    if not types or not intensities:
+        raise SwarmgenError("nothing to do: give at least one --types name and one --intensities level")
+    todo = missing_shards(directory)
+    if todo:
+        raise SwarmgenError(f"{directory}: {len(todo)} of {m.n_shards} shards are not rendered yet; "
+                            "finish `swarmgen render` first (rerun it with the same arguments)")
+
+
+def corrupt_shard(directory: str | Path, index: int, variants: list[tuple[str, int]],
+                  progress=None) -> int:
+    """Write the given (corruption, intensity) variants of shard ``index``; views done."""
+    import cv2
+
+    cv2.setNumThreads(1)  # processes are the unit of parallelism; OpenCV threads only contend
+    directory = Path(directory)
+    m = load_manifest(directory)
+    compression = m.config.get("render", {}).get("compression", "blosc")
+    with ShardReader(m.shard_path(directory, index)) as r:
+        data = r.read(modalities=["rgb"])
+    rgb, frames = data.rgb, data.frame_index
+    F, N = rgb.shape[:2]
+    done = 0
+    for name, level in variants:
+        spec = get(name)
+        out = np.empty_like(rgb)
+        params = {p: np.full((F, N), np.nan) for p in spec.params}
+        for f in range(F):
+            for d in range(N):
+                out[f, d], drawn = corrupt_view(rgb[f, d], name, level, m.seed, int(frames[f]), d)
+                for k, v in drawn.items():
+                    params[k][f, d] = v
+            if progress is not None:
+                progress(N)
+        attrs = {"format_version": FORMAT_VERSION, "corruption": name, "intensity": int(level),
+                 "seed": m.seed, "shard_index": index, "frame_start": int(frames[0]),
+                 "frame_stop": int(frames[-1]) + 1, "source_sha256": m.shards[index]["sha256"],
+                 "swarmgen_version": __version__}
+        path = write_variant(variant_path(directory, name, level, index), VariantData(out, params, attrs),
+                             compression)
+        record_variant(directory, name, level, index, path)
+        done += F * N
+    return done
+
+
+def corrupt_dataset(directory: str | Path, types: list[str], intensities: list[int], workers: int = 1,
+                    progress: bool = True) -> CorruptSummary:
+    """Create every missing (type, intensity) variant of the dataset in ``directory``."""
+    directory = Path(directory)
+    validate(directory, types, intensities)
+    m = load_manifest(directory)
+    todo: dict[int, list[tuple[str, int]]] = {}
+    for t in types:
+        for i in intensities:
+            for s in missing_variants(directory, t, i):
+                todo.setdefault(s, []).append((t, i))
+    total = sum(len(v) * (m.shards[s]["frame_stop"] - m.shards[s]["frame_start"]) * m.n_drones
+                for s, v in todo.items())
+
+    bar = progress_bar(total, progress)
+    t0 = time.perf_counter()
+    try:
+        run_tasks(corrupt_shard, [(str(directory), s, v) for s, v in sorted(todo.items())], workers, bar)
+        views = bar.n
+    finally:
+        bar.close()
+    return CorruptSummary(directory, views, sum(len(v) for v in todo.values()), time.perf_counter() - t0)
