@@ -20,7 +20,7 @@ import math
 import cv2
 import numpy as np
 
-from .registry import register, to_uint8
+from .registry import register
 
 MOTION_BLUR = [(10, 3), (15, 5), (15, 8), (15, 12), (20, 15)]  # (radius, sigma) per severity
 FIR_MIN_TAPS = 6  # measured: below this many taps in a row, per-tap scaleAdd beats a FIR call
@@ -71,7 +71,9 @@ def line_blur(image: np.ndarray, radius: int, sigma: float, angle: float) -> np.
 def motion_blur(image: np.ndarray, severity: int, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
     radius, sigma = MOTION_BLUR[severity - 1]
     angle = float(rng.uniform(-45, 45))
-    return to_uint8(line_blur(image, radius, sigma, angle)), {"angle": angle}
+    # values lie in [0, 255]: convertScaleAbs rounds to nearest (as np.rint) and
+    # saturates in one SIMD pass, the same result as to_uint8
+    return cv2.convertScaleAbs(line_blur(image, radius, sigma, angle)), {"angle": angle}
 
 
 register("mb", "motion blur (ImageNet-C): one-sided Gaussian line kernel, random angle in +-45 deg",

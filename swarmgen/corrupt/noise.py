@@ -16,43 +16,65 @@ from functools import lru_cache
 import numpy as np
 
 from .blur import motion_blur
-from .registry import register, to_uint8
+from .registry import register
 
 SHOT_NOISE = [60, 25, 12, 5, 3]
-_BUCKETS = 1024
+_BUCKETS = 4096
 
 
 @lru_cache(maxsize=None)
-def _tables(c: float) -> tuple[np.ndarray, np.ndarray, int]:
-    """CDF table (256 * K,) float64 and guide table (256 * _BUCKETS,) int64, row = pixel value."""
+def _tables(c: float):
+    """Sampling tables for rates v/255*c, v = 0..255 (row = pixel value).
+
+    cdf   (256 * K,) float64  Poisson CDF of counts 0..K-1 (the < 1e-20 tail folded
+                              into the last count)
+    guide (256 * B,) int16    for U in bucket [j/B, (j+1)/B): the count, when the CDF
+                              does not cross inside the bucket (then exact without a
+                              search), else -(first candidate + 1)
+    lut   (K,) uint8          output pixel of a count: rint(min(k/c, 1) * 255)
+    """
     from scipy.stats import poisson
 
     lam = np.arange(256) / 255.0 * c
     K = int(c + 12 * np.sqrt(c) + 12)  # P(count >= K) < 1e-20 for every rate
     cdf = poisson.cdf(np.arange(K)[None, :], lam[:, None])
-    cdf[:, -1] = 1.0  # the (< 1e-20) tail lands on the last count
-    guide = np.stack([np.searchsorted(row, np.arange(_BUCKETS) / _BUCKETS, side="left") for row in cdf])
-    return cdf.ravel(), guide.ravel().astype(np.int64), K
+    cdf[:, -1] = 1.0
+    edges = np.arange(_BUCKETS + 1) / _BUCKETS
+    first = np.stack([np.searchsorted(row, edges, side="left") for row in cdf])  # (256, B+1)
+    lo, hi = first[:, :-1], np.minimum(first[:, 1:], K - 1)
+    guide = np.where(lo == hi, lo, -(lo + 1)).astype(np.int16)
+    lut = np.rint(np.minimum(np.arange(K) / c, 1.0) * 255).astype(np.uint8)
+    return cdf.ravel(), guide.ravel(), lut, K
+
+
+def _sample(values: np.ndarray, c: float, rng: np.random.Generator) -> np.ndarray:
+    """Poisson counts (int32, flat) for uint8 ``values``: inverse-CDF with a guide table."""
+    cdf, guide, _, K = _tables(float(c))
+    v = values.ravel().astype(np.int32)
+    u = rng.random(v.size)
+    k = guide[(u * _BUCKETS).astype(np.int32) + v * _BUCKETS].astype(np.int32)
+    todo = np.flatnonzero(k < 0)  # buckets where the CDF crosses: finish the search
+    if todo.size:
+        kk = -k[todo] - 1
+        base = v[todo] * K
+        uu = u[todo]
+        step = np.flatnonzero(uu > cdf[base + kk])
+        while step.size:
+            kk[step] += 1
+            step = step[uu[step] > cdf[base[step] + kk[step]]]
+        k[todo] = kk
+    return k
 
 
 def poisson_counts(values: np.ndarray, c: float, rng: np.random.Generator) -> np.ndarray:
-    """Exact Poisson(values/255 * c) samples for uint8 ``values`` (any shape), int64."""
-    cdf, guide, K = _tables(float(c))
-    v = values.ravel().astype(np.int64)
-    u = rng.random(v.size)
-    k = guide[v * _BUCKETS + (u * _BUCKETS).astype(np.int64)]
-    base = v * K
-    todo = np.flatnonzero(u > cdf[base + k])  # first count whose CDF reaches u
-    while todo.size:
-        k[todo] += 1
-        todo = todo[u[todo] > cdf[base[todo] + k[todo]]]
-    return k.reshape(values.shape)
+    """Exact Poisson(values/255 * c) samples for uint8 ``values`` (any shape), int32."""
+    return _sample(values, c, rng).reshape(values.shape)
 
 
 def shot_noise(image: np.ndarray, severity: int, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
     c = SHOT_NOISE[severity - 1]
-    counts = poisson_counts(image, c, rng)
-    return to_uint8(np.minimum(counts * (255.0 / c), 255.0)), {}
+    lut = _tables(float(c))[2]
+    return lut[_sample(image, c, rng)].reshape(image.shape), {}
 
 
 def motion_blur_shot_noise(image, severity, rng):

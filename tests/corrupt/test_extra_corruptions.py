@@ -20,8 +20,10 @@ import contextlib
 import numpy as np
 import pytest
 
-from swarmgen.corrupt import blur_defocus, compression, photometric, weather
-from swarmgen.corrupt.registry import REGISTRY
+from swarmgen.corrupt.registry import REGISTRY, names
+
+names()  # register everything in the registry's own order before importing modules below
+from swarmgen.corrupt import blur_defocus, compression, photometric, weather  # noqa: E402
 
 MODULES = {"brightness": photometric, "contrast": photometric, "gaussian_noise": photometric,
            "fog": weather, "snow": weather, "defocus_blur": blur_defocus, "jpeg": compression}
@@ -225,7 +227,7 @@ def test_jpeg_matches_reference(ref, shape):
     scaling, 4:2:0 subsampling and the islow DCT: identical bytes with the wheels in
     use here.  The tolerance (mean 0.5, max 8 grey levels) leaves room for other
     libjpeg builds (IDCT / fancy-upsampling variants) but not for other qualities:
-    neighbouring qualities differ by > 0.7 on average at 224x224."""
+    neighbouring qualities differ by > 4 grey levels on average at 224x224."""
     img = scene_image(*shape)
     for s in SEVERITIES:
         ours = run("jpeg", img, s, 0)[0].astype(np.float64)

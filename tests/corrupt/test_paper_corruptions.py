@@ -11,7 +11,7 @@ from swarmgen.corrupt.blur import MOTION_BLUR, line_blur
 from swarmgen.corrupt.noise import SHOT_NOISE, poisson_counts, shot_noise
 
 
-def test_image(h=120, w=160) -> np.ndarray:
+def card(h=120, w=160) -> np.ndarray:
     """Smooth gradients with hard edges and a bright square (real-image-like structure)."""
     yy, xx = np.mgrid[0:h, 0:w]
     img = np.stack([xx * 255.0 / w, yy * 255.0 / h, 128 + 100 * np.sin(xx / 9.0) * np.cos(yy / 13.0)], -1)
@@ -27,7 +27,7 @@ def test_motion_blur_matches_imagecorruptions_at_equal_angle(severity, angle):
     in float32 (error < 1e-3) and is stored rounded, so |ours - ref| <= 0.5 + 1e-3."""
     from imagecorruptions.corruptions import _motion_blur
 
-    img = test_image()
+    img = card()
     radius, sigma = MOTION_BLUR[severity - 1]
     ref = np.clip(_motion_blur(img, radius, sigma, angle), 0, 255)
     ours = line_blur(img, radius, sigma, angle)
@@ -97,7 +97,7 @@ def test_shot_noise_output_matches_the_reference_statistics(severity):
 
 
 def test_mb_sn_is_blur_then_noise_with_one_generator():
-    img = test_image()
+    img = card()
     out, params = apply("mb+sn", img, 3, view_rng(1, 2, 3, "mb+sn", 3))
     rng = view_rng(1, 2, 3, "mb+sn", 3)
     blurred, p = apply("mb", img, 3, rng)
@@ -107,7 +107,7 @@ def test_mb_sn_is_blur_then_noise_with_one_generator():
 
 
 def test_every_view_is_a_pure_function_of_its_key():
-    img = test_image()
+    img = card()
     a, pa = corrupt_view(img, "mb", 4, seed=5, frame=10, drone=2)
     b, pb = corrupt_view(img, "mb", 4, seed=5, frame=10, drone=2)
     np.testing.assert_array_equal(a, b)
@@ -126,4 +126,4 @@ def test_bad_names_and_levels_are_one_line_errors():
         get("blurr")
     for bad in (0, 6, 2.5, True):
         with pytest.raises(ConfigError, match="out of range; use 1..5"):
-            apply("mb", test_image(), bad, np.random.default_rng(0))
+            apply("mb", card(), bad, np.random.default_rng(0))
