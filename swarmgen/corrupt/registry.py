@@ -31,37 +31,40 @@ class Corruption:
     help: str
     fn: CorruptFn
     params: tuple[str, ...] = ()  # names of the parameters ``fn`` returns
+    needs_context: bool = False  # fn takes a 4th argument: dict(depth=, K=, poses_at=)
 
 
 REGISTRY: dict[str, Corruption] = {}
 
 
-def register(name: str, help: str, params: tuple[str, ...] = ()):
+def register(name: str, help: str, params: tuple[str, ...] = (), needs_context: bool = False):
     """Decorator adding ``fn`` to the registry under ``name``."""
     def deco(fn: CorruptFn) -> CorruptFn:
         if name in REGISTRY:
             raise ValueError(f"corruption {name!r} registered twice")
-        REGISTRY[name] = Corruption(name, help, fn, params)
+        REGISTRY[name] = Corruption(name, help, fn, params, needs_context)
         return fn
     return deco
 
 
 def _load_all() -> None:
-    # registration order = listing order: the paper's corruptions first
-    from . import blur, noise, blur_defocus, photometric, weather, compression  # noqa: F401, I001
+    from . import blur, noise, blur_defocus, photometric, weather, compression, ego_motion  # noqa: F401, I001
+
+
+FIRST = ("mb", "sn", "mb+sn")  # the paper's corruptions lead every listing
 
 
 def names() -> list[str]:
-    """All registered corruption names, in registration order."""
+    """All registered corruption names: the paper's first, then alphabetical."""
     _load_all()
-    return list(REGISTRY)
+    return [n for n in FIRST if n in REGISTRY] + sorted(n for n in REGISTRY if n not in FIRST)
 
 
 def get(name: str) -> Corruption:
     """The corruption ``name``; a one-line error listing the valid names otherwise."""
     _load_all()
     if name not in REGISTRY:
-        raise ConfigError(f"unknown corruption {name!r}; valid: {', '.join(REGISTRY)}")
+        raise ConfigError(f"unknown corruption {name!r}; valid: {', '.join(names())}")
     return REGISTRY[name]
 
 
@@ -78,20 +81,25 @@ def view_rng(seed: int, frame: int, drone: int, name: str, severity: int) -> np.
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=key)))
 
 
-def apply(name: str, image: np.ndarray, severity: int, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
-    """Corrupt one (H, W, 3) uint8 image with corruption ``name`` at ``severity``."""
+def apply(name: str, image: np.ndarray, severity: int, rng: np.random.Generator,
+          context: dict | None = None) -> tuple[np.ndarray, dict]:
+    """Corrupt one (H, W, 3) uint8 image with corruption ``name`` at ``severity``.
+
+    ``context`` (depth, intrinsics, poses) is passed to corruptions that need it."""
     c = get(name)
     check_severity(severity)
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f"expected an (H, W, 3) uint8 image, got {image.shape} {image.dtype}")
+    if c.needs_context:
+        return c.fn(image, int(severity), rng, context)
     return c.fn(image, int(severity), rng)
 
 
 def corrupt_view(image: np.ndarray, name: str, severity: int, seed: int, frame: int,
-                 drone: int) -> tuple[np.ndarray, dict]:
+                 drone: int, context: dict | None = None) -> tuple[np.ndarray, dict]:
     """Corrupt the view (frame, drone) of the dataset with ``seed``: the same call
     always returns the same bytes, so stored and on-the-fly variants are equal."""
-    return apply(name, image, severity, view_rng(seed, frame, drone, name, severity))
+    return apply(name, image, severity, view_rng(seed, frame, drone, name, severity), context)
 
 
 def to_uint8(x: np.ndarray) -> np.ndarray:

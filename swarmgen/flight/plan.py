@@ -16,7 +16,7 @@ from ..config.trajectory import TrajectoryConfig
 from .camera import camera_rotation, intrinsics, quaternion_wxyz, world_from_camera
 from .formation import formation_positions, grid_angle, grid_index, grid_offsets, grid_shape
 from .jitter import smooth_bounded_noise
-from .path import centre_path, path_heading
+from .path import centre_path, centre_velocity, path_heading
 
 PITCH_LIMIT = 89.9  # degrees; keeps the optical axis off the vertical
 
@@ -87,11 +87,30 @@ def plan_flight(cfg: TrajectoryConfig, rng: np.random.Generator,
     -------
     FlightPlan with F = len(range(cfg.frames)[frames]), N = cfg.drones
     """
-    n, fc, att, jit = cfg.drones, cfg.formation, cfg.attitude, cfg.jitter
     k_all = np.arange(cfg.frames, dtype=np.int64)
     k = k_all if frames is None else k_all[frames]
     t = k * (cfg.duration / cfg.frames)
+    # Unwrapping needs every earlier frame: compute on the full grid, then index.
+    heading = np.rad2deg(path_heading(k_all * (cfg.duration / cfg.frames), cfg.path))[k]
+    return _plan(cfg, rng, t, heading, k)
 
+
+def plan_at_times(cfg: TrajectoryConfig, rng: np.random.Generator, times: np.ndarray) -> FlightPlan:
+    """The same flight evaluated at arbitrary times (e.g. inside an exposure).
+
+    times : (T,) float64 seconds.  Rotations equal those of :func:`plan_flight` at frame
+    times (yaw is not unwrapped here, which changes the attitude angles by multiples of
+    360 degrees but not the poses).  ``frame_index`` is -1.
+    """
+    t = np.asarray(times, np.float64)
+    v = centre_velocity(t, cfg.path)
+    heading = np.rad2deg(np.arctan2(v[:, 1], v[:, 0]))
+    return _plan(cfg, rng, t, heading, np.full(t.shape, -1, np.int64))
+
+
+def _plan(cfg: TrajectoryConfig, rng: np.random.Generator, t: np.ndarray, heading: np.ndarray,
+          k: np.ndarray) -> FlightPlan:
+    n, fc, att, jit = cfg.drones, cfg.formation, cfg.attitude, cfg.jitter
     # Random draws: fixed order, evaluated only at the requested times.
     noise = lambda count, amp: smooth_bounded_noise(t, count, amp, jit.max_frequency, jit.components, rng)
     pos_jitter = noise(3 * n, np.tile(np.asarray(jit.position, np.float64), n)).reshape(-1, n, 3)
@@ -102,8 +121,6 @@ def plan_flight(cfg: TrajectoryConfig, rng: np.random.Generator,
     positions = formation_positions(centre_path(t, cfg.path), grid_angle(t, fc),
                                     grid_offsets(n, rows, cols, fc.spacing)) + pos_jitter
 
-    # Unwrapping needs every earlier frame: compute on the full grid, then index.
-    heading = np.rad2deg(path_heading(k_all * (cfg.duration / cfg.frames), cfg.path))[k]
     yaw = heading[:, None] + att.yaw_offset + yaw_j
     lo, hi = att.pitch_range
     base_pitch = (lo + hi) / 2.0 + (hi - lo) / 2.0 * np.sin(2.0 * np.pi * t / att.pitch_period)

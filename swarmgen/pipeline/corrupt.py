@@ -69,10 +69,12 @@ def corrupt_shard(directory: str | Path, index: int, variants: list[tuple[str, i
     directory = Path(directory)
     m = load_manifest(directory)
     compression = m.config.get("render", {}).get("compression", "blosc")
+    needs_context = any(get(name).needs_context for name, _ in variants)
     with ShardReader(m.shard_path(directory, index)) as r:
-        data = r.read(modalities=["rgb"])
+        data = r.read(modalities=["rgb", "depth"] if needs_context else ["rgb"])
     rgb, frames = data.rgb, data.frame_index
     F, N = rgb.shape[:2]
+    context = _context(m, data) if needs_context else None
     done = 0
     for name, level in variants:
         spec = get(name)
@@ -80,7 +82,8 @@ def corrupt_shard(directory: str | Path, index: int, variants: list[tuple[str, i
         params = {p: np.full((F, N), np.nan) for p in spec.params}
         for f in range(F):
             for d in range(N):
-                out[f, d], drawn = corrupt_view(rgb[f, d], name, level, m.seed, int(frames[f]), d)
+                ctx = context(f, d) if spec.needs_context else None
+                out[f, d], drawn = corrupt_view(rgb[f, d], name, level, m.seed, int(frames[f]), d, ctx)
                 for k, v in drawn.items():
                     params[k][f, d] = v
             if progress is not None:
@@ -94,6 +97,26 @@ def corrupt_shard(directory: str | Path, index: int, variants: list[tuple[str, i
         record_variant(directory, name, level, index, path)
         done += F * N
     return done
+
+
+def _context(m, data):
+    """Per-view context for corruptions that need depth and motion: the flight is
+    re-planned from the dataset's stored config at times inside each exposure."""
+    from ..config import DatasetConfig, from_dict, rng_for
+    from ..flight.plan import plan_at_times
+
+    cfg = from_dict(DatasetConfig, m.config)
+
+    def context(f: int, d: int) -> dict:
+        t = float(data.time[f])
+
+        def poses_at(offsets):
+            plan = plan_at_times(cfg.trajectory, rng_for(cfg.seed, "flight"), t + np.asarray(offsets))
+            return plan.world_from_camera[:, d]
+
+        return {"depth": data.depth[f, d], "K": data.intrinsics, "poses_at": poses_at}
+
+    return context
 
 
 def corrupt_dataset(directory: str | Path, types: list[str], intensities: list[int], workers: int = 1,

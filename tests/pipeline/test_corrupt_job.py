@@ -89,3 +89,18 @@ def test_not_a_dataset_or_unfinished(dataset, tmp_path, capsys):
     assert main(["corrupt", str(d), "--no-progress"]) == 2
     assert "1 of 3 shards are not rendered yet" in capsys.readouterr().err
     assert not (d / "variants").exists()
+
+
+def test_ego_motion_variant_from_the_stored_flight(dataset, tmp_path):
+    """mb_ego through the job: the poses inside the exposure come from the dataset's own
+    config, and the blur grows with the intensity (exposure time)."""
+    d = copy_dataset(dataset, tmp_path / "d")
+    corrupt_dataset(d, ["mb_ego"], [1, 5], progress=False)
+    weak = read_variant(variant_path(d, "mb_ego", 1, 0))
+    strong = read_variant(variant_path(d, "mb_ego", 5, 0))
+    clean = read_shard(d / "shard-00000.h5")
+    # flow scales with the exposure (1/15 s vs 1/250 s)
+    assert np.all(strong.params["max_flow"] > 10 * weak.params["max_flow"])
+    assert np.all(strong.params["max_flow"] > 0.2)
+    err = lambda v: np.abs(v.rgb.astype(int) - clean.rgb).mean()
+    assert err(strong) > err(weak) > 0
