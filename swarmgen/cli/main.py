@@ -78,9 +78,16 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=_seed, default=0, help="dataset seed; all randomness derives from it (default 0)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line (``swarmgen: error: ...``) and exit status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"swarmgen: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="swarmgen", description="Synthetic multi-drone perception datasets.")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser = _Parser(prog="swarmgen", description="Synthetic multi-drone perception datasets.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
 
     r = sub.add_parser("render", help="render a swarm flight into HDF5 shards",
                        description="Render RGB, planar depth, semantic and instance ids for every drone and "
@@ -120,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     s = sub.add_parser("scene", help="scene tools")
-    ssub = s.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND")
+    ssub = s.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND", parser_class=_Parser)
     e = ssub.add_parser("export", help="write the scene to binary glTF (.glb)")
     _add_scene_args(e)
     e.add_argument("--out", type=Path, required=True, help="output .glb file")

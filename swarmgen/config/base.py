@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import types
 import typing
 from pathlib import Path
@@ -95,6 +96,8 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
@@ -113,7 +116,7 @@ def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
         raise ConfigError(f"{where}: expected a mapping of keys, got {data!r}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    unknown = sorted(set(data) - set(fields))
+    unknown = sorted(set(data) - set(fields), key=str)
     if unknown:
         raise ConfigError(
             f"{where}: unknown key {unknown[0]!r}; valid keys are: {', '.join(sorted(fields))}"
@@ -144,7 +147,7 @@ def to_dict(obj: Any) -> Any:
 
 def to_json(obj: Any) -> str:
     """Canonical JSON text of a config (sorted keys): equal configs give equal text."""
-    return json.dumps(to_dict(obj), sort_keys=True, separators=(",", ":"))
+    return json.dumps(to_dict(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def load_yaml(cls: type[T], path: str | Path) -> T:
@@ -156,6 +159,8 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
         text = path.read_text()
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file; pass an existing YAML file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a UTF-8 text file; pass a YAML file") from None
     except OSError as e:
         raise ConfigError(f"{path}: cannot read ({e.strerror}); check the path and permissions") from None
     try:

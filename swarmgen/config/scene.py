@@ -90,6 +90,8 @@ class SceneConfig:
     ground_texture_resolution: float = 0.25
 
     def __post_init__(self):
+        require(self.seed is None or 0 <= self.seed < 2**63, f"seed: must be null or an integer >= 0, got {self.seed}")
+        require(self.generator.isidentifier(), f"generator: {self.generator!r} is not a generator name")
         ids = [c.id for c in self.classes]
         names = [c.name for c in self.classes]
         require(len(set(ids)) == len(ids), "classes: ids must be unique")

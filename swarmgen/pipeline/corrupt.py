@@ -21,6 +21,7 @@ from ..corrupt import check_severity, corrupt_view, get
 from .pool import run_tasks
 from .progress import progress_bar
 from ..store import (
+    clean_stale_temps,
     ShardReader,
     VariantData,
     load_manifest,
@@ -140,4 +141,7 @@ def corrupt_dataset(directory: str | Path, types: list[str], intensities: list[i
         views = bar.n
     finally:
         bar.close()
+        clean_stale_temps(directory)
+        for sub in (directory / "variants").glob("*"):
+            clean_stale_temps(sub)
     return CorruptSummary(directory, views, sum(len(v) for v in todo.values()), time.perf_counter() - t0)

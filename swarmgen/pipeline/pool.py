@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 
 _QUEUE = None
 
@@ -12,6 +13,9 @@ def _init(queue, env: dict) -> None:
     global _QUEUE
     _QUEUE = queue
     os.environ.update(env)
+    # Ctrl-C goes to the whole process group: let the parent alone handle it, so
+    # workers do not print tracebacks (the parent's pool then stops them).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _report(n: int) -> None:

@@ -26,6 +26,8 @@ from ..config import DatasetConfig, rng_for, to_dict, to_json
 from .pool import run_tasks
 from .progress import progress_bar
 from ..store import (
+    clean_stale_temps,
+    config_hash,
     ShardData,
     init_dataset,
     load_manifest,
@@ -45,6 +47,7 @@ class RenderSummary:
     views: int  # views rendered by this call
     shards_rendered: int
     shards_total: int
+    shards_complete: int
     seconds: float
     bytes_on_disk: int
 
@@ -54,8 +57,8 @@ class RenderSummary:
 
     def text(self) -> str:
         return (f"{self.views} views in {self.shards_rendered} shards rendered in {self.seconds:.1f} s "
-                f"({self.views_per_second:.1f} views/s); dataset {self.out}: {self.shards_total} shards, "
-                f"{self.bytes_on_disk / 1e6:.1f} MB on disk")
+                f"({self.views_per_second:.1f} views/s); dataset {self.out}: {self.shards_complete}/"
+                f"{self.shards_total} shards complete, {self.bytes_on_disk / 1e6:.1f} MB on disk")
 
 
 def _scene(cfg: DatasetConfig):
@@ -136,6 +139,12 @@ def render_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progres
             fcntl.flock(claim, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             return False
+        m = load_manifest(out)
+        if m.config_hash != config_hash(identity(cfg)):
+            from ..config import SwarmgenError
+
+            raise SwarmgenError(f"{out} holds a dataset with a different config; render_shard needs the "
+                                "config the dataset was created with")
         if index not in missing_shards(out):  # finished by someone else meanwhile
             return True
         data = render_shard_data(cfg, index, progress)
@@ -146,15 +155,45 @@ def render_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progres
         claim.close()
 
 
+def identity(cfg: DatasetConfig) -> dict:
+    """The part of the config that decides the arrays (what a rerun must match).
+
+    The GL platform is left out: EGL and OSMesa give bit-identical output, so a
+    dataset may be resumed on another machine with the other platform.
+    """
+    d = to_dict(cfg)
+    d["render"].pop("gl")
+    return d
+
+
+def check_memory(cfg: DatasetConfig, workers: int) -> None:
+    """Refuse shard sizes that cannot fit in memory (a shard is assembled in RAM)."""
+    from ..config import SwarmgenError
+
+    t = cfg.trajectory
+    per_view = t.camera.width * t.camera.height * 10  # rgb 3 + depth 4 + seg 1 + instance 2 bytes
+    need = 2.2 * per_view * t.drones * min(cfg.render.frames_per_shard, t.frames) * max(1, workers)
+    have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+    if need > 0.8 * have:
+        raise SwarmgenError(f"a shard of {cfg.render.frames_per_shard} frames x {t.drones} drones at "
+                            f"{t.camera.width}x{t.camera.height} needs ~{need / 1e9:.1f} GB with {workers} "
+                            f"worker(s), {have / 1e9:.1f} GB is free; lower --frames-per-shard or --workers")
+
+
 def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
                    progress: bool = True) -> RenderSummary:
     """Render every missing shard of ``cfg`` into ``out`` (resumable, see module doc)."""
+    from ..flight import plan_flight
     from ..render.gl import configure
 
     out = Path(out)
-    platform = configure(cfg.render.gl)  # fail before anything is written
     traj = cfg.trajectory
-    init_dataset(out, to_dict(cfg), cfg.seed, traj.frames, traj.drones, cfg.render.frames_per_shard)
+    # everything that can fail on bad input runs before anything is written
+    check_memory(cfg, workers)
+    platform = configure(cfg.render.gl)
+    plan_flight(traj, rng_for(cfg.seed, "flight"))
+    _scene(cfg)  # cached for the shards this process renders
+    init_dataset(out, identity(cfg), cfg.seed, traj.frames, traj.drones, cfg.render.frames_per_shard)
     todo = missing_shards(out)
     total_views = 0
     for i in todo:
@@ -174,6 +213,7 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
     finally:
         done_views = bar.n
         bar.close()
+        clean_stale_temps(out)  # temp files of workers stopped mid-write (Ctrl-C, kill)
         for k in [k for k in _CACHE if k[0] == "renderer"]:
             _CACHE.pop(k).close()
     seconds = time.perf_counter() - t0
@@ -182,4 +222,4 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
             claim.unlink(missing_ok=True)
     m = load_manifest(out)
     size = sum(s["bytes"] for s in m.shards.values())
-    return RenderSummary(out, done_views, len(todo), m.n_shards, seconds, size)
+    return RenderSummary(out, done_views, len(todo), m.n_shards, len(m.shards), seconds, size)

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..config import CameraConfig
 from ..scene import Scene
-from .view import View, ids_to_labels
+from .view import View, make_view
 
 
 def _flip_uv(uv: np.ndarray) -> np.ndarray:
@@ -170,11 +170,9 @@ class MujocoRenderer:
         idc = self._idc[::-1].astype(np.int64)  # GL rows are bottom-first
         code = idc[..., 0] | (idc[..., 1] << 8) | (idc[..., 2] << 16)  # 0 = background
         part = self._lut[np.minimum(code, len(self._lut) - 1)]
-        seg, inst = ids_to_labels(part, self._instance_of_part, self._class_of_part)
         dz = self._depth[::-1]
-        depth = (c.near * c.far / (dz * (c.far - c.near) + c.near)).astype(np.float32)
-        depth[(part < 0) | (depth >= c.far * 0.9999)] = 0.0
-        return View(self._rgb[::-1].copy(), depth, seg, inst)
+        depth = c.near * c.far / (dz * (c.far - c.near) + c.near)
+        return make_view(self._rgb[::-1].copy(), part, depth, c.far, self._instance_of_part, self._class_of_part)
 
     def close(self) -> None:
         self._gl.make_current()  # free our GL objects in our context, not another backend's

@@ -58,7 +58,7 @@ import numpy as np
 
 from ..config import CameraConfig
 from ..scene import Scene
-from .view import View, ids_to_labels
+from .view import View, make_view
 
 #: sky colour (sRGB, written as is): MuJoCo's gradient skybox near the horizon
 SKY = (0.70, 0.80, 0.92)
@@ -397,11 +397,9 @@ class PyrenderRenderer:
         code = idc[..., 0] | (idc[..., 1] << 8) | (idc[..., 2] << 16)  # 0 = background
         dz = self._dz[::-1]
         part = np.where((dz < 1.0) & (code <= len(self._class_of_part)), code - 1, -1)
-        seg, inst = ids_to_labels(part, self._instance_of_part, self._class_of_part)
         ndc = 2.0 * dz.astype(np.float64) - 1.0
-        depth = (2.0 * c.near * c.far / (c.far + c.near - ndc * (c.far - c.near))).astype(np.float32)
-        depth[(part < 0) | (depth >= c.far * 0.9999)] = 0.0
-        return View(self._rgb[::-1].copy(), depth, seg, inst)
+        depth = 2.0 * c.near * c.far / (c.far + c.near - ndc * (c.far - c.near))
+        return make_view(self._rgb[::-1].copy(), part, depth, c.far, self._instance_of_part, self._class_of_part)
 
     def close(self) -> None:
         if self._renderer is None:

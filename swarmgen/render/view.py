@@ -49,3 +49,16 @@ def ids_to_labels(part_index: np.ndarray, instance_of_part: np.ndarray,
     seg = np.where(hit, class_of_part[idx], 0).astype(np.uint8)
     inst = np.where(hit, instance_of_part[idx], 0).astype(np.uint16)
     return seg, inst
+
+
+def make_view(rgb: np.ndarray, part_index: np.ndarray, depth: np.ndarray, far: float,
+              instance_of_part: np.ndarray, class_of_part: np.ndarray) -> View:
+    """Assemble a View from a backend's raw buffers (rows already top-first).
+
+    Pixels with no geometry or at/after the far plane get depth 0, class 0 and
+    instance 0 together, so ``depth == 0`` exactly where ``instance == 0``.
+    """
+    part = np.where(depth >= far * 0.9999, -1, part_index)
+    seg, inst = ids_to_labels(part, instance_of_part, class_of_part)
+    depth = np.where(part < 0, 0.0, depth).astype(np.float32)
+    return View(rgb, depth, seg, inst)

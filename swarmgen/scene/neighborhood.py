@@ -38,7 +38,8 @@ def _road_lines(lo: float, hi: float, block: float, road: float, rng) -> np.ndar
     lines = [lo + road / 2 + rng.uniform(0.3, 0.8) * block]
     while lines[-1] + road + 0.8 * block < hi - road / 2:
         lines.append(lines[-1] + road + block * rng.uniform(0.8, 1.2))
-    return np.array(lines)
+    lines = np.array(lines)
+    return lines[lines <= hi - road / 2]  # a small map may hold no road at all
 
 
 class _Builder:
@@ -99,6 +100,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     for x in xs:
         for ya, yb in y_cuts:
             segments.append((x - rw / 2, ya, x + rw / 2, yb, 1))
+    segments = [sg for sg in segments if sg[2] > sg[0] and sg[3] > sg[1]]
     for k, (x0, y0, x1, y1, axis) in enumerate(segments):
         ground.fill_rect(x0, y0, x1, y1, ASPHALT, rng, noise=0.12)
         b.add_ground(f"road_{k}", "road", shapes.quad(x0, y0, x1, y1, z_road))
@@ -144,6 +146,8 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
             by1 = yb[j + 1] - (rw / 2 if j < len(yb) - 2 else 0)
             edge = i == 0 or j == 0 or i == len(xb) - 2 or j == len(yb) - 2
             name = f"block_{i}_{j}"
+            if bx1 - bx0 <= 2 * sw + 1 or by1 - by0 <= 2 * sw + 1:
+                edge = True  # too small for a sidewalk ring: treat as outskirts
             if edge:
                 _edge_zone(b, name, nb, rng, bx0, by0, bx1, by1)
                 continue
@@ -202,6 +206,8 @@ def _lawn(b: _Builder, name, rng, x0, y0, x1, y1, z) -> None:
 
 def _edge_zone(b: _Builder, name, nb, rng, x0, y0, x1, y1) -> None:
     """Outskirts between the road grid and the map edge: bare ground and copses."""
+    if x1 <= x0 or y1 <= y0:  # a small map may leave no room beyond the last road
+        return
     area = (x1 - x0) * (y1 - y0)
     for k in range(rng.poisson(area / 600.0)):
         _tree(b, f"{name}_tree_{k}", rng, rng.uniform(x0, x1), rng.uniform(y0, y1), 0.0)

@@ -92,7 +92,7 @@ class Manifest:
     variants: dict = dataclasses.field(default_factory=dict)
 
     # Layout keys compared (besides the config) when re-opening a dataset.
-    LAYOUT = ("format_version", "seed", "n_frames", "n_drones", "frames_per_shard")
+    LAYOUT = ("format_version", "seed", "n_frames", "n_drones", "frames_per_shard", "swarmgen_version")
 
     def to_json(self) -> str:
         d = dataclasses.asdict(self)
@@ -189,8 +189,9 @@ def init_dataset(
 
     ``config`` is the full config (dict or config dataclass).  If DIR already holds a
     manifest it is returned when config, seed and layout are equal; otherwise
-    :class:`DatasetConflictError` names the first differing key.  Stale temp files of
-    dead writers are removed.
+    :class:`DatasetConflictError` names the first differing key, unless no shard was
+    finished yet (then the new config replaces the old).  Stale temp files of dead
+    writers are removed.
     """
     for name, v in (("n_frames", n_frames), ("n_drones", n_drones), ("frames_per_shard", frames_per_shard)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -222,6 +223,9 @@ def init_dataset(
                 if getattr(old, key) != getattr(new, key):
                     diff = f"{key}: {getattr(old, key)!r} != {getattr(new, key)!r}"
                     break
+        if diff and not old.shards and not old.variants:
+            _save(directory, new)  # nothing was finished under the old config: start afresh
+            return new
         if diff:
             raise DatasetConflictError(
                 f"{directory} already holds a dataset made with a different config ({diff}); "

@@ -23,8 +23,8 @@ def run_main(capsys, *argv):
 
 
 def one_line_error(err: str) -> str:
-    lines = [ln for ln in err.strip().splitlines() if "error" in ln]
-    assert len(lines) == 1, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("swarmgen: error: "), err
     return lines[0]
 
 
@@ -51,6 +51,9 @@ def test_impossible_resolution(tmp_path, capsys):
     ("camera: {width: wide}\n", "camera.width: expected an integer"),
     ("drones: [1\n", "not valid YAML"),
     ("formation: {rows: 2, cols: 2}\n", "grid holds fewer than 16 drones"),
+    ("duration: .inf\n", "duration: expected a finite number"),
+    ("formation: {rotation_rate: .nan}\n", "rotation_rate: expected a finite number"),
+    ("1: 2\nbogus: 3\n", "unknown key"),
 ])
 def test_bad_trajectory_yaml(tmp_path, capsys, text, expect):
     spec = tmp_path / "t.yaml"
@@ -73,6 +76,17 @@ def test_bad_scene_yaml_and_missing_file(tmp_path, capsys):
     if os.geteuid() != 0:  # root reads anything
         rc, err = run_main(capsys, "render", "--out", str(tmp_path / "d"), "--scene", str(spec))
         assert rc == 2 and "cannot read" in one_line_error(err)
+    assert not (tmp_path / "d").exists()
+
+
+def test_non_utf8_and_bad_scene_seed(tmp_path, capsys):
+    spec = tmp_path / "t.yaml"
+    spec.write_bytes(b"drones: \xff\xfe\n")
+    rc, err = run_main(capsys, "render", "--out", str(tmp_path / "d"), "--trajectory", str(spec))
+    assert rc == 2 and "not a UTF-8 text file" in one_line_error(err)
+    spec.write_text("seed: -1\n")
+    rc, err = run_main(capsys, "render", "--out", str(tmp_path / "d"), "--scene", str(spec))
+    assert rc == 2 and "seed: must be null or an integer >= 0" in one_line_error(err)
     assert not (tmp_path / "d").exists()
 
 

@@ -128,3 +128,34 @@ def test_two_renders_into_one_directory_at_once(tmp_path):
         assert p.returncode == 0, err.decode()
     assert verify_shards(out) == []
     assert sorted(load_manifest(out).shards) == list(range(20))
+
+
+def test_ctrl_c_with_workers_is_one_line_and_resumable(tmp_path):
+    """SIGINT to the process group (as a terminal's Ctrl-C) while 2 workers render:
+    exit 130 with one line, no temp files left, finished shards kept, rerun completes."""
+    out = tmp_path / "d"
+    proc = subprocess.Popen(_cli(out, "--workers", "2"), cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(out.glob("shard-*.h5"))) < 2:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err.decode()
+    lines = err.decode().strip().splitlines()
+    assert lines[-1].startswith("swarmgen: interrupted") and "Traceback" not in err.decode()
+    assert not list(out.glob(".*.tmp-*"))
+    for p in out.glob("shard-*.h5"):
+        read_shard(p)
+    res = subprocess.run(_cli(out, "--workers", "2"), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert verify_shards(out) == []
+
+
+def test_a_dataset_with_no_finished_shard_may_be_restarted_with_a_new_config(tmp_path):
+    from swarmgen.store import init_dataset
+
+    cfg = small_config()
+    init_dataset(tmp_path / "d", {"old": 1}, cfg.seed, 6, 4, 2)  # e.g. a run that failed at once
+    render_dataset(cfg, tmp_path / "d", progress=False)
+    assert verify_shards(tmp_path / "d") == []

@@ -120,3 +120,12 @@ def test_bad_scene_config_is_rejected():
         build_scene(SceneConfig(generator="city"), rng_for(0, "scene"))
     with pytest.raises(ConfigError, match="must be in"):
         NeighborhoodConfig(park_fraction=2.0)
+
+
+@pytest.mark.parametrize("size", [(50.0, 50.0), (50.0, 400.0), (100.0, 100.0), (77.0, 93.0), (150.0, 64.0)])
+def test_every_valid_size_builds(size):
+    """Small and elongated maps (down to the 50 m minimum) build for several seeds."""
+    for seed in range(4):
+        scene = build_scene(SceneConfig(neighborhood=NeighborhoodConfig(size=size)), rng_for(seed, "scene"))
+        assert scene.n_triangles > 0
+        assert np.all(np.isfinite(np.concatenate([p.vertices for p in scene.parts])))

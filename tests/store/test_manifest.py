@@ -75,6 +75,7 @@ def test_init_creates_manifest_and_reopens(tmp_path):
 )
 def test_init_conflict(tmp_path, config, layout, diff):
     d = new_dataset(tmp_path)
+    record_shard(d, 0, fake_shard(d, 0))  # a finished shard: the old config must be kept
     before = (d / "manifest.json").read_text()
     with pytest.raises(DatasetConflictError) as e:
         init_dataset(d, config, **{**LAYOUT, **layout})
@@ -83,6 +84,12 @@ def test_init_conflict(tmp_path, config, layout, diff):
     assert msg == (f"{d} already holds a dataset made with a different config ({diff}); "
                    f"choose a new --out or delete {d}")
     assert (d / "manifest.json").read_text() == before
+
+
+def test_init_replaces_a_dataset_with_no_finished_shard(tmp_path):
+    d = new_dataset(tmp_path)
+    m = init_dataset(d, {**CONFIG, "extra": 1}, **LAYOUT)
+    assert m.config["extra"] == 1 and load_manifest(d).config_hash == m.config_hash
 
 
 def test_load_manifest_errors(tmp_path):
