@@ -6,6 +6,9 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libglu1-mesa
 DEMO_OUT ?= data/demo
+# PyTorch builds that pip takes from this machine's disk (no multi-GB download)
+TORCH ?= 2.14.1
+TORCHVISION ?= 0.29.1
 
 .PHONY: install system demo test bench clean-demo
 
@@ -26,7 +29,8 @@ $(VENV)/.stamp-system:
 # pins and give it its other dependencies explicitly (see pyproject's [pyrender] extra).
 $(VENV)/.stamp-python: pyproject.toml $(VENV)/.stamp-system
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q -e '.[test]'
+	$(PIP) install -q torch==$(TORCH) torchvision==$(TORCHVISION)
+	$(PIP) install -q -e '.[test,data]'
 	$(PIP) install -q --no-deps pyrender==0.1.45 imagecorruptions==1.1.2
 	$(PIP) install -q freetype-py imageio 'networkx>=3.2' 'pyglet<2' six
 	@touch $@

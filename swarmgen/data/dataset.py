@@ -1,0 +1,258 @@
+"""SwarmDataset: one sample = one frame of the whole swarm, as a PyG ``Data`` graph.
+
+    from swarmgen.data import SwarmDataset, TrainPolicy
+    ds = SwarmDataset("data/nh16", split="train", threshold=25.0, corruption=TrainPolicy())
+    loader = torch_geometric.loader.DataLoader(ds, batch_size=4, num_workers=2, shuffle=True)
+
+Keys of every sample (N drones, H x W pixels; node-level tensors have N first, so
+PyG's ``Batch`` concatenates them into one block-diagonal graph of B*N nodes):
+
+    images            (N, 3, H, W)  float32 normalised (default ImageNet mean/std), or
+                                    uint8 with ``dtype="uint8"`` (normalise on the device
+                                    with :func:`normalize`)
+    depth             (N, 1, H, W)  float32 metres, 0 where invalid
+    depth_valid       (N, 1, H, W)  bool (rendered surface and, if set, depth <= depth_cap)
+    segmentation      (N, H, W)     int64 class ids
+    instance          (N, H, W)     int64 instance ids        (with "instance" in modalities)
+    pose              (N, 4, 4)     float32 world_from_camera (OpenCV camera axes)
+    position          (N, 3)        float32 metres
+    quaternion        (N, 4)        float32 (w, x, y, z)
+    intrinsics        (N, 3, 3)     float32, scaled to the output size
+    corruption        (N,)          int64 index into ``corruption_types`` (-1 = clean)
+    intensity         (N,)          int64 1..5 (0 = clean)
+    drone             (N,)          int64 drone index in the flight
+    edge_index        (2, E)        int64, column (j, i) = message from j to i
+    edge_attr         (E, 10)       float32 pose of j in i's camera frame (see graph.py)
+    frame, time, source  (1,)       frame index, seconds, index of the dataset directory
+
+Splits are contiguous frame blocks with gaps (see splits.py); ``split="all"`` takes
+every frame (for splits by whole datasets, pass different directories).  HDF5 files
+are opened lazily in each process that reads (DataLoader workers included).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+import h5py
+import numpy as np
+import torch
+
+from ..config import ConfigError
+from ..corrupt import corrupt_view, get as get_corruption
+from ..store import ShardError, load_manifest, shard_name, variant_path
+from .graph import edge_features, knn_graph, radius_graph
+from .policy import EvalPolicy, TrainPolicy
+from .splits import block_splits
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+MODALITIES = ("rgb", "depth", "segmentation", "instance")
+
+
+def normalize(images: torch.Tensor, mean=IMAGENET_MEAN, std=IMAGENET_STD) -> torch.Tensor:
+    """uint8 (..., 3, H, W) -> float32 normalised, on whatever device ``images`` is."""
+    m = torch.tensor(mean, device=images.device, dtype=torch.float32).view(3, 1, 1) * 255.0
+    s = torch.tensor(std, device=images.device, dtype=torch.float32).view(3, 1, 1) * 255.0
+    return (images.float() - m) / s
+
+
+def attention_mask(batch) -> torch.Tensor:
+    """(B, N, N) bool dense mask of a batched graph: mask[b, i, j] = j sends to i."""
+    from torch_geometric.utils import to_dense_adj
+
+    adj = to_dense_adj(batch.edge_index, batch.batch)  # adj[b, src, dst]
+    return adj.transpose(1, 2).bool()
+
+
+class SwarmDataset(torch.utils.data.Dataset):
+    def __init__(self, root: str | Path | Sequence[str | Path], split: str = "train", *,
+                 fractions=(0.75, 0.15, 0.10), block: int = 50, gap: int = 2, split_seed: int = 0,
+                 frames: Sequence[int] | None = None, stride: int = 1,
+                 modalities: Sequence[str] = ("rgb", "depth", "segmentation"),
+                 size: tuple[int, int] | None = None, drones: Sequence[int] | None = None,
+                 depth_cap: float | None = None, graph: str = "radius", threshold: float = 25.0,
+                 k: int = 4, self_loops: bool = False, corruption: TrainPolicy | EvalPolicy | None = None,
+                 variants: str = "stored", dtype: str = "float", mean=IMAGENET_MEAN, std=IMAGENET_STD):
+        roots = [root] if isinstance(root, (str, Path)) else list(root)
+        self.roots = [Path(r) for r in roots]
+        bad = sorted(set(modalities) - set(MODALITIES))
+        if bad:
+            raise ConfigError(f"unknown modality {bad[0]!r}; valid: {', '.join(MODALITIES)}")
+        if split not in ("train", "val", "test", "all"):
+            raise ConfigError(f"split must be train, val, test or all, got {split!r}")
+        if graph not in ("radius", "knn"):
+            raise ConfigError(f"graph must be 'radius' or 'knn', got {graph!r}")
+        if variants not in ("stored", "on_the_fly"):
+            raise ConfigError(f"variants must be 'stored' or 'on_the_fly', got {variants!r}")
+        if dtype not in ("float", "uint8"):
+            raise ConfigError(f"dtype must be 'float' or 'uint8', got {dtype!r}")
+        self.manifests = [load_manifest(r) for r in self.roots]
+        for r, m in zip(self.roots, self.manifests):
+            missing = [i for i in range(m.n_shards) if i not in m.shards]
+            if missing:
+                raise ShardError(f"{r / shard_name(missing[0])}: shard not rendered; finish `swarmgen render {r}`")
+        self.modalities = tuple(modalities)
+        self.size, self.depth_cap = size, depth_cap
+        self.graph, self.threshold, self.k, self.self_loops = graph, threshold, k, self_loops
+        self.corruption, self.variants, self.dtype = corruption, variants, dtype
+        self.mean, self.std = mean, std
+        n_drones = self.manifests[0].n_drones
+        self.drones = np.arange(n_drones) if drones is None else np.asarray(drones, np.int64)
+        if any(m.n_drones != n_drones for m in self.manifests) and drones is not None:
+            raise ConfigError("drones= needs datasets with equal drone counts")
+        if self.drones.size and (self.drones.min() < 0 or self.drones.max() >= n_drones):
+            raise ConfigError(f"drones: indices must be in 0..{n_drones - 1}")
+        self.corruption_types = tuple(corruption.types) if corruption is not None else ()
+        for t in self.corruption_types:
+            get_corruption(t)
+        index = []
+        for s, m in enumerate(self.manifests):
+            if frames is not None:
+                chosen = np.asarray(frames, np.int64)
+            elif split == "all":
+                chosen = np.arange(m.n_frames)
+            else:
+                chosen = block_splits(m.n_frames, fractions, block, gap, split_seed)[split]
+            index += [(s, int(f)) for f in chosen[::stride]]
+        self.index = index
+        self._epoch = torch.zeros(1, dtype=torch.int64).share_memory_()  # seen by workers
+        self._files: dict[str, h5py.File] = {}
+        self._pid = None
+
+    # --- bookkeeping -----------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def set_epoch(self, epoch: int) -> None:
+        """Select the training corruptions of ``epoch`` (call before iterating, as for
+        DistributedSampler; works with persistent workers)."""
+        self._epoch[0] = int(epoch)
+
+    def _file(self, path: Path) -> h5py.File:
+        if self._pid != os.getpid():  # a fresh (worker) process: never share HDF5 handles
+            self._files, self._pid = {}, os.getpid()
+        key = str(path)
+        if key not in self._files:
+            import hdf5plugin  # noqa: F401  (blosc filter)
+
+            try:
+                self._files[key] = h5py.File(path, "r")
+            except FileNotFoundError:
+                raise ShardError(f"{path}: missing; rerun the command that makes it "
+                                 "(`swarmgen render` / `swarmgen corrupt`)") from None
+            except OSError:
+                raise ShardError(f"{path}: not a readable HDF5 file (truncated or foreign); delete it "
+                                 "and rerun the command that makes it") from None
+        return self._files[key]
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_files"], state["_pid"] = {}, None  # handles never cross processes
+        return state
+
+    # --- one sample ---------------------------------------------------------------------
+    def __getitem__(self, idx: int):
+        from torch_geometric.data import Data
+
+        s, frame = self.index[idx]
+        root, m = self.roots[s], self.manifests[s]
+        shard, local = divmod(frame, m.frames_per_shard)
+        f = self._file(root / m.shards[shard]["file"])
+        d = self.drones
+        read = lambda name: f[name][local][d]  # noqa: E731  (one frame, chosen drones)
+        try:
+            pose = read("world_from_camera")
+            K = f["intrinsics"][()].astype(np.float64)
+            out = {"pose": pose, "position": read("position"), "quaternion": read("quaternion")}
+            rgb = read("rgb") if "rgb" in self.modalities else None
+            depth = read("depth") if "depth" in self.modalities else None
+            seg = read("segmentation") if "segmentation" in self.modalities else None
+            inst = read("instance") if "instance" in self.modalities else None
+            t = float(f["time"][local])
+        except (OSError, KeyError) as e:
+            raise ShardError(f"{f.filename}: unreadable ({e}); delete it and rerun `swarmgen render`") from None
+
+        kind, level = self._assignment(len(d), frame)
+        if rgb is not None and (kind >= 0).any():
+            rgb = rgb.copy()
+            for n in np.flatnonzero(kind >= 0):
+                rgb[n] = self._variant(root, m, shard, local, frame, int(d[n]), rgb[n],
+                                       self.corruption_types[kind[n]], int(level[n]))
+
+        H, W = (rgb if rgb is not None else depth if depth is not None else seg).shape[1:3]
+        if self.size is not None and (H, W) != tuple(self.size):
+            rgb, depth, seg, inst, K = self._resize(rgb, depth, seg, inst, K, (H, W))
+        out["intrinsics"] = np.repeat(K[None], len(d), 0)
+        sample = {k: torch.from_numpy(np.ascontiguousarray(v, np.float32)) for k, v in out.items()}
+        if rgb is not None:
+            img = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2)  # (N, 3, H, W) uint8
+            sample["images"] = img.contiguous() if self.dtype == "uint8" else normalize(img, self.mean, self.std)
+        if depth is not None:
+            valid = depth > 0
+            if self.depth_cap is not None:
+                valid &= depth <= self.depth_cap
+            sample["depth"] = torch.from_numpy(np.where(valid, depth, 0).astype(np.float32))[:, None]
+            sample["depth_valid"] = torch.from_numpy(valid)[:, None]
+        if seg is not None:
+            sample["segmentation"] = torch.from_numpy(seg.astype(np.int64))
+        if inst is not None:
+            sample["instance"] = torch.from_numpy(inst.astype(np.int64))
+        ei = (radius_graph(out["position"], self.threshold, self.self_loops) if self.graph == "radius"
+              else knn_graph(out["position"], self.k, self.self_loops))
+        sample["edge_index"] = torch.from_numpy(ei)
+        sample["edge_attr"] = torch.from_numpy(edge_features(pose, ei))
+        sample["corruption"] = torch.from_numpy(kind)
+        sample["intensity"] = torch.from_numpy(level)
+        sample["drone"] = torch.from_numpy(d.copy())
+        sample["frame"] = torch.tensor([frame])
+        sample["time"] = torch.tensor([t], dtype=torch.float64)
+        sample["source"] = torch.tensor([s])
+        return Data(num_nodes=len(d), **sample)
+
+    def _assignment(self, n: int, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        if self.corruption is None:
+            return np.full(n, -1, np.int64), np.zeros(n, np.int64)
+        return self.corruption.assign(n, frame, int(self._epoch[0]))
+
+    def _variant(self, root, m, shard, local, frame, drone, clean, name, level) -> np.ndarray:
+        if self.variants == "on_the_fly":
+            if get_corruption(name).needs_context:
+                raise ConfigError(f"{name} cannot be computed on the fly by the loader; "
+                                  f"store it with `swarmgen corrupt {root} --types {name}`")
+            return corrupt_view(clean, name, level, m.seed, frame, drone)[0]
+        key = f"{name}/{level}"
+        rec = m.variants.get(key, {}).get("shards", {}).get(shard)
+        path = variant_path(root, name, level, shard)
+        if rec is None:
+            raise ShardError(f"{path}: variant {key} of shard {shard} is not stored; run "
+                             f"`swarmgen corrupt {root} --types {name} --intensities {level}` "
+                             "or use variants='on_the_fly'")
+        return self._file(path)["rgb"][local, drone]
+
+    def _resize(self, rgb, depth, seg, inst, K, hw):
+        import cv2
+
+        (H, W), (h, w) = hw, self.size
+        sx, sy = w / W, h / H
+
+        def each(a, interp):
+            return np.stack([cv2.resize(x, (w, h), interpolation=interp) for x in a])
+
+        area = cv2.INTER_AREA if sx < 1 and sy < 1 else cv2.INTER_LINEAR
+        rgb = each(rgb, area) if rgb is not None else None
+        seg = each(seg, cv2.INTER_NEAREST) if seg is not None else None
+        inst = each(inst.astype(np.int32), cv2.INTER_NEAREST) if inst is not None else None
+        if depth is not None:  # average valid depths only; a pixel is valid if most of it was
+            valid = (depth > 0).astype(np.float32)
+            num, den = each(depth * valid, area), each(valid, area)
+            depth = np.where(den > 0.5, num / np.maximum(den, 1e-6), 0).astype(np.float32)
+        K = K.copy()
+        # pixel centres at integer coordinates: u' + 0.5 = (u + 0.5) * sx
+        K[0, 0] *= sx
+        K[1, 1] *= sy
+        K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
+        K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
+        return rgb, depth, seg, inst, K
