@@ -36,6 +36,7 @@ import os
 from pathlib import Path
 from typing import Sequence
 
+import cv2
 import h5py
 import numpy as np
 import torch
@@ -119,6 +120,8 @@ class SwarmDataset(torch.utils.data.Dataset):
             index += [(s, int(f)) for f in chosen[::stride]]
         self.index = index
         self._epoch = torch.zeros(1, dtype=torch.int64).share_memory_()  # seen by workers
+        self._mean = torch.tensor(mean, dtype=torch.float32).view(3, 1, 1) * 255.0
+        self._inv_std = 1.0 / (torch.tensor(std, dtype=torch.float32).view(3, 1, 1) * 255.0)
         self._files: dict[str, h5py.File] = {}
         self._pid = None
 
@@ -188,8 +191,10 @@ class SwarmDataset(torch.utils.data.Dataset):
         out["intrinsics"] = np.repeat(K[None], len(d), 0)
         sample = {k: torch.from_numpy(np.ascontiguousarray(v, np.float32)) for k, v in out.items()}
         if rgb is not None:
-            img = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2)  # (N, 3, H, W) uint8
-            sample["images"] = img.contiguous() if self.dtype == "uint8" else normalize(img, self.mean, self.std)
+            img = torch.from_numpy(np.ascontiguousarray(rgb.transpose(0, 3, 1, 2)))  # uint8 (N, 3, H, W)
+            if self.dtype == "float":  # transposing the uint8 bytes first, then in-place ops:
+                img = img.float().sub_(self._mean).mul_(self._inv_std)  # ~4x faster than on a view
+            sample["images"] = img
         if depth is not None:
             valid = depth > 0
             if self.depth_cap is not None:
@@ -233,8 +238,6 @@ class SwarmDataset(torch.utils.data.Dataset):
         return self._file(path)["rgb"][local, drone]
 
     def _resize(self, rgb, depth, seg, inst, K, hw):
-        import cv2
-
         (H, W), (h, w) = hw, self.size
         sx, sy = w / W, h / H
 
