@@ -26,6 +26,7 @@ from ..config import DatasetConfig, rng_for, to_dict, to_json
 from .pool import run_tasks
 from .progress import progress_bar
 from ..store import (
+    ShardReader,
     clean_stale_temps,
     config_hash,
     ShardData,
@@ -129,6 +130,29 @@ def render_shard_data(cfg: DatasetConfig, index: int, progress=None) -> ShardDat
                      attrs=shard_attrs(cfg, index, start, stop))
 
 
+def _adopt(cfg: DatasetConfig, out: Path, index: int) -> bool:
+    """Record an existing shard file if it is complete and made by this config.
+
+    A file only ever appears under its final name complete (atomic rename), so a
+    process killed between the rename and the manifest update leaves a good shard
+    that a rerun can record instead of rendering again.
+    """
+    path = out / shard_name(index)
+    if not path.exists():
+        return False
+    try:
+        with ShardReader(path) as r:
+            a = r.attrs
+            ok = (a["config"] == to_json(cfg) and a["shard_index"] == index
+                  and (a["frame_start"], a["frame_stop"]) == shard_frames(cfg.trajectory.frames,
+                                                                           cfg.render.frames_per_shard, index))
+    except Exception:  # unreadable or foreign: render it again (the rename replaces it)
+        return False
+    if ok:
+        record_shard(out, index, path)
+    return ok
+
+
 def render_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progress=None) -> bool:
     """Render shard ``index`` into ``out`` and record it; False if another process
     holds its claim (it is being rendered elsewhere)."""
@@ -146,6 +170,8 @@ def render_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progres
             raise SwarmgenError(f"{out} holds a dataset with a different config; render_shard needs the "
                                 "config the dataset was created with")
         if index not in missing_shards(out):  # finished by someone else meanwhile
+            return True
+        if _adopt(cfg, out, index):  # written completely, but killed before it was recorded
             return True
         data = render_shard_data(cfg, index, progress)
         path = write_shard(out / shard_name(index), data, cfg.render.compression)

@@ -173,7 +173,8 @@ def test_gaussian_noise_std(severity):
 
 @pytest.fixture(scope="module")
 def ref():
-    ic = pytest.importorskip("imagecorruptions")
+    import imagecorruptions as ic  # a required test dependency (Makefile): fail, never skip
+
     return ic
 
 

@@ -159,3 +159,22 @@ def test_a_dataset_with_no_finished_shard_may_be_restarted_with_a_new_config(tmp
     init_dataset(tmp_path / "d", {"old": 1}, cfg.seed, 6, 4, 2)  # e.g. a run that failed at once
     render_dataset(cfg, tmp_path / "d", progress=False)
     assert verify_shards(tmp_path / "d") == []
+
+
+def test_a_shard_written_but_not_recorded_is_adopted_not_rendered_again(tmp_path):
+    """Killed between the atomic rename and the manifest update: the rerun records the
+    complete file instead of rendering it again; a foreign file there is replaced."""
+    from swarmgen.pipeline.render import identity
+    from swarmgen.store import init_dataset, write_shard
+
+    cfg = small_config()
+    out = tmp_path / "d"
+    init_dataset(out, identity(cfg), cfg.seed, 6, 4, 2)
+    good = write_shard(out / shard_name(1), render_shard_data(cfg, 1), cfg.render.compression)
+    (out / shard_name(2)).write_bytes(b"not a shard")
+    stamp = good.stat().st_mtime_ns
+    summary = render_dataset(cfg, out, progress=False)
+    assert summary.views == 4 * 4  # shards 0 and 2 rendered, 1 adopted
+    assert good.stat().st_mtime_ns == stamp
+    assert verify_shards(out) == []
+    read_shard(out / shard_name(2))
