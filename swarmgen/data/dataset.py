@@ -12,7 +12,7 @@ PyG's ``Batch`` concatenates them into one block-diagonal graph of B*N nodes):
                                     with :func:`normalize`)
     depth             (N, 1, H, W)  float32 metres, 0 where invalid
     depth_valid       (N, 1, H, W)  bool (rendered surface and, if set, depth <= depth_cap)
-    segmentation      (N, H, W)     int64 class ids
+    segmentation      (N, H, W)     int64 class ids (uint8 with ``dtype="uint8"``)
     instance          (N, H, W)     int64 instance ids        (with "instance" in modalities)
     pose              (N, 4, 4)     float32 world_from_camera (OpenCV camera axes)
     position          (N, 3)        float32 metres
@@ -40,6 +40,9 @@ import cv2
 import h5py
 import numpy as np
 import torch
+# imported here, not lazily: importing torch_geometric (which pulls in triton through
+# torch._dynamo) after Mesa's software GL was used in this process segfaults
+from torch_geometric.data import Data
 
 from ..config import ConfigError
 from ..corrupt import corrupt_view, get as get_corruption
@@ -134,7 +137,8 @@ class SwarmDataset(torch.utils.data.Dataset):
         DistributedSampler; works with persistent workers)."""
         self._epoch[0] = int(epoch)
 
-    def _file(self, path: Path) -> h5py.File:
+    def _file(self, path: Path, expect: dict | None = None) -> h5py.File:
+        """Open ``path`` once per process; ``expect`` = attributes it must have."""
         if self._pid != os.getpid():  # a fresh (worker) process: never share HDF5 handles
             self._files, self._pid = {}, os.getpid()
         key = str(path)
@@ -149,7 +153,30 @@ class SwarmDataset(torch.utils.data.Dataset):
             except OSError:
                 raise ShardError(f"{path}: not a readable HDF5 file (truncated or foreign); delete it "
                                  "and rerun the command that makes it") from None
+            attrs = self._files[key].attrs
+            for k, v in (expect or {}).items():
+                if k == "config":  # compare what decides the arrays: seed, scene, trajectory
+                    import json
+
+                    try:
+                        cfg = json.loads(attrs.get("config", "{}"))
+                    except ValueError:
+                        cfg = {}
+                    got = {n: cfg.get(n) for n in v}
+                else:
+                    got = attrs.get(k)
+                    got = got.item() if hasattr(got, "item") else got
+                if got != v:
+                    self._files.pop(key).close()
+                    what = k if k == "config" else f"{k} = {got!r}, expected {v!r}"
+                    raise ShardError(f"{path}: belongs to another dataset or shard ({what} differs); "
+                                     "delete it and rerun the command that makes it")
         return self._files[key]
+
+    def _shard_expect(self, m, shard: int) -> dict:
+        rec = m.shards[shard]
+        return {"shard_index": shard, "frame_start": rec["frame_start"], "frame_stop": rec["frame_stop"],
+                "seed": m.seed, "config": {k: m.config.get(k) for k in ("seed", "scene", "trajectory")}}
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -158,14 +185,15 @@ class SwarmDataset(torch.utils.data.Dataset):
 
     # --- one sample ---------------------------------------------------------------------
     def __getitem__(self, idx: int):
-        from torch_geometric.data import Data
-
         s, frame = self.index[idx]
         root, m = self.roots[s], self.manifests[s]
         shard, local = divmod(frame, m.frames_per_shard)
-        f = self._file(root / m.shards[shard]["file"])
+        f = self._file(root / m.shards[shard]["file"], self._shard_expect(m, shard))
         d = self.drones
-        read = lambda name: f[name][local][d]  # noqa: E731  (one frame, chosen drones)
+        every = len(d) == m.n_drones and bool(np.all(d == np.arange(m.n_drones)))
+
+        def read(name):  # one frame, chosen drones (no copy when all are chosen)
+            return f[name][local] if every else f[name][local][d]
         try:
             pose = read("world_from_camera")
             K = f["intrinsics"][()].astype(np.float64)
@@ -199,10 +227,11 @@ class SwarmDataset(torch.utils.data.Dataset):
             valid = depth > 0
             if self.depth_cap is not None:
                 valid &= depth <= self.depth_cap
-            sample["depth"] = torch.from_numpy(np.where(valid, depth, 0).astype(np.float32))[:, None]
+                depth = np.where(valid, depth, np.float32(0))
+            sample["depth"] = torch.from_numpy(np.ascontiguousarray(depth, np.float32))[:, None]
             sample["depth_valid"] = torch.from_numpy(valid)[:, None]
-        if seg is not None:
-            sample["segmentation"] = torch.from_numpy(seg.astype(np.int64))
+        if seg is not None:  # raw bytes in uint8 mode (cast on the device), else int64
+            sample["segmentation"] = torch.from_numpy(seg if self.dtype == "uint8" else seg.astype(np.int64))
         if inst is not None:
             sample["instance"] = torch.from_numpy(inst.astype(np.int64))
         ei = (radius_graph(out["position"], self.threshold, self.self_loops) if self.graph == "radius"
@@ -235,7 +264,13 @@ class SwarmDataset(torch.utils.data.Dataset):
             raise ShardError(f"{path}: variant {key} of shard {shard} is not stored; run "
                              f"`swarmgen corrupt {root} --types {name} --intensities {level}` "
                              "or use variants='on_the_fly'")
-        return self._file(path)["rgb"][local, drone]
+        expect = {"corruption": name, "intensity": level, "shard_index": shard,
+                  "source_sha256": m.shards[shard]["sha256"]}
+        try:
+            return self._file(path, expect)["rgb"][local, drone]
+        except (OSError, KeyError, IndexError) as e:
+            raise ShardError(f"{path}: unreadable variant file ({e}); delete it and rerun "
+                             f"`swarmgen corrupt {root} --types {name} --intensities {level}`") from None
 
     def _resize(self, rgb, depth, seg, inst, K, hw):
         (H, W), (h, w) = hw, self.size
@@ -246,8 +281,10 @@ class SwarmDataset(torch.utils.data.Dataset):
 
         area = cv2.INTER_AREA if sx < 1 and sy < 1 else cv2.INTER_LINEAR
         rgb = each(rgb, area) if rgb is not None else None
-        seg = each(seg, cv2.INTER_NEAREST) if seg is not None else None
-        inst = each(inst.astype(np.int32), cv2.INTER_NEAREST) if inst is not None else None
+        # NEAREST_EXACT samples the source pixel under the output pixel's centre (plain
+        # NEAREST takes the top-left one, shifting labels against RGB, depth and K)
+        seg = each(seg, cv2.INTER_NEAREST_EXACT) if seg is not None else None
+        inst = each(inst.astype(np.int32), cv2.INTER_NEAREST_EXACT) if inst is not None else None
         if depth is not None:  # average valid depths only; a pixel is valid if most of it was
             valid = (depth > 0).astype(np.float32)
             num, den = each(depth * valid, area), each(valid, area)

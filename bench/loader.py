@@ -1,0 +1,183 @@
+"""SwarmDataset throughput beside the raw h5py read rate of the same bytes.
+
+Usage::
+
+    .venv/bin/python bench/loader.py [--data DIR] [--samples 200] [--rounds 3] [--workers 0 1 2]
+
+``--data`` defaults to ``data/nh16`` when it exists; otherwise a 16-drone 224 x 224
+dataset of ``--frames`` (100) frames is rendered into a temporary directory first
+(``swarmgen render`` in a subprocess; deleted at the end).
+
+Measured, for the same fixed list of ``--samples`` frames (a seeded shuffle of the
+dataset's frames, cycled if it has fewer; every measurement reads the same frames):
+
+* ``raw``: one process opens the shard files with h5py and reads
+  ``rgb``, ``depth`` and ``segmentation`` of each frame (``f[name][local]``: HDF5
+  chunk read + filter decode, nothing else);
+* ``loader``: ``torch_geometric.loader.DataLoader(SwarmDataset(..., split="all",
+  modalities=("rgb", "depth", "segmentation")), batch_size=4)`` (graph built, radius
+  25 m) with ``num_workers`` 0, 1, 2 (persistent workers), for ``dtype="float"``
+  (normalised float32 images) and ``dtype="uint8"`` (normalise on the device).
+
+Round 0 warms the page cache and the workers and is discarded; then ``--rounds``
+rounds run every measurement once, in an order rotated each round (interleaved, so
+machine noise hits all alike).  The table gives the median samples/s (one sample =
+one frame of all drones), images/s (samples x drones) and raw/loader = raw rate /
+loader rate (1.0 = no overhead over reading the bytes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+# PyG imports torch._dynamo and triton; loading triton's LLVM after Mesa's llvmpipe
+# (a render in this process) segfaults, so import it first (we also render in a
+# subprocess).
+import torch_geometric.loader  # noqa: E402,F401
+import h5py  # noqa: E402
+import hdf5plugin  # noqa: E402,F401  (blosc filter)
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from swarmgen.data import SwarmDataset  # noqa: E402
+from swarmgen.store import load_manifest  # noqa: E402
+
+MODALITIES = ("rgb", "depth", "segmentation")
+
+
+def ensure_data(args) -> tuple[Path, Path | None]:
+    """(dataset dir, temporary dir to delete or None)."""
+    if args.data is not None:
+        return args.data, None
+    default = ROOT / "data" / "nh16"
+    if (default / "manifest.json").exists():
+        return default, None
+    tmp = Path(tempfile.mkdtemp(prefix="swarmgen-bench-loader-"))
+    out = tmp / "nh16"
+    cmd = [sys.executable, "-m", "swarmgen.cli.main", "render", "--out", str(out), "--drones", "16",
+           "--frames", str(args.frames), "--width", "224", "--height", "224", "--workers", "2", "--no-progress"]
+    print(f"rendering {args.frames} frames x 16 drones at 224x224 into {out} ...", flush=True)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, cwd=ROOT, check=True)
+    print(f"  done in {time.perf_counter() - t0:.0f} s", flush=True)
+    return out, tmp
+
+
+def frame_list(root: Path, samples: int, seed: int = 0) -> list[int]:
+    n = load_manifest(root).n_frames
+    order = np.random.default_rng(seed).permutation(n)
+    return [int(order[i % n]) for i in range(samples)]
+
+
+class Raw:
+    """h5py reads of rgb, depth, segmentation of each frame; files opened once."""
+
+    def __init__(self, root: Path):
+        self.root, self.m = root, load_manifest(root)
+        self.files: dict[int, h5py.File] = {}
+
+    def run(self, frames: list[int]) -> tuple[int, int]:
+        nbytes = 0
+        for frame in frames:
+            shard, local = divmod(frame, self.m.frames_per_shard)
+            f = self.files.get(shard)
+            if f is None:
+                f = self.files[shard] = h5py.File(self.root / self.m.shards[shard]["file"], "r")
+            for name in MODALITIES:
+                nbytes += f[name][local].nbytes
+        return len(frames), nbytes
+
+    def close(self):
+        for f in self.files.values():
+            f.close()
+
+
+class Loader:
+    def __init__(self, root: Path, frames: list[int], dtype: str, workers: int, batch_size: int):
+        self.ds = SwarmDataset(root, split="all", frames=frames, modalities=MODALITIES, dtype=dtype)
+        self.loader = torch_geometric.loader.DataLoader(
+            self.ds, batch_size=batch_size, shuffle=False, num_workers=workers,
+            persistent_workers=workers > 0)
+        self.n_drones = len(self.ds.drones)
+
+    def run(self, frames) -> tuple[int, int]:
+        n = 0
+        for batch in self.loader:
+            n += batch.num_graphs
+            assert batch.images.shape[0] == batch.num_graphs * self.n_drones
+            assert batch.edge_index.shape[0] == 2
+        return n, 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=None, help="dataset directory (default data/nh16 or render one)")
+    ap.add_argument("--frames", type=int, default=100, help="frames to render when no dataset is given")
+    ap.add_argument("--samples", type=int, default=200, help="samples per measurement (>= 200 recommended)")
+    ap.add_argument("--rounds", type=int, default=3, help="timed interleaved rounds (median reported)")
+    ap.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--batch-size", type=int, default=4)
+    args = ap.parse_args(argv)
+
+    root, tmp = ensure_data(args)
+    try:
+        m = load_manifest(root)
+        frames = frame_list(root, args.samples)
+        cfg = m.config
+        cam = cfg["trajectory"]["camera"]
+        stored = sum(r["bytes"] for r in m.shards.values()) / m.n_frames
+        decoded = m.n_drones * cam["height"] * cam["width"] * (3 + 4 + 1)
+        print(f"data {root}: {m.n_drones} drones, {cam['width']}x{cam['height']}, {m.n_frames} frames, "
+              f"compression {cfg['render'].get('compression', '?')}; {stored / 1e6:.2f} MB/frame on disk, "
+              f"{decoded / 1e6:.2f} MB/frame of rgb+depth+segmentation decoded")
+        print(f"{os.cpu_count()} CPUs, torch {torch.__version__} ({torch.get_num_threads()} threads), "
+              f"{args.samples} samples per measurement, batch {args.batch_size}, "
+              f"1 warm-up + {args.rounds} interleaved rounds", flush=True)
+
+        runs: dict[tuple, object] = {("raw", "-", "-"): Raw(root)}
+        for dtype in ("float", "uint8"):
+            for w in args.workers:
+                runs[("loader", dtype, w)] = Loader(root, frames, dtype, w, args.batch_size)
+        times: dict[tuple, list[float]] = {k: [] for k in runs}
+        keys = list(runs)
+        for rnd in range(args.rounds + 1):
+            order = keys[rnd % len(keys):] + keys[:rnd % len(keys)]
+            for key in order:
+                t0 = time.perf_counter()
+                n, _ = runs[key].run(frames)
+                dt = time.perf_counter() - t0
+                assert n == len(frames), (key, n)
+                if rnd > 0:
+                    times[key].append(len(frames) / dt)
+            print(f"  round {rnd}{' (warm-up)' if rnd == 0 else ''} done", flush=True)
+        runs[("raw", "-", "-")].close()
+
+        rate = {k: statistics.median(v) for k, v in times.items()}
+        raw = rate[("raw", "-", "-")]
+        print()
+        print("| path | dtype | workers | samples/s | images/s | raw/loader | min..max samples/s |")
+        print("|---|---|---|---|---|---|---|")
+        for key in keys:
+            what = "raw h5py read (rgb+depth+seg), 1 process" if key[0] == "raw" else "SwarmDataset + PyG DataLoader"
+            lo, hi = min(times[key]), max(times[key])
+            print(f"| {what} | {key[1]} | {key[2]} | {rate[key]:.1f} | {rate[key] * m.n_drones:.0f} | "
+                  f"{raw / rate[key]:.2f} | {lo:.1f}..{hi:.1f} |")
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
