@@ -110,7 +110,7 @@ def main() -> None:
           f"{args.width}x{args.height}; shadows={args.shadows}; msaa={args.msaa}; "
           f"gl={os.environ.get('SWARMGEN_GL')}; {args.views} views in {args.rounds} rounds; "
           f"{os.cpu_count()} CPUs")
-    print(f"setup: " + ", ".join(f"{n} {t_init[n]:.1f} s" for n in BACKENDS))
+    print("setup: " + ", ".join(f"{n} {t_init[n]:.1f} s" for n in BACKENDS))
     print(f"{'':10s}{'view/s':>10s}{'raw/s':>10s}   rounds (view)")
     for name in BACKENDS:
         rounds = " ".join(f"{x:.1f}" for x in rates[name, "view"])

@@ -12,11 +12,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from swarmgen.config import (
     CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig,
-    TrajectoryConfig, from_dict, to_dict,
+    TrajectoryConfig, from_dict,
 )
 from swarmgen.flight import plan_flight
 from swarmgen.config import rng_for

@@ -2,7 +2,6 @@
 
 import hashlib
 import json
-import sys
 import multiprocessing
 from pathlib import Path
 
