@@ -1,7 +1,7 @@
 """Crash-safe file writing and per-directory locking.
 
 * :func:`atomic_write` -- a file appears under its final name only when complete: the
-  body writes a temporary sibling ``.{name}.tmp-{pid}-{random}``, which is fsynced and
+  body writes a temporary sibling ``.{name}.tmp-{pid}-{random}.{host}``, which is fsynced and
   ``os.replace``-d onto the final name on clean exit and removed on exception.  A process
   killed mid-write leaves only the temporary file, which :func:`clean_stale_temps`
   removes later.
@@ -25,7 +25,16 @@ from typing import Iterator
 from swarmgen.config.base import SwarmgenError
 
 LOCK_NAME = ".swarmgen.lock"
-_TEMP_RE = re.compile(r"^\.(?P<final>.+)\.tmp-(?P<pid>\d+)-(?P<rand>[0-9a-f]+)$")
+_TEMP_RE = re.compile(r"^\.(?P<final>.+)\.tmp-(?P<pid>\d+)-(?P<rand>[0-9a-f]+)(\.(?P<host>[0-9a-f]{8}))?$")
+
+
+def _host_tag() -> str:
+    """8 hex digits naming this machine: a pid means nothing on another host, so temp
+    files on shared storage are judged stale only by the host that wrote them."""
+    import socket
+    import zlib
+
+    return f"{zlib.crc32(socket.gethostname().encode()):08x}"
 
 
 class DatasetLockedError(SwarmgenError):
@@ -41,9 +50,9 @@ def _fsync_dir(directory: Path) -> None:
 
 
 def temp_path_for(final_path: str | os.PathLike) -> Path:
-    """A fresh temporary sibling of ``final_path``: ``.{name}.tmp-{pid}-{8 hex}``."""
+    """A fresh temporary sibling of ``final_path``: ``.{name}.tmp-{pid}-{8 hex}.{host tag}``."""
     final = Path(final_path)
-    return final.with_name(f".{final.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
+    return final.with_name(f".{final.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}.{_host_tag()}")
 
 
 @contextmanager
@@ -92,16 +101,18 @@ def _pid_alive(pid: int) -> bool:
 def clean_stale_temps(directory: str | os.PathLike) -> list[Path]:
     """Remove temp files left in ``directory`` by dead processes; return what was removed.
 
-    Only names matching :func:`atomic_write`'s pattern whose pid is no longer running on
-    this machine are touched; temps of live writers are left alone.
+    Only names matching :func:`atomic_write`'s pattern, written on this host (or with no
+    host tag), whose pid is no longer running are touched; temps of live writers and of
+    other hosts sharing the directory are left alone.
     """
     removed = []
     directory = Path(directory)
     if not directory.is_dir():
         return removed
+    here = _host_tag()
     for p in directory.iterdir():
         m = _TEMP_RE.match(p.name)
-        if m and not _pid_alive(int(m["pid"])):
+        if m and m["host"] in (None, here) and not _pid_alive(int(m["pid"])):
             try:
                 p.unlink()
                 removed.append(p)

@@ -90,9 +90,12 @@ def test_sigkill_inside_atomic_write_leaves_no_final_file(tmp_path):
     # a live writer's temp (ours) survives cleaning; the dead child's does not
     live = tmp_path / f".other.tmp-{os.getpid()}-abcd1234"
     live.write_bytes(b"")
+    # a temp written by another host on shared storage: its pid means nothing here
+    foreign = tmp_path / f".x.h5.tmp-{proc.pid}-abcd1234.0badf00d"
+    foreign.write_bytes(b"")
     (tmp_path / "unrelated.txt").write_text("keep")
     assert clean_stale_temps(tmp_path) == temps
-    assert sorted(p.name for p in tmp_path.iterdir()) == [live.name, "unrelated.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, foreign.name, "unrelated.txt"])
 
 
 def test_dirlock_in_process(tmp_path):
