@@ -14,7 +14,8 @@ Layout of ``shard-XXXXX.h5`` (F frames, N drones, H x W pixels), all datasets at
     frame_index        (F,)        int64    global frame number in the dataset
     intrinsics         (3,3)       float64  pinhole K (pixels), shared by all cameras
 
-Image datasets are chunked one frame per chunk, ``chunks=(1,N,H,W[,3])``, and
+Image datasets are chunked one view per chunk, ``chunks=(1,1,H,W[,3])`` (measured by
+bench/chunking.py: faster to decode even for whole frames, 5.7x for one drone), and
 compressed with ``none``, ``lzf`` (h5py built-in), ``gzip`` (level 1) or ``blosc``
 (lz4 + byte shuffle, from ``hdf5plugin``); small arrays are stored uncompressed.  Root
 attributes (:data:`REQUIRED_ATTRS` plus any extra JSON-able scalars) hold metadata:
@@ -218,7 +219,7 @@ def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "lz
             for name, (_, _, description) in SCHEMA.items():
                 arr = getattr(data, name)
                 if name in IMAGE_MODALITIES:
-                    ds = f.create_dataset(name, data=arr, chunks=(1,) + arr.shape[1:], **filters)
+                    ds = f.create_dataset(name, data=arr, chunks=(1, 1) + arr.shape[2:], **filters)
                 else:
                     ds = f.create_dataset(name, data=arr)
                 ds.attrs["description"] = description

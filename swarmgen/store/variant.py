@@ -2,7 +2,7 @@
 
 ``DIR/variants/<corruption>-<intensity>/shard-00000.h5`` holds
 
-    rgb       (F, N, H, W, 3) uint8  corrupted RGB, chunked one frame per chunk
+    rgb       (F, N, H, W, 3) uint8  corrupted RGB, chunked one view per chunk
     <param>   (F, N) float64         each parameter drawn per view (e.g. ``angle``, degrees)
 
 and root attributes ``format_version``, ``corruption``, ``intensity``, ``seed``,
@@ -53,7 +53,7 @@ def write_variant(path: str | os.PathLike, data: VariantData, compression: str =
     filters = _filter_kwargs(compression)
     with atomic_write(path) as tmp:
         with h5py.File(tmp, "w") as f:
-            f.create_dataset("rgb", data=data.rgb, chunks=(1,) + data.rgb.shape[1:], **filters)
+            f.create_dataset("rgb", data=data.rgb, chunks=(1, 1) + data.rgb.shape[2:], **filters)
             for k, v in data.params.items():
                 f.create_dataset(k, data=np.asarray(v, np.float64))
             for k, v in data.attrs.items():

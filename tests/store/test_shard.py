@@ -68,7 +68,7 @@ def test_round_trip_bit_for_bit(tmp_path, compression):
     assert_bitwise_equal(data, back)
     assert back.modalities == IMAGE_MODALITIES and back.image_size == (6, 8) and back.n_drones == 2
     with h5py.File(path) as f:
-        assert f["rgb"].chunks == (1, 2, 6, 8, 3) and f["depth"].chunks == (1, 2, 6, 8)
+        assert f["rgb"].chunks == (1, 1, 6, 8, 3) and f["depth"].chunks == (1, 1, 6, 8)
         expected = {"none": [], "lzf": ["lzf"], "gzip": ["gzip"], "blosc": ["32001"]}[compression]
         for name in IMAGE_MODALITIES:
             assert list(f[name]._filters) == expected, name
