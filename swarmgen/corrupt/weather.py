@@ -14,6 +14,7 @@ import math
 import cv2
 import numpy as np
 
+from .blur import line_taps
 from .registry import register, to_uint8
 
 FOG = ((1.5, 2.0), (2.0, 2.0), (2.5, 1.7), (2.5, 1.5), (3.0, 1.4))  # (strength, wibble decay)
@@ -101,17 +102,9 @@ def _centre_zoom(a: np.ndarray, z: float) -> np.ndarray:
 
 
 def line_kernel(radius: int, sigma: float, angle: float) -> tuple[np.ndarray, tuple[int, int]]:
-    """One-sided motion-blur kernel and its anchor for ``cv2.filter2D``.
-
-    Tap ``i`` (0..2*radius) samples the image ``i`` px along ``angle`` (degrees,
-    rounded to the pixel grid) with weight exp(-i^2 / 2 sigma^2), normalised."""
-    n = 2 * radius + 1
-    i = np.arange(n, dtype=np.float64)
-    wts = np.exp(-i ** 2 / (2 * sigma ** 2))
-    wts /= wts.sum()
-    a = math.radians(angle)
-    ox = np.ceil(i * math.cos(a) - 0.5).astype(int)
-    oy = np.ceil(i * math.sin(a) - 0.5).astype(int)
+    """The motion-blur line (:func:`swarmgen.corrupt.blur.line_taps`) as a dense kernel
+    and anchor for one ``cv2.filter2D`` call (the snow layer is blurred once per image)."""
+    wts, oy, ox = line_taps(radius, sigma, angle)
     x0, y0 = ox.min(), oy.min()
     k = np.zeros((oy.max() - y0 + 1, ox.max() - x0 + 1), dtype=np.float32)
     np.add.at(k, (oy - y0, ox - x0), wts)
