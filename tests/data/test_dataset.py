@@ -5,6 +5,8 @@ drones, depth_cap)."""
 
 from __future__ import annotations
 
+from tests.data._batching import assert_block_diagonal
+
 import os
 import shutil
 from pathlib import Path
@@ -24,8 +26,8 @@ from swarmgen.config import (
 )
 from swarmgen.corrupt import corrupt_view
 from swarmgen.data import (
-    IMAGENET_MEAN, IMAGENET_STD, EvalPolicy, SwarmDataset, TrainPolicy, attention_mask, block_splits,
-    dense_mask, edge_features, knn_graph, normalize, radius_graph,
+    IMAGENET_MEAN, IMAGENET_STD, EvalPolicy, SwarmDataset, TrainPolicy, block_splits,
+    edge_features, knn_graph, normalize, radius_graph,
 )
 from swarmgen.flight.camera import intrinsics
 from swarmgen.pipeline.corrupt import corrupt_dataset
@@ -180,15 +182,7 @@ def test_batches_are_block_diagonal_and_the_dense_mask_matches(root):
     for bi, batch in enumerate(batches):
         samples = [ds[4 * bi + b] for b in range(4)]
         assert batch.num_graphs == 4 and batch.images.shape == (4 * N, 3, H, W)
-        np.testing.assert_array_equal(batch.frame.numpy(), [int(s.frame) for s in samples])
-        want = torch.cat([s.edge_index + b * N for b, s in enumerate(samples)], 1)
-        torch.testing.assert_close(batch.edge_index, want)
-        torch.testing.assert_close(batch.edge_attr, torch.cat([s.edge_attr for s in samples]))
-        torch.testing.assert_close(batch.images, torch.cat([s.images for s in samples]))
-        mask = attention_mask(batch)
-        assert mask.shape == (4, N, N)
-        for b, s in enumerate(samples):
-            np.testing.assert_array_equal(mask[b].numpy(), dense_mask(s.edge_index.numpy(), N))
+        assert_block_diagonal(batch, samples, N, keys=("edge_attr", "images"))
 
 
 # --- splits -----------------------------------------------------------------------------

@@ -4,6 +4,8 @@ PyG batching offsets with the dense attention mask."""
 
 from __future__ import annotations
 
+from tests.data._batching import assert_block_diagonal
+
 import itertools
 
 import numpy as np
@@ -189,13 +191,5 @@ def test_batching_offsets_edges_by_b_times_n_and_mask_matches(use_loader):
         batch = Batch.from_data_list(samples)
     assert batch.num_graphs == 5 and batch.num_nodes == 5 * n
     np.testing.assert_array_equal(batch.batch.numpy(), np.repeat(np.arange(5), n))
-    np.testing.assert_array_equal(batch.frame.numpy(), [int(s.frame) for s in samples])
-    want = torch.cat([s.edge_index + b * n for b, s in enumerate(samples)], 1)
-    torch.testing.assert_close(batch.edge_index, want)
-    torch.testing.assert_close(batch.edge_attr, torch.cat([s.edge_attr for s in samples]))
-    torch.testing.assert_close(batch.pose, torch.cat([s.pose for s in samples]))
-    mask = attention_mask(batch)
-    assert mask.shape == (5, n, n) and mask.dtype == torch.bool
-    for b, s in enumerate(samples):
-        np.testing.assert_array_equal(mask[b].numpy(), dense_mask(s.edge_index.numpy(), n), err_msg=str(b))
-    assert not mask[1].any()
+    assert_block_diagonal(batch, samples, n, keys=("edge_attr", "pose"))
+    assert not attention_mask(batch)[1].any()  # the sample with no edges
