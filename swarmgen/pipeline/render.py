@@ -71,13 +71,17 @@ def _scene(cfg: DatasetConfig):
     return _CACHE[key]
 
 
+def _close_renderers() -> None:
+    for k in [k for k in _CACHE if k[0] == "renderer"]:
+        _CACHE.pop(k).close()
+
+
 def _renderer(cfg: DatasetConfig):
     from ..render import make_renderer
 
     key = ("renderer", to_json(cfg.scene), cfg.scene_seed, to_json(cfg.trajectory.camera), to_json(cfg.render))
     if key not in _CACHE:
-        for k in [k for k in _CACHE if k[0] == "renderer"]:  # one live GL renderer per process
-            _CACHE.pop(k).close()
+        _close_renderers()  # one live GL renderer per process
         r = cfg.render
         _CACHE[key] = make_renderer(r.backend, _scene(cfg), cfg.trajectory.camera, r.shadows, r.gl, r.msaa)
     return _CACHE[key]
@@ -227,7 +231,6 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
         total_views += (b - a) * traj.drones
     bar = progress_bar(total_views, progress)
     t0 = time.perf_counter()
-    done_views = 0
     try:
         run_tasks(render_shard, [(cfg, str(out), i) for i in todo], workers, bar, {"SWARMGEN_GL": platform})
         # shards claimed by a concurrent render: wait for their claims, then re-check
@@ -240,8 +243,7 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
         done_views = bar.n
         bar.close()
         clean_stale_temps(out)  # temp files of workers stopped mid-write (Ctrl-C, kill)
-        for k in [k for k in _CACHE if k[0] == "renderer"]:
-            _CACHE.pop(k).close()
+        _close_renderers()
     seconds = time.perf_counter() - t0
     if not missing_shards(out):  # complete: claim files are no longer needed
         for claim in out.glob(".shard-*.h5.claim"):
