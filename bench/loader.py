@@ -14,10 +14,16 @@ dataset's frames, cycled if it has fewer; every measurement reads the same frame
 * ``raw``: one process opens the shard files with h5py and reads
   ``rgb``, ``depth`` and ``segmentation`` of each frame (``f[name][local]``: HDF5
   chunk read + filter decode, nothing else);
-* ``loader``: ``torch_geometric.loader.DataLoader(SwarmDataset(..., split="all",
-  modalities=("rgb", "depth", "segmentation")), batch_size=4)`` (graph built, radius
-  25 m) with ``num_workers`` 0, 1, 2 (persistent workers), for ``dtype="float"``
-  (normalised float32 images) and ``dtype="uint8"`` (normalise on the device).
+* ``decode``: the loader's floor: the same arrays decoded by ``swarmgen.data.reader.
+  ViewReader`` (compressed chunk bytes -> c-blosc -> a reused buffer), nothing else;
+* ``loader``: ``SwarmLoader(SwarmDataset(..., split="all", modalities=("rgb", "depth",
+  "segmentation")), batch_size=4)`` (graph built, radius 25 m) with ``num_workers``
+  0, 1, 2 (persistent workers), for ``dtype="float"`` (normalised float32 images) and
+  ``dtype="uint8"`` (normalise on the device); plus PyG's own ``DataLoader`` over the
+  same dataset (it re-collates the samples) for comparison;
+* ``--step-ms S`` (default 25): the uint8 loaders again with a consumer that sleeps S
+  ms per batch, standing in for a training step that waits on a GPU: what workers buy
+  when the main process is not free to load.
 
 Round 0 warms the page cache and the workers and is discarded; then ``--rounds``
 rounds run every measurement once, in an order rotated each round (interleaved, so
@@ -50,7 +56,8 @@ import torch  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from swarmgen.data import SwarmDataset  # noqa: E402
+from swarmgen.data import SwarmDataset, SwarmLoader  # noqa: E402
+from swarmgen.data.reader import ViewReader  # noqa: E402
 from swarmgen.store import load_manifest  # noqa: E402
 
 MODALITIES = ("rgb", "depth", "segmentation")
@@ -103,13 +110,33 @@ class Raw:
             f.close()
 
 
+class Decode(Raw):
+    """ViewReader into one reused buffer per array: chunk fetch + blosc decode only."""
+
+    def run(self, frames: list[int]) -> tuple[int, int]:
+        nbytes = 0
+        for frame in frames:
+            shard, local = divmod(frame, self.m.frames_per_shard)
+            f = self.files.get(shard)
+            if f is None:
+                f = self.files[shard] = h5py.File(self.root / self.m.shards[shard]["file"], "r")
+                self.readers = {name: ViewReader(f[name]) for name in MODALITIES}
+                self.bufs = {name: np.empty(f[name].shape[1:], f[name].dtype) for name in MODALITIES}
+            for name in MODALITIES:
+                self.readers[name].read(local, None, self.bufs[name])
+                nbytes += self.bufs[name].nbytes
+        return len(frames), nbytes
+
+
 class Loader:
-    def __init__(self, root: Path, frames: list[int], dtype: str, workers: int, batch_size: int):
+    def __init__(self, root: Path, frames: list[int], dtype: str, workers: int, batch_size: int,
+                 kind: str = "swarm", step_ms: float = 0.0):
         self.ds = SwarmDataset(root, split="all", frames=frames, modalities=MODALITIES, dtype=dtype)
-        self.loader = torch_geometric.loader.DataLoader(
-            self.ds, batch_size=batch_size, shuffle=False, num_workers=workers,
-            persistent_workers=workers > 0)
+        cls = SwarmLoader if kind == "swarm" else torch_geometric.loader.DataLoader
+        self.loader = cls(self.ds, batch_size=batch_size, shuffle=False, num_workers=workers,
+                          persistent_workers=workers > 0)
         self.n_drones = len(self.ds.drones)
+        self.step = step_ms / 1000.0
 
     def run(self, frames) -> tuple[int, int]:
         n = 0
@@ -117,6 +144,8 @@ class Loader:
             n += batch.num_graphs
             assert batch.images.shape[0] == batch.num_graphs * self.n_drones
             assert batch.edge_index.shape[0] == 2
+            if self.step:
+                time.sleep(self.step)
         return n, 0
 
 
@@ -128,6 +157,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=3, help="timed interleaved rounds (median reported)")
     ap.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--batch-size", type=int, default=4)
+    ap.add_argument("--step-ms", type=float, default=25.0, help="simulated training step per batch (0 = skip)")
     args = ap.parse_args(argv)
 
     root, tmp = ensure_data(args)
@@ -145,10 +175,15 @@ def main(argv=None) -> int:
               f"{args.samples} samples per measurement, batch {args.batch_size}, "
               f"1 warm-up + {args.rounds} interleaved rounds", flush=True)
 
-        runs: dict[tuple, object] = {("raw", "-", "-"): Raw(root)}
+        runs: dict[tuple, object] = {("raw", "-", "-"): Raw(root), ("decode", "-", "-"): Decode(root)}
         for dtype in ("float", "uint8"):
             for w in args.workers:
                 runs[("loader", dtype, w)] = Loader(root, frames, dtype, w, args.batch_size)
+        runs[("pyg", "uint8", 0)] = Loader(root, frames, "uint8", 0, args.batch_size, kind="pyg")
+        if args.step_ms > 0:
+            for w in args.workers:
+                runs[("step", "uint8", w)] = Loader(root, frames, "uint8", w, args.batch_size,
+                                                    step_ms=args.step_ms)
         times: dict[tuple, list[float]] = {k: [] for k in runs}
         keys = list(runs)
         for rnd in range(args.rounds + 1):
@@ -162,6 +197,7 @@ def main(argv=None) -> int:
                     times[key].append(len(frames) / dt)
             print(f"  round {rnd}{' (warm-up)' if rnd == 0 else ''} done", flush=True)
         runs[("raw", "-", "-")].close()
+        runs[("decode", "-", "-")].close()
 
         rate = {k: statistics.median(v) for k, v in times.items()}
         raw = rate[("raw", "-", "-")]
@@ -169,10 +205,17 @@ def main(argv=None) -> int:
         print("| path | dtype | workers | samples/s | images/s | raw/loader | min..max samples/s |")
         print("|---|---|---|---|---|---|---|")
         for key in keys:
-            what = "raw h5py read (rgb+depth+seg), 1 process" if key[0] == "raw" else "SwarmDataset + PyG DataLoader"
+            what = {"raw": "raw h5py read (rgb+depth+seg), 1 process",
+                    "decode": "chunk decode only (ViewReader), 1 process",
+                    "loader": "SwarmDataset + SwarmLoader",
+                    "pyg": "SwarmDataset + torch_geometric DataLoader",
+                    "step": f"SwarmLoader, consumer busy {args.step_ms:g} ms/batch"}[key[0]]
             lo, hi = min(times[key]), max(times[key])
             print(f"| {what} | {key[1]} | {key[2]} | {rate[key]:.1f} | {rate[key] * m.n_drones:.0f} | "
                   f"{raw / rate[key]:.2f} | {lo:.1f}..{hi:.1f} |")
+        if args.step_ms > 0:
+            print(f"\n(busy-consumer rows: the ceiling is {args.batch_size} / {args.step_ms:g} ms = "
+                  f"{args.batch_size / args.step_ms * 1000:.0f} samples/s, reached only if loading overlaps the step)")
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)

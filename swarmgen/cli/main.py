@@ -20,23 +20,11 @@ from ..config import (
     load_yaml,
 )
 from ..config.render import BACKENDS, GL_PLATFORMS, SHADOW_MODES
+from .args import Parser, positive_int, seed_int
 
-
-def _int_at_least(low: int, what: str):
-    """An argparse type: an integer >= ``low``, with a one-line message otherwise."""
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a {what}, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be a {what}, got {value}")
-        return value
-    return parse
-
-
-_positive_int = _int_at_least(1, "positive integer")
-_seed = _int_at_least(0, "non-negative integer")
+# modules that add more subcommands: ``add_commands(subparsers)``; each imports its
+# heavy dependencies inside the handlers, so building the parser stays light
+COMMAND_MODULES: list = []
 
 
 def _corruption_names() -> str:
@@ -72,19 +60,12 @@ def _level_list(text: str) -> list[int]:
 def _add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in neighbourhood, "
                    "as in scenes/neighborhood.yaml)")
-    p.add_argument("--seed", type=_seed, default=0, help="dataset seed; all randomness derives from it (default 0)")
-
-
-class _Parser(argparse.ArgumentParser):
-    """Usage errors as one line (``swarmgen: error: ...``) and exit status 2."""
-
-    def error(self, message: str):
-        self.exit(2, f"swarmgen: error: {self.prog}: {message} (see {self.prog} --help)\n")
+    p.add_argument("--seed", type=seed_int, default=0, help="dataset seed; all randomness derives from it (default 0)")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="swarmgen", description="Synthetic multi-drone perception datasets.")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+    parser = Parser(prog="swarmgen", description="Synthetic multi-drone perception datasets.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
 
     r = sub.add_parser("render", help="render a swarm flight into HDF5 shards",
                        description="Render RGB, planar depth, semantic and instance ids for every drone and "
@@ -92,13 +73,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, required=True, help="dataset directory")
     _add_scene_args(r)
     r.add_argument("--trajectory", type=Path, help="trajectory YAML (default: trajectories/lissajous_grid.yaml values)")
-    r.add_argument("--drones", type=_positive_int, help="number of drones (default from the trajectory: 16)")
-    r.add_argument("--frames", type=_positive_int, help="number of frames (default from the trajectory: 1400)")
-    r.add_argument("--width", type=_positive_int, help="image width in pixels (default 224)")
-    r.add_argument("--height", type=_positive_int, help="image height in pixels (default 224)")
-    r.add_argument("--frames-per-shard", type=_positive_int, default=RenderConfig.frames_per_shard,
+    r.add_argument("--drones", type=positive_int, help="number of drones (default from the trajectory: 16)")
+    r.add_argument("--frames", type=positive_int, help="number of frames (default from the trajectory: 1400)")
+    r.add_argument("--width", type=positive_int, help="image width in pixels (default 224)")
+    r.add_argument("--height", type=positive_int, help="image height in pixels (default 224)")
+    r.add_argument("--frames-per-shard", type=positive_int, default=RenderConfig.frames_per_shard,
                    help=f"frames per shard file (default {RenderConfig.frames_per_shard})")
-    r.add_argument("--workers", type=_positive_int, default=1, help="local worker processes (default 1)")
+    r.add_argument("--workers", type=positive_int, default=1, help="local worker processes (default 1)")
     r.add_argument("--backend", choices=BACKENDS, default=RenderConfig.backend,
                    help=f"renderer (default {RenderConfig.backend})")
     r.add_argument("--gl", choices=GL_PLATFORMS, default="auto",
@@ -111,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="multisample anti-aliasing of RGB (samples per pixel; 0 = off, fastest). Depth and "
                    "ids are always single-sample")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_render)
 
     c = sub.add_parser("corrupt", help="add corrupted RGB variants (motion blur, noise, weather) to a dataset",
                        description="Write corrupted copies of every RGB view next to the shards "
@@ -120,15 +102,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated corruption names (default mb,mb+sn); valid: " + _corruption_names())
     c.add_argument("--intensities", type=_level_list, default=[1, 3, 5],
                    help="comma-separated intensities 1..5 (default 1,3,5)")
-    c.add_argument("--workers", type=_positive_int, default=1, help="local worker processes (default 1)")
+    c.add_argument("--workers", type=positive_int, default=1, help="local worker processes (default 1)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.set_defaults(func=cmd_corrupt)
 
     s = sub.add_parser("scene", help="scene tools")
-    ssub = s.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND", parser_class=_Parser)
+    ssub = s.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND", parser_class=Parser)
     e = ssub.add_parser("export", help="write the scene to binary glTF (.glb)")
     _add_scene_args(e)
     e.add_argument("--out", type=Path, required=True, help="output .glb file")
     e.add_argument("--shadows", choices=("baked", "off"), default="baked", help="bake sun shadows into textures")
+    e.set_defaults(func=cmd_scene_export)
+    for module in COMMAND_MODULES:  # each adds its subcommands with set_defaults(func=...)
+        module.add_commands(sub)
     return parser
 
 
@@ -187,9 +173,8 @@ def cmd_scene_export(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    handler = {"render": cmd_render, "corrupt": cmd_corrupt, "scene": cmd_scene_export}[args.command]
     try:
-        return handler(args)
+        return args.func(args)
     except SwarmgenError as e:
         print(f"swarmgen: error: {e}", file=sys.stderr)
         return 2

@@ -1,8 +1,11 @@
 """SwarmDataset: one sample = one frame of the whole swarm, as a PyG ``Data`` graph.
 
-    from swarmgen.data import SwarmDataset, TrainPolicy
+    from swarmgen.data import SwarmDataset, SwarmLoader, TrainPolicy
     ds = SwarmDataset("data/nh16", split="train", threshold=25.0, corruption=TrainPolicy())
-    loader = torch_geometric.loader.DataLoader(ds, batch_size=4, num_workers=2, shuffle=True)
+    loader = SwarmLoader(ds, batch_size=4, num_workers=2, shuffle=True)   # PyG Batch per step
+
+(``torch_geometric.loader.DataLoader`` works too; SwarmLoader skips its collation
+copy, see batching.py.)
 
 Keys of every sample (N drones, H x W pixels; node-level tensors have N first, so
 PyG's ``Batch`` concatenates them into one block-diagonal graph of B*N nodes):
@@ -47,8 +50,10 @@ from torch_geometric.data import Data
 from ..config import ConfigError
 from ..corrupt import corrupt_view, get as get_corruption
 from ..store import ShardError, load_manifest, shard_name, variant_path
+from .batching import Prebatched, assemble, empty, in_worker
 from .graph import edge_features, knn_graph, radius_graph
 from .policy import EvalPolicy, TrainPolicy
+from .reader import ViewReader
 from .splits import block_splits
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -104,6 +109,7 @@ class SwarmDataset(torch.utils.data.Dataset):
         self.corruption, self.variants, self.dtype = corruption, variants, dtype
         self.mean, self.std = mean, std
         n_drones = self.manifests[0].n_drones
+        self._subset = drones is not None
         self.drones = np.arange(n_drones) if drones is None else np.asarray(drones, np.int64)
         if any(m.n_drones != n_drones for m in self.manifests) and drones is not None:
             raise ConfigError("drones= needs datasets with equal drone counts")
@@ -123,9 +129,11 @@ class SwarmDataset(torch.utils.data.Dataset):
             index += [(s, int(f)) for f in chosen[::stride]]
         self.index = index
         self._epoch = torch.zeros(1, dtype=torch.int64).share_memory_()  # seen by workers
-        self._mean = torch.tensor(mean, dtype=torch.float32).view(3, 1, 1) * 255.0
-        self._inv_std = 1.0 / (torch.tensor(std, dtype=torch.float32).view(3, 1, 1) * 255.0)
+        self._mean_hwc = torch.tensor(mean, dtype=torch.float32) * 255.0  # for channels-last bytes
+        self._inv_std_hwc = 1.0 / (torch.tensor(std, dtype=torch.float32) * 255.0)
         self._files: dict[str, h5py.File] = {}
+        self._readers: dict[tuple[str, str], ViewReader] = {}
+        self._meta: dict[str, dict] = {}
         self._pid = None
 
     # --- bookkeeping -----------------------------------------------------------------
@@ -140,7 +148,7 @@ class SwarmDataset(torch.utils.data.Dataset):
     def _file(self, path: Path, expect: dict | None = None) -> h5py.File:
         """Open ``path`` once per process; ``expect`` = attributes it must have."""
         if self._pid != os.getpid():  # a fresh (worker) process: never share HDF5 handles
-            self._files, self._pid = {}, os.getpid()
+            self._files, self._readers, self._meta, self._pid = {}, {}, {}, os.getpid()
         key = str(path)
         if key not in self._files:
             import hdf5plugin  # noqa: F401  (blosc filter)
@@ -181,82 +189,168 @@ class SwarmDataset(torch.utils.data.Dataset):
     def __getstate__(self):
         state = dict(self.__dict__)
         state["_files"], state["_pid"] = {}, None  # handles never cross processes
+        state["_readers"], state["_meta"] = {}, {}
         return state
 
-    # --- one sample ---------------------------------------------------------------------
-    def __getitem__(self, idx: int):
-        s, frame = self.index[idx]
+    # --- samples and batches --------------------------------------------------------------
+    def __getitem__(self, idx: int) -> Data:
+        """One frame of the swarm as a PyG ``Data`` (keys in the module docstring)."""
+        small, nodes = self._load([idx])
+        return Data(**small[0].to_dict(), **nodes)
+
+    def __getitems__(self, indices: Sequence[int]) -> Prebatched:
+        """The frames ``indices`` as one block-diagonal ``Batch``, images decoded in place
+        (used by DataLoader; :class:`SwarmLoader` passes it through without a copy)."""
+        small, nodes = self._load(list(indices))
+        return Prebatched(assemble(small, nodes))
+
+    def _drones_of(self, s: int) -> np.ndarray:
+        return self.drones if self._subset else np.arange(self.manifests[s].n_drones)
+
+    def _out_size(self, s: int) -> tuple[int, int]:
+        if self.size is not None:
+            return tuple(self.size)
+        cam = self.manifests[s].config["trajectory"]["camera"]
+        return int(cam["height"]), int(cam["width"])
+
+    def _load(self, indices: list[int]) -> tuple[list[Data], dict[str, torch.Tensor]]:
+        """Read ``indices`` into batch buffers: per-frame small graphs + node tensors."""
+        where = [self.index[i] for i in indices]
+        counts = [len(self._drones_of(s)) for s, _ in where]
+        sizes = {self._out_size(s) for s, _ in where}
+        if len(sizes) > 1:
+            raise ConfigError(f"frames of different resolutions {sorted(sizes)} in one batch; "
+                              "pass size=(H, W) to SwarmDataset")
+        (h, w), rows, shared = sizes.pop(), sum(counts), in_worker()
+        u8 = self.dtype == "uint8"
+        want = self.modalities
+        # raw buffers, stored dtypes; those delivered as they are live in shared memory
+        buf = {}
+        if "rgb" in want:
+            buf["rgb"] = empty((rows, h, w, 3), torch.uint8, shared and u8)
+        if "depth" in want:
+            buf["depth"] = empty((rows, h, w), torch.float32, shared)
+        if "segmentation" in want:
+            buf["segmentation"] = empty((rows, h, w), torch.uint8, shared and u8)
+        if "instance" in want:
+            buf["instance"] = np.empty((rows, h, w), np.uint16)
+        arrays = {k: v.numpy() if isinstance(v, torch.Tensor) else v for k, v in buf.items()}
+        small, r0 = [], 0
+        for (s, frame), n in zip(where, counts):
+            slots = {k: a[r0:r0 + n] for k, a in arrays.items()}
+            small.append(self._fill(s, frame, slots))
+            r0 += n
+        nodes = {}
+        if "rgb" in want:  # (rows, H, W, 3) bytes seen as (rows, 3, H, W): a channels-last view
+            img = buf["rgb"]
+            if not u8:
+                # cast, then in place: 2.5x faster than one type-promoting torch.sub(out=)
+                img = empty((rows, h, w, 3), torch.float32, shared).copy_(img)
+                img.sub_(self._mean_hwc).mul_(self._inv_std_hwc)
+            nodes["images"] = img.permute(0, 3, 1, 2)
+        if "depth" in want:
+            depth = buf["depth"]
+            valid = empty((rows, h, w), torch.bool, shared)
+            np.greater(arrays["depth"], 0, out=valid.numpy())  # depth_cap zeroed what lies beyond it
+                                                               # (NumPy: 2x torch.gt's speed here)
+            nodes["depth"], nodes["depth_valid"] = depth[:, None], valid[:, None]
+        if "segmentation" in want:  # raw bytes in uint8 mode (cast on the device), else int64
+            seg = buf["segmentation"]
+            if not u8:
+                seg = empty((rows, h, w), torch.int64, shared).copy_(seg)
+            nodes["segmentation"] = seg
+        if "instance" in want:
+            inst = empty((rows, h, w), torch.int64, shared)
+            np.copyto(inst.numpy(), arrays["instance"], casting="unsafe")
+            nodes["instance"] = inst
+        return small, nodes
+
+    def _fill(self, s: int, frame: int, slots: dict[str, np.ndarray]) -> Data:
+        """Write frame ``frame`` of dataset ``s`` into ``slots`` (stored dtypes, output
+        size); return the frame's small tensors as a ``Data``."""
         root, m = self.roots[s], self.manifests[s]
         shard, local = divmod(frame, m.frames_per_shard)
-        f = self._file(root / m.shards[shard]["file"], self._shard_expect(m, shard))
-        d = self.drones
-        every = len(d) == m.n_drones and bool(np.all(d == np.arange(m.n_drones)))
-
-        def read(name):  # one frame, chosen drones (no copy when all are chosen)
-            return f[name][local] if every else f[name][local][d]
+        path = root / m.shards[shard]["file"]
+        meta = self._shard_meta(path, self._shard_expect(m, shard))
+        d = self._drones_of(s)
+        pick = None if len(d) == m.n_drones and bool(np.all(d == np.arange(m.n_drones))) else d
+        H, W = meta["size"]
+        resize = (H, W) != next(iter(slots.values())).shape[1:3] if slots else False
+        # read at the stored size: straight into the slots unless we resize afterwards
+        raw = {k: (np.empty((len(d), H, W) + v.shape[3:], v.dtype) if resize else v) for k, v in slots.items()}
         try:
-            pose = read("world_from_camera")
-            K = f["intrinsics"][()].astype(np.float64)
-            out = {"pose": pose, "position": read("position"), "quaternion": read("quaternion")}
-            rgb = read("rgb") if "rgb" in self.modalities else None
-            depth = read("depth") if "depth" in self.modalities else None
-            seg = read("segmentation") if "segmentation" in self.modalities else None
-            inst = read("instance") if "instance" in self.modalities else None
-            t = float(f["time"][local])
-        except (OSError, KeyError) as e:
-            raise ShardError(f"{f.filename}: unreadable ({e}); delete it and rerun `swarmgen render`") from None
+            for k, a in raw.items():
+                self._reader(path, k).read(local, pick, a)
+        except (OSError, KeyError, ValueError) as e:
+            raise ShardError(f"{path}: unreadable ({e}); delete it and rerun `swarmgen render`") from None
 
         kind, level = self._assignment(len(d), frame)
-        if rgb is not None and (kind >= 0).any():
-            rgb = rgb.copy()
-            for n in np.flatnonzero(kind >= 0):
-                rgb[n] = self._variant(root, m, shard, local, frame, int(d[n]), rgb[n],
-                                       self.corruption_types[kind[n]], int(level[n]))
+        if "rgb" in raw:
+            for i in np.flatnonzero(kind >= 0):
+                self._variant(root, m, shard, local, frame, int(d[i]), raw["rgb"], i,
+                              self.corruption_types[kind[i]], int(level[i]))
+        K = meta["intrinsics"]
+        if resize:
+            rgb, depth, seg, inst, K = self._resize(raw.get("rgb"), raw.get("depth"), raw.get("segmentation"),
+                                                    raw.get("instance"), K, (H, W))
+            for k, v in (("rgb", rgb), ("depth", depth), ("segmentation", seg), ("instance", inst)):
+                if v is not None:
+                    np.copyto(slots[k], v, casting="unsafe")
+        if "depth" in slots and self.depth_cap is not None:
+            dep = slots["depth"]
+            dep[dep > self.depth_cap] = 0  # beyond the cap = invalid (depth_valid = depth > 0)
 
-        H, W = (rgb if rgb is not None else depth if depth is not None else seg).shape[1:3]
-        if self.size is not None and (H, W) != tuple(self.size):
-            rgb, depth, seg, inst, K = self._resize(rgb, depth, seg, inst, K, (H, W))
-        out["intrinsics"] = np.repeat(K[None], len(d), 0)
-        sample = {k: torch.from_numpy(np.ascontiguousarray(v, np.float32)) for k, v in out.items()}
-        if rgb is not None:
-            img = torch.from_numpy(np.ascontiguousarray(rgb.transpose(0, 3, 1, 2)))  # uint8 (N, 3, H, W)
-            if self.dtype == "float":  # transposing the uint8 bytes first, then in-place ops:
-                img = img.float().sub_(self._mean).mul_(self._inv_std)  # ~4x faster than on a view
-            sample["images"] = img
-        if depth is not None:
-            valid = depth > 0
-            if self.depth_cap is not None:
-                valid &= depth <= self.depth_cap
-                depth = np.where(valid, depth, np.float32(0))
-            sample["depth"] = torch.from_numpy(np.ascontiguousarray(depth, np.float32))[:, None]
-            sample["depth_valid"] = torch.from_numpy(valid)[:, None]
-        if seg is not None:  # raw bytes in uint8 mode (cast on the device), else int64
-            sample["segmentation"] = torch.from_numpy(seg if self.dtype == "uint8" else seg.astype(np.int64))
-        if inst is not None:
-            sample["instance"] = torch.from_numpy(inst.astype(np.int64))
-        ei = (radius_graph(out["position"], self.threshold, self.self_loops) if self.graph == "radius"
-              else knn_graph(out["position"], self.k, self.self_loops))
-        sample["edge_index"] = torch.from_numpy(ei)
-        sample["edge_attr"] = torch.from_numpy(edge_features(pose, ei))
-        sample["corruption"] = torch.from_numpy(kind)
-        sample["intensity"] = torch.from_numpy(level)
-        sample["drone"] = torch.from_numpy(d.copy())
-        sample["frame"] = torch.tensor([frame])
-        sample["time"] = torch.tensor([t], dtype=torch.float64)
-        sample["source"] = torch.tensor([s])
-        return Data(num_nodes=len(d), **sample)
+        pose = meta["world_from_camera"][local][d]
+        position = meta["position"][local][d]
+        ei = (radius_graph(position, self.threshold, self.self_loops) if self.graph == "radius"
+              else knn_graph(position, self.k, self.self_loops))
+        f32 = torch.float32
+        return Data(
+            num_nodes=len(d),
+            pose=torch.as_tensor(pose, dtype=f32), position=torch.as_tensor(position, dtype=f32),
+            quaternion=torch.as_tensor(meta["quaternion"][local][d], dtype=f32),
+            intrinsics=torch.as_tensor(np.repeat(K[None], len(d), 0), dtype=f32),
+            edge_index=torch.from_numpy(ei), edge_attr=torch.from_numpy(edge_features(pose, ei)),
+            corruption=torch.from_numpy(kind), intensity=torch.from_numpy(level),
+            drone=torch.from_numpy(d.copy()), frame=torch.tensor([frame]),
+            time=torch.tensor([float(meta["time"][local])], dtype=torch.float64), source=torch.tensor([s]))
+
+    def _shard_meta(self, path: Path, expect: dict) -> dict:
+        """The small arrays of a shard (poses, times, K), read once per process."""
+        f = self._file(path, expect)
+        key = str(path)
+        if key not in self._meta:
+            try:
+                self._meta[key] = {
+                    **{k: f[k][()] for k in ("world_from_camera", "position", "quaternion", "time")},
+                    "intrinsics": f["intrinsics"][()].astype(np.float64),
+                    "size": tuple(f[next(n for n in MODALITIES if n in f)].shape[2:4])}
+            except (OSError, KeyError, StopIteration) as e:
+                raise ShardError(f"{path}: unreadable ({e!r}); delete it and rerun `swarmgen render`") from None
+        return self._meta[key]
+
+    def _reader(self, path: Path, name: str, expect: dict | None = None) -> ViewReader:
+        key = (str(path), name)
+        if key not in self._readers:
+            f = self._file(path, expect)
+            if name not in f:
+                raise KeyError(f"no {name!r} array")
+            self._readers[key] = ViewReader(f[name])
+        return self._readers[key]
 
     def _assignment(self, n: int, frame: int) -> tuple[np.ndarray, np.ndarray]:
         if self.corruption is None:
             return np.full(n, -1, np.int64), np.zeros(n, np.int64)
         return self.corruption.assign(n, frame, int(self._epoch[0]))
 
-    def _variant(self, root, m, shard, local, frame, drone, clean, name, level) -> np.ndarray:
+    def _variant(self, root, m, shard, local, frame, drone, rgb, i, name, level) -> None:
+        """Replace view ``rgb[i]`` (drone ``drone``, clean) by its corrupted version."""
         if self.variants == "on_the_fly":
             if get_corruption(name).needs_context:
                 raise ConfigError(f"{name} cannot be computed on the fly by the loader; "
                                   f"store it with `swarmgen corrupt {root} --types {name}`")
-            return corrupt_view(clean, name, level, m.seed, frame, drone)[0]
+            rgb[i] = corrupt_view(rgb[i], name, level, m.seed, frame, drone)[0]
+            return
         key = f"{name}/{level}"
         rec = m.variants.get(key, {}).get("shards", {}).get(shard)
         path = variant_path(root, name, level, shard)
@@ -267,8 +361,8 @@ class SwarmDataset(torch.utils.data.Dataset):
         expect = {"corruption": name, "intensity": level, "shard_index": shard,
                   "source_sha256": m.shards[shard]["sha256"]}
         try:
-            return self._file(path, expect)["rgb"][local, drone]
-        except (OSError, KeyError, IndexError) as e:
+            self._reader(path, "rgb", expect).read(local, np.array([drone]), rgb[i:i + 1])
+        except (OSError, KeyError, IndexError, ValueError) as e:
             raise ShardError(f"{path}: unreadable variant file ({e}); delete it and rerun "
                              f"`swarmgen corrupt {root} --types {name} --intensities {level}`") from None
 

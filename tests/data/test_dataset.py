@@ -26,7 +26,7 @@ from swarmgen.config import (
 )
 from swarmgen.corrupt import corrupt_view
 from swarmgen.data import (
-    IMAGENET_MEAN, IMAGENET_STD, EvalPolicy, SwarmDataset, TrainPolicy, block_splits,
+    IMAGENET_MEAN, IMAGENET_STD, EvalPolicy, SwarmDataset, SwarmLoader, TrainPolicy, block_splits,
     edge_features, knn_graph, normalize, radius_graph,
 )
 from swarmgen.flight.camera import intrinsics
@@ -183,6 +183,51 @@ def test_batches_are_block_diagonal_and_the_dense_mask_matches(root):
         samples = [ds[4 * bi + b] for b in range(4)]
         assert batch.num_graphs == 4 and batch.images.shape == (4 * N, 3, H, W)
         assert_block_diagonal(batch, samples, N, keys=("edge_attr", "images"))
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(dtype="uint8", modalities=ALL),
+                                dict(drones=[5, 1, 3], corruption=TrainPolicy(seed=2), depth_cap=60.0),
+                                dict(size=(20, 24), modalities=ALL, corruption=EvalPolicy("partial"))])
+def test_batches_built_in_place_equal_pyg_collation_of_the_samples(root, kw):
+    from torch_geometric.data import Batch
+
+    ds = SwarmDataset(root, split="all", **kw)
+    idx = [7, 2, 19, 11]
+    got = ds.__getitems__(idx)
+    ref = Batch.from_data_list([ds[i] for i in idx])
+    batches_equal(got.batch, ref)
+    assert got.batch._slice_dict.keys() == ref._slice_dict.keys()
+    for k in ref._slice_dict:
+        torch.testing.assert_close(got.batch._slice_dict[k], ref._slice_dict[k], msg=k)
+        torch.testing.assert_close(got.batch._inc_dict[k], ref._inc_dict[k], msg=k)
+    # the batch splits back into the samples, and reads as a sequence of them
+    assert len(got) == 4
+    for b, i in enumerate(idx):
+        batches_equal(got.batch.get_example(b), ds[i])
+        batches_equal(got[b - 4], ds[i])
+    with pytest.raises(IndexError):
+        got[4]
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_swarm_loader_equals_pyg_loader(root, workers):
+    ds = SwarmDataset(root, split="all", corruption=TrainPolicy(seed=4), modalities=ALL, dtype="uint8")
+    ref = list(DataLoader(ds, batch_size=5, num_workers=0))
+    got = list(SwarmLoader(ds, batch_size=5, num_workers=workers))
+    assert len(ref) == len(got) == -(-F // 5)
+    for a, b in zip(ref, got):
+        batches_equal(a, b)
+        assert b.images.shape[1] == 3 and b.images.is_contiguous(memory_format=torch.channels_last)
+    with pytest.raises(TypeError, match="collate_fn"):
+        SwarmLoader(ds, collate_fn=list)
+
+
+def test_a_batch_of_two_resolutions_is_an_error_until_size_is_given(root, hires):
+    ds = SwarmDataset([root, hires], split="all")
+    with pytest.raises(ConfigError, match="different resolutions.*size="):
+        ds.__getitems__([0, F])
+    same = SwarmDataset([root, hires], split="all", size=(H, W))
+    assert same.__getitems__([0, F]).batch.images.shape == (2 * N, 3, H, W)
 
 
 # --- splits -----------------------------------------------------------------------------
