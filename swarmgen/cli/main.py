@@ -24,7 +24,9 @@ from .args import Parser, positive_int, seed_int
 
 # modules that add more subcommands: ``add_commands(subparsers)``; each imports its
 # heavy dependencies inside the handlers, so building the parser stays light
-COMMAND_MODULES: list = []
+from . import campaign as _campaign, tools as _tools, train as _train  # noqa: E402
+
+COMMAND_MODULES = (_tools, _train, _campaign)
 
 
 def _corruption_names() -> str:
