@@ -1,0 +1,92 @@
+"""The shared per-drone image encoder: torchvision MobileNetV2 features with U-Net skips.
+
+Every drone's image goes through the same weights.  ImageNet weights cannot be
+downloaded here, so the encoder starts from random initialisation unless the path of
+a torchvision MobileNetV2 state dict is given (``load_backbone``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torch import nn
+
+#: Index of the last ``mobilenet_v2().features`` block at each stride, and its channels.
+#: features[1] ends stride 2, [3] stride 4, [6] stride 8, [13] stride 16, [18] stride 32.
+SKIP_BLOCKS = (1, 3, 6, 13, 18)
+SKIP_CHANNELS = (16, 24, 32, 96, 1280)
+STRIDES = (2, 4, 8, 16, 32)
+
+
+class MobileNetV2Encoder(nn.Module):
+    """MobileNetV2 feature extractor returning the features at strides 2, 4, 8, 16, 32.
+
+    forward(images (M, 3, H, W), ImageNet-normalised, H and W multiples of 32)
+        -> list of 5 maps (M, C_s, H/s, W/s) with C_s = SKIP_CHANNELS, s = STRIDES.
+    """
+
+    channels = SKIP_CHANNELS
+    strides = STRIDES
+
+    def __init__(self) -> None:
+        super().__init__()
+        from torchvision.models import mobilenet_v2
+
+        self.features = mobilenet_v2(weights=None).features
+
+    def forward(self, images: torch.Tensor) -> list[torch.Tensor]:
+        out = []
+        x = images
+        for k, block in enumerate(self.features):
+            x = block(x)
+            if k in SKIP_BLOCKS:
+                out.append(x)
+        return out
+
+
+def _brief(keys: list[str], limit: int = 3) -> str:
+    shown = ", ".join(keys[:limit])
+    return shown + (f" (+{len(keys) - limit} more)" if len(keys) > limit else "")
+
+
+def load_backbone(encoder: MobileNetV2Encoder, path: str | Path) -> str:
+    """Load a torchvision MobileNetV2 state dict from ``path`` into ``encoder.features``.
+
+    Accepts the whole classifier's state dict (``torch.save(mobilenet_v2().state_dict(), p)``:
+    keys ``features.*`` and ``classifier.*``, the classifier is ignored) or one holding
+    only the features (keys ``0.0.weight`` ...).  Loads with ``weights_only=True`` (no
+    code runs).  Returns the path as a string; ValueError (one line) when the file is
+    missing or unreadable or its tensors do not fit MobileNetV2.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"backbone weights {str(p)!r} not found: give the path of a saved MobileNetV2 state dict")
+    try:
+        state = torch.load(p, weights_only=True, map_location="cpu")
+    except Exception as exc:  # pickle, zip and weights_only errors are all "unreadable" here
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"backbone weights {str(p)!r} are not a readable torch state dict ({first[:160]})") from None
+    if not isinstance(state, dict) or not all(isinstance(k, str) for k in state):
+        raise ValueError(f"backbone weights {str(p)!r} hold a {type(state).__name__}, not a state dict "
+                         "(save one with torch.save(model.state_dict(), path))")
+    if any(k.startswith("features.") for k in state):
+        state = {k[len("features."):]: v for k, v in state.items() if not k.startswith("classifier.")}
+    expected = encoder.features.state_dict()
+    missing = sorted(set(expected) - set(state))
+    unexpected = sorted(set(state) - set(expected))
+    if missing or unexpected:
+        parts = []
+        if missing:
+            parts.append(f"missing {len(missing)} keys: {_brief(missing)}")
+        if unexpected:
+            parts.append(f"unexpected {len(unexpected)} keys: {_brief(unexpected)}")
+        raise ValueError(f"backbone weights {str(p)!r} do not fit torchvision MobileNetV2 features: "
+                         + "; ".join(parts))
+    wrong = [f"{k} {tuple(getattr(state[k], 'shape', ()))} != {tuple(v.shape)}" for k, v in expected.items()
+             if not isinstance(state[k], torch.Tensor) or state[k].shape != v.shape]
+    if wrong:
+        raise ValueError(f"backbone weights {str(p)!r} do not fit torchvision MobileNetV2 features: "
+                         f"{len(wrong)} tensors of the wrong shape: {_brief(wrong, 2)}")
+    encoder.features.load_state_dict(state, strict=True)
+    return str(p)
