@@ -1,7 +1,199 @@
-"""``swarmgen`` subcommands of the train subpackage (registered by cli/main.py)."""
+"""``swarmgen train``, ``swarmgen eval`` and ``swarmgen reproduce table1``."""
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+from ..config import ConfigError, TrainConfig, load_yaml
+from .args import Parser, positive_int, seed_int
+
+# the names of swarmgen.models.fusion_names(), listed here so building the parser does not
+# import torch (tests/cli check the two agree)
+FUSION_NAMES = ("gat", "ca", "none", "gatv2", "gcn", "sage")
+
+
+def _threshold(text: str) -> float | None:
+    if text.lower() in ("inf", "all", "none"):
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected metres or 'inf', got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be > 0 metres or 'inf', got {text!r}")
+    return value
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        h, w = (int(t) for t in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected HxW, e.g. 224x224, got {text!r}") from None
+    return h, w
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value >= 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return value
+
+
+def _add_device(p) -> None:
+    p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the config's, cpu)")
+    p.add_argument("--workers", type=int, default=None, help="DataLoader worker processes (default 0)")
+
 
 def add_commands(sub) -> None:
-    """Add this module's subcommands to the ``swarmgen`` subparsers ``sub``."""
+    t = sub.add_parser("train", help="train a multi-drone depth + segmentation model (GAT, CA, ...)",
+                       description="Train on the train split with corruption-robust sampling, validate on the "
+                       "clean val split every epoch, keep OUT/last.pt and OUT/best.pt. Rerun to resume. "
+                       "Runs under torchrun for DistributedDataParallel.")
+    t.add_argument("--data", type=Path, nargs="+", required=True, metavar="DIR", help="dataset directories")
+    t.add_argument("--out", type=Path, required=True, help="run directory (checkpoints, summary.json)")
+    t.add_argument("--config", type=Path, help="training YAML (TrainConfig keys); flags override it")
+    t.add_argument("--fusion", help=f"fusion module: {', '.join(FUSION_NAMES)} (default gat)")
+    t.add_argument("--threshold", type=_threshold, default=argparse.SUPPRESS,
+                   help="communication radius in metres, or inf (default 25)")
+    t.add_argument("--epochs", type=positive_int)
+    t.add_argument("--batch-size", type=positive_int)
+    t.add_argument("--lr", type=_positive_float)
+    t.add_argument("--weight-decay", type=_nonneg_float)
+    t.add_argument("--depth-weight", type=_nonneg_float, help="weight of the L1 depth loss (default 1)")
+    t.add_argument("--seg-weight", type=_nonneg_float, help="weight of the cross-entropy (default 1)")
+    t.add_argument("--seed", type=seed_int)
+    t.add_argument("--amp", action="store_true", default=None, help="mixed precision")
+    t.add_argument("--size", type=_size, help="resize inputs to HxW (multiples of 32)")
+    t.add_argument("--depth-cap", type=_positive_float, help="metres beyond which depth is invalid")
+    t.add_argument("--variants", choices=("stored", "on_the_fly"), help="corrupted inputs: stored sets or computed")
+    t.add_argument("--backbone-weights", type=Path, help="torchvision MobileNetV2 state dict (default: random init)")
+    t.add_argument("--max-steps-per-epoch", type=positive_int, help="cap on optimiser steps per epoch")
+    t.add_argument("--max-val-batches", type=positive_int, help="cap on validation batches")
+    _add_device(t)
+    t.set_defaults(func=cmd_train)
+
+    e = sub.add_parser("eval", help="evaluate a checkpoint on the test split (depth + segmentation metrics)",
+                       description="AbsRel, SqRel, RMSE, RMSE log, delta<1.25 on valid pixels (metres); mIoU, "
+                       "pixel accuracy and per-class IoU from a dataset-level confusion matrix; beside the "
+                       "constant-depth / majority-class baselines.")
+    e.add_argument("--checkpoint", type=Path, required=True, help="a .pt file from swarmgen train (best.pt)")
+    e.add_argument("--data", type=Path, nargs="+", metavar="DIR", help="datasets (default: the training ones)")
+    e.add_argument("--scenario", choices=("none", "partial", "full", "all"), default="all",
+                   help="corruption scenario of the test inputs (default all)")
+    e.add_argument("--max-batches", type=positive_int, help="evaluate only this many batches")
+    e.add_argument("--visualize", type=int, default=0, metavar="N",
+                   help="write input / ground truth / prediction sheets of N test frames")
+    e.add_argument("--json", type=Path, help="also write the results to this JSON file")
+    _add_device(e)
+    e.set_defaults(func=cmd_eval)
+
+    r = sub.add_parser("reproduce", help="reproduce the paper's experiments")
+    rsub = r.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT", parser_class=Parser)
+    t1 = rsub.add_parser("table1", help="GAT vs CA at thresholds 12/25/50 (Table I)")
+    t1.add_argument("--data", type=Path, nargs="+", metavar="DIR", help="rendered + corrupted dataset(s)")
+    t1.add_argument("--out", type=Path, required=True, help="output directory (runs, table1.md, table1.csv)")
+    t1.add_argument("--quick", action="store_true", help="tiny dataset and few steps: end to end in minutes on a CPU")
+    t1.add_argument("--config", type=Path, help="training YAML for every cell")
+    t1.add_argument("--epochs", type=positive_int)
+    t1.add_argument("--scenario", choices=("none", "partial", "full", "all"), default="none")
+    _add_device(t1)
+    t1.set_defaults(func=cmd_table1)
+
+
+def train_config(args) -> TrainConfig:
+    """TrainConfig of the YAML file (if any), then the flags."""
+    cfg = load_yaml(TrainConfig, args.config) if getattr(args, "config", None) else TrainConfig()
+    model = {k: v for k, v in (("fusion", getattr(args, "fusion", None)),
+                                ("backbone_weights", getattr(args, "backbone_weights", None))) if v is not None}
+    if "backbone_weights" in model:
+        model["backbone_weights"] = str(model["backbone_weights"])
+    data = {k: getattr(args, k) for k in ("size", "depth_cap", "variants", "workers") if getattr(args, k, None) is not None}
+    if hasattr(args, "threshold"):
+        data["threshold"] = args.threshold
+    top = {k: getattr(args, k) for k in ("epochs", "batch_size", "lr", "weight_decay", "depth_weight", "seg_weight",
+                                         "seed", "device", "amp", "max_steps_per_epoch", "max_val_batches")
+           if getattr(args, k, None) is not None}
+    try:
+        return dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, **model),
+                                   data=dataclasses.replace(cfg.data, **data), **top)
+    except ConfigError:
+        raise
+    except TypeError as e:  # pragma: no cover - a flag without a config field
+        raise ConfigError(str(e)) from None
+
+
+def _check_fusion(cfg: TrainConfig) -> None:
+    if cfg.model.fusion not in FUSION_NAMES:
+        raise ConfigError(f"unknown fusion {cfg.model.fusion!r}; valid: {', '.join(FUSION_NAMES)}")
+
+
+def cmd_train(args) -> int:
+    from ..train import train
+
+    cfg = train_config(args)
+    _check_fusion(cfg)
+    summary = train(cfg, args.data, args.out)
+    print(f"trained {summary['epochs']} epochs ({summary['steps']} steps) in {summary['total_s']:.1f} s "
+          f"({summary['seconds_per_epoch']:.1f} s/epoch; data wait {summary['data_wait_s']:.1f} s, compute "
+          f"{summary['compute_s']:.1f} s); best {summary['best']}; checkpoints in {args.out}")
+    return 0
+
+
+def format_eval(result: dict) -> str:
+    names = [c["name"] for c in result["classes"]]
+    lines = [f"checkpoint {result['checkpoint']} (epoch {result['epoch']}), test split",
+             "| scenario | predictor | AbsRel | SqRel | RMSE | RMSE log | d<1.25 | mIoU | pixel acc | "
+             + " | ".join(f"IoU {n}" for n in names) + " |",
+             "|" + "---|" * (9 + len(names))]
+    for sc, m in result["scenarios"].items():
+        rows = [("model", m)] + ([("baseline", result["baseline"][sc])] if sc in result["baseline"] else [])
+        for who, r in rows:
+            iou = " | ".join("-" if v is None else f"{v:.3f}" for v in r["iou"])
+            lines.append(f"| {sc} | {who} | {r['abs_rel']:.3f} | {r['sq_rel']:.3f} | {r['rmse']:.3f} | "
+                         f"{r['rmse_log']:.3f} | {r['delta1']:.3f} | {r['miou']:.3f} | {r['pixel_acc']:.3f} | {iou} |")
+    for p in result.get("figures", []):
+        lines.append(f"wrote {p}")
+    return "\n".join(lines)
+
+
+def cmd_eval(args) -> int:
+    from ..store.atomic import write_text_atomic
+    from ..train import evaluate
+
+    if args.visualize < 0:
+        raise ConfigError("--visualize: must be >= 0")
+    result = evaluate(args.checkpoint, args.data, args.scenario, device=args.device, workers=args.workers or 0,
+                      max_batches=args.max_batches, visualize=args.visualize)
+    print(format_eval(result))
+    if args.json:
+        write_text_atomic(args.json, json.dumps(result, indent=1) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_table1(args) -> int:
+    from ..train import reproduce_table1
+    from ..train.table import markdown
+
+    cfg = train_config(args)
+    rows = reproduce_table1(args.out, args.data, base=cfg, scenario=args.scenario, quick=args.quick)
+    print(markdown(rows))
+    return 0
+

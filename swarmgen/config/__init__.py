@@ -3,6 +3,7 @@
 from .base import ConfigError, SwarmgenError, from_dict, load_yaml, require, to_dict, to_json
 from .dataset import DatasetConfig, rng_for
 from .render import RenderConfig
+from .train import DataConfig, ModelConfig, TrainConfig
 from .scene import ClassSpec, NeighborhoodConfig, SceneConfig, SunConfig
 from .trajectory import (
     AttitudeConfig,
@@ -14,7 +15,7 @@ from .trajectory import (
 )
 
 __all__ = [
-    "AttitudeConfig", "CameraConfig", "DatasetConfig", "rng_for", "ClassSpec", "ConfigError", "FormationConfig",
+    "AttitudeConfig", "CameraConfig", "DataConfig", "ModelConfig", "TrainConfig", "DatasetConfig", "rng_for", "ClassSpec", "ConfigError", "FormationConfig",
     "JitterConfig", "NeighborhoodConfig", "PathConfig", "RenderConfig", "SceneConfig",
     "SunConfig", "SwarmgenError", "TrajectoryConfig", "from_dict", "load_yaml", "require",
     "to_dict", "to_json",

@@ -99,6 +99,12 @@ class SwarmDataset(torch.utils.data.Dataset):
         if dtype not in ("float", "uint8"):
             raise ConfigError(f"dtype must be 'float' or 'uint8', got {dtype!r}")
         self.manifests = [load_manifest(r) for r in self.roots]
+        tables = [m.config.get("scene", {}).get("classes") for m in self.manifests]
+        if any(t != tables[0] for t in tables):
+            raise ConfigError(f"{self.roots[[t != tables[0] for t in tables].index(True)]}: its class table differs "
+                              f"from {self.roots[0]}'s; combine datasets with the same classes")
+        # [{"id", "name", "color"}, ...] in id order: the segmentation classes
+        self.classes = sorted(tables[0] or [], key=lambda c: c["id"])
         for r, m in zip(self.roots, self.manifests):
             missing = [i for i in range(m.n_shards) if i not in m.shards]
             if missing:

@@ -1,0 +1,105 @@
+"""Training configuration: model, data protocol, optimiser (the paper's defaults).
+
+Saved in every checkpoint; ``swarmgen train --config FILE`` loads it from YAML and
+flags override single values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .base import require
+
+SCENARIOS = ("none", "partial", "full")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Encoder + fusion + decoders (swarmgen.models.build_model arguments)."""
+
+    fusion: str = "gat"          # a name of swarmgen.models.fusion_names()
+    hidden: int = 128            # GAT hidden size per layer (8 heads x 128 in the paper)
+    heads: int = 8
+    out_dim: int = 64            # fused message size
+    dropout: float = 0.1
+    depth_scale: float = 50.0    # metres; depth = depth_scale * softplus(raw)
+    backbone_weights: str | None = None  # a torchvision MobileNetV2 state dict (no download, ever)
+
+    def __post_init__(self):
+        for name in ("hidden", "heads", "out_dim"):
+            require(getattr(self, name) >= 1, f"model.{name}: must be >= 1, got {getattr(self, name)}")
+        require(0.0 <= self.dropout < 1.0, f"model.dropout: must be in [0, 1), got {self.dropout}")
+        require(self.depth_scale > 0, f"model.depth_scale: must be > 0 metres, got {self.depth_scale}")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """How training samples are made from a swarmgen dataset."""
+
+    threshold: float | None = 25.0     # communication radius in metres; null = complete graph
+    size: tuple[int, int] | None = None  # (H, W) resize, multiples of 32; null = as stored (224 x 224)
+    depth_cap: float | None = None     # metres; beyond it depth is invalid (null: only the sky is invalid)
+    corruption_types: tuple[str, ...] = ("mb", "mb+sn")
+    corruption_levels: tuple[int, ...] = (1, 3, 5)
+    max_corrupt_fraction: float = 0.5  # the paper: 0..8 of 16 drones per training sample
+    variants: str = "stored"           # stored (swarmgen corrupt) | on_the_fly
+    fractions: tuple[float, float, float] = (0.75, 0.15, 0.10)
+    block: int = 50                    # frames per split block (see swarmgen.data.splits)
+    gap: int = 2
+    workers: int = 0                   # DataLoader worker processes
+
+    def __post_init__(self):
+        require(self.threshold is None or self.threshold > 0,
+                f"data.threshold: must be > 0 metres or null (complete graph), got {self.threshold}")
+        if self.size is not None:
+            require(all(s >= 32 and s % 32 == 0 for s in self.size),
+                    f"data.size: H and W must be multiples of 32 (MobileNetV2 strides), got {list(self.size)}")
+        require(self.depth_cap is None or self.depth_cap > 0, f"data.depth_cap: must be > 0, got {self.depth_cap}")
+        require(len(self.corruption_types) >= 1, "data.corruption_types: give at least one corruption name")
+        require(all(1 <= lv <= 5 for lv in self.corruption_levels) and self.corruption_levels,
+                f"data.corruption_levels: intensities must be in 1..5, got {list(self.corruption_levels)}")
+        require(0.0 <= self.max_corrupt_fraction <= 1.0,
+                f"data.max_corrupt_fraction: must be in [0, 1], got {self.max_corrupt_fraction}")
+        require(self.variants in ("stored", "on_the_fly"),
+                f"data.variants: must be stored or on_the_fly, got {self.variants!r}")
+        require(abs(sum(self.fractions) - 1.0) < 1e-6 and min(self.fractions) >= 0,
+                f"data.fractions: train/val/test fractions must be >= 0 and sum to 1, got {list(self.fractions)}")
+        require(self.block >= 1 and self.gap >= 0, "data.block must be >= 1 and data.gap >= 0")
+        require(self.workers >= 0, f"data.workers: must be >= 0, got {self.workers}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run: the paper's protocol by default (Adam 1e-3, wd 1e-5, batch 4,
+    30 epochs, L1 depth + cross-entropy, corruption-robust training, clean validation)."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    epochs: int = 30
+    batch_size: int = 4
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    depth_weight: float = 1.0          # L1 (metres) on valid depth pixels
+    seg_weight: float = 1.0            # cross-entropy on classes (no x1000 hack)
+    seed: int = 0
+    device: str = "cpu"                # cpu | cuda | cuda:N
+    amp: bool = False                  # mixed precision (fp16 on CUDA with a grad scaler, bf16 on CPU)
+    max_steps_per_epoch: int | None = None  # cap (quick runs); null = the whole split
+    max_val_batches: int | None = None
+    select: str = "val_loss"           # best checkpoint by: val_loss | miou | abs_rel
+
+    def __post_init__(self):
+        require(self.epochs >= 1, f"epochs: must be >= 1, got {self.epochs}")
+        require(self.batch_size >= 1, f"batch_size: must be >= 1, got {self.batch_size}")
+        require(self.lr > 0, f"lr: must be > 0, got {self.lr}")
+        require(self.weight_decay >= 0, f"weight_decay: must be >= 0, got {self.weight_decay}")
+        require(self.depth_weight >= 0 and self.seg_weight >= 0 and self.depth_weight + self.seg_weight > 0,
+                "depth_weight and seg_weight: must be >= 0 and not both 0")
+        require(self.seed >= 0, f"seed: must be >= 0, got {self.seed}")
+        require(self.device == "cpu" or self.device == "cuda" or self.device.startswith("cuda:"),
+                f"device: must be cpu, cuda or cuda:N, got {self.device!r}")
+        require(self.max_steps_per_epoch is None or self.max_steps_per_epoch >= 1,
+                "max_steps_per_epoch: must be >= 1 or null")
+        require(self.max_val_batches is None or self.max_val_batches >= 1, "max_val_batches: must be >= 1 or null")
+        require(self.select in ("val_loss", "miou", "abs_rel"),
+                f"select: must be val_loss, miou or abs_rel, got {self.select!r}")

@@ -1,0 +1,119 @@
+"""``swarmgen eval``: a checkpoint on the test split under the paper's scenarios.
+
+Scenarios (swarmgen.data.EvalPolicy): ``none`` (clean), ``partial`` (a fixed, seeded
+33 % of the drones corrupted), ``full`` (all), with the run's corruption types and
+intensities; every model sees identical inputs.  Beside the model, the trivial
+baselines on the same pixels: a constant depth (the mean valid training depth) and
+the majority training class, so "learning" has a floor to beat.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Sequence
+
+import torch
+
+from ..config import ConfigError, TrainConfig
+from . import checkpoint as ckpt
+from .loop import build_datasets, build_net, evaluate_loader
+from .metrics import Metrics
+
+SCENARIOS = ("none", "partial", "full")
+
+
+def scenarios_of(name: str) -> tuple[str, ...]:
+    if name == "all":
+        return SCENARIOS
+    if name not in SCENARIOS:
+        raise ConfigError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS + ('all',))}")
+    return (name,)
+
+
+@torch.no_grad()
+def baselines(cfg: TrainConfig, roots, scenario_ds, n_classes: int, max_batches: int | None = None) -> dict:
+    """Metrics of the constant-mean-depth / majority-class predictor on ``scenario_ds``
+    (statistics from the training split, clean)."""
+    from ..data import SwarmDataset, SwarmLoader
+
+    d = cfg.data
+    train = SwarmDataset(list(roots), split="train", fractions=d.fractions, block=d.block, gap=d.gap,
+                         split_seed=cfg.seed, size=d.size, depth_cap=d.depth_cap, dtype="uint8",
+                         modalities=("depth", "segmentation"))
+    depth_sum = count = 0.0
+    hist = torch.zeros(n_classes, dtype=torch.float64)
+    for batch in SwarmLoader(train, batch_size=cfg.batch_size):
+        depth_sum += float(batch.depth[batch.depth_valid].double().sum())
+        count += float(batch.depth_valid.sum())
+        hist += torch.bincount(batch.segmentation.reshape(-1).long(), minlength=n_classes).double()
+    mean_depth, majority = depth_sum / max(count, 1.0), int(hist.argmax())
+    m = Metrics(n_classes)
+    for i, batch in enumerate(SwarmLoader(scenario_ds, batch_size=cfg.batch_size)):
+        if max_batches is not None and i >= max_batches:
+            break
+        depth, valid, seg = batch.depth[:, 0], batch.depth_valid[:, 0], batch.segmentation.long()
+        m.update(torch.full_like(depth, mean_depth), depth, valid, torch.full_like(seg, majority), seg)
+    out = m.compute()
+    out.update(mean_depth=mean_depth, majority_class=majority)
+    return out
+
+
+def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, scenario: str = "all", *,
+             device: str | None = None, workers: int = 0, max_batches: int | None = None,
+             with_baselines: bool = True, visualize: int = 0, vis_dir: str | Path | None = None,
+             log: Callable[[str], None] = print) -> dict:
+    """{"scenarios": {name: metrics}, "baseline": {name: metrics}, "classes": [...],
+    "checkpoint": str, "epoch": int, "figures": [paths]} on the test split."""
+    from ..data import EvalPolicy, SwarmLoader
+
+    state, cfg = ckpt.load(checkpoint)
+    if roots is None:
+        roots = [d["path"] for d in state.get("data", [])]
+    roots = [Path(r) for r in roots]
+    dev = torch.device(device or ("cuda" if cfg.device.startswith("cuda") and torch.cuda.is_available() else "cpu"))
+    classes = state["classes"]
+    net = build_net(cfg, len(classes))
+    net.load_state_dict(state["model"])
+    net.to(dev).to(memory_format=torch.channels_last)
+    result = {"checkpoint": str(checkpoint), "epoch": state["epoch"], "classes": classes,
+              "scenarios": {}, "baseline": {}, "figures": []}
+    for name in scenarios_of(scenario):
+        policy = EvalPolicy(name, types=cfg.data.corruption_types, levels=cfg.data.corruption_levels, seed=cfg.seed)
+        test = build_datasets(cfg, roots, splits=("test",), policy=policy)["test"]
+        if test.classes != classes:
+            raise ConfigError(f"{roots[0]}: its class table differs from the checkpoint's; evaluate on the "
+                              "dataset the model was trained for")
+        loader = SwarmLoader(test, batch_size=cfg.batch_size, num_workers=workers)
+        keep = []
+
+        def grab(batch, out, keep=keep, n=visualize):
+            if len(keep) < n:
+                keep.append((batch, out))
+
+        result["scenarios"][name] = evaluate_loader(net, loader, dev, cfg, len(classes), max_batches,
+                                                    on_batch=grab if visualize else None)
+        if with_baselines:
+            result["baseline"][name] = baselines(cfg, roots, test, len(classes), max_batches)
+        if visualize:
+            result["figures"] += _figures(keep, visualize, classes, Path(vis_dir or Path(checkpoint).parent), name)
+    return result
+
+
+def _figures(kept, n: int, classes, out_dir: Path, scenario: str) -> list[str]:
+    """One input / ground truth / prediction sheet per test frame (first ``n`` frames)."""
+    from ..tools.figures import prediction_sheet
+
+    paths = []
+    for batch, out in kept:
+        for b in range(batch.num_graphs):
+            if len(paths) >= n:
+                return paths
+            sel = batch.batch == b
+            frame = int(batch.frame[b])
+            rgb = batch.images[sel].permute(0, 2, 3, 1).cpu().numpy()
+            path = out_dir / f"eval-{scenario}-frame{frame:05d}.png"
+            prediction_sheet(rgb, batch.depth[sel][:, 0].numpy(), batch.segmentation[sel].long().numpy(),
+                             out.depth[sel.to(out.depth.device)][:, 0].float().cpu().numpy(),
+                             out.logits[sel.to(out.logits.device)].argmax(1).cpu().numpy(), classes, path)
+            paths.append(str(path))
+    return paths

@@ -1,0 +1,319 @@
+"""The reference trainer: one readable loop (in the spirit of nanoGPT).
+
+    from swarmgen.config import TrainConfig
+    from swarmgen.train import train
+    summary = train(TrainConfig(), ["data/nh16"], "runs/gat25")
+
+Per epoch: corruption-robust training on the ``train`` split (the dataset's
+TrainPolicy draws 0..50 % corrupted drones per sample, new each epoch), then validation
+on the clean ``val`` split; ``last.pt`` is written after every epoch and ``best.pt``
+when the selected validation metric improves.  Rerunning with the same ``out``
+resumes from ``last.pt`` (exactly: model, optimiser, scaler and RNG states are
+restored, and shuffling and corruptions are pure functions of seed and epoch).
+Under ``torchrun`` the model is wrapped in DistributedDataParallel and each process
+trains on its DistributedSampler share; rank 0 validates and writes checkpoints.
+
+Timing, as the paper reports it: seconds per epoch (train + validation, data loading
+included) and in total, split into time waiting for data and compute, plus the fusion
+module's own forward and backward time (module hooks; CUDA is synchronised around
+them so the figures are wall time, not launch time).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from contextlib import nullcontext
+from pathlib import Path
+from typing import Callable, Sequence
+
+import torch
+import torch.nn.functional as F
+
+from ..config import ConfigError, TrainConfig, to_dict
+from ..store.atomic import write_text_atomic
+from . import checkpoint as ckpt
+from .distributed import Dist
+from .metrics import Metrics
+
+
+def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train", "val"), policy=None):
+    """SwarmDatasets of ``splits`` with the run's protocol (uint8 images, normalised on
+    the device).  ``policy`` overrides the corruption policy of non-train splits."""
+    from ..data import SwarmDataset, TrainPolicy
+
+    d = cfg.data
+    common = dict(fractions=d.fractions, block=d.block, gap=d.gap, split_seed=cfg.seed, size=d.size,
+                  depth_cap=d.depth_cap, graph="radius",
+                  threshold=math.inf if d.threshold is None else d.threshold, variants=d.variants,
+                  dtype="uint8", modalities=("rgb", "depth", "segmentation"))
+    out = {}
+    for split in splits:
+        corruption = (TrainPolicy(types=d.corruption_types, levels=d.corruption_levels,
+                                  max_fraction=d.max_corrupt_fraction, seed=cfg.seed)
+                      if split == "train" else policy)
+        out[split] = SwarmDataset(list(roots), split=split, corruption=corruption, **common)
+        if len(out[split]) == 0:
+            raise ConfigError(f"the {split} split of {', '.join(map(str, roots))} is empty; render more frames "
+                              "or change data.fractions / data.block")
+    return out
+
+
+def build_net(cfg: TrainConfig, n_classes: int):
+    from ..models import build_model
+
+    m = cfg.model
+    try:
+        return build_model(m.fusion, n_classes, hidden=m.hidden, heads=m.heads, out_dim=m.out_dim,
+                           dropout=m.dropout, depth_scale=m.depth_scale, backbone_weights=m.backbone_weights)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
+def forward(net, batch, device, amp: bool):
+    """Model outputs and targets of a batch on ``device``.
+
+    Returns (out, depth (B*N, 1, H, W), valid (B*N, 1, H, W) bool, seg (B*N, H, W) int64).
+    """
+    from ..data import normalize
+
+    x = normalize(batch.images.to(device, non_blocking=True))          # (B*N, 3, H, W) float, channels-last
+    edge_index = batch.edge_index.to(device, non_blocking=True)        # (2, E)
+    edge_attr = batch.edge_attr.to(device, non_blocking=True)          # (E, 10)
+    nodes = batch.batch.to(device, non_blocking=True)                  # (B*N,)
+    with autocast(device, amp):
+        out = net(x, edge_index, edge_attr, nodes)
+    depth = batch.depth.to(device, non_blocking=True)                  # (B*N, 1, H, W) metres
+    valid = batch.depth_valid.to(device, non_blocking=True)
+    seg = batch.segmentation.to(device, non_blocking=True).long()      # (B*N, H, W)
+    return out, depth, valid, seg
+
+
+def autocast(device: torch.device, amp: bool):
+    if not amp:
+        return nullcontext()
+    return torch.autocast(device.type, dtype=torch.float16 if device.type == "cuda" else torch.bfloat16)
+
+
+def loss_terms(out, depth, valid, seg, cfg: TrainConfig):
+    """(total, L1 depth on valid pixels in metres, cross-entropy); float32."""
+    pred = out.depth.float()
+    l1 = (pred[valid] - depth[valid]).abs().mean() if bool(valid.any()) else pred.sum() * 0.0
+    ce = F.cross_entropy(out.logits.float(), seg)
+    return cfg.depth_weight * l1 + cfg.seg_weight * ce, l1, ce
+
+
+class FusionTimer:
+    """Wall time of the fusion module's forward and backward passes (hooks)."""
+
+    def __init__(self, module: torch.nn.Module, device: torch.device):
+        self.fwd = self.bwd = 0.0
+        self._sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+        self._t = 0.0
+
+        def start(*_):
+            self._sync()
+            self._t = time.perf_counter()
+
+        def stop_fwd(*_):
+            self._sync()
+            self.fwd += time.perf_counter() - self._t
+
+        def stop_bwd(*_):
+            self._sync()
+            self.bwd += time.perf_counter() - self._t
+
+        module.register_forward_pre_hook(start)
+        module.register_forward_hook(stop_fwd)
+        module.register_full_backward_pre_hook(start)
+        module.register_full_backward_hook(stop_bwd)
+
+    def take(self) -> tuple[float, float]:
+        out, (self.fwd, self.bwd) = (self.fwd, self.bwd), (0.0, 0.0)
+        return out
+
+
+@torch.no_grad()
+def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_batches: int | None = None,
+                    on_batch: Callable | None = None) -> dict:
+    """Loss and dataset-level metrics of ``net`` over ``loader`` (eval mode)."""
+    net.eval()
+    metrics = Metrics(n_classes, device)
+    total = n = 0.0
+    for i, batch in enumerate(loader):
+        if max_batches is not None and i >= max_batches:
+            break
+        out, depth, valid, seg = forward(net, batch, device, cfg.amp)
+        loss, _, _ = loss_terms(out, depth, valid, seg, cfg)
+        pred_class = out.logits.argmax(1)
+        metrics.update(out.depth.float()[:, 0], depth[:, 0], valid[:, 0], pred_class, seg)
+        total += loss.item() * batch.num_graphs
+        n += batch.num_graphs
+        if on_batch is not None:
+            on_batch(batch, out)
+    result = metrics.compute()
+    result["loss"] = total / max(n, 1)
+    result["samples"] = int(n)
+    return result
+
+
+def _data_identity(roots) -> list[dict]:
+    from ..store import load_manifest
+
+    return [{"path": str(Path(r).resolve()), "config_hash": load_manifest(r).config_hash} for r in roots]
+
+
+def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
+          log: Callable[[str], None] = print) -> dict:
+    """Train (or resume) a run into ``out``; returns the summary also written to
+    ``out/summary.json``."""
+    from ..data import SwarmLoader
+
+    roots = [Path(r) for r in ([roots] if isinstance(roots, (str, Path)) else roots)]
+    out = Path(out)
+    dist = Dist.from_env(cfg.device)
+    device = dist.device
+    ds = build_datasets(cfg, roots)
+    classes = ds["train"].classes
+    n_classes = len(classes)
+    identity = _data_identity(roots)
+
+    torch.manual_seed(cfg.seed)  # the same initial weights on every rank
+    net = build_net(cfg, n_classes).to(device).to(memory_format=torch.channels_last)
+    torch.manual_seed(cfg.seed + 1 + dist.rank)  # then one dropout stream per process
+    if dist.rank == 0:
+        log(f"backbone: {net.backbone_source}")
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    scaler = torch.amp.GradScaler("cuda") if cfg.amp and device.type == "cuda" else None
+
+    state = {"epoch": 0, "step": 0, "best": None, "history": []}
+    last = out / "last.pt"
+    if last.exists():  # resume
+        saved, saved_cfg = ckpt.load(last)
+        if to_dict(saved_cfg) != to_dict(cfg) or saved.get("data") != identity:
+            raise ConfigError(f"{out}: holds a run with another config or dataset; pass a new --out, or the same "
+                              "options to resume it")
+        if len(saved["rng"]) != dist.world:
+            raise ConfigError(f"{out}: was trained with {len(saved['rng'])} processes; resume it with as many")
+        net.load_state_dict(saved["model"])
+        opt.load_state_dict(saved["optimizer"])
+        if scaler is not None and saved.get("scaler"):
+            scaler.load_state_dict(saved["scaler"])
+        ckpt.set_rng_state(saved["rng"][dist.rank])
+        state = {k: saved[k] for k in state}
+        if dist.rank == 0:
+            log(f"resuming {out} after epoch {state['epoch']} (step {state['step']})")
+    model = dist.wrap(net)
+    timer = FusionTimer(net.fusion, device)
+
+    sampler_gen = torch.Generator()
+    if dist.world > 1:
+        sampler = torch.utils.data.DistributedSampler(ds["train"], dist.world, dist.rank, shuffle=True,
+                                                      seed=cfg.seed)
+    else:
+        sampler = torch.utils.data.RandomSampler(ds["train"], generator=sampler_gen)
+    workers = cfg.data.workers
+    train_loader = SwarmLoader(ds["train"], batch_size=cfg.batch_size, sampler=sampler, num_workers=workers,
+                               persistent_workers=workers > 0, pin_memory=device.type == "cuda")
+    val_loader = SwarmLoader(ds["val"], batch_size=cfg.batch_size, num_workers=workers,
+                             persistent_workers=workers > 0, pin_memory=device.type == "cuda")
+    if dist.rank == 0:
+        log(f"train {len(ds['train'])} samples, val {len(ds['val'])}; {n_classes} classes; fusion "
+            f"{cfg.model.fusion}, threshold {cfg.data.threshold if cfg.data.threshold is not None else 'all'}; "
+            f"device {device}{f' x {dist.world} processes' if dist.world > 1 else ''}")
+
+    for epoch in range(state["epoch"], cfg.epochs):
+        t_epoch = time.perf_counter()
+        ds["train"].set_epoch(epoch)                 # this epoch's corruptions
+        sampler_gen.manual_seed(cfg.seed * 1_000_003 + epoch)   # this epoch's order
+        if dist.world > 1:
+            sampler.set_epoch(epoch)
+        model.train()
+        wait = compute = loss_sum = 0.0
+        seen = steps = 0
+        t_ready = time.perf_counter()
+        for batch in train_loader:
+            t0 = time.perf_counter()
+            wait += t0 - t_ready
+            out_, depth, valid, seg = forward(model, batch, device, cfg.amp)
+            loss, l1, ce = loss_terms(out_, depth, valid, seg, cfg)
+            opt.zero_grad(set_to_none=True)
+            if scaler is not None:
+                scaler.scale(loss).backward()
+                scaler.step(opt)
+                scaler.update()
+            else:
+                loss.backward()
+                opt.step()                           # one step per batch of B frames
+            if device.type == "cuda":
+                torch.cuda.synchronize()
+            loss_sum += loss.item() * batch.num_graphs  # batch-size weighted: the mean loss per sample
+            seen += batch.num_graphs
+            steps += 1
+            state["step"] += 1
+            t_ready = time.perf_counter()
+            compute += t_ready - t0
+            if cfg.max_steps_per_epoch is not None and steps >= cfg.max_steps_per_epoch:
+                break
+        fusion_fwd, fusion_bwd = timer.take()
+        train_time = time.perf_counter() - t_epoch
+        loss_sum, seen_all = dist.sum(loss_sum), int(dist.sum(seen))
+        record = {"epoch": epoch + 1, "step": state["step"], "train_loss": loss_sum / max(seen_all, 1),
+                  "train_samples": seen_all, "data_wait_s": wait, "compute_s": compute,
+                  "fusion_forward_s": fusion_fwd, "fusion_backward_s": fusion_bwd, "train_s": train_time}
+        if dist.rank == 0:
+            t_val = time.perf_counter()
+            val = evaluate_loader(net, val_loader, device, cfg, n_classes, cfg.max_val_batches)
+            record["val_s"] = time.perf_counter() - t_val
+            record["val"] = val
+        record["epoch_s"] = time.perf_counter() - t_epoch
+        state["history"].append(record)
+        state["epoch"] = epoch + 1
+        rngs = dist.gather(ckpt.rng_state())  # every process's RNG, so a resume continues each stream
+        if dist.rank == 0:
+            improved = _improved(state["best"], cfg.select, record["val"])
+            if improved:
+                state["best"] = {"metric": cfg.select, "value": _metric(cfg.select, record["val"]),
+                                 "epoch": epoch + 1}
+            payload = {"config": to_dict(cfg), **state, "model": net.state_dict(), "optimizer": opt.state_dict(),
+                       "scaler": scaler.state_dict() if scaler is not None else None, "rng": rngs,
+                       "classes": classes, "data": identity}
+            ckpt.save(last, payload)
+            if improved:
+                ckpt.save(out / "best.pt", payload)
+            v = record["val"]
+            log(f"epoch {epoch + 1}/{cfg.epochs}  train loss {record['train_loss']:.4f}  val loss {v['loss']:.4f}  "
+                f"AbsRel {v['abs_rel']:.3f}  RMSE {v['rmse']:.2f}  mIoU {v['miou']:.3f}  "
+                f"{record['epoch_s']:.1f} s (data {wait:.1f}, compute {compute:.1f}, fusion fwd "
+                f"{fusion_fwd:.2f} bwd {fusion_bwd:.2f}){'  *best*' if improved else ''}")
+        dist.barrier()
+
+    summary = summarize(cfg, state, identity)
+    if dist.rank == 0:
+        write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, allow_nan=True) + "\n")
+    dist.close()
+    return summary
+
+
+def _metric(name: str, val: dict) -> float:
+    return {"val_loss": val["loss"], "miou": val["miou"], "abs_rel": val["abs_rel"]}[name]
+
+
+def _improved(best: dict | None, name: str, val: dict) -> bool:
+    value = _metric(name, val)
+    if math.isnan(value):
+        return best is None
+    if best is None or math.isnan(best["value"]):
+        return True
+    return value > best["value"] if name == "miou" else value < best["value"]
+
+
+def summarize(cfg: TrainConfig, state: dict, identity) -> dict:
+    h = state["history"]
+    total = sum(r["epoch_s"] for r in h)
+    return {"config": to_dict(cfg), "data": identity, "epochs": state["epoch"], "steps": state["step"],
+            "best": state["best"], "seconds_per_epoch": total / max(len(h), 1), "total_s": total,
+            "data_wait_s": sum(r["data_wait_s"] for r in h), "compute_s": sum(r["compute_s"] for r in h),
+            "fusion_forward_s": sum(r["fusion_forward_s"] for r in h),
+            "fusion_backward_s": sum(r["fusion_backward_s"] for r in h), "history": h}
