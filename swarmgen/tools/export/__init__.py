@@ -1,0 +1,57 @@
+"""Export a dataset to other layouts (``swarmgen export DIR --format NAME OUT``).
+
+Formats are registered by name in :data:`FORMATS`; each writes resumably into an
+:class:`~.target.ExportDir`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ...config import SwarmgenError
+from .airsim import export_airsim
+from .png import export_png
+
+FORMATS = {"airsim": export_airsim, "png": export_png}
+
+
+@dataclass(frozen=True)
+class ExportSummary:
+    out: Path
+    fmt: str
+    written: int
+    skipped: int
+    seconds: float
+    already_complete: bool
+
+    def text(self) -> str:
+        if self.already_complete:
+            return f"{self.out}: already a complete {self.fmt} export of this dataset; nothing to do"
+        return (f"wrote {self.out} ({self.fmt}): {self.written} files written, {self.skipped} already there, "
+                f"{self.seconds:.1f} s")
+
+
+def export_dataset(directory: str | os.PathLike, out: str | os.PathLike, fmt: str,
+                   progress: bool = False) -> ExportSummary:
+    """Export ``directory`` to ``out`` in format ``fmt`` (one of :data:`FORMATS`)."""
+    if fmt not in FORMATS:
+        raise SwarmgenError(f"--format {fmt!r}: unknown export format; valid: {', '.join(FORMATS)}")
+    from ...store import load_manifest
+
+    t0 = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        m = load_manifest(directory)
+        bar = tqdm(total=m.n_frames * m.n_drones, unit="view", desc=f"export {fmt}")
+    try:
+        target = FORMATS[fmt](directory, out, progress=bar.update if bar else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    done = target.written == 0 and target.skipped == 0
+    return ExportSummary(Path(out), fmt, target.written, target.skipped, time.perf_counter() - t0, done)

@@ -1,0 +1,262 @@
+"""Integrity check of a dataset against its manifest (``swarmgen verify``).
+
+Every shard and variant file named by the manifest is checked, in this order:
+present; size and sha256 as recorded (truncated / altered); a readable HDF5 file of
+this dataset and format version (foreign: another dataset's shard, a file of a newer
+swarmgen); shapes as the manifest says; then its contents, read view by view: no NaN or
+infinite values, depth >= 0, class ids in the class table, instance ids in the
+instance table, depth == 0 exactly where instance == 0, unit quaternions that agree
+with ``world_from_camera``, and the global frame numbers of the shard.  Each problem is
+one line naming the file, what is wrong and how to fix it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import FORMAT_VERSION
+from ..store import DatasetError, load_manifest, sha256_file
+
+QUAT_TOL = 1e-6
+RENDER_FIX = "delete it and rerun `swarmgen render` with the same --out"
+CORRUPT_FIX = "delete it and rerun `swarmgen corrupt` with the same types and intensities"
+
+
+@dataclass
+class Report:
+    """Problems found (one line each) and what was checked."""
+
+    problems: list[str] = field(default_factory=list)
+    files: int = 0
+    bytes: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def text(self) -> str:
+        if self.ok:
+            return f"ok: {self.files} files, {self.bytes / 1e9:.2f} GB checked, no problems"
+        return "\n".join(self.problems + [f"{len(self.problems)} problem(s) in {self.files} files checked"])
+
+
+def _check_file(path: Path, rec: dict, what: str, fix: str, report: Report) -> bool:
+    """Presence, size and checksum of one recorded file; True if it matches the record."""
+    try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        report.problems.append(f"{path}: missing ({what} is recorded in the manifest but the file is gone); "
+                               f"{fix.replace('delete it and ', '')}")
+        return False
+    report.files += 1
+    report.bytes += size
+    if size < rec["bytes"]:
+        report.problems.append(f"{path}: truncated ({size} of {rec['bytes']} bytes); {fix}")
+        return False
+    if size != rec["bytes"]:
+        report.problems.append(f"{path}: altered (size {size} != recorded {rec['bytes']} bytes); {fix}")
+        return False
+    if sha256_file(path) != rec["sha256"]:
+        report.problems.append(f"{path}: altered (sha256 differs from the manifest: bytes changed); {fix}")
+        return False
+    return True
+
+
+def _attr(v):
+    if isinstance(v, bytes):
+        return v.decode()
+    return v.item() if hasattr(v, "item") else v
+
+
+def _first(mask: np.ndarray) -> str:
+    """'frame f, drone d' of the first True of an (F, N, ...) mask."""
+    idx = np.argwhere(mask)[0]
+    return f"frame {idx[0]}, drone {idx[1]}" if len(idx) >= 2 else f"index {tuple(idx)}"
+
+
+def _config_identity(config: dict) -> dict:
+    """The manifest's form of a shard's config (the GL platform is not part of a dataset)."""
+    d = json.loads(json.dumps(config))
+    d.get("render", {}).pop("gl", None)
+    return d
+
+
+def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = RENDER_FIX) -> None:
+    import h5py
+    import hdf5plugin  # noqa: F401  (blosc filter)
+
+    p = report.problems
+    rec = m.shards[index]
+    cam = m.config["trajectory"]["camera"]
+    F, N, H, W = rec["frame_stop"] - rec["frame_start"], m.n_drones, cam["height"], cam["width"]
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        p.append(f"{path}: not an HDF5 file (truncated or foreign); {fix}")
+        return
+    with f:
+        a = {k: _attr(v) for k, v in f.attrs.items()}
+        version = a.get("format_version")
+        if version is None:
+            p.append(f"{path}: foreign (not a swarmgen shard: no format_version attribute); {fix}")
+            return
+        if version != m.format_version or version > FORMAT_VERSION:
+            p.append(f"{path}: format_version {version} != the dataset's {m.format_version} "
+                     f"(this swarmgen reads {FORMAT_VERSION}); {fix}")
+            return
+        try:
+            config = json.loads(a["config"])
+        except (KeyError, TypeError, ValueError):
+            p.append(f"{path}: foreign (no readable config attribute); {fix}")
+            return
+        if _config_identity(config) != m.config or a.get("seed") != m.seed:
+            p.append(f"{path}: foreign (made by another dataset: seed {a.get('seed')} / config differ from "
+                     f"the manifest's seed {m.seed}); {fix}")
+            return
+        if (a.get("shard_index"), a.get("frame_start"), a.get("frame_stop")) != \
+                (index, rec["frame_start"], rec["frame_stop"]):
+            p.append(f"{path}: foreign (it is shard {a.get('shard_index')} with frames "
+                     f"[{a.get('frame_start')}, {a.get('frame_stop')}), the manifest expects shard {index} with "
+                     f"[{rec['frame_start']}, {rec['frame_stop']})); {fix}")
+            return
+        want = {"rgb": (F, N, H, W, 3), "depth": (F, N, H, W), "segmentation": (F, N, H, W),
+                "instance": (F, N, H, W), "position": (F, N, 3), "quaternion": (F, N, 4),
+                "world_from_camera": (F, N, 4, 4), "time": (F,), "frame_index": (F,), "intrinsics": (3, 3)}
+        for name, shape in want.items():
+            ds = f.get(name)
+            if not isinstance(ds, h5py.Dataset) or ds.shape != shape:
+                got = "absent" if not isinstance(ds, h5py.Dataset) else f"shape {ds.shape}"
+                p.append(f"{path}: dataset {name!r} {got}, expected shape {shape}; {fix}")
+                return
+        class_ids = np.array(sorted(c["id"] for c in json.loads(a["classes"])))
+        n_instances = len(json.loads(a["instance_classes"])) if "instance_classes" in a else None
+        try:
+            q, T = f["quaternion"][()], f["world_from_camera"][()]
+            pos, t, fi, K = f["position"][()], f["time"][()], f["frame_index"][()], f["intrinsics"][()]
+            seen: dict[str, tuple[int, str]] = {}
+
+            def flag(kind: str, mask: np.ndarray, offset: int = 0):
+                if mask.any() and kind not in seen:
+                    idx = np.argwhere(mask)[0]
+                    seen[kind] = (int(mask.sum()), f"frame {idx[0] + offset}, drone {idx[1]}")
+                elif mask.any():
+                    seen[kind] = (seen[kind][0] + int(mask.sum()), seen[kind][1])
+
+            for k in range(F):  # one frame at a time: constant memory
+                depth, seg = f["depth"][k][None], f["segmentation"][k][None]
+                inst, rgb = f["instance"][k][None], f["rgb"][k]
+                flag("depth NaN", np.isnan(depth), k)
+                flag("depth infinite", np.isinf(depth), k)
+                flag("depth negative", depth < 0, k)
+                flag("class id not in the class table", ~np.isin(seg, class_ids), k)
+                if n_instances is not None:
+                    flag("instance id beyond the instance table", inst >= n_instances, k)
+                flag("depth == 0 differs from instance == 0", (depth == 0) != (inst == 0), k)
+                del rgb
+        except OSError as e:
+            p.append(f"{path}: unreadable data ({e}); {fix}")
+            return
+        for kind, (count, where) in seen.items():
+            p.append(f"{path}: {count} pixel(s) with {kind} (first at {where}); {fix}")
+        for name, arr in (("position", pos), ("quaternion", q), ("world_from_camera", T), ("time", t),
+                          ("intrinsics", K)):
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                p.append(f"{path}: {int(bad.sum())} NaN/infinite value(s) in {name!r}; {fix}")
+        norm = np.linalg.norm(q, axis=-1)
+        off = np.abs(norm - 1.0) > QUAT_TOL
+        if off.any():
+            p.append(f"{path}: {int(off.sum())} non-unit quaternion(s) (|q| = {norm[off].flat[0]:.6f} at "
+                     f"{_first(off)}); {fix}")
+        else:
+            from scipy.spatial.transform import Rotation
+
+            R = Rotation.from_quat(q.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape(F, N, 3, 3)
+            dis = np.abs(R - T[..., :3, :3]).max(axis=(-1, -2)) > 1e-6
+            if dis.any():
+                p.append(f"{path}: quaternion disagrees with world_from_camera at {_first(dis)}; {fix}")
+        if np.abs(pos - T[..., :3, 3]).max(initial=0) > 1e-9:
+            p.append(f"{path}: position disagrees with world_from_camera's translation; {fix}")
+        if not np.array_equal(fi, np.arange(rec["frame_start"], rec["frame_stop"])):
+            p.append(f"{path}: frame_index is not {rec['frame_start']}..{rec['frame_stop'] - 1}; {fix}")
+
+
+def _check_variant_contents(path: Path, key: str, v: dict, index: int, m, report: Report) -> None:
+    import h5py
+    import hdf5plugin  # noqa: F401
+
+    p, fix = report.problems, CORRUPT_FIX
+    rec = m.shards.get(index)
+    cam = m.config["trajectory"]["camera"]
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        p.append(f"{path}: not an HDF5 file (truncated or foreign); {fix}")
+        return
+    with f:
+        a = {k: _attr(x) for k, x in f.attrs.items()}
+        got = (a.get("corruption"), a.get("intensity"), a.get("shard_index"), a.get("seed"))
+        if got != (v["corruption"], v["intensity"], index, m.seed):
+            p.append(f"{path}: foreign (holds {got[0]}/{got[1]} of shard {got[2]}, seed {got[3]}; the manifest "
+                     f"expects {key} of shard {index}, seed {m.seed}); {fix}")
+            return
+        if a.get("format_version") != m.format_version:
+            p.append(f"{path}: format_version {a.get('format_version')} != the dataset's {m.format_version}; {fix}")
+            return
+        if rec is not None:
+            shape = (rec["frame_stop"] - rec["frame_start"], m.n_drones, cam["height"], cam["width"], 3)
+            if "rgb" not in f or f["rgb"].shape != shape:
+                p.append(f"{path}: rgb shape {f['rgb'].shape if 'rgb' in f else 'absent'} != {shape}; {fix}")
+                return
+            try:
+                for k in range(shape[0]):
+                    f["rgb"][k]
+                for name in json.loads(a.get("params", "[]")):
+                    if not np.isfinite(f[name][()]).all():
+                        p.append(f"{path}: NaN/infinite values in parameter {name!r}; {fix}")
+            except (OSError, KeyError) as e:
+                p.append(f"{path}: unreadable data ({e}); {fix}")
+
+
+def verify_dataset(directory: str | os.PathLike, contents: bool = True) -> Report:
+    """Check dataset ``directory`` against its manifest; ``contents=False`` checks only
+    presence, sizes and checksums (no decoding).  Never raises for a damaged dataset:
+    every finding is a line of :attr:`Report.problems`."""
+    directory = Path(directory)
+    report = Report()
+    try:
+        m = load_manifest(directory)
+    except DatasetError as e:
+        report.problems.append(str(e))
+        return report
+    if m.format_version != FORMAT_VERSION:
+        report.problems.append(f"{directory}/manifest.json: format_version {m.format_version} is not "
+                               f"{FORMAT_VERSION}; re-render the dataset with this swarmgen")
+    for i in range(m.n_shards):
+        rec = m.shards.get(i)
+        if rec is None:
+            report.problems.append(f"{directory}: shard {i} not rendered yet (not in the manifest); "
+                                   "rerun `swarmgen render` with the same --out to finish it")
+            continue
+        path = directory / rec["file"]
+        if _check_file(path, rec, f"shard {i}", RENDER_FIX, report) and contents:
+            _check_shard_contents(path, i, m, report)
+    for key, v in sorted(m.variants.items()):
+        for i in range(m.n_shards):
+            rec = v["shards"].get(i)
+            if rec is None:
+                report.problems.append(f"{directory}: variant {key} lacks shard {i}; rerun `swarmgen corrupt`")
+                continue
+            path = directory / rec["file"]
+            if not _check_file(path, rec, f"variant {key} of shard {i}", CORRUPT_FIX, report):
+                continue
+            if i in m.shards and rec["source_sha256"] != m.shards[i]["sha256"]:
+                report.problems.append(f"{path}: stale (made from another version of shard {i}); {CORRUPT_FIX}")
+            elif contents:
+                _check_variant_contents(path, key, v, i, m, report)
+    return report
