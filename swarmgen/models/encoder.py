@@ -71,7 +71,8 @@ def load_backbone(encoder: MobileNetV2Encoder, path: str | Path) -> str:
         raise ValueError(f"backbone weights {str(p)!r} hold a {type(state).__name__}, not a state dict "
                          "(save one with torch.save(model.state_dict(), path))")
     if any(k.startswith("features.") for k in state):
-        state = {k[len("features."):]: v for k, v in state.items() if not k.startswith("classifier.")}
+        state = {(k[len("features."):] if k.startswith("features.") else k): v
+                 for k, v in state.items() if not k.startswith("classifier.")}
     expected = encoder.features.state_dict()
     missing = sorted(set(expected) - set(state))
     unexpected = sorted(set(state) - set(expected))
