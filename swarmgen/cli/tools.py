@@ -1,7 +1,189 @@
-"""``swarmgen`` subcommands of the tools subpackage (registered by cli/main.py)."""
+"""``swarmgen`` subcommands of the tools subpackage (registered by cli/main.py):
+preview, plot {trajectory,graph,corruptions}, video, inspect, verify, export."""
 
 from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .args import Parser, positive_int, seed_int
+
+
+def _thresholds(text: str) -> list[float]:
+    try:
+        items = [float(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated distances in metres, got {text!r}") from None
+    if not items or any(not (t > 0 and t < float("inf")) for t in items):
+        raise argparse.ArgumentTypeError(f"distances must be positive metres, got {text!r}")
+    return items
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def _drone(text: str):
+    return None if text == "all" else seed_int(text)
+
+
+def _dir(p: argparse.ArgumentParser) -> None:
+    p.add_argument("dir", type=Path, metavar="DIR", help="dataset directory made by `swarmgen render`")
+
+
+def _out(p: argparse.ArgumentParser, what: str = "PNG file") -> None:
+    p.add_argument("--out", type=Path, help=f"{what} to write (default: named after the dataset, in the "
+                   "current directory)")
 
 
 def add_commands(sub) -> None:
     """Add this module's subcommands to the ``swarmgen`` subparsers ``sub``."""
+    p = sub.add_parser("preview", help="contact sheet of all drones at one frame (RGB, depth, classes)",
+                       description="Write a PNG contact sheet of every drone at one frame: RGB (or a stored "
+                       "corrupted variant), depth through a colour map with a scale bar (invalid pixels white) "
+                       "and classes in their palette with a legend. Prints the path written.")
+    _dir(p)
+    p.add_argument("--frame", type=seed_int, help="global frame number (default: a middle frame)")
+    p.add_argument("--variant", metavar="NAME/INTENSITY", help="show a stored corrupted RGB set, e.g. mb/3")
+    _out(p)
+    p.set_defaults(func=cmd_preview)
+
+    plot = sub.add_parser("plot", help="plots of the flight, communication graph and corruptions")
+    psub = plot.add_subparsers(dest="plot_command", required=True, metavar="PLOT", parser_class=Parser)
+    t = psub.add_parser("trajectory", help="formation centre path (altitude as colour) and formation snapshots",
+                        description="The formation centre's path over the flight with altitude as colour, every "
+                        "drone's track, and snapshots of the rotating grid with camera headings.")
+    _dir(t)
+    t.add_argument("--snapshots", type=positive_int, default=6, help="formation snapshots (default 6)")
+    _out(t)
+    t.set_defaults(func=cmd_plot_trajectory)
+    g = psub.add_parser("graph", help="drones and communication edges within distance thresholds",
+                        description="Drones seen from above with an edge for every pair within each threshold, "
+                        "one panel per threshold, mean degree (at the frame and over the flight) in the titles.")
+    _dir(g)
+    g.add_argument("--threshold", type=_thresholds, default=[25.0],
+                   help="communication range(s) in metres, comma-separated for panels side by side "
+                   "(default 25)")
+    g.add_argument("--frame", type=seed_int, help="global frame number (default: a middle frame)")
+    _out(g)
+    g.set_defaults(func=cmd_plot_graph)
+    c = psub.add_parser("corruptions", help="one view under every stored (corruption, intensity)",
+                        description="One view, clean and under every stored corrupted variant.")
+    _dir(c)
+    c.add_argument("--frame", type=seed_int, help="global frame number (default: a middle frame)")
+    c.add_argument("--drone", type=seed_int, default=0, help="drone index (default 0)")
+    _out(c)
+    c.set_defaults(func=cmd_plot_corruptions)
+
+    v = sub.add_parser("video", help="animated GIF or MP4 of one drone or the whole swarm",
+                       description="An animated GIF (or MP4, by the --out suffix) through the flight: one "
+                       "drone's RGB | depth | classes, or the whole swarm's RGB in its formation grid.")
+    _dir(v)
+    v.add_argument("--drone", type=_drone, default=0, metavar="D|all",
+                   help="drone index, or `all` for the whole swarm's RGB (default 0)")
+    v.add_argument("--fps", type=_positive_float, default=10.0, help="frames per second (default 10)")
+    v.add_argument("--stride", type=positive_int,
+                   help="use every STRIDE-th frame (default: at most 300 frames in the video)")
+    _out(v, ".gif or .mp4 file")
+    v.set_defaults(func=cmd_video)
+
+    i = sub.add_parser("inspect", help="table of what a dataset holds (--json for scripts)",
+                       description="Shards, frames, drones, resolution, modalities, stored variants, size on "
+                       "disk, class pixel shares, depth range and invalid fraction.")
+    _dir(i)
+    i.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    i.add_argument("--sample", type=seed_int, default=320,
+                   help="views for the pixel statistics, whole frames spread over the flight "
+                   "(default 320; 0 = every view)")
+    i.set_defaults(func=cmd_inspect)
+
+    ve = sub.add_parser("verify", help="check every file against the manifest; exit 1 with a list of problems",
+                        description="Check every shard and variant file against the manifest's sizes, sha256 "
+                        "checksums and format version, then its contents (NaNs, class ids, quaternions, ...). "
+                        "Exit status 0 when clean, 1 with one line per problem otherwise.")
+    _dir(ve)
+    ve.add_argument("--checksums-only", action="store_true",
+                    help="only presence, sizes and checksums (skip decoding the contents)")
+    ve.set_defaults(func=cmd_verify)
+
+    from ..tools.export import FORMATS
+
+    e = sub.add_parser("export", help="write the dataset in another layout (AirSim recording, plain PNG/NPY)",
+                       description="Export into OUT: `airsim` = the AirSim recording layout (Drone{i}/"
+                       "airsim_rec.txt, images, corrupt_* folders; NED poses), `png` = plain per-view PNG/NPY "
+                       "files. OUT must be empty or a previous export of the same dataset (then it resumes).")
+    _dir(e)
+    e.add_argument("out", type=Path, metavar="OUT", help="output directory")
+    e.add_argument("--format", required=True, choices=tuple(FORMATS), help="output layout")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_export)
+
+
+def cmd_preview(args) -> int:
+    from ..tools.preview import preview
+
+    print(preview(args.dir, args.frame, args.variant, args.out))
+    return 0
+
+
+def cmd_plot_trajectory(args) -> int:
+    from ..tools.plots import plot_trajectory
+
+    print(plot_trajectory(args.dir, args.out, args.snapshots))
+    return 0
+
+
+def cmd_plot_graph(args) -> int:
+    from ..tools.plots import plot_graph
+
+    print(plot_graph(args.dir, args.threshold, args.frame, args.out))
+    return 0
+
+
+def cmd_plot_corruptions(args) -> int:
+    from ..tools.plots import plot_corruptions
+
+    print(plot_corruptions(args.dir, args.frame, args.drone, args.out))
+    return 0
+
+
+def cmd_video(args) -> int:
+    from ..tools.video import video
+
+    print(video(args.dir, args.out, args.drone, args.fps, args.stride))
+    return 0
+
+
+def cmd_inspect(args) -> int:
+    import json
+
+    from ..tools.inspect import format_table, inspect_dataset
+
+    info = inspect_dataset(args.dir, args.sample)
+    print(json.dumps(info, indent=1) if args.json else format_table(info))
+    return 0
+
+
+def cmd_verify(args) -> int:
+    from ..tools.verify import verify_dataset
+
+    report = verify_dataset(args.dir, contents=not args.checksums_only)
+    print(report.text())
+    return 0 if report.ok else 1
+
+
+def cmd_export(args) -> int:
+    from ..tools.export import export_dataset
+
+    if args.out.resolve() == args.dir.resolve() or args.dir.resolve() in args.out.resolve().parents:
+        from ..config import SwarmgenError
+
+        raise SwarmgenError(f"OUT {args.out}: inside the dataset directory; choose a directory outside {args.dir}")
+    print(export_dataset(args.dir, args.out, args.format, progress=not args.no_progress).text())
+    return 0

@@ -47,7 +47,7 @@ def export_dataset(directory: str | os.PathLike, out: str | os.PathLike, fmt: st
         from tqdm import tqdm
 
         m = load_manifest(directory)
-        bar = tqdm(total=m.n_frames * m.n_drones, unit="view", desc=f"export {fmt}")
+        bar = tqdm(total=m.n_frames * m.n_drones, unit="view", desc=f"export {fmt}", delay=1.0)
     try:
         target = FORMATS[fmt](directory, out, progress=bar.update if bar else None)
     finally:
