@@ -1,0 +1,234 @@
+"""Fusion cost vs swarm size: graph attention (``gat``) against dense cross-attention (``ca``).
+
+Usage::
+
+    .venv/bin/python bench/fusion.py [--drones 16 64 256 1024] [--frames 4] [--degree 8]
+                                     [--repeats 5] [--model-drones 16 64] [--model-size 64]
+                                     [--device cpu|cuda]
+
+For each swarm size N, ``--frames`` frames (the trainer's batch, default 4) of N drones
+at random positions (a 200 m x 200 m square, 40-60 m altitude, random yaw, 45-70 deg
+pitch) form one block-diagonal batch.  The distance threshold is chosen per size so
+that the mean in-degree is ``--degree`` (the threshold that admits N x degree directed
+pairs in each frame); the achieved mean degree is printed.  Edge features are the
+dataset's relative poses (``swarmgen.data.graph.edge_features``).
+
+Timed (median of ``--repeats`` after one warm-up, all measurements of one repeat run
+interleaved so machine noise hits all alike):
+
+* ``gat`` and ``ca`` fusion modules alone (``build_model`` defaults: input 128, hidden
+  128, 8 heads, output 64): forward + backward of ``sum(out * w)`` with the node
+  vectors requiring grad, on the fixed-degree graph;
+* ``ca`` on the complete graph too (classic all-to-all cross-attention);
+* ``--threads`` (default 1) CPU threads: on a 2-core machine shared with other jobs,
+  two OpenMP threads spin against them and every measurement becomes noise;
+* the whole model step (encoder + fusion + both decoders, forward + backward of a
+  depth L1 + cross-entropy loss) for ``--model-drones`` at ``--model-size`` pixels
+  square, so the share of the step spent in fusion is visible.
+
+The growth ratio is t(4N) / t(N): 4 is linear in the swarm size, 16 quadratic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch_geometric  # noqa: F401  (import PyG first; see the Mesa/triton note in the developers' rules)
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from swarmgen.data.graph import edge_features, radius_graph  # noqa: E402
+from swarmgen.models import build_model  # noqa: E402
+
+
+def random_poses(n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, 4, 4) world_from_camera: positions in a 200 m square at 40-60 m, looking 45-70 deg down."""
+    pos = np.column_stack([rng.uniform(-100, 100, n), rng.uniform(-100, 100, n), rng.uniform(40, 60, n)])
+    yaw, pitch = rng.uniform(-np.pi, np.pi, n), np.radians(rng.uniform(45, 70, n))
+    fwd = np.column_stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), -np.sin(pitch)])
+    right = np.column_stack([np.sin(yaw), -np.cos(yaw), np.zeros(n)])
+    down = np.cross(fwd, right)
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2], T[:, :3, 3] = right, down, fwd, pos  # OpenCV axes x right, y down, z fwd
+    return T
+
+
+def threshold_for_degree(pos: np.ndarray, degree: float) -> float:
+    """Distance admitting n * degree directed pairs (i != j) of one frame."""
+    n = len(pos)
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)[~np.eye(n, dtype=bool)]
+    k = min(int(round(n * degree)), d.size)
+    return float(np.sort(d)[k - 1])
+
+
+def swarm_batch(n: int, frames: int, degree: float | None, rng: np.random.Generator, device):
+    """Block-diagonal batch of ``frames`` random frames of n drones. degree None = complete graph.
+
+    Returns (edge_index, edge_attr, batch, mean in-degree, median threshold in metres).
+    """
+    eis, eas, thresholds, offset = [], [], [], 0
+    for _ in range(frames):
+        T = random_poses(n, rng)
+        r = np.inf if degree is None else threshold_for_degree(T[:, :3, 3], degree)
+        ei = radius_graph(T[:, :3, 3], r)
+        eis.append(ei + offset)
+        eas.append(edge_features(T, ei))
+        thresholds.append(r)
+        offset += n
+    ei = torch.from_numpy(np.concatenate(eis, axis=1)).to(device)
+    ea = torch.from_numpy(np.concatenate(eas)).to(device)
+    batch = torch.arange(frames, device=device).repeat_interleave(n)
+    return ei, ea, batch, ei.shape[1] / (n * frames), float(np.median(thresholds))
+
+
+class FusionStep:
+    """Forward + backward of one fusion module on one batch."""
+
+    def __init__(self, name: str, graph, n_nodes: int, device, seed: int):
+        torch.manual_seed(seed)
+        self.module = build_model(name, n_classes=2).fusion.to(device).train()
+        self.ei, self.ea, self.batch = graph[:3]
+        g = torch.Generator().manual_seed(seed)
+        self.x = torch.randn(n_nodes, 128, generator=g).to(device).requires_grad_()
+        self.w = torch.randn(n_nodes, 64, generator=g).to(device)
+
+    def __call__(self) -> None:
+        self.module.zero_grad(set_to_none=True)
+        self.x.grad = None
+        out = self.module(self.x, self.ei, self.ea, self.batch)
+        (out * self.w).sum().backward()
+
+
+class ModelStep:
+    """Forward + backward of the whole SwarmNet (depth L1 + CE) on one batch of images."""
+
+    def __init__(self, name: str, graph, n_nodes: int, size: int, device, seed: int):
+        torch.manual_seed(seed)
+        self.net = build_model(name, n_classes=5).to(device).train()
+        self.ei, self.ea, self.batch = graph[:3]
+        g = torch.Generator().manual_seed(seed)
+        self.images = torch.randn(n_nodes, 3, size, size, generator=g).to(device)
+        self.images = self.images.contiguous(memory_format=torch.channels_last)
+        self.depth = (20 + 40 * torch.rand(n_nodes, 1, size, size, generator=g)).to(device)
+        self.labels = torch.randint(0, 5, (n_nodes, size, size), generator=g).to(device)
+
+    def __call__(self) -> None:
+        self.net.zero_grad(set_to_none=True)
+        out = self.net(self.images, self.ei, self.ea, self.batch)
+        (F.l1_loss(out.depth, self.depth) + F.cross_entropy(out.logits, self.labels)).backward()
+
+
+def timed(fn, device) -> float:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    t0 = time.perf_counter()
+    fn()
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    return time.perf_counter() - t0
+
+
+def growth(sizes, ms: dict) -> str:
+    parts = []
+    for a, b in zip(sizes, sizes[1:]):
+        if a in ms and b in ms:
+            parts.append(f"{a}->{b}: x{ms[b] / ms[a]:.2f}" + (f" (per 4x: x{(ms[b] / ms[a]) ** (np.log(4) / np.log(b / a)):.2f})"
+                                                              if b != 4 * a else ""))
+    return ", ".join(parts)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--drones", type=int, nargs="+", default=[16, 64, 256, 1024])
+    ap.add_argument("--frames", type=int, default=4, help="frames per batch (the trainer's batch size)")
+    ap.add_argument("--degree", type=float, default=8.0, help="target mean in-degree of the thresholded graphs")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--model-drones", type=int, nargs="*", default=[16, 64])
+    ap.add_argument("--model-size", type=int, default=64, help="image side for the whole-model step (multiple of 32)")
+    ap.add_argument("--no-complete", action="store_true", help="skip ca on the complete graph")
+    ap.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    ap.add_argument("--threads", type=int, default=1,
+                    help="CPU threads for torch (default 1: on a shared 2-core machine two OpenMP threads "
+                         "spin against other processes and run up to 100x slower)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    if args.device == "cuda" and not torch.cuda.is_available():
+        print("--device cuda: no CUDA device visible to torch", file=sys.stderr)
+        return 2
+    device = torch.device(args.device)
+    rng = np.random.default_rng(args.seed)
+    sizes = sorted(args.drones)
+
+    runs: dict[tuple, object] = {}
+    info: dict[int, tuple] = {}
+    for n in sizes:
+        graph = swarm_batch(n, args.frames, args.degree, rng, device)
+        info[n] = graph[3:]
+        runs[("gat", n)] = FusionStep("gat", graph, n * args.frames, device, args.seed)
+        runs[("ca", n)] = FusionStep("ca", graph, n * args.frames, device, args.seed)
+        if not args.no_complete:
+            full = swarm_batch(n, args.frames, None, rng, device)
+            runs[("ca complete", n)] = FusionStep("ca", full, n * args.frames, device, args.seed)
+        if n in args.model_drones:
+            runs[("model gat", n)] = ModelStep("gat", graph, n * args.frames, args.model_size, device, args.seed)
+            runs[("model ca", n)] = ModelStep("ca", graph, n * args.frames, args.model_size, device, args.seed)
+
+    dev = torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU, {torch.get_num_threads()} threads"
+    print(f"device {dev}; torch {torch.__version__}; {args.frames} frames per batch; "
+          f"1 warm-up + {args.repeats} interleaved repeats, median ms (forward + backward)")
+    for n in sizes:
+        deg, thr = info[n]
+        print(f"  {n:5d} drones: threshold {thr:6.2f} m (median over frames), mean in-degree {deg:.2f}")
+    keys = list(runs)
+    times: dict[tuple, list[float]] = {k: [] for k in keys}
+    for rep in range(args.repeats + 1):
+        order = keys[rep % len(keys):] + keys[:rep % len(keys)]
+        for key in order:
+            dt = timed(runs[key], device)
+            if rep > 0:
+                times[key].append(dt * 1000)
+        print(f"  repeat {rep}{' (warm-up)' if rep == 0 else ''} done", flush=True)
+    ms = {k: statistics.median(v) for k, v in times.items()}
+
+    cols = ["gat", "ca"] + ([] if args.no_complete else ["ca complete"])
+    print()
+    print(f"| drones | frames | threshold (m) | mean degree | gat fusion ms | ca fusion ms | ca/gat |"
+          + ("" if args.no_complete else " ca complete-graph ms |")
+          + f" model step gat ms ({args.model_size}px) | gat share | model step ca ms | ca share |")
+    print("|---" * (12 if not args.no_complete else 11) + "|")
+    for n in sizes:
+        deg, thr = info[n]
+        row = f"| {n} | {args.frames} | {thr:.2f} | {deg:.2f} | {ms[('gat', n)]:.2f} | {ms[('ca', n)]:.2f} | " \
+              f"{ms[('ca', n)] / ms[('gat', n)]:.2f} |"
+        if not args.no_complete:
+            row += f" {ms[('ca complete', n)]:.2f} |"
+        for name in ("gat", "ca"):
+            key = (f"model {name}", n)
+            if key in ms:
+                row += f" {ms[key]:.0f} | {100 * ms[(name, n)] / ms[key]:.1f}% |"
+            else:
+                row += " - | - |"
+        print(row)
+    print()
+    for col in cols:
+        per = {n: ms[(col, n)] for n in sizes}
+        print(f"growth {col:12s} fusion: {growth(sizes, per)}")
+    for name in ("gat", "ca"):
+        per = {n: ms[(f"model {name}", n)] for n in sizes if (f"model {name}", n) in ms}
+        if len(per) > 1:
+            print(f"growth model step {name:3s}: {growth(sorted(per), per)}")
+    print("(x4 per 4x drones = linear in swarm size, x16 = quadratic; 'share' = fusion alone / whole model step)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
