@@ -23,34 +23,42 @@ def _report(n: int) -> None:
 
 
 def _call(job):
-    fn, args = job
-    return fn(*args, progress=_report)
+    i, fn, args = job
+    fn(*args, progress=_report)
+    return i
 
 
-def run_tasks(fn, tasks: list[tuple], workers: int, bar, env: dict | None = None) -> None:
+def run_tasks(fn, tasks: list[tuple], workers: int, bar, env: dict | None = None, done=None) -> None:
     """Call ``fn(*args, progress=callback)`` for every ``args`` in ``tasks``.
 
     With ``workers > 1`` the calls run in that many fresh ("spawn") processes, which
     report progress (a count of views) through a queue into ``bar.update``; ``env``
     is exported in each worker before it runs anything.  ``fn`` must be a module-level
-    function.
+    function.  ``done(i)``, if given, is called in this process when task ``i`` has
+    finished.
     """
     if workers <= 1 or len(tasks) <= 1:
-        for args in tasks:
+        for i, args in enumerate(tasks):
             fn(*args, progress=bar.update)
+            if done is not None:
+                done(i)
         return
     ctx = mp.get_context("spawn")  # fresh processes: no inherited GL or thread state
     queue = ctx.Queue()
     with ctx.Pool(min(workers, len(tasks)), initializer=_init, initargs=(queue, env or {})) as pool:
-        results = pool.imap_unordered(_call, [(fn, args) for args in tasks])
+        results = pool.imap_unordered(_call, [(i, fn, args) for i, args in enumerate(tasks)])
         pending = len(tasks)
         while pending:
             while not queue.empty():
                 bar.update(queue.get())
             try:
-                results.next(timeout=0.2)
+                i = results.next(timeout=0.2)
                 pending -= 1
             except mp.TimeoutError:
-                pass
+                continue
+            if done is not None:
+                while not queue.empty():  # this task's last views first
+                    bar.update(queue.get())
+                done(i)
         while not queue.empty():
             bar.update(queue.get())

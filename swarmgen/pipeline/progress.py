@@ -11,6 +11,9 @@ class _Counter:
     def update(self, k: int) -> None:
         self.n += k
 
+    def set_postfix_str(self, s: str = "", refresh: bool = True) -> None:
+        pass
+
     def close(self) -> None:
         pass
 
@@ -22,4 +25,4 @@ def progress_bar(total: int, enabled: bool):
     from tqdm import tqdm
 
     return tqdm(total=total, unit="view", dynamic_ncols=True, smoothing=0.1,
-                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} views [{elapsed}<{remaining}, {rate_fmt}]")
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} views [{elapsed}<{remaining}, {rate_fmt}{postfix}]")

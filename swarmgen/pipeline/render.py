@@ -67,6 +67,8 @@ def _scene(cfg: DatasetConfig):
 
     key = ("scene", to_json(cfg.scene), cfg.scene_seed)
     if key not in _CACHE:
+        for k in [k for k in _CACHE if k[0] == "scene"]:  # one scene per process (campaigns visit many)
+            del _CACHE[k]
         _CACHE[key] = build_scene(cfg.scene, rng_for(cfg.scene_seed, "scene"))
     return _CACHE[key]
 
@@ -185,6 +187,42 @@ def render_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progres
         claim.close()
 
 
+def ensure_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progress=None) -> int:
+    """Make shard ``index`` of dataset ``out`` complete, whoever renders it; return the
+    number of views this call rendered (0 if it was done already).
+
+    The task function of campaign executors: it configures this process's GL platform
+    (a no-op once chosen), renders the shard unless it is recorded or can be adopted, and
+    when another process holds its claim waits for that process to finish or die (the
+    kernel drops a dead holder's ``flock``) and checks again.  The shard file appears
+    only complete (atomic rename), so a retried or duplicated call never damages it.
+    The dataset must exist (``init_dataset`` with ``identity(cfg)``).
+    """
+    from ..render.gl import configure
+
+    configure(cfg.render.gl)
+    out = Path(out)
+    rendered = 0
+
+    def count(n: int) -> None:
+        nonlocal rendered
+        rendered += n
+        if progress is not None:
+            progress(n)
+
+    while not render_shard(cfg, out, index, progress=count):
+        with open(out / f".{shard_name(index)}.claim", "a") as claim:
+            fcntl.flock(claim, fcntl.LOCK_EX)
+    return rendered
+
+
+def remove_claims(out: str | os.PathLike) -> None:
+    """Delete the shard claim files of a complete dataset (no longer needed)."""
+    if not missing_shards(out):
+        for claim in Path(out).glob(".shard-*.h5.claim"):
+            claim.unlink(missing_ok=True)
+
+
 def identity(cfg: DatasetConfig) -> dict:
     """The part of the config that decides the arrays (what a rerun must match).
 
@@ -245,9 +283,7 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
         clean_stale_temps(out)  # temp files of workers stopped mid-write (Ctrl-C, kill)
         _close_renderers()
     seconds = time.perf_counter() - t0
-    if not missing_shards(out):  # complete: claim files are no longer needed
-        for claim in out.glob(".shard-*.h5.claim"):
-            claim.unlink(missing_ok=True)
+    remove_claims(out)  # when complete, claim files are no longer needed
     m = load_manifest(out)
     size = sum(s["bytes"] for s in m.shards.values())
     return RenderSummary(out, done_views, len(todo), m.n_shards, len(m.shards), seconds, size)

@@ -1,0 +1,119 @@
+"""Running a campaign: validate, record the runs, render every missing shard, summarise.
+
+Resumable like ``swarmgen render``: rerunning the same (or a grown) campaign into the
+same directory renders only the shards that are missing; finished shards, and the
+runs and ids already recorded, are kept.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..config import SwarmgenError
+from .executors import ShardTask, get_executor, run_dir
+from .manifest import check_compatible, record_campaign
+from .progress import CampaignProgress
+from .spec import CampaignSpec
+
+
+@dataclass(frozen=True)
+class CampaignSummary:
+    out: Path
+    executor: str
+    runs_total: int
+    runs_complete: int
+    shards_rendered: int
+    views: int          # views rendered by this call
+    seconds: float
+    bytes_on_disk: int
+
+    @property
+    def views_per_second(self) -> float:
+        return self.views / self.seconds if self.seconds > 0 else float("nan")
+
+    def text(self) -> str:
+        return (f"{self.views} views in {self.shards_rendered} shards rendered in {self.seconds:.1f} s "
+                f"({self.views_per_second:.1f} views/s, executor {self.executor}); campaign {self.out}: "
+                f"{self.runs_complete}/{self.runs_total} runs complete, {self.bytes_on_disk / 1e6:.1f} MB on disk")
+
+
+def _check_writable(out: Path) -> None:
+    """Refuse an --out that cannot be created or written, before anything is written."""
+    p = out
+    while not p.exists():
+        if p.parent == p:
+            break
+        p = p.parent
+    if not p.is_dir():
+        raise SwarmgenError(f"--out {out}: {p} is not a directory; choose a directory path")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise SwarmgenError(f"--out {out}: {p} is not writable; choose a directory you can write")
+
+
+def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "local", workers: int | None = None,
+                 address: str | None = None, progress: bool = True) -> CampaignSummary:
+    """Render every missing shard of every run of ``spec`` into ``out`` (see module doc).
+
+    ``executor`` ``local`` uses ``workers`` processes (default: one per CPU); ``ray``
+    uses the Ray cluster at ``address`` or a new local Ray instance with ``workers``
+    CPUs (an already initialised Ray in this process is used as it is).
+    """
+    from ..flight import plan_flight
+    from ..config import rng_for
+    from ..pipeline.render import check_memory, identity, remove_claims
+    from ..store import clean_stale_temps, init_dataset, load_manifest, missing_shards, shard_frames
+
+    out = Path(out)
+    run_tasks = get_executor(executor)
+    if address and executor != "ray":
+        raise SwarmgenError(f"--address is for --executor ray (got --executor {executor}); drop it or use ray")
+    # everything that can fail on bad input runs before anything is written
+    check_compatible(out, spec)
+    _check_writable(out)
+    if executor == "local" or not address:  # the GL platform of this machine's workers
+        from ..render.gl import configure
+
+        configure(spec.base.render.gl)
+    if executor == "local":
+        biggest = max(spec.runs, key=lambda r: r.config.trajectory.drones * r.config.trajectory.camera.width
+                      * r.config.trajectory.camera.height * min(r.config.render.frames_per_shard, r.config.trajectory.frames))
+        check_memory(biggest.config, workers or os.cpu_count() or 1)
+    for r in spec.runs:
+        plan_flight(r.config.trajectory, rng_for(r.config.seed, "flight"), frames=slice(0, 1))
+
+    record_campaign(out, spec)
+    tasks: list[ShardTask] = []
+    remaining: dict[str, int] = {}
+    views = 0
+    for r in spec.runs:
+        d = run_dir(out, r.id)
+        cfg, t = r.config, r.config.trajectory
+        init_dataset(d, identity(cfg), cfg.seed, t.frames, t.drones, cfg.render.frames_per_shard)
+        todo = missing_shards(d)
+        remaining[r.id] = len(todo)
+        for i in todo:
+            tasks.append(ShardTask(r.id, cfg, str(d), i))
+            a, b = shard_frames(t.frames, cfg.render.frames_per_shard, i)
+            views += (b - a) * t.drones
+    bar = CampaignProgress(remaining, len(spec.runs), views, progress)
+    t0 = time.perf_counter()
+    try:
+        if tasks:
+            run_tasks(tasks, bar, workers, address)
+    finally:
+        done_views = bar.n
+        bar.close()
+        for r in spec.runs:  # temp files of workers stopped mid-write (Ctrl-C, kill, retried task)
+            clean_stale_temps(run_dir(out, r.id))
+            remove_claims(run_dir(out, r.id))
+    seconds = time.perf_counter() - t0
+    complete, size = 0, 0
+    for r in spec.runs:
+        d = run_dir(out, r.id)
+        m = load_manifest(d)
+        size += sum(s["bytes"] for s in m.shards.values())
+        complete += not missing_shards(d)
+    return CampaignSummary(out, executor, len(spec.runs), complete, len(tasks), done_views, seconds, size)
