@@ -32,12 +32,12 @@ The growth ratio is t(4N) / t(N): 4 is linear in the swarm size, 16 quadratic.
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import sys
 import time
 from pathlib import Path
 
-import torch_geometric  # noqa: F401  (import PyG first; see the Mesa/triton note in the developers' rules)
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -45,8 +45,8 @@ import torch.nn.functional as F
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from swarmgen.data.graph import edge_features, radius_graph  # noqa: E402
-from swarmgen.models import build_model  # noqa: E402
+from swarmgen.data.graph import edge_features, radius_graph
+from swarmgen.models import build_model
 
 
 def random_poses(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -65,7 +65,7 @@ def threshold_for_degree(pos: np.ndarray, degree: float) -> float:
     """Distance admitting n * degree directed pairs (i != j) of one frame."""
     n = len(pos)
     d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)[~np.eye(n, dtype=bool)]
-    k = min(int(round(n * degree)), d.size)
+    k = min(round(n * degree), d.size)
     return float(np.sort(d)[k - 1])
 
 
@@ -138,10 +138,11 @@ def timed(fn, device) -> float:
 
 def growth(sizes, ms: dict) -> str:
     parts = []
-    for a, b in zip(sizes, sizes[1:]):
+    for a, b in itertools.pairwise(sizes):
         if a in ms and b in ms:
-            parts.append(f"{a}->{b}: x{ms[b] / ms[a]:.2f}" + (f" (per 4x: x{(ms[b] / ms[a]) ** (np.log(4) / np.log(b / a)):.2f})"
-                                                              if b != 4 * a else ""))
+            ratio = ms[b] / ms[a]
+            per4 = f" (per 4x: x{ratio ** (np.log(4) / np.log(b / a)):.2f})" if b != 4 * a else ""
+            parts.append(f"{a}->{b}: x{ratio:.2f}{per4}")
     return ", ".join(parts)
 
 
@@ -201,7 +202,7 @@ def main(argv=None) -> int:
 
     cols = ["gat", "ca"] + ([] if args.no_complete else ["ca complete"])
     print()
-    print(f"| drones | frames | threshold (m) | mean degree | gat fusion ms | ca fusion ms | ca/gat |"
+    print("| drones | frames | threshold (m) | mean degree | gat fusion ms | ca fusion ms | ca/gat |"
           + ("" if args.no_complete else " ca complete-graph ms |")
           + f" model step gat ms ({args.model_size}px) | gat share | model step ca ms | ca share |")
     print("|---" * (12 if not args.no_complete else 11) + "|")

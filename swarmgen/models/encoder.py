@@ -7,6 +7,8 @@ a torchvision MobileNetV2 state dict is given (``load_backbone``).
 
 from __future__ import annotations
 
+import pickle
+import zipfile
 from pathlib import Path
 
 import torch
@@ -64,14 +66,17 @@ def load_backbone(encoder: MobileNetV2Encoder, path: str | Path) -> str:
         raise ValueError(f"backbone weights {str(p)!r} not found: give the path of a saved MobileNetV2 state dict")
     try:
         state = torch.load(p, weights_only=True, map_location="cpu")
-    except Exception as exc:  # pickle, zip and weights_only errors are all "unreadable" here
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    except (OSError, EOFError, RuntimeError, ValueError, pickle.UnpicklingError, zipfile.BadZipFile) as exc:
+        if isinstance(exc, pickle.UnpicklingError):   # weights_only refused it: say so, not torch's advice
+            first = "not a plain state dict of tensors, or damaged"
+        else:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ValueError(f"backbone weights {str(p)!r} are not a readable torch state dict ({first[:160]})") from None
     if not isinstance(state, dict) or not all(isinstance(k, str) for k in state):
         raise ValueError(f"backbone weights {str(p)!r} hold a {type(state).__name__}, not a state dict "
                          "(save one with torch.save(model.state_dict(), path))")
     if any(k.startswith("features.") for k in state):
-        state = {(k[len("features."):] if k.startswith("features.") else k): v
+        state = {k.removeprefix("features."): v
                  for k, v in state.items() if not k.startswith("classifier.")}
     expected = encoder.features.state_dict()
     missing = sorted(set(expected) - set(state))

@@ -11,7 +11,7 @@ its future work asks for (gatv2, gcn, sage), whatever order their modules load i
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from torch import nn
 

@@ -9,7 +9,6 @@ from torch_geometric.nn import TransformerConv
 
 from swarmgen.models import cross_attention
 from swarmgen.models.cross_attention import CrossAttentionFusion, DenseCrossAttention
-
 from tests.models._graphs import batch_graphs, complete, sparse_with_isolated
 
 

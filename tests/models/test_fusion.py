@@ -6,7 +6,6 @@ import pytest
 import torch
 
 from swarmgen.models import FUSIONS, IDENTITY_EDGE, fusion_class, fusion_names
-
 from tests.models._graphs import batch_graphs, complete, sparse_with_isolated
 
 IN, HIDDEN, OUT = 16, 32, 8

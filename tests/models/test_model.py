@@ -3,6 +3,8 @@ backbone weights, argument errors."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import torch
@@ -10,7 +12,6 @@ import torch.nn.functional as F
 from torchvision.models import mobilenet_v2
 
 from swarmgen.models import IDENTITY_EDGE, ModelOutput, build_model, fusion_names
-
 from tests.models._graphs import batch_graphs, complete, sparse_with_isolated
 
 
@@ -94,6 +95,29 @@ def test_cpu_bf16_autocast_forward_and_backward(name):
     assert len(grads) == sum(1 for _ in net.parameters()) and all(torch.isfinite(g).all() for g in grads)
 
 
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
+@pytest.mark.parametrize("name", fusion_names())
+def test_cuda_autocast_forward_and_backward(name, dtype):
+    torch.manual_seed(0)
+    net = build_model(name, n_classes=3, hidden=32, heads=4, out_dim=16).cuda().eval()
+    images, ei, ea, batch = (t.cuda() for t in inputs([(3, complete(3)), sparse_with_isolated()]))
+    with torch.no_grad():
+        ref = net(images, ei, ea, batch)
+        with torch.autocast("cuda", dtype=dtype):
+            low = net(images.contiguous(memory_format=torch.channels_last), ei, ea, batch)
+    torch.testing.assert_close(low.logits.float(), ref.logits, rtol=0.05, atol=0.1)
+    net.train()
+    with torch.autocast("cuda", dtype=dtype):
+        out = net(images.contiguous(memory_format=torch.channels_last), ei, ea, batch)
+        loss = out.depth.mean() + F.cross_entropy(out.logits, torch.zeros(8, 64, 64, dtype=torch.long).cuda())
+    loss.backward()
+    assert out.depth.dtype == torch.float32 and (out.depth > 0).all() and torch.isfinite(out.logits).all()
+    grads = [p.grad for p in net.parameters() if p.grad is not None]
+    assert len(grads) == sum(1 for _ in net.parameters()) and all(torch.isfinite(g).all() for g in grads)
+
+
 @pytest.mark.parametrize("name", ["gat", "ca"])
 def test_adam_steps_reduce_depth_l1_plus_cross_entropy(name):
     torch.manual_seed(0)
@@ -113,8 +137,8 @@ def test_adam_steps_reduce_depth_l1_plus_cross_entropy(name):
         l1s.append(l1.item())
         ces.append(ce.item())
     # both terms fall at every step (train-mode BN: the same batch, so the same statistics)
-    assert all(b < a for a, b in zip(l1s, l1s[1:])), l1s
-    assert all(b < a for a, b in zip(ces, ces[1:])), ces
+    assert all(b < a for a, b in itertools.pairwise(l1s)), l1s
+    assert all(b < a for a, b in itertools.pairwise(ces)), ces
     assert l1s[-1] < l1s[0] - 0.5 and ces[-1] < ces[0] - 0.05, (l1s, ces)
 
 
