@@ -10,7 +10,7 @@ DEMO_OUT ?= data/demo
 TORCH ?= 2.14.1
 TORCHVISION ?= 0.29.1
 
-.PHONY: install system demo test bench clean-demo
+.PHONY: install system demo test bench clean-demo docs
 
 install: $(VENV)/.stamp-python
 
@@ -48,3 +48,9 @@ bench: install
 
 clean-demo:
 	rm -rf $(DEMO_OUT)
+
+# Documentation site (mkdocs) into site/; the CLI and configuration references are
+# generated from the code at build time (docs/hooks.py).
+docs: install
+	$(PIP) install -q -e '.[docs]'
+	$(VENV)/bin/mkdocs build --strict -f mkdocs.yml -d site

@@ -1,0 +1,29 @@
+site_name: swarmgen
+site_description: Synthetic multi-drone perception datasets (RGB, metric depth, semantic classes, exact poses)
+docs_dir: docs
+site_dir: site
+theme:
+  name: readthedocs
+hooks:
+  - docs/hooks.py
+exclude_docs: |
+  hooks.py
+nav:
+  - Home: index.md
+  - Quickstart: quickstart.md
+  - Seeing and trusting a dataset: tools.md
+  - Dataset format: format.md
+  - Export (AirSim, PNG): export.md
+  - Loading for training: loader.md
+  - CLI reference: cli.md
+  - Configuration reference: configuration.md
+  - Extending swarmgen: extending.md
+  - Comparison with AirSim collection: airsim.md
+  - Benchmarks: benchmarks.md
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+validation:
+  links:
+    anchors: warn
