@@ -83,6 +83,8 @@ def add_commands(sub) -> None:
     t.add_argument("--size", type=_size, help="resize inputs to HxW (multiples of 32)")
     t.add_argument("--depth-cap", type=_positive_float, help="metres beyond which depth is invalid")
     t.add_argument("--variants", choices=("stored", "on_the_fly"), help="corrupted inputs: stored sets or computed")
+    t.add_argument("--block", type=positive_int, help="frames per split block (default 50; see docs/loader.md)")
+    t.add_argument("--gap", type=int, help="frames dropped at each split boundary (default 2)")
     t.add_argument("--backbone-weights", type=Path, help="torchvision MobileNetV2 state dict (default: random init)")
     t.add_argument("--max-steps-per-epoch", type=positive_int, help="cap on optimiser steps per epoch")
     t.add_argument("--max-val-batches", type=positive_int, help="cap on validation batches")
@@ -124,7 +126,7 @@ def train_config(args) -> TrainConfig:
                                 ("backbone_weights", getattr(args, "backbone_weights", None))) if v is not None}
     if "backbone_weights" in model:
         model["backbone_weights"] = str(model["backbone_weights"])
-    data = {k: getattr(args, k) for k in ("size", "depth_cap", "variants", "workers") if getattr(args, k, None) is not None}
+    data = {k: getattr(args, k) for k in ("size", "depth_cap", "variants", "workers", "block", "gap") if getattr(args, k, None) is not None}
     if hasattr(args, "threshold"):
         data["threshold"] = args.threshold
     top = {k: getattr(args, k) for k in ("epochs", "batch_size", "lr", "weight_decay", "depth_weight", "seg_weight",

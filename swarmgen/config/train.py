@@ -22,14 +22,16 @@ class ModelConfig:
     heads: int = 8
     out_dim: int = 64            # fused message size
     dropout: float = 0.1
-    depth_scale: float = 50.0    # metres; depth = depth_scale * softplus(raw)
+    depth_scale: float | None = None  # metres, depth = depth_scale * softplus(raw), so the net starts at
+                                      # it; null = the mean valid depth of the training split (measured)
     backbone_weights: str | None = None  # a torchvision MobileNetV2 state dict (no download, ever)
 
     def __post_init__(self):
         for name in ("hidden", "heads", "out_dim"):
             require(getattr(self, name) >= 1, f"model.{name}: must be >= 1, got {getattr(self, name)}")
         require(0.0 <= self.dropout < 1.0, f"model.dropout: must be in [0, 1), got {self.dropout}")
-        require(self.depth_scale > 0, f"model.depth_scale: must be > 0 metres, got {self.depth_scale}")
+        require(self.depth_scale is None or self.depth_scale > 0,
+                f"model.depth_scale: must be > 0 metres or null, got {self.depth_scale}")
 
 
 @dataclass(frozen=True)

@@ -72,7 +72,7 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
     roots = [Path(r) for r in roots]
     dev = torch.device(device or ("cuda" if cfg.device.startswith("cuda") and torch.cuda.is_available() else "cpu"))
     classes = state["classes"]
-    net = build_net(cfg, len(classes))
+    net = build_net(cfg, len(classes), state["depth_scale"])
     net.load_state_dict(state["model"])
     net.to(dev).to(memory_format=torch.channels_last)
     result = {"checkpoint": str(checkpoint), "epoch": state["epoch"], "classes": classes,

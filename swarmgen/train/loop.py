@@ -60,13 +60,26 @@ def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train
     return out
 
 
-def build_net(cfg: TrainConfig, n_classes: int):
+def mean_train_depth(dataset, samples: int = 64) -> float:
+    """Mean valid depth (metres) over up to ``samples`` frames spread over ``dataset``."""
+    idx = sorted({int(i) for i in torch.linspace(0, len(dataset) - 1, min(samples, len(dataset)))})
+    total = count = 0.0
+    for i in idx:
+        s = dataset[i]
+        total += float(s.depth[s.depth_valid].double().sum())
+        count += float(s.depth_valid.sum())
+    if count == 0:
+        raise ConfigError("the training split has no valid depth pixels (all sky?); check the dataset")
+    return total / count
+
+
+def build_net(cfg: TrainConfig, n_classes: int, depth_scale: float):
     from ..models import build_model
 
     m = cfg.model
     try:
         return build_model(m.fusion, n_classes, hidden=m.hidden, heads=m.heads, out_dim=m.out_dim,
-                           dropout=m.dropout, depth_scale=m.depth_scale, backbone_weights=m.backbone_weights)
+                           dropout=m.dropout, depth_scale=depth_scale, backbone_weights=m.backbone_weights)
     except ValueError as e:
         raise ConfigError(str(e)) from None
 
@@ -179,11 +192,12 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
     n_classes = len(classes)
     identity = _data_identity(roots)
 
+    depth_scale = cfg.model.depth_scale or mean_train_depth(ds["train"])
     torch.manual_seed(cfg.seed)  # the same initial weights on every rank
-    net = build_net(cfg, n_classes).to(device).to(memory_format=torch.channels_last)
+    net = build_net(cfg, n_classes, depth_scale).to(device).to(memory_format=torch.channels_last)
     torch.manual_seed(cfg.seed + 1 + dist.rank)  # then one dropout stream per process
     if dist.rank == 0:
-        log(f"backbone: {net.backbone_source}")
+        log(f"backbone: {net.backbone_source}; depth scale {depth_scale:.2f} m")
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     scaler = torch.amp.GradScaler("cuda") if cfg.amp and device.type == "cuda" else None
 
@@ -191,7 +205,8 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
     last = out / "last.pt"
     if last.exists():  # resume
         saved, saved_cfg = ckpt.load(last)
-        if to_dict(saved_cfg) != to_dict(cfg) or saved.get("data") != identity:
+        same = {**to_dict(saved_cfg), "epochs": cfg.epochs} == to_dict(cfg)  # more epochs = continue
+        if not same or saved.get("data") != identity:
             raise ConfigError(f"{out}: holds a run with another config or dataset; pass a new --out, or the same "
                               "options to resume it")
         if len(saved["rng"]) != dist.world:
@@ -278,7 +293,7 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
                                  "epoch": epoch + 1}
             payload = {"config": to_dict(cfg), **state, "model": net.state_dict(), "optimizer": opt.state_dict(),
                        "scaler": scaler.state_dict() if scaler is not None else None, "rng": rngs,
-                       "classes": classes, "data": identity}
+                       "classes": classes, "data": identity, "depth_scale": depth_scale}
             ckpt.save(last, payload)
             if improved:
                 ckpt.save(out / "best.pt", payload)

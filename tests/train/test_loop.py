@@ -1,0 +1,218 @@
+"""The trainer on a tiny rendered dataset: learning, exact resume, checkpoints, eval
+(every valid test pixel counted, baselines right), Table I, the CLI, torchrun + DDP."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+# PyG (triton) before anything renders in this process (see tests/data/test_dataset.py)
+import torch_geometric  # noqa: F401
+import numpy as np
+import pytest
+import torch
+
+from swarmgen.cli.main import main
+from swarmgen.cli.train import FUSION_NAMES
+from swarmgen.config import (
+    CameraConfig, ConfigError, DataConfig, DatasetConfig, ModelConfig, NeighborhoodConfig, PathConfig, RenderConfig,
+    SceneConfig, TrainConfig, TrajectoryConfig,
+)
+from swarmgen.data import SwarmDataset, SwarmLoader
+from swarmgen.pipeline.corrupt import corrupt_dataset
+from swarmgen.pipeline.render import render_dataset
+from swarmgen.train import evaluate, reproduce_table1, train
+from swarmgen.train import checkpoint as ckpt
+from swarmgen.train.loop import build_datasets, build_net, forward, loss_terms, mean_train_depth
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    """6 drones x 32 frames at 32 x 32, mb and mb+sn stored at 1/3/5."""
+    out = tmp_path_factory.mktemp("train") / "tiny"
+    cfg = DatasetConfig(seed=3, scene=SceneConfig(neighborhood=NeighborhoodConfig(size=(200.0, 200.0))),
+                        trajectory=TrajectoryConfig(drones=6, frames=32, path=PathConfig(amplitude=(40.0, 40.0)),
+                                                    camera=CameraConfig(width=32, height=32)),
+                        render=RenderConfig(frames_per_shard=8))
+    render_dataset(cfg, out, progress=False)
+    corrupt_dataset(out, ["mb", "mb+sn"], [1, 3, 5], progress=False)
+    return out
+
+
+def small(**kw) -> TrainConfig:
+    base = TrainConfig(epochs=2, batch_size=2, max_steps_per_epoch=3, max_val_batches=2,
+                       data=DataConfig(block=4, gap=1), model=ModelConfig(hidden=16, heads=2, out_dim=16))
+    return dataclasses.replace(base, **kw)
+
+
+def test_fusion_names_listed_by_the_cli_are_the_registry():
+    from swarmgen.models import fusion_names
+
+    assert tuple(fusion_names()) == FUSION_NAMES
+
+
+def test_a_few_steps_reduce_the_loss_on_a_rendered_batch(tiny):
+    cfg = small()
+    torch.manual_seed(0)
+    ds = build_datasets(cfg, [tiny])["train"]
+    batch = next(iter(SwarmLoader(ds, batch_size=4)))
+    net = build_net(cfg, len(ds.classes), mean_train_depth(ds))
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    losses, l1s, ces = [], [], []
+    for _ in range(15):
+        out, depth, valid, seg = forward(net, batch, torch.device("cpu"), False)
+        loss, l1, ce = loss_terms(out, depth, valid, seg, cfg)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item()), l1s.append(l1.item()), ces.append(ce.item())
+    assert all(math.isfinite(v) for v in losses)
+    assert all(b < a for a, b in zip(losses, losses[1:])), losses   # every step helps
+    assert l1s[-1] < 0.9 * l1s[0] and ces[-1] < 0.7 * ces[0], (l1s, ces)  # both terms learn
+
+
+@pytest.mark.parametrize("fusion", FUSION_NAMES)
+def test_every_fusion_trains_a_step(tiny, fusion):
+    cfg = small(model=ModelConfig(fusion=fusion, hidden=16, heads=2, out_dim=16))
+    ds = build_datasets(cfg, [tiny])["train"]
+    batch = next(iter(SwarmLoader(ds, batch_size=2)))
+    net = build_net(cfg, len(ds.classes), 50.0)
+    out, depth, valid, seg = forward(net, batch, torch.device("cpu"), False)
+    assert out.depth.shape == depth.shape and out.logits.shape[1] == len(ds.classes)
+    loss, _, _ = loss_terms(out, depth, valid, seg, cfg)
+    loss.backward()
+    assert math.isfinite(loss.item())
+    assert all(p.grad is not None for p in net.fusion.parameters() if p.requires_grad)
+
+
+def test_resume_continues_exactly(tiny, tmp_path):
+    straight = train(small(), [tiny], tmp_path / "a", log=lambda s: None)
+    train(small(epochs=1), [tiny], tmp_path / "b", log=lambda s: None)
+    resumed = train(small(), [tiny], tmp_path / "b", log=lambda s: None)  # epoch 2 after a restart
+    a, _ = ckpt.load(tmp_path / "a" / "last.pt")
+    b, _ = ckpt.load(tmp_path / "b" / "last.pt")
+    assert a["epoch"] == b["epoch"] == 2 and a["step"] == b["step"] == 6
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0, msg=k)
+    for sa, sb in zip(a["optimizer"]["state"].values(), b["optimizer"]["state"].values()):
+        torch.testing.assert_close(sa["exp_avg"], sb["exp_avg"], rtol=0, atol=0)
+    for ra, rb in zip(straight["history"], resumed["history"]):
+        assert ra["train_loss"] == rb["train_loss"] and ra["val"]["loss"] == rb["val"]["loss"]
+
+
+def test_checkpoint_holds_config_epoch_optimiser_rng_and_timings(tiny, tmp_path):
+    summary = train(small(epochs=1), [tiny], tmp_path / "r", log=lambda s: None)
+    state, cfg = ckpt.load(tmp_path / "r" / "best.pt")
+    assert cfg == small(epochs=1)
+    assert state["epoch"] == 1 and state["step"] == 3 and len(state["rng"]) == 1
+    assert state["optimizer"]["state"] and state["classes"][0]["name"] == "background"
+    assert state["best"]["metric"] == "val_loss" and state["best"]["epoch"] == 1
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["steps"] == 3
+    h = summary["history"][0]
+    assert h["compute_s"] > 0 and h["fusion_forward_s"] > 0 and h["fusion_backward_s"] > 0
+    assert h["fusion_forward_s"] + h["fusion_backward_s"] < h["compute_s"]
+    assert h["epoch_s"] >= h["compute_s"] + h["data_wait_s"] and h["train_samples"] == 6
+    with pytest.raises(ConfigError, match="another config"):
+        train(small(epochs=1, lr=1e-4), [tiny], tmp_path / "r", log=lambda s: None)
+
+
+def test_eval_counts_every_valid_test_pixel_and_the_baselines(tiny, tmp_path):
+    train(small(epochs=1), [tiny], tmp_path / "r", log=lambda s: None)
+    res = evaluate(tmp_path / "r" / "best.pt", scenario="all")
+    assert list(res["scenarios"]) == ["none", "partial", "full"]
+    cfg = small()
+    test = SwarmDataset(tiny, split="test", fractions=cfg.data.fractions, block=4, gap=1, split_seed=0,
+                        modalities=("depth", "segmentation"))
+    trainset = SwarmDataset(tiny, split="train", fractions=cfg.data.fractions, block=4, gap=1, split_seed=0,
+                            modalities=("depth",))
+    g = np.concatenate([test[i].depth[test[i].depth_valid].numpy() for i in range(len(test))]).astype(np.float64)
+    c = np.mean(np.concatenate([trainset[i].depth[trainset[i].depth_valid].numpy() for i in range(len(trainset))],
+                               dtype=np.float64))
+    for sc in ("none", "partial", "full"):
+        assert res["scenarios"][sc]["valid_pixels"] == g.size
+        assert res["scenarios"][sc]["samples"] == len(test)
+        base = res["baseline"][sc]
+        assert base["mean_depth"] == pytest.approx(c, rel=1e-9)
+        assert base["abs_rel"] == pytest.approx(np.mean(np.abs(c - g) / g), rel=1e-6)  # c as float32
+        assert base["rmse"] == pytest.approx(np.sqrt(np.mean((c - g) ** 2)), rel=1e-6)
+    # corrupted inputs reach the model: its predictions change
+    assert res["scenarios"]["full"]["abs_rel"] != res["scenarios"]["none"]["abs_rel"]
+
+
+def test_table1_runs_every_cell_and_writes_md_and_csv(tiny, tmp_path):
+    import csv
+
+    rows = reproduce_table1(tmp_path / "t", [tiny], base=small(epochs=1), thresholds=(12.0, None), log=lambda s: None)
+    assert [(r["model"], r["threshold"]) for r in rows] == [("GAT", "12"), ("CA", "12"), ("GAT", "all"), ("CA", "all")]
+    with open(tmp_path / "t" / "table1.csv") as f:
+        read = list(csv.DictReader(f))
+    assert [float(r["abs_rel"]) for r in read] == pytest.approx([r["abs_rel"] for r in rows])
+    md = (tmp_path / "t" / "table1.md").read_text().splitlines()
+    assert len(md) == 2 + 4 and md[2].startswith("| GAT | 12 | none |")
+    for name in ("gat-t12", "ca-t12", "gat-tall", "ca-tall"):
+        assert (tmp_path / "t" / "runs" / name / "best.pt").exists()
+
+
+def one_line_error(capsys, argv) -> str:
+    assert main(argv) == 2 if argv[0] != "--" else None
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    return err
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["train", "--data", "NOPE", "--out", "o"], "NOPE"),
+    (["train", "--data", "D", "--out", "o", "--fusion", "transformer"], "unknown fusion 'transformer'"),
+    (["train", "--data", "D", "--out", "o", "--threshold", "-3"], "threshold"),
+    (["train", "--data", "D", "--out", "o", "--size", "40x40"], "multiples of 32"),
+    (["eval", "--checkpoint", "missing.pt"], "no such checkpoint"),
+    (["reproduce", "table1", "--out", "o"], "--data DIR"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(tiny, tmp_path, capsys, argv, expect):
+    argv = [str(tiny) if a == "D" else str(tmp_path / a) if a in ("o", "missing.pt") else a for a in argv]
+    with pytest.raises(SystemExit) as e:
+        code = main(argv)
+        raise SystemExit(code)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and expect in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_train_then_eval(tiny, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["train", "--data", str(tiny), "--out", str(run), "--epochs", "1", "--batch-size", "2",
+                 "--max-steps-per-epoch", "2", "--max-val-batches", "1", "--fusion", "ca", "--threshold", "inf",
+                 "--block", "4", "--gap", "1"]) == 0
+    assert "trained 1 epochs (2 steps)" in capsys.readouterr().out
+    assert main(["eval", "--checkpoint", str(run / "best.pt"), "--scenario", "partial", "--json",
+                 str(tmp_path / "e.json")]) == 0
+    out = capsys.readouterr().out
+    assert "| partial | model |" in out and "| partial | baseline |" in out
+    saved = json.loads((tmp_path / "e.json").read_text())
+    assert list(saved["scenarios"]) == ["partial"] and saved["epoch"] == 1
+
+
+def test_torchrun_two_cpu_processes_ddp(tiny, tmp_path):
+    out = tmp_path / "ddp"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "swarmgen.cli.main", "train", "--data", str(tiny), "--out", str(out), "--epochs", "1",
+           "--batch-size", "2", "--max-val-batches", "1", "--block", "4", "--gap", "1"]
+    p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    state, _ = ckpt.load(out / "last.pt")
+    n_train = len(SwarmDataset(tiny, split="train", block=4, gap=1, modalities=("depth",)))
+    per_rank = math.ceil(n_train / 2)                       # DistributedSampler pads to equal shares
+    assert len(state["rng"]) == 2
+    assert not torch.equal(state["rng"][0]["torch"], state["rng"][1]["torch"])  # a dropout stream per process
+    assert state["history"][0]["train_samples"] == 2 * per_rank
+    assert state["step"] == math.ceil(per_rank / 2)         # steps per process, batch 2
+    assert p.stdout.count("epoch 1/1") == 1                 # only rank 0 logs and writes
