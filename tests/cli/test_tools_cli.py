@@ -11,8 +11,9 @@ import pytest
 from PIL import Image
 
 from swarmgen.cli.main import main
+from tests.tools import _data
 
-from tests.tools._data import dataset, fresh_copy  # noqa: F401  (fixtures)
+dataset, fresh_copy = _data.dataset, _data.fresh_copy  # the tools tests' fixtures
 
 
 def run(capsys, *argv):

@@ -10,8 +10,15 @@ from pathlib import Path
 
 import pytest
 
-from swarmgen.config import CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig, \
-    TrajectoryConfig
+from swarmgen.config import (
+    CameraConfig,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrajectoryConfig,
+)
 
 N, F, FPS, H, W = 6, 12, 4, 40, 48
 TYPES, LEVELS = ("mb", "mb+sn"), (1, 3)

@@ -19,14 +19,14 @@ ROOT = Path(__file__).resolve().parents[2]
 QUICKSTART = ROOT / "docs" / "quickstart.md"
 BIN = Path(sys.executable).parent
 # setup lines the test cannot rerun in a scratch directory; each is checked instead
-SETUP = {"make install": lambda: re.search(r"^install:", (ROOT / "Makefile").read_text(), re.M),
+SETUP = {"make install": lambda: re.search(r"^install:", (ROOT / "Makefile").read_text(), re.MULTILINE),
          "source .venv/bin/activate": lambda: (BIN / "activate").exists() and (BIN / "swarmgen").exists()}
 PICTURE = re.compile(r"\S+\.(png|gif|mp4)$")
 
 
 def code_blocks(text: str) -> list[tuple[str, str]]:
     """(language, body) of every fenced code block."""
-    return [(m[1], m[2]) for m in re.finditer(r"^```(\w*)\n(.*?)^```", text, re.M | re.S)]
+    return [(m[1], m[2]) for m in re.finditer(r"^```(\w*)\n(.*?)^```", text, re.MULTILINE | re.DOTALL)]
 
 
 def shell_commands(text: str) -> list[str]:

@@ -19,8 +19,7 @@ from swarmgen.tools.export.ned import FRD_FROM_CV, NED_FROM_WORLD, airsim_pose
 from swarmgen.tools.export.pfm import pfm_bytes, read_pfm
 from swarmgen.tools.export.target import MARKER
 from swarmgen.tools.palette import colorize_segmentation
-
-from tests.tools._data import F, FPS, LEVELS, N
+from tests.tools._data import FPS, LEVELS, F, N
 
 
 def stored(root):

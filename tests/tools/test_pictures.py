@@ -14,8 +14,14 @@ from swarmgen.config import SwarmgenError, TrajectoryConfig, from_dict
 from swarmgen.flight import centre_path
 from swarmgen.store import load_manifest, read_shard, read_variant
 from swarmgen.tools.figures import ROWS, prediction_grid, prediction_sheet
-from swarmgen.tools.palette import (INVALID_DEPTH_RGB, UNKNOWN_CLASS_RGB, colorize_depth, colorize_segmentation,
-                                    depth_lut, depth_range)
+from swarmgen.tools.palette import (
+    INVALID_DEPTH_RGB,
+    UNKNOWN_CLASS_RGB,
+    colorize_depth,
+    colorize_segmentation,
+    depth_lut,
+    depth_range,
+)
 from swarmgen.tools.plots import plot_corruptions, plot_graph, plot_trajectory
 from swarmgen.tools.plots.corruptions import corruptions_sheet
 from swarmgen.tools.plots.graph import graph_figure, mean_degree
@@ -24,8 +30,7 @@ from swarmgen.tools.preview import contact_sheet, preview
 from swarmgen.tools.sheet import fit_tile, tile_size
 from swarmgen.tools.video import CAPTION_H, compose_frame, video
 from swarmgen.tools.views import read_frame, read_poses
-
-from tests.tools._data import FPS, H, LEVELS, N, TYPES, W
+from tests.tools._data import FPS, LEVELS, TYPES, H, N, W
 
 
 def png(path) -> np.ndarray:

@@ -14,8 +14,7 @@ import pytest
 from swarmgen.store import load_manifest, read_shard, record_shard, record_variant
 from swarmgen.tools.inspect import format_table, inspect_dataset, sample_frames
 from swarmgen.tools.verify import verify_dataset
-
-from tests.tools._data import F, FPS, H, LEVELS, N, TYPES, W
+from tests.tools._data import FPS, LEVELS, TYPES, F, H, N, W
 
 
 def shard_path(root, i):

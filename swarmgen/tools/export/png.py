@@ -50,12 +50,12 @@ def export_png(directory: str | os.PathLike, out: str | os.PathLike, progress=No
         for k, f in enumerate(b.frames):
             for d in range(m.n_drones):
                 stem = view_stem(d, int(f))
-                for suffix, encode in (("_rgb.png", lambda: png_bytes(b.data.rgb[k, d])),
-                                       ("_depth.npy", lambda: npy_bytes(b.data.depth[k, d])),
-                                       ("_seg.png", lambda: png_bytes(b.data.segmentation[k, d])),
-                                       ("_instance.png", lambda: png_bytes(b.data.instance[k, d]))):
+                for suffix, arrays, encode in (("_rgb.png", b.data.rgb, png_bytes),
+                                               ("_depth.npy", b.data.depth, npy_bytes),
+                                               ("_seg.png", b.data.segmentation, png_bytes),
+                                               ("_instance.png", b.data.instance, png_bytes)):
                     if not target.has(stem + suffix):
-                        target.write(stem + suffix, encode())
+                        target.write(stem + suffix, encode(arrays[k, d]))
                 for key, rgb in b.variants.items():
                     rel = f"variants/{key.replace('/', '-')}/{stem}_rgb.png"
                     if not target.has(rel):
