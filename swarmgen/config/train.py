@@ -18,7 +18,8 @@ class ModelConfig:
     """Encoder + fusion + decoders (swarmgen.models.build_model arguments)."""
 
     fusion: str = "gat"          # a name of swarmgen.models.fusion_names()
-    hidden: int = 128            # GAT hidden size per layer (8 heads x 128 in the paper)
+    hidden: int = 128            # width of the first attention layer: heads x hidden/heads channels (the
+                                 # paper: hidden 128; the published code used 8 x 128, i.e. hidden 1024)
     heads: int = 8
     out_dim: int = 64            # fused message size
     dropout: float = 0.1
