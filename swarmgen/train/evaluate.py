@@ -72,7 +72,10 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
     roots = [Path(r) for r in roots]
     dev = torch.device(device or ("cuda" if cfg.device.startswith("cuda") and torch.cuda.is_available() else "cpu"))
     classes = state["classes"]
-    net = build_net(cfg, len(classes), state["depth_scale"])
+    scale = state.get("depth_scale") or cfg.model.depth_scale
+    if scale is None:
+        raise ConfigError(f"{checkpoint}: has no depth scale (written by an older swarmgen); retrain it")
+    net = build_net(cfg, len(classes), scale)
     net.load_state_dict(state["model"])
     net.to(dev).to(memory_format=torch.channels_last)
     result = {"checkpoint": str(checkpoint), "epoch": state["epoch"], "classes": classes,
