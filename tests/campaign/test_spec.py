@@ -1,0 +1,173 @@
+"""Campaign files: axes, products and lists, stable run ids and seeds, plan estimates, errors."""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarmgen.campaign import campaign_from_dict, load_campaign, plan_text, run_id, run_seed
+from swarmgen.campaign.ids import canonical_params
+from swarmgen.campaign.plan import REF_BYTES_PER_VIEW, estimate_run
+from swarmgen.config import (
+    CameraConfig, ConfigError, DatasetConfig, NeighborhoodConfig, RenderConfig, SceneConfig, TrajectoryConfig,
+    load_yaml,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+
+BASE = {
+    "name": "t", "seed": 5,
+    "scene": {"neighborhood": {"size": [200.0, 200.0]}},
+    "render": {"frames_per_shard": 2},
+    "base": {"frames": 4, "resolution": [32, 24]},
+}
+
+
+def spec(*groups, **top):
+    d = copy.deepcopy(BASE)
+    d.update(top)
+    d["vary"] = list(groups)
+    return campaign_from_dict(d, "c.yaml")
+
+
+def ids(s) -> dict[str, dict]:
+    return {r.id: r.params for r in s.runs}
+
+
+def test_product_and_lists_make_the_union_in_file_order():
+    s = spec({"product": {"scene_seed": [0, 1], "drones": [3, 4]}},
+             {"runs": [{"scene_seed": 2, "drones": 5}, {"scene_seed": 0, "drones": 3}]},  # the 2nd is a repeat
+             {"runs": [{"altitude": 30}], "set": {"drones": 6}})
+    params = [r.params for r in s.runs]
+    assert params == [
+        {"scene_seed": 0, "drones": 3}, {"scene_seed": 0, "drones": 4},
+        {"scene_seed": 1, "drones": 3}, {"scene_seed": 1, "drones": 4},
+        {"scene_seed": 2, "drones": 5},
+        {"drones": 6, "altitude": 30.0},  # an integer for a float field is canonicalised to a float
+    ]
+    assert len({r.id for r in s.runs}) == 6
+
+
+def test_run_configs_take_the_base_and_their_parameters():
+    s = spec({"runs": [{"scene_seed": 4, "drones": 9, "spacing": 6, "pitch": -80, "scene_size": 150,
+                        "trajectory.path.period": 20, "fov": 70}]})
+    (r,) = s.runs
+    c = r.config
+    assert c.scene.seed == 4 and c.scene.neighborhood.size == (150.0, 150.0)
+    t = c.trajectory
+    assert (t.drones, t.frames, t.camera.width, t.camera.height, t.camera.fov) == (9, 4, 32, 24, 70.0)
+    assert t.formation.spacing == (6.0, 6.0) and t.attitude.pitch_range == (-80.0, -80.0)
+    assert t.path.period == 20.0
+    assert c.render.frames_per_shard == 2
+    assert c.seed == run_seed(5, r.id)
+    # everything not varied is the base's (here: the library defaults)
+    default = TrajectoryConfig()
+    assert (t.path.amplitude, t.jitter, t.duration) == (default.path.amplitude, default.jitter, default.duration)
+    assert c.scene.neighborhood.road_width == SceneConfig().neighborhood.road_width
+
+
+def test_scene_and_trajectory_files_are_relative_to_the_campaign_file():
+    s = load_campaign(ROOT / "campaigns" / "generalisation.yaml")
+    assert s.base.scene == load_yaml(SceneConfig, ROOT / "scenes" / "neighborhood.yaml")
+    assert s.base.trajectory == load_yaml(TrajectoryConfig, ROOT / "trajectories" / "lissajous_grid.yaml")
+    assert {r.params["scene_seed"] for r in s.runs} == set(range(10))
+    paper = [r for r in s.runs if r.params == {"scene_seed": 3}][0]
+    assert (paper.config.trajectory.drones, paper.views, paper.n_shards) == (16, 22_400, 28)
+
+
+def test_adding_a_value_to_an_axis_adds_runs_and_changes_no_id():
+    small = spec({"product": {"scene_seed": [0, 1], "drones": [3, 4]}})
+    grown = spec({"runs": [{"altitude": 30}]},  # a new group in front moves every position
+                 {"product": {"scene_seed": [0, 1, 2], "drones": [2, 3, 4]}})
+    a, b = ids(small), ids(grown)
+    assert set(a) < set(b) and all(b[k] == v for k, v in a.items())
+    assert len(b) == 10
+    for r in small.runs:  # and the same id means the same config
+        assert [x.config for x in grown.runs if x.id == r.id] == [r.config]
+
+
+def test_run_ids_depend_on_the_values_only_not_on_their_spelling():
+    one = spec({"runs": [{"altitude": 50, "scene_size": 200, "drones": 3}]})
+    other = spec({"runs": [{"drones": 3, "scene_size": [200.0, 200], "altitude": 50.0}]})
+    assert one.runs[0].id == other.runs[0].id
+    rid = one.runs[0].id
+    digest = hashlib.sha256(json.dumps({"altitude": 50.0, "drones": 3, "scene_size": [200.0, 200.0]},
+                                       sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    assert rid == f"altitude50-drones3-scene_size200x200-{digest[:12]}"
+    assert run_id({}) == f"run-{hashlib.sha256(b'{}').hexdigest()[:12]}"
+    assert run_id({"trajectory.path.period": 20.0}).startswith("period20-")
+    assert spec({"runs": [{"drones": 4}]}).runs[0].id != spec({"runs": [{"drones": 3}]}).runs[0].id
+
+
+def test_run_seeds_are_seedsequence_children_of_the_campaign_seed():
+    rid = run_id({"drones": 3})
+    words = np.frombuffer(hashlib.sha256(rid.encode()).digest()[:16], dtype="<u4")
+    expect = int(np.random.SeedSequence(7, spawn_key=tuple(int(w) for w in words)).generate_state(1, np.uint64)[0]) >> 1
+    assert run_seed(7, rid) == expect and 0 <= expect < 2**63
+    assert run_seed(7, rid) != run_seed(8, rid)
+    assert run_seed(7, rid) != run_seed(7, run_id({"drones": 4}))
+    # the campaign seed changes every run's seed, and nothing else
+    a, b = spec({"runs": [{"drones": 3}]}, seed=1).runs[0], spec({"runs": [{"drones": 3}]}, seed=2).runs[0]
+    assert a.id == b.id and a.config.seed != b.config.seed
+    # replica: another flight with equal parameters
+    r0, r1 = spec({"product": {"replica": [0, 1], "drones": [3]}}).runs
+    assert r0.config.seed != r1.config.seed
+    assert r0.config.trajectory == r1.config.trajectory and r0.config.scene == r1.config.scene
+
+
+def test_plan_estimates_scale_the_measured_rate_by_pixels():
+    s = load_campaign(ROOT / "campaigns" / "tiny.yaml")
+    text = plan_text(s)
+    for r in s.runs:
+        assert r.id in text and canonical_params(r.params) in text
+    r = s.runs[0]  # 3 drones x 4 frames at 32x24
+    e = estimate_run(r)
+    assert r.views == 12 and e.bytes == pytest.approx(12 * REF_BYTES_PER_VIEW * 32 * 24 / (224 * 224))
+    big = spec({"runs": [{"drones": 16, "frames": 1400, "resolution": 224}]}).runs[0]
+    assert estimate_run(big).bytes == pytest.approx(6.19e9)  # the paper's dataset, as measured
+    assert 22_400 / 88.5 <= estimate_run(big).seconds <= 22_400 / 88.5 + 10  # + scene builds
+    assert "56 views, 8 shards" in text and "88.5 views/s" in text
+
+
+@pytest.mark.parametrize("groups, top, message", [
+    ([{"product": {"dron": [3]}}], {}, "unknown axis 'dron'; valid axes: altitude"),
+    ([{"product": {"trajectory.path.perod": [3]}}], {}, "trajectory.path has no key 'perod'"),
+    ([{"product": {"drones": []}}], {}, "vary[0].product.drones: empty list, so the product has no runs"),
+    ([{"product": {}}], {}, "vary[0].product: empty, so it has no runs"),
+    ([{"runs": []}], {}, "vary[0].runs: empty list"),
+    ([], {}, "no runs; add a vary: list"),
+    ([{"product": {"drones": 3}}], {}, "vary[0].product.drones: expected a list of values, got 3"),
+    ([{"product": {"drones": [3, "four"]}}], {}, "vary[0].product.drones[1]: expected an integer, got 'four'"),
+    ([{"product": {"drones": [3]}, "runs": [{"drones": 4}]}], {}, "give either product:"),
+    ([{"product": {"drones": [3]}, "set": {"drones": 4}}], {}, "axis 'drones' is also in"),
+    ([{"runs": [{"resolution": 32, "trajectory.camera.width": 40}]}], {}, "both set trajectory.camera.width"),
+    ([{"runs": [{"seed": 3}]}], {}, "axis 'seed' cannot vary"),
+    ([{"runs": [{"drones": 0}]}], {}, 'run {"drones":0}: config.trajectory: drones: must be >= 1'),
+    ([{"runs": [{"drones": 3}]}], {"bogus": 1}, "unknown key 'bogus'"),
+    ([{"runs": [{"drones": 3}]}], {"base": {"altitud": 3}}, "base: unknown axis 'altitud'"),
+    ([{"runs": [{"replica": -1}]}], {}, "replica must be an integer >= 0"),
+])
+def test_bad_campaign_files_name_the_problem_in_one_line(groups, top, message):
+    with pytest.raises(ConfigError) as e:
+        spec(*groups, **top)
+    text = str(e.value)
+    assert message in text and "\n" not in text, text
+
+
+def test_a_product_too_large_is_refused_before_it_is_enumerated():
+    with pytest.raises(ConfigError, match="1000000 runs, more than 100000"):
+        spec({"product": {"replica": list(range(1000)), "trajectory.path.period": list(range(1, 1001))}})
+
+
+def test_base_config_is_the_defaults_plus_what_the_file_sets():
+    s = spec({"runs": [{"drones": 3}]})
+    assert s.base == DatasetConfig(
+        seed=5, scene=SceneConfig(neighborhood=NeighborhoodConfig(size=(200.0, 200.0))),
+        trajectory=TrajectoryConfig(frames=4, camera=CameraConfig(width=32, height=24)),
+        render=RenderConfig(frames_per_shard=2))
+    assert s.base_identity()["campaign_seed"] == 5 and "seed" not in s.base_identity()["base"]
