@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import h5py
+import hdf5plugin  # noqa: F401  (blosc filter for the image arrays)
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]

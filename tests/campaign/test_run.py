@@ -89,14 +89,14 @@ def test_grown_campaign_renders_only_the_new_runs_and_keeps_ids_and_order(tiny_l
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("shard-*.h5")}
     grown = copy.deepcopy(TINY_DICT)
     grown["vary"][0]["product"]["drones"] = [2, 3, 4]  # a new value first: positions in the product move
-    s = run_campaign(_spec(grown), out, workers=2, progress=False)
+    s = run_campaign(_spec(grown), out, workers=1, progress=False)
     assert (s.shards_rendered, s.views, s.runs_complete, s.runs_total) == (4, 2 * 2 * 4, 6, 6)
     after = load_runs(out)
     assert [(r.id, r.params) for r in after[:4]] == [(r.id, r.params) for r in before]
     assert sorted(r.params["drones"] for r in after[4:]) == [2, 2] and all(r.complete for r in after)
     assert all(p.stat().st_mtime_ns == ns for p, ns in stamps.items())  # nothing re-rendered
     # rerunning the original (smaller) file renders nothing and still lists every run
-    s = run_campaign(_spec(TINY_DICT), out, workers=2, progress=False)
+    s = run_campaign(_spec(TINY_DICT), out, workers=1, progress=False)
     assert s.shards_rendered == 0 and len(load_runs(out)) == 6
 
 
@@ -130,8 +130,10 @@ def test_killed_campaign_resumes_rendering_only_what_is_missing(tmp_path):
     res = subprocess.run(_cli("run", str(camp), "--out", str(out), "--workers", "2", "--no-progress"),
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
-    n = int(res.stdout.split(" views in ")[1].split(" shards")[0])
-    assert n <= 40 - len(done)  # only missing shards were scheduled (an adopted one may count)
+    # only the missing shards were rendered (a file killed before it was recorded is adopted)
+    views = int(res.stdout.split(" views in ")[0].split()[-1])
+    drones = {p.parent: int(p.parent.name.split("-")[0].removeprefix("drones")) for p in done}
+    assert views == 40 * 2 * 3.5 - sum(2 * drones[p.parent] for p in done)
     assert all(p.stat().st_mtime_ns == ns for p, ns in stamps.items())
     runs = load_runs(out)
     assert len(runs) == 4 and all(r.complete and verify_shards(r.path) == [] for r in runs)

@@ -1,0 +1,83 @@
+"""The Ray executor on a real local Ray instance (one for the module): the same arrays as
+the local executor, and a worker process killed mid-task is retried to a complete campaign."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import psutil
+import pytest
+import ray
+
+from swarmgen.campaign import load_runs, run_campaign
+from swarmgen.campaign.executors import _connect
+from swarmgen.store import verify_shards
+
+from tests.campaign._helpers import assert_same_campaign_arrays
+
+
+@pytest.fixture(scope="module")
+def ray_instance(gl_platform):
+    """A local Ray instance with 2 CPUs, started the way `--executor ray` starts one."""
+    assert not ray.is_initialized()
+    assert _connect(None, 2)
+    yield
+    ray.shutdown()
+
+
+def test_ray_executor_gives_the_arrays_of_the_local_executor(ray_instance, tiny_local, tiny_spec, tmp_path):
+    out = tmp_path / "ray"
+    s = run_campaign(tiny_spec, out, executor="ray", progress=False)
+    assert (s.runs_complete, s.shards_rendered, s.views) == (4, 8, 56)
+    assert ray.is_initialized()  # a Ray it did not start is left running
+    assert assert_same_campaign_arrays(tiny_local, out) == 8 * 10  # 10 arrays per shard, every one equal
+    assert all(r.complete and verify_shards(r.path) == [] for r in load_runs(out))
+
+
+def _render_task_workers() -> list[psutil.Process]:
+    """Ray worker processes executing a render task now (Ray titles them ray::<task>)."""
+    found = []
+    for p in psutil.process_iter(["cmdline"]):
+        cmd = " ".join(p.info["cmdline"] or [])
+        if cmd.startswith("ray::render_shard_task"):
+            found.append(p)
+    return found
+
+
+def test_a_worker_killed_mid_task_is_retried_and_every_shard_is_intact(ray_instance, tiny_local, tiny_spec,
+                                                                       tmp_path):
+    out = tmp_path / "killed"
+    result: dict = {}
+
+    def run():
+        try:
+            result["summary"] = run_campaign(tiny_spec, out, executor="ray", progress=False)
+        except BaseException as e:  # reported by the assertion below
+            result["error"] = e
+
+    t = threading.Thread(target=run)
+    t.start()
+    victim = None
+    deadline = time.time() + 120
+    while victim is None and time.time() < deadline and t.is_alive():
+        busy = _render_task_workers()
+        if busy:
+            victim = busy[0]
+            os.kill(victim.pid, signal.SIGKILL)
+        else:
+            time.sleep(0.005)
+    t.join(timeout=300)
+    assert victim is not None, "no render task was seen running"
+    assert not psutil.pid_exists(victim.pid) or victim.status() == psutil.STATUS_ZOMBIE
+    assert "error" not in result, result.get("error")
+    s = result["summary"]
+    assert (s.runs_complete, s.runs_total) == (4, 4)
+    runs = load_runs(out)
+    assert all(r.complete for r in runs)
+    for r in runs:  # every shard's sha256 matches its manifest
+        assert verify_shards(r.path) == []
+    assert not list(out.rglob(".*.tmp-*")) and not list(out.rglob(".*.claim"))
+    assert assert_same_campaign_arrays(tiny_local, out) == 8 * 10
