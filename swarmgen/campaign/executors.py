@@ -68,8 +68,11 @@ def _connect(address: str | None, workers: int | None) -> bool:
         if address:
             ray.init(address=address, logging_level=logging.WARNING)
         else:
+            # Ray runs workers at niceness 15 by default: on a machine shared with other work
+            # that makes rendering many times slower than local processes (nice 0)
             ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, include_dashboard=False,
-                     object_store_memory=LOCAL_RAY_OBJECT_STORE, logging_level=logging.WARNING)
+                     object_store_memory=LOCAL_RAY_OBJECT_STORE, logging_level=logging.WARNING,
+                     _system_config={"worker_niceness": 0})
     except (ConnectionError, RuntimeError, ValueError) as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         where = f"the Ray cluster at {address}" if address else "a local Ray instance"
