@@ -30,7 +30,7 @@ $(VENV)/.stamp-system:
 $(VENV)/.stamp-python: pyproject.toml $(VENV)/.stamp-system
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q torch==$(TORCH) torchvision==$(TORCHVISION)
-	$(PIP) install -q -e '.[test,data]'
+	$(PIP) install -q -e '.[test,data,campaign]'
 	$(PIP) install -q --no-deps pyrender==0.1.45 imagecorruptions==1.1.2
 	$(PIP) install -q freetype-py imageio 'networkx>=3.2' 'pyglet<2' six
 	@touch $@
