@@ -1,8 +1,8 @@
 # A paper-like generalisation study: the paper's flight (16 drones in a rotating 4x4 grid,
 # 1400 frames of 224x224, 22,400 views) over ten procedural neighbourhoods, plus held-out
 # swarm sizes and altitudes on the two test scenes.  Train on scene_seed 0-7, test on 8-9
-# (SwarmDataset filters on run parameters).  `swarmgen campaign plan` shows ~18 runs,
-# ~0.4 M views, ~110 GB and ~1.4 h per 2-core machine... see its output for the figures.
+# (SwarmDataset filters on run parameters).  `swarmgen campaign plan` shows 20 runs,
+# 453,600 views, ~125 GB and ~1.4 h on one 2-core machine (~9 min on ten).
 name: generalisation
 seed: 2026
 scene: ../scenes/neighborhood.yaml            # relative to this file

@@ -4,9 +4,11 @@ Nothing is rendered: the estimates scale rates measured on this project's refere
 machine (2 CPU cores, Mesa llvmpipe, MuJoCo backend, baked shadows, no MSAA, blosc,
 2 worker processes), recorded in docs/benchmarks.md and docs/campaigns.md:
 
-* time per view = a fixed cost plus a cost per pixel.  At 224 x 224 the paper's
-  dataset (22,400 views) renders at 88.5 views/s; :data:`FIXED_SECONDS_PER_VIEW` is
-  what a view costs at a tiny resolution (32 x 24), where the per-pixel part vanishes.
+* time per view = a fixed cost (geometry, both passes' draw calls) plus a cost per
+  pixel.  At 224 x 224 the paper's dataset (22,400 views) renders at 88.5 views/s.  In
+  one process on the default scene 32 x 24 views render 1.95x as fast as 224 x 224
+  views (119 vs 61 views/s, measured 2026-12-13 with render_shard_data), so a tiny
+  view costs about half a 224 x 224 one: :data:`FIXED_SECONDS_PER_VIEW`.
 * a run builds its scene once in every worker process that renders one of its shards:
   :data:`SCENE_SECONDS_PER_KM2` per square kilometre of map (~4 s for the default
   440 m map).
@@ -25,14 +27,15 @@ from .spec import CampaignSpec, RunSpec
 
 REF_PIXELS = 224 * 224
 REF_VIEWS_PER_SECOND = 88.5          # docs/benchmarks.md: paper dataset, 224x224, 2 workers
-FIXED_SECONDS_PER_VIEW = 1 / 400.0   # docs/campaigns.md: 32x24 views, 2 workers
+FIXED_SECONDS_PER_VIEW = 1 / (REF_VIEWS_PER_SECOND * 1.95)  # 32x24 views: ~173 views/s with 2 workers
 PIXEL_SECONDS_PER_VIEW = (1 / REF_VIEWS_PER_SECOND - FIXED_SECONDS_PER_VIEW) / REF_PIXELS
 REF_BYTES_PER_VIEW = 6.19e9 / 22_400  # docs/benchmarks.md, blosc
 SCENE_SECONDS_PER_KM2 = 4.0 / 0.1936  # ~4 s per worker for the 440 m x 440 m default map
 REF_WORKERS = 2
+WORKER_START_SECONDS = 5.0  # spawn, imports and GL context of the worker processes, once per campaign
 RATE_SOURCE = ("estimates scale rates measured on the 2-core reference machine with 2 workers "
-               "(docs/benchmarks.md: 88.5 views/s at 224x224, 0.276 MB/view; docs/campaigns.md: "
-               "~400 views/s at 32x24, ~4 s scene build per 0.19 km2 per worker)")
+               "(docs/benchmarks.md: 88.5 views/s at 224x224, 0.276 MB/view; ~1.95x that per view at 32x24; "
+               "~4 s scene build per worker for a 440 m map)")
 
 
 @dataclass(frozen=True)
@@ -86,8 +89,11 @@ def plan_text(spec: CampaignSpec) -> str:
     lines = [f"campaign {spec.name!r} ({spec.source}), seed {spec.seed}: {len(est)} runs",
              fmt.format(*head), *(fmt.format(*r) for r in rows)]
     total_b, total_s = sum(e.bytes for e in est), sum(e.seconds for e in est)
-    lines.append(f"total: {len(est)} runs, {spec.views} views, {sum(r.n_shards for r in spec.runs)} shards, "
-                 f"~{_size(total_b)} on disk, ~{_duration(total_s)} on one 2-core machine "
-                 f"(~{_duration(total_s / 10)} on 10 such machines)")
+    shards = sum(r.n_shards for r in spec.runs)
+    total_s += WORKER_START_SECONDS
+    more = (f" (~{_duration(total_s / 10 + WORKER_START_SECONDS)} on 10 such machines)"
+            if shards >= 10 * REF_WORKERS * 4 else "")
+    lines.append(f"total: {len(est)} runs, {spec.views} views, {shards} shards, ~{_size(total_b)} on disk, "
+                 f"~{_duration(total_s)} on one 2-core machine{more}")
     lines.append(RATE_SOURCE)
     return "\n".join(lines)
