@@ -1,4 +1,4 @@
-# The campaign of bench/campaign.py: 4 runs (2 scenes x 2 swarm sizes), 40 frames of
+# The campaign of bench/campaign.py: 4 runs (2 scenes x 2 swarm sizes), 80 frames of
 # 96x72 views, 8 shards per run (32 shard tasks, 3,200 views).
 name: bench
 seed: 3
