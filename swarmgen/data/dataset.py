@@ -31,6 +31,14 @@ PyG's ``Batch`` concatenates them into one block-diagonal graph of B*N nodes):
 Splits are contiguous frame blocks with gaps (see splits.py); ``split="all"`` takes
 every frame (for splits by whole datasets, pass different directories).  HDF5 files
 are opened lazily in each process that reads (DataLoader workers included).
+
+``root`` may be a campaign directory (``swarmgen campaign run``; or a list mixing
+campaigns and datasets): its finished runs are served together, ``where={"drones": 16,
+"scene_seed": range(8)}`` keeps runs whose parameters match (a value, a collection, or
+a predicate per key), ``split_by="runs"`` assigns whole runs (flights) to train / val /
+test by ``fractions`` instead of frame blocks, and ``ds.run_params[sample.source]``
+gives a sample's run parameters.  Runs with different drone counts batch into one PyG
+graph; different resolutions need ``size=``.
 """
 
 from __future__ import annotations
@@ -76,6 +84,51 @@ def attention_mask(batch) -> torch.Tensor:
     return adj.transpose(1, 2).bool()
 
 
+def _matches(params: dict, where: dict) -> bool:
+    for key, want in where.items():
+        value = params[key]
+        if callable(want):
+            ok = want(value)
+        elif isinstance(want, (list, tuple, set, frozenset, range)):
+            ok = value in want
+        else:
+            ok = value == want
+        if not ok:
+            return False
+    return True
+
+
+def expand_roots(roots, where: dict | None) -> tuple[list[Path], list[dict]]:
+    """Dataset directories of ``roots``, campaign directories expanded into their runs
+    (filtered by ``where``), with each one's run parameters ({} for a plain dataset)."""
+    out, params = [], []
+    for r in map(Path, roots):
+        if (r / "manifest.json").exists() or not (r / "campaign.json").exists():
+            if where:
+                raise ConfigError(f"{r}: where= filters the runs of a campaign directory; this is a single dataset")
+            out.append(r)
+            params.append({})
+            continue
+        from ..campaign.manifest import load_runs  # a campaign: OUT/campaign.json + OUT/runs/<id>/
+
+        runs = load_runs(r)
+        keys = sorted({k for run in runs for k in run.params})
+        unknown = sorted(set(where or {}) - set(keys))
+        if unknown:
+            raise ConfigError(f"where: {r} has no run parameter {unknown[0]!r}; its runs vary {', '.join(keys)}")
+        chosen = [run for run in runs if _matches(run.params, where or {})]
+        if not chosen:
+            raise ConfigError(f"where={where!r} matches none of the {len(runs)} runs of {r}")
+        for run in chosen:
+            if not run.complete:
+                raise ShardError(f"{run.path}: campaign run {run.id} is not finished ({run.shards_done} of "
+                                 f"{run.n_shards} shards); finish it with `swarmgen campaign run` (see "
+                                 f"`swarmgen campaign status {r}`)")
+            out.append(run.path)
+            params.append({"run": run.id, **run.params})
+    return out, params
+
+
 class SwarmDataset(torch.utils.data.Dataset):
     def __init__(self, root: str | Path | Sequence[str | Path], split: str = "train", *,
                  fractions=(0.75, 0.15, 0.10), block: int = 50, gap: int = 2, split_seed: int = 0,
@@ -84,9 +137,12 @@ class SwarmDataset(torch.utils.data.Dataset):
                  size: tuple[int, int] | None = None, drones: Sequence[int] | None = None,
                  depth_cap: float | None = None, graph: str = "radius", threshold: float = 25.0,
                  k: int = 4, self_loops: bool = False, corruption: TrainPolicy | EvalPolicy | None = None,
-                 variants: str = "stored", dtype: str = "float", mean=IMAGENET_MEAN, std=IMAGENET_STD):
+                 variants: str = "stored", dtype: str = "float", mean=IMAGENET_MEAN, std=IMAGENET_STD,
+                 where: dict | None = None, split_by: str = "frames"):
         roots = [root] if isinstance(root, (str, Path)) else list(root)
-        self.roots = [Path(r) for r in roots]
+        if split_by not in ("frames", "runs"):
+            raise ConfigError(f"split_by must be 'frames' or 'runs', got {split_by!r}")
+        self.roots, self.run_params = expand_roots(roots, where)
         bad = sorted(set(modalities) - set(MODALITIES))
         if bad:
             raise ConfigError(f"unknown modality {bad[0]!r}; valid: {', '.join(MODALITIES)}")
@@ -125,9 +181,16 @@ class SwarmDataset(torch.utils.data.Dataset):
         for t in self.corruption_types:
             get_corruption(t)
         index = []
+        held = None  # split by runs: whole flights per split (block_splits over runs, no gaps needed)
+        if split_by == "runs" and split != "all" and frames is None:
+            if len(self.roots) < 2:
+                raise ConfigError("split_by='runs' needs several runs (a campaign or a list of datasets)")
+            held = set(block_splits(len(self.roots), fractions, 1, 0, split_seed)[split].tolist())
         for s, m in enumerate(self.manifests):
             if frames is not None:
                 chosen = np.asarray(frames, np.int64)
+            elif held is not None:
+                chosen = np.arange(m.n_frames) if s in held else np.arange(0)
             elif split == "all":
                 chosen = np.arange(m.n_frames)
             else:

@@ -216,3 +216,20 @@ def test_torchrun_two_cpu_processes_ddp(tiny, tmp_path):
     assert state["history"][0]["train_samples"] == 2 * per_rank
     assert state["step"] == math.ceil(per_rank / 2)         # steps per process, batch 2
     assert p.stdout.count("epoch 1/1") == 1                 # only rank 0 logs and writes
+
+
+def test_mixed_precision_on_the_cpu_trains(tiny, tmp_path):
+    summary = train(small(epochs=1, amp=True, max_steps_per_epoch=2), [tiny], tmp_path / "amp", log=lambda s: None)
+    h = summary["history"][0]
+    assert math.isfinite(h["train_loss"]) and math.isfinite(h["val"]["loss"]) and h["step"] == 2
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@pytest.mark.parametrize("amp", [False, True])
+def test_cuda_training_with_and_without_amp(tiny, tmp_path, amp):
+    summary = train(small(epochs=1, device="cuda", amp=amp, max_steps_per_epoch=2), [tiny], tmp_path / "cuda",
+                    log=lambda s: None)
+    assert math.isfinite(summary["history"][0]["train_loss"])
+    res = evaluate(tmp_path / "cuda" / "best.pt", scenario="none", device="cuda")
+    assert res["scenarios"]["none"]["samples"] > 0
