@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -58,12 +59,28 @@ def render_shard_task(cfg: DatasetConfig, out: str, index: int) -> int:
     return ensure_shard(cfg, out, index)
 
 
+def _check_reachable(address: str) -> None:
+    """Fail fast (Ray itself retries for a minute) when nothing listens at ``host:port``."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return  # "auto", or a ray:// client address: left to Ray
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except OSError as e:
+        raise SwarmgenError(f"--address {address}: nothing answers there ({e.strerror or e}); start the head "
+                            "with `ray start --head` and pass the address it prints") from None
+
+
 def _connect(address: str | None, workers: int | None) -> bool:
     """Connect to (or start) Ray unless this process already is; True if we did."""
     import ray
 
     if ray.is_initialized():
         return False
+    if address:
+        _check_reachable(address)
     try:
         if address:
             ray.init(address=address, logging_level=logging.WARNING)
@@ -82,21 +99,12 @@ def _connect(address: str | None, workers: int | None) -> bool:
 
 
 def run_ray(tasks: list[ShardTask], progress, workers: int | None, address: str | None) -> None:
+    """Run ``tasks`` on the Ray this process is connected to (see :func:`open_executor`)."""
     import ray
     from ray.exceptions import RayTaskError
 
-    started = _connect(address, workers)
     pending: dict = {}
     try:
-        nodes = [n["Resources"] for n in ray.nodes() if n.get("Alive")]
-        if not any(r.get("CPU", 0) >= 1 for r in nodes):
-            raise SwarmgenError("the Ray cluster has no node with a free CPU; add worker nodes (`ray start "
-                                "--address ...`) or use --executor local")
-        biggest = max((r.get("memory", 0) for r in nodes), default=0)
-        need = max((shard_memory(t.config) for t in tasks), default=0)
-        if need > biggest:
-            raise SwarmgenError(f"a shard needs ~{need / 1e9:.1f} GB while rendering, the largest Ray node "
-                                f"offers {biggest / 1e9:.1f} GB; lower render.frames_per_shard")
         remote = ray.remote(render_shard_task)
         limit = workers if (address and workers) else len(tasks)
         todo = iter(tasks)
@@ -132,19 +140,45 @@ def run_ray(tasks: list[ShardTask], progress, workers: int | None, address: str 
         for ref in pending:  # stop what still runs; its temp files are cleaned up by the caller
             ray.cancel(ref, force=True)
         raise
-    finally:
-        if started:
-            ray.shutdown()
+
+
+def _check_cluster(need: int) -> None:
+    """Refuse a cluster that cannot run a shard task needing ``need`` bytes."""
+    import ray
+
+    nodes = [n["Resources"] for n in ray.nodes() if n.get("Alive")]
+    if not any(r.get("CPU", 0) >= 1 for r in nodes):
+        raise SwarmgenError("the Ray cluster has no node with a CPU; add worker nodes (`ray start --address "
+                            "...`) or use --executor local")
+    biggest = max((r.get("memory", 0) for r in nodes), default=0)
+    if need > biggest:
+        raise SwarmgenError(f"a shard needs ~{need / 1e9:.1f} GB while rendering, the largest Ray node offers "
+                            f"{biggest / 1e9:.1f} GB; lower render.frames_per_shard")
 
 
 EXECUTORS = {"local": run_local, "ray": run_ray}
 
 
-def get_executor(name: str):
+@contextmanager
+def open_executor(name: str, address: str | None = None, workers: int | None = None, shard_bytes: int = 0):
+    """Yield executor ``name``'s run function, ready: for ``ray``, connected to the cluster
+    at ``address`` or to a new local instance (shut down on exit), unless this process is
+    already connected (then left as it is), and checked to offer a CPU and
+    ``shard_bytes`` of memory on one node."""
+    if name not in EXECUTORS:
+        raise SwarmgenError(f"unknown executor {name!r}; valid: {', '.join(EXECUTORS)}")
+    if address and name != "ray":
+        raise SwarmgenError(f"--address is for --executor ray (got --executor {name}); drop it or use ray")
+    started = name == "ray" and _connect(address, workers)
     try:
-        return EXECUTORS[name]
-    except KeyError:
-        raise SwarmgenError(f"unknown executor {name!r}; valid: {', '.join(EXECUTORS)}") from None
+        if name == "ray":
+            _check_cluster(shard_bytes)
+        yield EXECUTORS[name]
+    finally:
+        if started:
+            import ray
+
+            ray.shutdown()
 
 
 def run_dir(out: str | os.PathLike, rid: str) -> Path:

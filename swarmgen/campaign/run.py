@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import SwarmgenError
-from .executors import ShardTask, get_executor, run_dir
+from .executors import EXECUTORS, ShardTask, open_executor, run_dir, shard_memory
 from .manifest import check_compatible, record_campaign
 from .progress import CampaignProgress
 from .spec import CampaignSpec
@@ -63,11 +63,11 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
     """
     from ..flight import plan_flight
     from ..config import rng_for
-    from ..pipeline.render import check_memory, identity, remove_claims
-    from ..store import clean_stale_temps, init_dataset, load_manifest, missing_shards, shard_frames
+    from ..pipeline.render import check_memory
 
     out = Path(out)
-    run_tasks = get_executor(executor)
+    if executor not in EXECUTORS:
+        raise SwarmgenError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
     if address and executor != "ray":
         raise SwarmgenError(f"--address is for --executor ray (got --executor {executor}); drop it or use ray")
     # everything that can fail on bad input runs before anything is written
@@ -83,6 +83,14 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
         check_memory(biggest.config, workers or os.cpu_count() or 1)
     for r in spec.runs:
         plan_flight(r.config.trajectory, rng_for(r.config.seed, "flight"), frames=slice(0, 1))
+    need = max(shard_memory(r.config) for r in spec.runs)
+    with open_executor(executor, address, workers, need) as run_tasks:  # Ray: connected before anything is written
+        return _run(spec, out, executor, workers, address, progress, run_tasks)
+
+
+def _run(spec: CampaignSpec, out: Path, executor: str, workers, address, progress: bool, run_tasks):
+    from ..pipeline.render import identity, remove_claims
+    from ..store import clean_stale_temps, init_dataset, load_manifest, missing_shards, shard_frames
 
     record_campaign(out, spec)
     tasks: list[ShardTask] = []

@@ -8,6 +8,7 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -197,6 +198,17 @@ def test_unwritable_or_foreign_out_exits_2_and_writes_nothing(tmp_path, tiny_loc
     assert main(["campaign", "run", str(TINY), "--out", str(other), "--executor", "local",
                  "--address", "auto"]) == 2
     assert "--address is for --executor ray" in capsys.readouterr().err
+    # a Ray address where nothing listens: refused at once, before anything is written
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # free once closed
+    fresh = tmp_path / "fresh"
+    t0 = time.time()
+    assert main(["campaign", "run", str(TINY), "--out", str(fresh), "--executor", "ray",
+                 "--address", f"127.0.0.1:{port}"]) == 2
+    err = capsys.readouterr().err
+    assert f"--address 127.0.0.1:{port}: nothing answers there" in err and err.count("\n") == 1, err
+    assert not fresh.exists() and time.time() - t0 < 30
 
 
 def test_load_runs_refuses_what_is_not_a_campaign(tmp_path, tiny_local):
