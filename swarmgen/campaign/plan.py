@@ -40,25 +40,49 @@ RATE_SOURCE = ("estimates scale rates measured on the 2-core reference machine w
 
 @dataclass(frozen=True)
 class RunEstimate:
+    """Estimates for one run: bytes on disk, worker-seconds of rendering its views, and
+    seconds of one scene build (paid by every worker process that renders a shard of it)."""
+
     run: RunSpec
     bytes: float
-    seconds: float
+    view_seconds: float
+    scene_seconds: float
+
+    def worker_seconds(self, workers: int) -> float:
+        """CPU time of the run on ``workers`` workers (each builds the scene at most once)."""
+        return self.view_seconds + min(workers, self.run.n_shards) * self.scene_seconds
+
+    @property
+    def seconds(self) -> float:
+        """Wall time of this run alone on one reference machine (2 workers)."""
+        return self.worker_seconds(REF_WORKERS) / REF_WORKERS
 
 
 def estimate_run(run: RunSpec) -> RunEstimate:
-    """Estimated bytes on disk and seconds (2 workers, reference machine) of one run."""
     cfg = run.config
     cam = cfg.trajectory.camera
     px = cam.width * cam.height
     sx, sy = cfg.scene.neighborhood.size
-    scene_builds = min(REF_WORKERS, run.n_shards)
-    seconds = (run.views * (FIXED_SECONDS_PER_VIEW + PIXEL_SECONDS_PER_VIEW * px)
-               + scene_builds * SCENE_SECONDS_PER_KM2 * sx * sy / 1e6 / REF_WORKERS)
-    return RunEstimate(run, run.views * REF_BYTES_PER_VIEW * px / REF_PIXELS, seconds)
+    per_view = REF_WORKERS * (FIXED_SECONDS_PER_VIEW + PIXEL_SECONDS_PER_VIEW * px)  # one worker's time
+    return RunEstimate(run, run.views * REF_BYTES_PER_VIEW * px / REF_PIXELS, run.views * per_view,
+                       SCENE_SECONDS_PER_KM2 * sx * sy / 1e6)
 
 
 def plan_campaign(spec: CampaignSpec) -> list[RunEstimate]:
     return [estimate_run(r) for r in spec.runs]
+
+
+def campaign_seconds(estimates: list[RunEstimate], machines: int = 1) -> float:
+    """Wall time on ``machines`` reference machines (2 workers each): all worker-seconds
+    (scene builds grow with the workers a run is spread over) over the workers, plus the
+    workers' start and the last wave of shards, which can leave workers idle."""
+    workers = REF_WORKERS * machines
+    if not estimates:
+        return 0.0
+    work = sum(e.worker_seconds(workers) for e in estimates)
+    longest_shard = max(e.view_seconds / e.run.n_shards + e.scene_seconds for e in estimates)
+    tail = longest_shard if sum(e.run.n_shards for e in estimates) > workers else 0.0
+    return max(work / workers, longest_shard) + tail / 2 + WORKER_START_SECONDS
 
 
 def _size(b: float) -> str:
@@ -88,10 +112,10 @@ def plan_text(spec: CampaignSpec) -> str:
     fmt = "  ".join(f"{{:{'>' if i in (2, 3, 4, 5) else '<'}{w}}}" for i, w in enumerate(widths))
     lines = [f"campaign {spec.name!r} ({spec.source}), seed {spec.seed}: {len(est)} runs",
              fmt.format(*head), *(fmt.format(*r) for r in rows)]
-    total_b, total_s = sum(e.bytes for e in est), sum(e.seconds for e in est)
+    total_b = sum(e.bytes for e in est)
     shards = sum(r.n_shards for r in spec.runs)
-    total_s += WORKER_START_SECONDS
-    more = (f" (~{_duration(total_s / 10 + WORKER_START_SECONDS)} on 10 such machines)"
+    total_s = campaign_seconds(est, 1)
+    more = (f" (~{_duration(campaign_seconds(est, 10))} on 10 such machines)"
             if shards >= 10 * REF_WORKERS * 4 else "")
     lines.append(f"total: {len(est)} runs, {spec.views} views, {shards} shards, ~{_size(total_b)} on disk, "
                  f"~{_duration(total_s)} on one 2-core machine{more}")

@@ -12,7 +12,9 @@ import pytest
 
 from swarmgen.campaign import campaign_from_dict, load_campaign, plan_text, run_id, run_seed
 from swarmgen.campaign.ids import canonical_params
-from swarmgen.campaign.plan import REF_BYTES_PER_VIEW, estimate_run
+from swarmgen.campaign.plan import (
+    REF_BYTES_PER_VIEW, WORKER_START_SECONDS, campaign_seconds, estimate_run, plan_campaign,
+)
 from swarmgen.config import (
     CameraConfig, ConfigError, DatasetConfig, NeighborhoodConfig, RenderConfig, SceneConfig, TrajectoryConfig,
     load_yaml,
@@ -171,3 +173,17 @@ def test_base_config_is_the_defaults_plus_what_the_file_sets():
         trajectory=TrajectoryConfig(frames=4, camera=CameraConfig(width=32, height=24)),
         render=RenderConfig(frames_per_shard=2))
     assert s.base_identity()["campaign_seed"] == 5 and "seed" not in s.base_identity()["base"]
+
+
+def test_campaign_time_on_n_machines_pays_a_scene_build_per_worker_of_a_run():
+    s = load_campaign(ROOT / "campaigns" / "generalisation.yaml")
+    est = plan_campaign(s)
+    e = est[0]  # the paper's flight: 28 shards, 22,400 views at 224x224 on the 440 m map
+    assert e.view_seconds == pytest.approx(2 * 22_400 / 88.5)  # worker-seconds at 88.5 views/s over 2 workers
+    assert e.scene_seconds == pytest.approx(4.0)
+    assert e.worker_seconds(100) == pytest.approx(e.view_seconds + 28 * 4.0)  # at most one build per shard
+    one, ten = campaign_seconds(est, 1), campaign_seconds(est, 10)
+    work_10 = sum(x.view_seconds + min(20, x.run.n_shards) * x.scene_seconds for x in est)
+    longest = max(x.view_seconds / x.run.n_shards + x.scene_seconds for x in est)
+    assert ten == pytest.approx(work_10 / 20 + longest / 2 + WORKER_START_SECONDS)
+    assert one / 10 < ten < one / 8  # sub-linear: 20 workers build each scene 20 times, not twice
