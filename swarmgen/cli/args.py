@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def int_at_least(low: int, what: str):
@@ -20,6 +21,23 @@ def int_at_least(low: int, what: str):
 
 positive_int = int_at_least(1, "positive integer")
 seed_int = int_at_least(0, "non-negative integer")
+
+
+def finite_float(low: float, inclusive: bool, what: str):
+    """An argparse type: a finite number > ``low`` (>= when ``inclusive``)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not (math.isfinite(value) and (value >= low if inclusive else value > low)):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+        return value
+    return parse
+
+
+positive_float = finite_float(0.0, False, "a positive number")
+nonneg_float = finite_float(0.0, True, "a number >= 0")
 
 
 class Parser(argparse.ArgumentParser):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .args import Parser, positive_int, seed_int
+from .args import Parser, positive_float, positive_int, seed_int
 
 
 def _thresholds(text: str) -> list[float]:
@@ -19,14 +19,7 @@ def _thresholds(text: str) -> list[float]:
     return items
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return v
+_positive_float = positive_float
 
 
 def _drone(text: str):

@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 from pathlib import Path
 
 from ..config import ConfigError, TrainConfig, load_yaml
-from .args import Parser, positive_int, seed_int
+from .args import Parser, finite_float, nonneg_float, positive_float, positive_int, seed_int
+
+_metres = finite_float(0.0, False, "a positive distance in metres or 'inf'")
 
 # the names of swarmgen.models.fusion_names(), listed here so building the parser does not
 # import torch (tests/cli check the two agree)
@@ -19,13 +20,7 @@ FUSION_NAMES = ("gat", "ca", "none", "gatv2", "gcn", "sage")
 def _threshold(text: str) -> float | None:
     if text.lower() in ("inf", "all", "none"):
         return None
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected metres or 'inf', got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be > 0 metres or 'inf', got {text!r}")
-    return value
+    return _metres(text)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -34,26 +29,6 @@ def _size(text: str) -> tuple[int, int]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected HxW, e.g. 224x224, got {text!r}") from None
     return h, w
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value >= 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return value
 
 
 def _add_device(p) -> None:
@@ -74,14 +49,14 @@ def add_commands(sub) -> None:
                    help="communication radius in metres, or inf (default 25)")
     t.add_argument("--epochs", type=positive_int)
     t.add_argument("--batch-size", type=positive_int)
-    t.add_argument("--lr", type=_positive_float)
-    t.add_argument("--weight-decay", type=_nonneg_float)
-    t.add_argument("--depth-weight", type=_nonneg_float, help="weight of the L1 depth loss (default 1)")
-    t.add_argument("--seg-weight", type=_nonneg_float, help="weight of the cross-entropy (default 1)")
+    t.add_argument("--lr", type=positive_float)
+    t.add_argument("--weight-decay", type=nonneg_float)
+    t.add_argument("--depth-weight", type=nonneg_float, help="weight of the L1 depth loss (default 1)")
+    t.add_argument("--seg-weight", type=nonneg_float, help="weight of the cross-entropy (default 1)")
     t.add_argument("--seed", type=seed_int)
     t.add_argument("--amp", action="store_true", default=None, help="mixed precision")
     t.add_argument("--size", type=_size, help="resize inputs to HxW (multiples of 32)")
-    t.add_argument("--depth-cap", type=_positive_float, help="metres beyond which depth is invalid")
+    t.add_argument("--depth-cap", type=positive_float, help="metres beyond which depth is invalid")
     t.add_argument("--variants", choices=("stored", "on_the_fly"), help="corrupted inputs: stored sets or computed")
     t.add_argument("--block", type=positive_int, help="frames per split block (default 50; see docs/loader.md)")
     t.add_argument("--gap", type=int, help="frames dropped at each split boundary (default 2)")
