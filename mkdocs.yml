@@ -15,6 +15,7 @@ nav:
   - Dataset format: format.md
   - Export (AirSim, PNG): export.md
   - Loading for training: loader.md
+  - Campaigns (many runs, Ray): campaigns.md
   - Training and evaluation: training.md
   - CLI reference: cli.md
   - Configuration reference: configuration.md
