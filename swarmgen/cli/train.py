@@ -170,7 +170,8 @@ def cmd_table1(args) -> int:
     from ..train.table import markdown
 
     cfg = train_config(args)
-    rows = reproduce_table1(args.out, args.data, base=cfg, scenario=args.scenario, quick=args.quick)
+    rows = reproduce_table1(args.out, args.data, base=cfg, scenario=args.scenario, quick=args.quick,
+                            quick_epochs=args.epochs)
     print(markdown(rows))
     return 0
 

@@ -34,6 +34,10 @@ def quick_dataset(out: Path, log: Callable[[str], None] = print) -> Path:
     """Render (or resume) the tiny quick-mode dataset into ``out``."""
     from ..config import CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig
     from ..config import TrajectoryConfig
+    # PyG (through torch._dynamo) loads triton's LLVM, which segfaults once Mesa's llvmpipe
+    # has run in this process: import it before rendering, as swarmgen.data does
+    import torch_geometric  # noqa: F401
+
     from ..pipeline.corrupt import corrupt_dataset
     from ..pipeline.render import render_dataset
 
@@ -47,15 +51,17 @@ def quick_dataset(out: Path, log: Callable[[str], None] = print) -> Path:
     return out
 
 
-def quick_config(base: TrainConfig) -> TrainConfig:
-    return dataclasses.replace(base, epochs=2, max_steps_per_epoch=4, max_val_batches=2, batch_size=2,
+def quick_config(base: TrainConfig, epochs: int | None = None) -> TrainConfig:
+    return dataclasses.replace(base, epochs=epochs or 2, max_steps_per_epoch=4, max_val_batches=2, batch_size=2,
                                data=dataclasses.replace(base.data, block=8, gap=1))
 
 
 def reproduce_table1(out: str | Path, data: Sequence[str | Path] | None = None, *, base: TrainConfig | None = None,
                      models: Sequence[str] = ("gat", "ca"), thresholds: Sequence[float | None] = (12.0, 25.0, 50.0),
-                     scenario: str = "none", quick: bool = False, log: Callable[[str], None] = print) -> list[dict]:
-    """Train and evaluate every cell; returns the table rows (also written to OUT)."""
+                     scenario: str = "none", quick: bool = False, quick_epochs: int | None = None,
+                     log: Callable[[str], None] = print) -> list[dict]:
+    """Train and evaluate every cell; returns the table rows (also written to OUT).
+    ``quick_epochs`` replaces quick mode's 2 epochs."""
     from ..config import ConfigError
     from .evaluate import evaluate
     from .loop import train
@@ -63,7 +69,7 @@ def reproduce_table1(out: str | Path, data: Sequence[str | Path] | None = None, 
     out = Path(out)
     base = base or TrainConfig()
     if quick:
-        base = quick_config(base)
+        base = quick_config(base, quick_epochs)
         if not data:
             data = [quick_dataset(out / "data", log)]
     if not data:

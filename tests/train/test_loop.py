@@ -233,3 +233,17 @@ def test_cuda_training_with_and_without_amp(tiny, tmp_path, amp):
     assert math.isfinite(summary["history"][0]["train_loss"])
     res = evaluate(tmp_path / "cuda" / "best.pt", scenario="none", device="cuda")
     assert res["scenarios"]["none"]["samples"] > 0
+
+
+def test_quick_table1_end_to_end_in_a_fresh_process(tmp_path):
+    """Renders its tiny dataset and trains all six cells in one process (a render before
+    PyG is imported used to segfault here), writing the table."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "swarmgen.cli.main", "reproduce", "table1", "--quick", "--epochs", "1",
+           "--out", str(tmp_path / "t")]
+    p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
+    assert p.returncode == 0, p.stderr[-3000:]
+    md = (tmp_path / "t" / "table1.md").read_text().splitlines()
+    assert [line.split("|")[1:3] for line in md[2:]] == [[" GAT ", " 12 "], [" CA ", " 12 "], [" GAT ", " 25 "],
+                                                         [" CA ", " 25 "], [" GAT ", " 50 "], [" CA ", " 50 "]]
+    assert (tmp_path / "t" / "data" / "manifest.json").exists() and "table1.md" in p.stdout + p.stderr
