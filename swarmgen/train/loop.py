@@ -60,17 +60,18 @@ def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train
     return out
 
 
-def mean_train_depth(dataset, samples: int = 64) -> float:
-    """Mean valid depth (metres) over up to ``samples`` frames spread over ``dataset``."""
+def train_depth_scale(dataset, samples: int = 64) -> float:
+    """Median valid depth (metres) over up to ``samples`` frames spread over ``dataset``
+    (every 7th valid pixel): the constant that minimises the L1 loss, so the network
+    starts from the best constant prediction."""
+    import numpy as np
+
     idx = sorted({int(i) for i in torch.linspace(0, len(dataset) - 1, min(samples, len(dataset)))})
-    total = count = 0.0
-    for i in idx:
-        s = dataset[i]
-        total += float(s.depth[s.depth_valid].double().sum())
-        count += float(s.depth_valid.sum())
-    if count == 0:
+    values = [dataset[i] for i in idx]
+    values = np.concatenate([s.depth[s.depth_valid].numpy()[::7] for s in values])
+    if values.size == 0:
         raise ConfigError("the training split has no valid depth pixels (all sky?); check the dataset")
-    return total / count
+    return float(np.median(values))
 
 
 def build_net(cfg: TrainConfig, n_classes: int, depth_scale: float):
@@ -192,7 +193,7 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
     n_classes = len(classes)
     identity = _data_identity(roots)
 
-    depth_scale = cfg.model.depth_scale or mean_train_depth(ds["train"])
+    depth_scale = cfg.model.depth_scale or train_depth_scale(ds["train"])
     torch.manual_seed(cfg.seed)  # the same initial weights on every rank
     net = build_net(cfg, n_classes, depth_scale).to(device).to(memory_format=torch.channels_last)
     torch.manual_seed(cfg.seed + 1 + dist.rank)  # then one dropout stream per process

@@ -28,7 +28,7 @@ from swarmgen.pipeline.corrupt import corrupt_dataset
 from swarmgen.pipeline.render import render_dataset
 from swarmgen.train import evaluate, reproduce_table1, train
 from swarmgen.train import checkpoint as ckpt
-from swarmgen.train.loop import build_datasets, build_net, forward, loss_terms, mean_train_depth
+from swarmgen.train.loop import build_datasets, build_net, forward, loss_terms, train_depth_scale
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -63,7 +63,7 @@ def test_a_few_steps_reduce_the_loss_on_a_rendered_batch(tiny):
     torch.manual_seed(0)
     ds = build_datasets(cfg, [tiny])["train"]
     batch = next(iter(SwarmLoader(ds, batch_size=4)))
-    net = build_net(cfg, len(ds.classes), mean_train_depth(ds))
+    net = build_net(cfg, len(ds.classes), train_depth_scale(ds))
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     losses, l1s, ces = [], [], []
     for _ in range(15):
@@ -75,7 +75,8 @@ def test_a_few_steps_reduce_the_loss_on_a_rendered_batch(tiny):
         losses.append(loss.item()), l1s.append(l1.item()), ces.append(ce.item())
     assert all(math.isfinite(v) for v in losses)
     assert all(b < a for a, b in zip(losses, losses[1:])), losses   # every step helps
-    assert l1s[-1] < 0.9 * l1s[0] and ces[-1] < 0.7 * ces[0], (l1s, ces)  # both terms learn
+    # both terms learn (depth starts at the best constant, the median, so it moves slower)
+    assert l1s[-1] < 0.95 * l1s[0] and ces[-1] < 0.7 * ces[0], (l1s, ces)
 
 
 @pytest.mark.parametrize("fusion", FUSION_NAMES)
