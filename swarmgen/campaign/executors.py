@@ -103,43 +103,42 @@ def run_ray(tasks: list[ShardTask], progress, workers: int | None, address: str 
     import ray
     from ray.exceptions import RayTaskError
 
+    # No ray.cancel on errors or Ctrl-C: cancelling a task while it completes crashes the
+    # Ray 2.61 driver ("Tried to complete task that was not pending").  A Ray that
+    # open_executor connected is shut down on the way out, which ends this job's tasks; on
+    # a Ray the caller connected, submitted tasks run on and only ever add complete shards.
     pending: dict = {}
-    try:
-        remote = ray.remote(render_shard_task)
-        limit = workers if (address and workers) else len(tasks)
-        todo = iter(tasks)
+    remote = ray.remote(render_shard_task)
+    limit = workers if (address and workers) else len(tasks)
+    todo = iter(tasks)
 
-        def submit() -> None:
-            t = next(todo, None)
-            if t is not None:
-                ref = remote.options(num_cpus=1, memory=max(shard_memory(t.config), 1), max_retries=RAY_MAX_RETRIES,
-                                     retry_exceptions=False).remote(t.config, t.out, t.index)
-                pending[ref] = t
+    def submit() -> None:
+        t = next(todo, None)
+        if t is not None:
+            ref = remote.options(num_cpus=1, memory=max(shard_memory(t.config), 1), max_retries=RAY_MAX_RETRIES,
+                                 retry_exceptions=False).remote(t.config, t.out, t.index)
+            pending[ref] = t
 
-        for _ in range(limit):
+    for _ in range(limit):
+        submit()
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+        for ref in ready:
+            t = pending.pop(ref)
+            try:
+                views = ray.get(ref)
+            except RayTaskError as e:
+                if isinstance(e.cause, SwarmgenError):
+                    raise SwarmgenError(str(e.cause)) from None
+                raise
+            except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
+                    ray.exceptions.TaskUnschedulableError) as e:
+                raise SwarmgenError(f"shard {t.index} of run {t.run_id} failed after {RAY_MAX_RETRIES} Ray "
+                                    f"retries ({type(e).__name__}); finished shards are kept: rerun "
+                                    "`swarmgen campaign run` to resume") from None
+            progress.update(views)
+            progress.shard_done(t.run_id)
             submit()
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
-            for ref in ready:
-                t = pending.pop(ref)
-                try:
-                    views = ray.get(ref)
-                except RayTaskError as e:
-                    if isinstance(e.cause, SwarmgenError):
-                        raise SwarmgenError(str(e.cause)) from None
-                    raise
-                except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
-                        ray.exceptions.TaskUnschedulableError) as e:
-                    raise SwarmgenError(f"shard {t.index} of run {t.run_id} failed after {RAY_MAX_RETRIES} Ray "
-                                        f"retries ({type(e).__name__}); finished shards are kept: rerun "
-                                        "`swarmgen campaign run` to resume") from None
-                progress.update(views)
-                progress.shard_done(t.run_id)
-                submit()
-    except BaseException:
-        for ref in pending:  # stop what still runs; its temp files are cleaned up by the caller
-            ray.cancel(ref, force=True)
-        raise
 
 
 def _check_cluster(need: int) -> None:

@@ -1,22 +1,26 @@
-"""The Ray executor on a real local Ray instance (one for the module): the same arrays as
-the local executor, and a worker process killed mid-task is retried to a complete campaign."""
+"""The Ray executor on real local Ray instances (one shared by the module's in-process tests):
+the same arrays as the local executor, a worker process killed mid-task is retried to a
+complete campaign, and Ctrl-C of the command stops it cleanly for a rerun to finish."""
 
 from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 
 import psutil
 import pytest
 import ray
+import yaml
 
 from swarmgen.campaign import load_runs, run_campaign
 from swarmgen.campaign.executors import _connect
 from swarmgen.store import verify_shards
 
-from tests.campaign._helpers import assert_same_campaign_arrays
+from tests.campaign._helpers import ROOT, TINY, assert_same_campaign_arrays
 
 
 @pytest.fixture(scope="module")
@@ -81,3 +85,33 @@ def test_a_worker_killed_mid_task_is_retried_and_every_shard_is_intact(ray_insta
         assert verify_shards(r.path) == []
     assert not list(out.rglob(".*.tmp-*")) and not list(out.rglob(".*.claim"))
     assert assert_same_campaign_arrays(tiny_local, out) == 8 * 10
+
+
+def test_ctrl_c_stops_a_ray_campaign_in_one_line_and_a_rerun_finishes_it(tmp_path):
+    """SIGINT to the command's process group (a terminal's Ctrl-C) while Ray renders: exit
+    130 with one line, no temp files, finished shards kept; the rerun renders the rest."""
+    d = yaml.safe_load(TINY.read_text())
+    d["base"]["frames"] = 40  # 20 shards per run, 80 in all
+    camp, out = tmp_path / "c.yaml", tmp_path / "out"
+    camp.write_text(yaml.safe_dump(d))
+    cmd = [sys.executable, "-m", "swarmgen.cli.main", "campaign", "run", str(camp), "--out", str(out),
+           "--executor", "ray", "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(out.glob("runs/*/shard-*.h5"))) < 3:
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    err = err.decode()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1].startswith("swarmgen: interrupted") and "Traceback" not in err
+    done = sorted(out.glob("runs/*/shard-*.h5"))
+    assert 3 <= len(done) < 80 and not list(out.rglob(".*.tmp-*"))
+    stamps = {p: p.stat().st_mtime_ns for p in done}
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    drones = {p: int(p.parent.name.split("-")[0].removeprefix("drones")) for p in done}
+    assert int(res.stdout.split(" views in ")[0].split()[-1]) == 40 * (3 + 4) * 2 - sum(2 * n for n in drones.values())
+    assert all(p.stat().st_mtime_ns == ns for p, ns in stamps.items())
+    assert all(r.complete and verify_shards(r.path) == [] for r in load_runs(out))
