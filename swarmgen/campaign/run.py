@@ -63,7 +63,8 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
     """
     from ..flight import plan_flight
     from ..config import rng_for
-    from ..pipeline.render import check_memory
+    from ..pipeline.render import check_memory, remove_claims
+    from ..store import clean_stale_temps, load_manifest, missing_shards
 
     out = Path(out)
     if executor not in EXECUTORS:
@@ -84,13 +85,41 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
     for r in spec.runs:
         plan_flight(r.config.trajectory, rng_for(r.config.seed, "flight"), frames=slice(0, 1))
     need = max(shard_memory(r.config) for r in spec.runs)
-    with open_executor(executor, address, workers, need) as run_tasks:  # Ray: connected before anything is written
-        return _run(spec, out, executor, workers, address, progress, run_tasks)
+    prepared = False
+    try:
+        with open_executor(executor, address, workers, need) as run_tasks:  # Ray: connected before any write
+            tasks, remaining, views = _prepare(spec, out)
+            prepared = True
+            bar = CampaignProgress(remaining, len(spec.runs), views, progress)
+            t0 = time.perf_counter()
+            try:
+                if tasks:
+                    run_tasks(tasks, bar, workers, address)
+            finally:
+                done_views = bar.n
+                bar.close()
+        seconds = time.perf_counter() - t0
+    finally:
+        # after the executor has stopped its workers: temp files of workers stopped
+        # mid-write (Ctrl-C, kill, a retried task) belong to dead processes now
+        if prepared:
+            for r in spec.runs:
+                clean_stale_temps(run_dir(out, r.id))
+                remove_claims(run_dir(out, r.id))
+    complete, size = 0, 0
+    for r in spec.runs:
+        d = run_dir(out, r.id)
+        m = load_manifest(d)
+        size += sum(s["bytes"] for s in m.shards.values())
+        complete += not missing_shards(d)
+    return CampaignSummary(out, executor, len(spec.runs), complete, len(tasks), done_views, seconds, size)
 
 
-def _run(spec: CampaignSpec, out: Path, executor: str, workers, address, progress: bool, run_tasks):
-    from ..pipeline.render import identity, remove_claims
-    from ..store import clean_stale_temps, init_dataset, load_manifest, missing_shards, shard_frames
+def _prepare(spec: CampaignSpec, out: Path) -> tuple[list[ShardTask], dict[str, int], int]:
+    """Record the campaign and initialise every run's dataset; the missing shard tasks,
+    the missing shards per run and their views."""
+    from ..pipeline.render import identity
+    from ..store import init_dataset, missing_shards, shard_frames
 
     record_campaign(out, spec)
     tasks: list[ShardTask] = []
@@ -106,22 +135,4 @@ def _run(spec: CampaignSpec, out: Path, executor: str, workers, address, progres
             tasks.append(ShardTask(r.id, cfg, str(d), i))
             a, b = shard_frames(t.frames, cfg.render.frames_per_shard, i)
             views += (b - a) * t.drones
-    bar = CampaignProgress(remaining, len(spec.runs), views, progress)
-    t0 = time.perf_counter()
-    try:
-        if tasks:
-            run_tasks(tasks, bar, workers, address)
-    finally:
-        done_views = bar.n
-        bar.close()
-        for r in spec.runs:  # temp files of workers stopped mid-write (Ctrl-C, kill, retried task)
-            clean_stale_temps(run_dir(out, r.id))
-            remove_claims(run_dir(out, r.id))
-    seconds = time.perf_counter() - t0
-    complete, size = 0, 0
-    for r in spec.runs:
-        d = run_dir(out, r.id)
-        m = load_manifest(d)
-        size += sum(s["bytes"] for s in m.shards.values())
-        complete += not missing_shards(d)
-    return CampaignSummary(out, executor, len(spec.runs), complete, len(tasks), done_views, seconds, size)
+    return tasks, remaining, views
