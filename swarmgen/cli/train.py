@@ -139,12 +139,13 @@ def format_eval(result: dict) -> str:
              "| scenario | predictor | AbsRel | SqRel | RMSE | RMSE log | d<1.25 | mIoU | pixel acc | "
              + " | ".join(f"IoU {n}" for n in names) + " |",
              "|" + "---|" * (9 + len(names))]
-    for sc, m in result["scenarios"].items():
-        rows = [("model", m)] + ([("baseline", result["baseline"][sc])] if sc in result["baseline"] else [])
-        for who, r in rows:
-            iou = " | ".join("-" if v is None else f"{v:.3f}" for v in r["iou"])
-            lines.append(f"| {sc} | {who} | {r['abs_rel']:.3f} | {r['sq_rel']:.3f} | {r['rmse']:.3f} | "
-                         f"{r['rmse_log']:.3f} | {r['delta1']:.3f} | {r['miou']:.3f} | {r['pixel_acc']:.3f} | {iou} |")
+    rows = [(sc, "model", m) for sc, m in result["scenarios"].items()]
+    if result["baseline"] is not None:  # never looks at the images: the same for every scenario
+        rows.append(("any", "baseline", result["baseline"]))
+    for sc, who, r in rows:
+        iou = " | ".join("-" if v is None else f"{v:.3f}" for v in r["iou"])
+        lines.append(f"| {sc} | {who} | {r['abs_rel']:.3f} | {r['sq_rel']:.3f} | {r['rmse']:.3f} | "
+                     f"{r['rmse_log']:.3f} | {r['delta1']:.3f} | {r['miou']:.3f} | {r['pixel_acc']:.3f} | {iou} |")
     for p in result.get("figures", []):
         lines.append(f"wrote {p}")
     return "\n".join(lines)

@@ -24,7 +24,7 @@ class ModelConfig:
     out_dim: int = 64            # fused message size
     dropout: float = 0.1
     depth_scale: float | None = None  # metres, depth = depth_scale * softplus(raw), so the net starts at
-                                      # it; null = the median valid depth of the training split (measured)
+                                      # it; null = the mean valid depth of the training split (measured)
     backbone_weights: str | None = None  # a torchvision MobileNetV2 state dict (no download, ever)
 
     def __post_init__(self):

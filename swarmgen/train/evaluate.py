@@ -31,24 +31,25 @@ def scenarios_of(name: str) -> tuple[str, ...]:
 
 
 @torch.no_grad()
-def baselines(cfg: TrainConfig, roots, scenario_ds, n_classes: int, max_batches: int | None = None) -> dict:
-    """Metrics of the constant-mean-depth / majority-class predictor on ``scenario_ds``
-    (statistics from the training split, clean)."""
+def baselines(cfg: TrainConfig, roots, n_classes: int, max_batches: int | None = None) -> dict:
+    """Metrics of the constant-mean-depth / majority-class predictor on the test split's
+    targets (statistics from the clean training split).  It never looks at an image, so
+    one result serves every scenario; only depth and classes are read."""
     from ..data import SwarmDataset, SwarmLoader
 
     d = cfg.data
-    train = SwarmDataset(list(roots), split="train", fractions=d.fractions, block=d.block, gap=d.gap,
-                         split_seed=cfg.seed, size=d.size, depth_cap=d.depth_cap, dtype="uint8",
-                         modalities=("depth", "segmentation"))
+    common = dict(fractions=d.fractions, block=d.block, gap=d.gap, split_seed=cfg.seed, size=d.size,
+                  depth_cap=d.depth_cap, dtype="uint8", modalities=("depth", "segmentation"))
     depth_sum = count = 0.0
     hist = torch.zeros(n_classes, dtype=torch.float64)
-    for batch in SwarmLoader(train, batch_size=cfg.batch_size):
+    for batch in SwarmLoader(SwarmDataset(list(roots), split="train", **common), batch_size=cfg.batch_size):
         depth_sum += float(batch.depth[batch.depth_valid].double().sum())
         count += float(batch.depth_valid.sum())
         hist += torch.bincount(batch.segmentation.reshape(-1).long(), minlength=n_classes).double()
     mean_depth, majority = depth_sum / max(count, 1.0), int(hist.argmax())
     m = Metrics(n_classes)
-    for i, batch in enumerate(SwarmLoader(scenario_ds, batch_size=cfg.batch_size)):
+    test = SwarmDataset(list(roots), split="test", **common)
+    for i, batch in enumerate(SwarmLoader(test, batch_size=cfg.batch_size)):
         if max_batches is not None and i >= max_batches:
             break
         depth, valid, seg = batch.depth[:, 0], batch.depth_valid[:, 0], batch.segmentation.long()
@@ -62,7 +63,7 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
              device: str | None = None, workers: int = 0, max_batches: int | None = None,
              with_baselines: bool = True, visualize: int = 0, vis_dir: str | Path | None = None,
              log: Callable[[str], None] = print) -> dict:
-    """{"scenarios": {name: metrics}, "baseline": {name: metrics}, "classes": [...],
+    """{"scenarios": {name: metrics}, "baseline": metrics or None, "classes": [...],
     "checkpoint": str, "epoch": int, "figures": [paths]} on the test split."""
     from ..data import EvalPolicy, SwarmLoader
 
@@ -79,7 +80,7 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
     net.load_state_dict(state["model"])
     net.to(dev).to(memory_format=torch.channels_last)
     result = {"checkpoint": str(checkpoint), "epoch": state["epoch"], "classes": classes,
-              "scenarios": {}, "baseline": {}, "figures": []}
+              "scenarios": {}, "baseline": None, "figures": []}
     for name in scenarios_of(scenario):
         policy = EvalPolicy(name, types=cfg.data.corruption_types, levels=cfg.data.corruption_levels, seed=cfg.seed)
         test = build_datasets(cfg, roots, splits=("test",), policy=policy)["test"]
@@ -95,10 +96,10 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
 
         result["scenarios"][name] = evaluate_loader(net, loader, dev, cfg, len(classes), max_batches,
                                                     on_batch=grab if visualize else None)
-        if with_baselines:
-            result["baseline"][name] = baselines(cfg, roots, test, len(classes), max_batches)
         if visualize:
             result["figures"] += _figures(keep, visualize, classes, Path(vis_dir or Path(checkpoint).parent), name)
+    if with_baselines:
+        result["baseline"] = baselines(cfg, roots, len(classes), max_batches)
     return result
 
 

@@ -61,17 +61,21 @@ def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train
 
 
 def train_depth_scale(dataset, samples: int = 64) -> float:
-    """Median valid depth (metres) over up to ``samples`` frames spread over ``dataset``
-    (every 7th valid pixel): the constant that minimises the L1 loss, so the network
-    starts from the best constant prediction."""
-    import numpy as np
+    """Mean valid depth (metres) over up to ``samples`` frames spread over ``dataset``.
 
+    The network starts there (depth = scale * softplus(raw), raw = 0 at init), and the
+    scale also sets how far one step moves the depth.  The median (the best constant
+    under L1) was tried: side by side on data/nh16 (64 x 64, 240 steps) it ended at val
+    loss 69.3 / AbsRel 0.314 against 60.2 / 0.242 with the mean (docs/training.md)."""
     idx = sorted({int(i) for i in torch.linspace(0, len(dataset) - 1, min(samples, len(dataset)))})
-    values = [dataset[i] for i in idx]
-    values = np.concatenate([s.depth[s.depth_valid].numpy()[::7] for s in values])
-    if values.size == 0:
+    total = count = 0.0
+    for i in idx:
+        s = dataset[i]
+        total += float(s.depth[s.depth_valid].double().sum())
+        count += float(s.depth_valid.sum())
+    if count == 0:
         raise ConfigError("the training split has no valid depth pixels (all sky?); check the dataset")
-    return float(np.median(values))
+    return total / count
 
 
 def build_net(cfg: TrainConfig, n_classes: int, depth_scale: float):

@@ -139,7 +139,7 @@ def test_eval_counts_every_valid_test_pixel_and_the_baselines(tiny, tmp_path):
     for sc in ("none", "partial", "full"):
         assert res["scenarios"][sc]["valid_pixels"] == g.size
         assert res["scenarios"][sc]["samples"] == len(test)
-        base = res["baseline"][sc]
+        base = res["baseline"]
         assert base["mean_depth"] == pytest.approx(c, rel=1e-9)
         assert base["abs_rel"] == pytest.approx(np.mean(np.abs(c - g) / g), rel=1e-6)  # c as float32
         assert base["rmse"] == pytest.approx(np.sqrt(np.mean((c - g) ** 2)), rel=1e-6)
@@ -196,7 +196,7 @@ def test_cli_train_then_eval(tiny, tmp_path, capsys):
     assert main(["eval", "--checkpoint", str(run / "best.pt"), "--scenario", "partial", "--json",
                  str(tmp_path / "e.json")]) == 0
     out = capsys.readouterr().out
-    assert "| partial | model |" in out and "| partial | baseline |" in out
+    assert "| partial | model |" in out and "| any | baseline |" in out
     saved = json.loads((tmp_path / "e.json").read_text())
     assert list(saved["scenarios"]) == ["partial"] and saved["epoch"] == 1
 
