@@ -98,12 +98,14 @@ class Raw:
         nbytes = 0
         for frame in frames:
             shard, local = divmod(frame, self.m.frames_per_shard)
-            f = self.files.get(shard)
-            if f is None:
-                f = self.files[shard] = h5py.File(self.root / self.m.shards[shard]["file"], "r")
-            for name in MODALITIES:
-                nbytes += f[name][local].nbytes
+            if shard not in self.files:
+                self.files[shard] = h5py.File(self.root / self.m.shards[shard]["file"], "r")
+            nbytes += self.read(shard, local)
         return len(frames), nbytes
+
+    def read(self, shard: int, local: int) -> int:
+        f = self.files[shard]
+        return sum(f[name][local].nbytes for name in MODALITIES)
 
     def close(self):
         for f in self.files.values():
@@ -113,19 +115,20 @@ class Raw:
 class Decode(Raw):
     """ViewReader into one reused buffer per array: chunk fetch + blosc decode only."""
 
-    def run(self, frames: list[int]) -> tuple[int, int]:
-        nbytes = 0
-        for frame in frames:
-            shard, local = divmod(frame, self.m.frames_per_shard)
-            f = self.files.get(shard)
-            if f is None:
-                f = self.files[shard] = h5py.File(self.root / self.m.shards[shard]["file"], "r")
-                self.readers = {name: ViewReader(f[name]) for name in MODALITIES}
-                self.bufs = {name: np.empty(f[name].shape[1:], f[name].dtype) for name in MODALITIES}
+    def __init__(self, root: Path):
+        super().__init__(root)
+        self.readers: dict[int, dict[str, ViewReader]] = {}
+        self.bufs: dict[str, np.ndarray] = {}
+
+    def read(self, shard: int, local: int) -> int:
+        if shard not in self.readers:
+            f = self.files[shard]
+            self.readers[shard] = {name: ViewReader(f[name]) for name in MODALITIES}
             for name in MODALITIES:
-                self.readers[name].read(local, None, self.bufs[name])
-                nbytes += self.bufs[name].nbytes
-        return len(frames), nbytes
+                self.bufs.setdefault(name, np.empty(f[name].shape[1:], f[name].dtype))
+        for name in MODALITIES:
+            self.readers[shard][name].read(local, None, self.bufs[name])
+        return sum(self.bufs[name].nbytes for name in MODALITIES)
 
 
 class Loader:
