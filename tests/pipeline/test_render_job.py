@@ -93,26 +93,27 @@ def _cli(out: Path, *extra: str) -> list[str]:
 
 def test_killed_render_resumes_and_renders_only_what_is_missing(tmp_path):
     out = tmp_path / "d"
-    proc = subprocess.Popen(_cli(out), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    cmd = _cli(out, "--frames", "120")  # 60 shards: enough left to kill mid-render (see the Ctrl-C test)
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.time() + 120
     while time.time() < deadline and len(list(out.glob("shard-*.h5"))) < 2:
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     done = sorted(out.glob("shard-*.h5"))
-    assert 2 <= len(done) < 20, "kill should land mid-render"
+    assert 2 <= len(done) < 60, "kill should land mid-render"
     for p in done:  # every file under a final name is complete and readable
         read_shard(p)
     stamps = {p.name: p.stat().st_mtime_ns for p in done}
-    res = subprocess.run(_cli(out), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert verify_shards(out) == []
-    assert len(load_manifest(out).shards) == 20
+    assert len(load_manifest(out).shards) == 60
     for name, ns in stamps.items():  # finished shards were not rendered again
         assert (out / name).stat().st_mtime_ns == ns
     assert not list(out.glob(".*.tmp-*")) and not list(out.glob(".*.claim"))
     ref = tmp_path / "ref"
-    assert subprocess.run(_cli(ref), cwd=ROOT, capture_output=True, timeout=300).returncode == 0
+    assert subprocess.run(_cli(ref, "--frames", "120"), cwd=ROOT, capture_output=True, timeout=300).returncode == 0
     a, b = read_all(out), read_all(ref)
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
@@ -133,20 +134,23 @@ def test_ctrl_c_with_workers_is_one_line_and_resumable(tmp_path):
     """SIGINT to the process group (as a terminal's Ctrl-C) while 2 workers render:
     exit 130 with one line, no temp files left, finished shards kept, rerun completes."""
     out = tmp_path / "d"
-    proc = subprocess.Popen(_cli(out, "--workers", "2"), cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, start_new_session=True)
+    # 120 shards: once each worker has its scene, a tiny shard takes milliseconds, so a
+    # short job can finish between the poll and the signal
+    cmd = _cli(out, "--workers", "2", "--frames", "240")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(out.glob("shard-*.h5"))) < 2:
-        time.sleep(0.05)
+    while time.time() < deadline and len(list(out.glob("shard-*.h5"))) < 1:
+        time.sleep(0.01)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
+    assert len(list(out.glob("shard-*.h5"))) < 120, "the job finished before the signal"
     assert proc.returncode == 130, err.decode()
     lines = err.decode().strip().splitlines()
     assert lines[-1].startswith("swarmgen: interrupted") and "Traceback" not in err.decode()
     assert not list(out.glob(".*.tmp-*"))
     for p in out.glob("shard-*.h5"):
         read_shard(p)
-    res = subprocess.run(_cli(out, "--workers", "2"), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     assert verify_shards(out) == []
 
