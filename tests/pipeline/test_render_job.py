@@ -134,16 +134,17 @@ def test_ctrl_c_with_workers_is_one_line_and_resumable(tmp_path):
     """SIGINT to the process group (as a terminal's Ctrl-C) while 2 workers render:
     exit 130 with one line, no temp files left, finished shards kept, rerun completes."""
     out = tmp_path / "d"
-    # 120 shards: once each worker has its scene, a tiny shard takes milliseconds, so a
-    # short job can finish between the poll and the signal
-    cmd = _cli(out, "--workers", "2", "--frames", "240")
+    # 60 shards of 160 x 120 views: once each worker has built its scene a tiny shard
+    # takes milliseconds, and a job of tiny shards could finish while the signal is
+    # delivered and the pool torn down; these take long enough to be interrupted
+    cmd = _cli(out, "--workers", "2", "--frames", "120", "--width", "160", "--height", "120")
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 120
     while time.time() < deadline and len(list(out.glob("shard-*.h5"))) < 1:
         time.sleep(0.01)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert len(list(out.glob("shard-*.h5"))) < 120, "the job finished before the signal"
+    assert len(list(out.glob("shard-*.h5"))) < 60, "the job finished before the signal"
     assert proc.returncode == 130, err.decode()
     lines = err.decode().strip().splitlines()
     assert lines[-1].startswith("swarmgen: interrupted") and "Traceback" not in err.decode()
