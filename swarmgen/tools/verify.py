@@ -73,6 +73,19 @@ def _attr(v):
     return v.item() if hasattr(v, "item") else v
 
 
+def _open(path: Path, p: list, fix: str):
+    """(h5py.File, its attributes as plain values), or None after recording the problem."""
+    import h5py
+    import hdf5plugin  # noqa: F401  (blosc filter)
+
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        p.append(f"{path}: not an HDF5 file (truncated or foreign); {fix}")
+        return None
+    return f, {k: _attr(v) for k, v in f.attrs.items()}
+
+
 def _first(mask: np.ndarray) -> str:
     """'frame f, drone d' of the first True of an (F, N, ...) mask."""
     idx = np.argwhere(mask)[0]
@@ -94,13 +107,11 @@ def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = 
     rec = m.shards[index]
     cam = m.config["trajectory"]["camera"]
     F, N, H, W = rec["frame_stop"] - rec["frame_start"], m.n_drones, cam["height"], cam["width"]
-    try:
-        f = h5py.File(path, "r")
-    except OSError:
-        p.append(f"{path}: not an HDF5 file (truncated or foreign); {fix}")
+    opened = _open(path, p, fix)
+    if opened is None:
         return
+    f, a = opened
     with f:
-        a = {k: _attr(v) for k, v in f.attrs.items()}
         version = a.get("format_version")
         if version is None:
             p.append(f"{path}: foreign (not a swarmgen shard: no format_version attribute); {fix}")
@@ -187,19 +198,15 @@ def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = 
 
 
 def _check_variant_contents(path: Path, key: str, v: dict, index: int, m, report: Report) -> None:
-    import h5py
-    import hdf5plugin  # noqa: F401
 
     p, fix = report.problems, CORRUPT_FIX
     rec = m.shards.get(index)
     cam = m.config["trajectory"]["camera"]
-    try:
-        f = h5py.File(path, "r")
-    except OSError:
-        p.append(f"{path}: not an HDF5 file (truncated or foreign); {fix}")
+    opened = _open(path, p, fix)
+    if opened is None:
         return
+    f, a = opened
     with f:
-        a = {k: _attr(x) for k, x in f.attrs.items()}
         got = (a.get("corruption"), a.get("intensity"), a.get("shard_index"), a.get("seed"))
         if got != (v["corruption"], v["intensity"], index, m.seed):
             p.append(f"{path}: foreign (holds {got[0]}/{got[1]} of shard {got[2]}, seed {got[3]}; the manifest "
