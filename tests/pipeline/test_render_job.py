@@ -138,7 +138,10 @@ def test_ctrl_c_with_workers_is_one_line_and_resumable(tmp_path):
     # takes milliseconds, and a job of tiny shards could finish while the signal is
     # delivered and the pool torn down; these take long enough to be interrupted
     cmd = _cli(out, "--workers", "2", "--frames", "120", "--width", "160", "--height", "120")
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    # SIG_DFL in the child: a shell's background job (as CI may run us) inherits SIGINT
+    # ignored, and Python then installs no KeyboardInterrupt handler at all
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while time.time() < deadline and len(list(out.glob("shard-*.h5"))) < 1:
         time.sleep(0.01)
