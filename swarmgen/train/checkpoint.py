@@ -50,7 +50,7 @@ def load(path: Path) -> tuple[dict, TrainConfig]:
     if not path.is_file():
         raise ConfigError(f"{path}: no such checkpoint; pass a .pt file written by `swarmgen train`")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
+        state = torch.load(path, map_location="cpu", weights_only=True)  # plain data + tensors only
     except Exception as e:  # torch raises many types for a damaged file
         raise ConfigError(f"{path}: not a readable checkpoint ({type(e).__name__}); pass a file written by "
                           "`swarmgen train`") from None

@@ -248,3 +248,17 @@ def test_quick_table1_end_to_end_in_a_fresh_process(tmp_path):
     assert [line.split("|")[1:3] for line in md[2:]] == [[" GAT ", " 12 "], [" CA ", " 12 "], [" GAT ", " 25 "],
                                                          [" CA ", " 25 "], [" GAT ", " 50 "], [" CA ", " 50 "]]
     assert (tmp_path / "t" / "data" / "manifest.json").exists() and "table1.md" in p.stdout + p.stderr
+
+
+class _Arbitrary:  # an object a checkpoint must never need to unpickle
+    pass
+
+
+def test_checkpoints_load_without_unpickling_objects(tmp_path):
+    bad = tmp_path / "bad.pt"
+    torch.save({"config": {}, "model": {}, "epoch": 1, "extra": _Arbitrary()}, bad)
+    with pytest.raises(ConfigError, match="not a readable checkpoint"):
+        ckpt.load(bad)
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ConfigError, match="not a readable checkpoint"):
+        ckpt.load(tmp_path / "junk.pt")
