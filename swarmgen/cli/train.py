@@ -33,7 +33,7 @@ def _size(text: str) -> tuple[int, int]:
 
 def _add_device(p) -> None:
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the config's, cpu)")
-    p.add_argument("--workers", type=int, default=None, help="DataLoader worker processes (default 0)")
+    p.add_argument("--workers", type=seed_int, default=None, help="DataLoader worker processes (default 0)")
 
 
 def add_commands(sub) -> None:
@@ -75,7 +75,7 @@ def add_commands(sub) -> None:
     e.add_argument("--scenario", choices=("none", "partial", "full", "all"), default="all",
                    help="corruption scenario of the test inputs (default all)")
     e.add_argument("--max-batches", type=positive_int, help="evaluate only this many batches")
-    e.add_argument("--visualize", type=int, default=0, metavar="N",
+    e.add_argument("--visualize", type=seed_int, default=0, metavar="N",
                    help="write input / ground truth / prediction sheets of N test frames")
     e.add_argument("--json", type=Path, help="also write the results to this JSON file")
     _add_device(e)
@@ -155,8 +155,8 @@ def cmd_eval(args) -> int:
     from ..store.atomic import write_text_atomic
     from ..train import evaluate
 
-    if args.visualize < 0:
-        raise ConfigError("--visualize: must be >= 0")
+    if args.json is not None and not args.json.parent.is_dir():
+        raise ConfigError(f"--json {args.json}: its directory does not exist; create it or choose another path")
     result = evaluate(args.checkpoint, args.data, args.scenario, device=args.device, workers=args.workers or 0,
                       max_batches=args.max_batches, visualize=args.visualize)
     print(format_eval(result))

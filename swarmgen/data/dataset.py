@@ -86,6 +86,8 @@ def attention_mask(batch) -> torch.Tensor:
 
 def _matches(params: dict, where: dict) -> bool:
     for key, want in where.items():
+        if key not in params:  # runs of one campaign may vary different axes
+            return False
         value = params[key]
         if callable(want):
             ok = want(value)
@@ -180,6 +182,8 @@ class SwarmDataset(torch.utils.data.Dataset):
         self.corruption_types = tuple(corruption.types) if corruption is not None else ()
         for t in self.corruption_types:
             get_corruption(t)
+        if stride < 1:
+            raise ConfigError(f"stride must be >= 1, got {stride}")
         index = []
         held = None  # split by runs: whole flights per split (block_splits over runs, no gaps needed)
         if split_by == "runs" and split != "all" and frames is None:
@@ -189,6 +193,8 @@ class SwarmDataset(torch.utils.data.Dataset):
         for s, m in enumerate(self.manifests):
             if frames is not None:
                 chosen = np.asarray(frames, np.int64)
+                if chosen.size and (chosen.min() < 0 or chosen.max() >= m.n_frames):
+                    raise ConfigError(f"frames: indices must be in 0..{m.n_frames - 1} for {self.roots[s]}")
             elif held is not None:
                 chosen = np.arange(m.n_frames) if s in held else np.arange(0)
             elif split == "all":
@@ -284,6 +290,8 @@ class SwarmDataset(torch.utils.data.Dataset):
 
     def _load(self, indices: list[int]) -> tuple[list[Data], dict[str, torch.Tensor]]:
         """Read ``indices`` into batch buffers: per-frame small graphs + node tensors."""
+        if not indices:
+            raise ValueError("no indices: a batch needs at least one frame")
         where = [self.index[i] for i in indices]
         counts = [len(self._drones_of(s)) for s, _ in where]
         sizes = {self._out_size(s) for s, _ in where}
@@ -353,7 +361,11 @@ class SwarmDataset(torch.utils.data.Dataset):
         except (OSError, KeyError, ValueError) as e:
             raise ShardError(f"{path}: unreadable ({e}); delete it and rerun `swarmgen render`") from None
 
-        kind, level = self._assignment(len(d), frame)
+        if "depth" in raw and self.depth_cap is not None:  # before any resize: beyond the cap = invalid
+            dep = raw["depth"]
+            dep[dep > self.depth_cap] = 0
+
+        kind, level = self._assignment(len(d), frame, m.seed)
         if "rgb" in raw:
             for i in np.flatnonzero(kind >= 0):
                 self._variant(root, m, shard, local, frame, int(d[i]), raw["rgb"], i,
@@ -365,9 +377,6 @@ class SwarmDataset(torch.utils.data.Dataset):
             for k, v in (("rgb", rgb), ("depth", depth), ("segmentation", seg), ("instance", inst)):
                 if v is not None:
                     np.copyto(slots[k], v, casting="unsafe")
-        if "depth" in slots and self.depth_cap is not None:
-            dep = slots["depth"]
-            dep[dep > self.depth_cap] = 0  # beyond the cap = invalid (depth_valid = depth > 0)
 
         pose = meta["world_from_camera"][local][d]
         position = meta["position"][local][d]
@@ -407,10 +416,11 @@ class SwarmDataset(torch.utils.data.Dataset):
             self._readers[key] = ViewReader(f[name])
         return self._readers[key]
 
-    def _assignment(self, n: int, frame: int) -> tuple[np.ndarray, np.ndarray]:
+    def _assignment(self, n: int, frame: int, stream: int) -> tuple[np.ndarray, np.ndarray]:
+        """``stream``: the dataset's seed, so the runs of a campaign draw independently."""
         if self.corruption is None:
             return np.full(n, -1, np.int64), np.zeros(n, np.int64)
-        return self.corruption.assign(n, frame, int(self._epoch[0]))
+        return self.corruption.assign(n, frame, int(self._epoch[0]), stream)
 
     def _variant(self, root, m, shard, local, frame, drone, rgb, i, name, level) -> None:
         """Replace view ``rgb[i]`` (drone ``drone``, clean) by its corrupted version."""

@@ -33,8 +33,9 @@ class TrainPolicy:
     max_fraction: float = 0.5
     seed: int = 0
 
-    def assign(self, n: int, frame: int, epoch: int) -> tuple[np.ndarray, np.ndarray]:
-        rng = _rng(self.seed, zlib.crc32(b"train"), epoch, frame)
+    def assign(self, n: int, frame: int, epoch: int, stream: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """``stream`` separates datasets (SwarmDataset passes each dataset's seed)."""
+        rng = _rng(self.seed, zlib.crc32(b"train"), epoch, frame, stream)
         m = int(rng.integers(0, int(np.floor(self.max_fraction * n)) + 1))
         kind = np.full(n, -1, np.int64)
         level = np.zeros(n, np.int64)
@@ -58,12 +59,12 @@ class EvalPolicy:
 
             raise ConfigError(f"unknown scenario {self.scenario!r}; valid: {', '.join(SCENARIOS)}")
 
-    def assign(self, n: int, frame: int, epoch: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    def assign(self, n: int, frame: int, epoch: int = 0, stream: int = 0) -> tuple[np.ndarray, np.ndarray]:
         kind = np.full(n, -1, np.int64)
         level = np.zeros(n, np.int64)
         if self.scenario == "none":
             return kind, level
-        rng = _rng(self.seed, zlib.crc32(b"eval"), zlib.crc32(self.scenario.encode()), frame)
+        rng = _rng(self.seed, zlib.crc32(b"eval"), zlib.crc32(self.scenario.encode()), frame, stream)
         m = n if self.scenario == "full" else int(round(self.fraction * n))
         who = np.sort(rng.choice(n, m, replace=False))
         kind[who] = rng.integers(0, len(self.types), m)

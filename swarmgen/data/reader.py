@@ -82,4 +82,7 @@ class ViewReader:
             if nbytes != self.view_bytes or cbytes != len(raw) or not dest.flags.c_contiguous:
                 raise OSError(f"chunk ({frame}, {n}) of {self.dset.name} is damaged "
                               f"(header says {nbytes} bytes, view has {self.view_bytes})")
-            blosc.decompress_ptr(raw, dest.ctypes.data)
+            try:
+                blosc.decompress_ptr(raw, dest.ctypes.data)
+            except Exception as e:  # python-blosc raises its own error type (an Exception)
+                raise OSError(f"chunk ({frame}, {n}) of {self.dset.name} is damaged ({e})") from None

@@ -11,6 +11,7 @@ A checkpoint is a ``torch.save`` dict:
     best        {"metric": name, "value": float, "epoch": int} or None
     history     one dict per finished epoch (losses, validation metrics, timings)
     classes     the dataset's class table; data: the dataset directories and their config hashes
+    depth_scale metres: the model's depth output scale (part of the model)
 
 Everything else the run draws is a pure function of (seed, epoch): the shuffling
 order and the training corruptions (swarmgen.data.TrainPolicy).

@@ -7,6 +7,7 @@ holds RANK / WORLD_SIZE / LOCAL_RANK; the backend is NCCL on CUDA and gloo on th
 
 from __future__ import annotations
 
+import datetime
 import os
 from dataclasses import dataclass
 
@@ -35,7 +36,9 @@ class Dist:
         else:
             dev = torch.device("cpu")
         if world > 1 and not tdist.is_initialized():
-            tdist.init_process_group("nccl" if dev.type == "cuda" else "gloo", rank=rank, world_size=world)
+            # rank 0 validates while the others wait: allow a long validation
+            tdist.init_process_group("nccl" if dev.type == "cuda" else "gloo", rank=rank, world_size=world,
+                                     timeout=datetime.timedelta(hours=2))
         return cls(rank, world, dev)
 
     def wrap(self, net: torch.nn.Module) -> torch.nn.Module:

@@ -71,7 +71,12 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
     if roots is None:
         roots = [d["path"] for d in state.get("data", [])]
     roots = [Path(r) for r in roots]
-    dev = torch.device(device or ("cuda" if cfg.device.startswith("cuda") and torch.cuda.is_available() else "cpu"))
+    device = device or ("cuda" if cfg.device.startswith("cuda") and torch.cuda.is_available() else "cpu")
+    if not (device == "cpu" or device == "cuda" or device.startswith("cuda:")):
+        raise ConfigError(f"--device: must be cpu, cuda or cuda:N, got {device!r}")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError("--device cuda: no CUDA GPU is visible to PyTorch here; use --device cpu")
+    dev = torch.device(device)
     classes = state["classes"]
     scale = state.get("depth_scale") or cfg.model.depth_scale
     if scale is None:
@@ -115,7 +120,7 @@ def _figures(kept, n: int, classes, out_dir: Path, scenario: str) -> list[str]:
             sel = batch.batch == b
             frame = int(batch.frame[b])
             rgb = batch.images[sel].permute(0, 2, 3, 1).cpu().numpy()
-            path = out_dir / f"eval-{scenario}-frame{frame:05d}.png"
+            path = out_dir / f"eval-{scenario}-source{int(batch.source[b])}-frame{frame:05d}.png"
             prediction_sheet(rgb, batch.depth[sel][:, 0].numpy(), batch.segmentation[sel].long().numpy(),
                              out.depth[sel.to(out.depth.device)][:, 0].float().cpu().numpy(),
                              out.logits[sel.to(out.logits.device)].argmax(1).cpu().numpy(), classes, path)

@@ -38,21 +38,23 @@ from .distributed import Dist
 from .metrics import Metrics
 
 
-def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train", "val"), policy=None):
+def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train", "val"), policy=None,
+                   modalities=("rgb", "depth", "segmentation")):
     """SwarmDatasets of ``splits`` with the run's protocol (uint8 images, normalised on
-    the device).  ``policy`` overrides the corruption policy of non-train splits."""
+    the device).  ``policy`` overrides the corruption policy of non-train splits; without
+    rgb in ``modalities`` no split is corrupted."""
     from ..data import SwarmDataset, TrainPolicy
 
     d = cfg.data
     common = dict(fractions=d.fractions, block=d.block, gap=d.gap, split_seed=cfg.seed, size=d.size,
                   depth_cap=d.depth_cap, graph="radius",
                   threshold=math.inf if d.threshold is None else d.threshold, variants=d.variants,
-                  dtype="uint8", modalities=("rgb", "depth", "segmentation"))
+                  dtype="uint8", modalities=tuple(modalities))
     out = {}
     for split in splits:
         corruption = (TrainPolicy(types=d.corruption_types, levels=d.corruption_levels,
                                   max_fraction=d.max_corrupt_fraction, seed=cfg.seed)
-                      if split == "train" else policy)
+                      if split == "train" else policy) if "rgb" in modalities else None
         out[split] = SwarmDataset(list(roots), split=split, corruption=corruption, **common)
         if len(out[split]) == 0:
             raise ConfigError(f"the {split} split of {', '.join(map(str, roots))} is empty; render more frames "
@@ -130,17 +132,20 @@ class FusionTimer:
         self._sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
         self._t = 0.0
 
-        def start(*_):
-            self._sync()
-            self._t = time.perf_counter()
+        def start(*_):  # validation (eval mode) is not training time: not counted
+            if module.training:
+                self._sync()
+                self._t = time.perf_counter()
 
         def stop_fwd(*_):
-            self._sync()
-            self.fwd += time.perf_counter() - self._t
+            if module.training:
+                self._sync()
+                self.fwd += time.perf_counter() - self._t
 
         def stop_bwd(*_):
-            self._sync()
-            self.bwd += time.perf_counter() - self._t
+            if module.training:
+                self._sync()
+                self.bwd += time.perf_counter() - self._t
 
         module.register_forward_pre_hook(start)
         module.register_forward_hook(stop_fwd)
@@ -195,9 +200,14 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
     ds = build_datasets(cfg, roots)
     classes = ds["train"].classes
     n_classes = len(classes)
-    identity = _data_identity(roots)
+    identity = _data_identity(ds["train"].roots)  # the dataset directories used (campaign runs expanded)
 
-    depth_scale = cfg.model.depth_scale or train_depth_scale(ds["train"])
+    last = out / "last.pt"
+    saved = saved_cfg = None
+    if last.exists():
+        saved, saved_cfg = ckpt.load(last)
+    depth_scale = cfg.model.depth_scale or (saved["depth_scale"] if saved else train_depth_scale(
+        build_datasets(cfg, roots, splits=("train",), modalities=("depth",))["train"]))
     torch.manual_seed(cfg.seed)  # the same initial weights on every rank
     net = build_net(cfg, n_classes, depth_scale).to(device).to(memory_format=torch.channels_last)
     torch.manual_seed(cfg.seed + 1 + dist.rank)  # then one dropout stream per process
@@ -207,10 +217,10 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
     scaler = torch.amp.GradScaler("cuda") if cfg.amp and device.type == "cuda" else None
 
     state = {"epoch": 0, "step": 0, "best": None, "history": []}
-    last = out / "last.pt"
-    if last.exists():  # resume
-        saved, saved_cfg = ckpt.load(last)
-        same = {**to_dict(saved_cfg), "epochs": cfg.epochs} == to_dict(cfg)  # more epochs = continue
+    if saved is not None:  # resume
+        # more epochs = continue; the worker count does not change the data
+        same = ({**to_dict(saved_cfg), "epochs": cfg.epochs, "data": {**to_dict(saved_cfg.data), "workers": 0}}
+                == {**to_dict(cfg), "data": {**to_dict(cfg.data), "workers": 0}})
         if not same or saved.get("data") != identity:
             raise ConfigError(f"{out}: holds a run with another config or dataset; pass a new --out, or the same "
                               "options to resume it")
@@ -299,9 +309,9 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
             payload = {"config": to_dict(cfg), **state, "model": net.state_dict(), "optimizer": opt.state_dict(),
                        "scaler": scaler.state_dict() if scaler is not None else None, "rng": rngs,
                        "classes": classes, "data": identity, "depth_scale": depth_scale}
-            ckpt.save(last, payload)
-            if improved:
+            if improved:  # best first: a crash in between leaves last.pt behind, so the epoch reruns
                 ckpt.save(out / "best.pt", payload)
+            ckpt.save(last, payload)
             v = record["val"]
             log(f"epoch {epoch + 1}/{cfg.epochs}  train loss {record['train_loss']:.4f}  val loss {v['loss']:.4f}  "
                 f"AbsRel {v['abs_rel']:.3f}  RMSE {v['rmse']:.2f}  mIoU {v['miou']:.3f}  "

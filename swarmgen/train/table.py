@@ -82,7 +82,8 @@ def reproduce_table1(out: str | Path, data: Sequence[str | Path] | None = None, 
             name = f"{model}-t{'all' if threshold is None else f'{threshold:g}'}"
             log(f"--- {name}")
             summary = train(cfg, data, out / "runs" / name, log=log)
-            ev = evaluate(out / "runs" / name / "best.pt", data, scenario, max_batches=cfg.max_val_batches,
+            ev = evaluate(out / "runs" / name / "best.pt", data, scenario,
+                          max_batches=cfg.max_val_batches if quick else None,
                           with_baselines=False, log=log)
             for sc, m in ev["scenarios"].items():
                 rows.append({"model": model.upper(), "threshold": "all" if threshold is None else f"{threshold:g}",

@@ -99,3 +99,15 @@ def test_an_unfinished_run_is_refused_naming_it(camp, tmp_path):
         SwarmDataset(copy)
     ok = SwarmDataset(copy, split="all", where={"drones": [d for d in (3, 4) if d != run.params["drones"]]})
     assert run.id not in {p["run"] for p in ok.run_params}
+
+
+def test_the_trainer_takes_a_campaign_directory(camp, tmp_path):
+    from swarmgen.config import DataConfig, ModelConfig, TrainConfig
+    from swarmgen.train import checkpoint as ckpt, train
+
+    cfg = TrainConfig(epochs=1, batch_size=2, max_steps_per_epoch=1, max_val_batches=1,
+                      data=DataConfig(size=(32, 32), block=1, gap=0),
+                      model=ModelConfig(hidden=16, heads=2, out_dim=16))
+    train(cfg, [camp], tmp_path / "run", log=lambda s: None)
+    state, _ = ckpt.load(tmp_path / "run" / "last.pt")
+    assert [d["path"] for d in state["data"]] == [str(r.path.resolve()) for r in load_runs(camp)]

@@ -36,6 +36,7 @@ from swarmgen.store import ShardError, load_manifest, read_shard, read_variant, 
 
 N, F, FPS, H, W = 6, 24, 4, 40, 48  # drones, frames, frames per shard, pixels
 TYPES, LEVELS = ("mb", "mb+sn"), (1, 3, 5)
+SEED = 3  # the dataset seed (config() below): the policies' per-dataset stream
 ALL = ("rgb", "depth", "segmentation", "instance")
 
 
@@ -43,7 +44,7 @@ def config(width=W, height=H) -> DatasetConfig:
     scene = SceneConfig(neighborhood=NeighborhoodConfig(size=(200.0, 200.0)))
     traj = TrajectoryConfig(drones=N, frames=F, path=PathConfig(amplitude=(40.0, 40.0)),
                             camera=CameraConfig(width=width, height=height))
-    return DatasetConfig(seed=3, scene=scene, trajectory=traj, render=RenderConfig(frames_per_shard=FPS))
+    return DatasetConfig(seed=SEED, scene=scene, trajectory=traj, render=RenderConfig(frames_per_shard=FPS))
 
 
 @pytest.fixture(scope="module")
@@ -278,7 +279,7 @@ def test_train_policy_in_the_dataset(root, stored, variants):
         ds.set_epoch(epoch)
         for i in range(F):
             s = ds[i]
-            kind, level = pol.assign(N, i, epoch)
+            kind, level = pol.assign(N, i, epoch, SEED)
             np.testing.assert_array_equal(s.corruption.numpy(), kind)
             np.testing.assert_array_equal(s.intensity.numpy(), level)
             img = hwc(s.images)
@@ -323,8 +324,8 @@ def test_eval_policy_in_the_dataset(root):
             s = ds[i]
             assert int((s.corruption >= 0).sum()) == m
             torch.testing.assert_close(s.corruption, first[i])
-            np.testing.assert_array_equal(s.corruption.numpy(), pol.assign(N, i)[0])
-            np.testing.assert_array_equal(s.intensity.numpy(), pol.assign(N, i)[1])
+            np.testing.assert_array_equal(s.corruption.numpy(), pol.assign(N, i, 0, SEED)[0])
+            np.testing.assert_array_equal(s.intensity.numpy(), pol.assign(N, i, 0, SEED)[1])
 
 
 def test_a_missing_stored_variant_is_an_error_naming_it(root, tmp_path):
@@ -393,7 +394,7 @@ def test_epochs_reach_persistent_workers(root, context):
         for b in ref[e]:  # and the assignment is the policy's for that epoch
             for g in range(4):
                 f = int(b.frame[g])
-                np.testing.assert_array_equal(b.corruption[g * N:(g + 1) * N].numpy(), pol.assign(N, f, e)[0])
+                np.testing.assert_array_equal(b.corruption[g * N:(g + 1) * N].numpy(), pol.assign(N, f, e, SEED)[0])
     c0 = torch.cat([b.corruption for b in got[0]])
     c1 = torch.cat([b.corruption for b in got[1]])
     assert not torch.equal(c0, c1), "the second epoch must draw new corruptions"
@@ -604,7 +605,8 @@ def test_depth_cap(root, stored):
 
 @pytest.mark.parametrize("kw", [{"modalities": ("rgb", "normals")}, {"split": "dev"}, {"graph": "delaunay"},
                                 {"variants": "cache"}, {"dtype": "half"}, {"drones": [0, N]},
-                                {"corruption": EvalPolicy("full", types=("no-such",))}])
+                                {"corruption": EvalPolicy("full", types=("no-such",))}, {"stride": 0},
+                                {"frames": [0, F]}, {"frames": [-1]}])
 def test_bad_options_are_config_errors(root, kw):
     with pytest.raises(ConfigError):
         SwarmDataset(root, **kw)

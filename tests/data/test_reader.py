@@ -81,3 +81,23 @@ def test_a_chunk_whose_header_claims_more_bytes_raises(tmp_path):
         with pytest.raises(OSError, match=r"chunk \(1, 3\).*damaged"):
             r.read(1, None, out)
         r.read(0, None, out)  # other frames still read
+
+
+def test_a_chunk_with_a_damaged_body_raises_oserror(tmp_path):
+    path = tmp_path / "s.h5"
+    data = write(path, "blosc")
+    with h5py.File(path, "r+") as f:
+        d = f["depth"]
+        _, raw = d.id.read_direct_chunk((2, 1, 0, 0))
+        bad = bytearray(raw)
+        for i in range(16, len(bad)):  # keep the 16-byte header (sizes pass), wreck the body
+            bad[i] ^= 0xA5
+        d.id.write_direct_chunk((2, 1, 0, 0), bytes(bad))
+    with h5py.File(path, "r") as f:
+        out = np.zeros((N, H, W), np.float32)
+        try:
+            ViewReader(f["depth"]).read(2, None, out)
+        except OSError as e:
+            assert "chunk (2, 1)" in str(e)
+        else:  # lz4 may decode garbage without noticing: then the bytes must differ
+            assert not np.array_equal(out[1], data["depth"][2, 1])
