@@ -19,9 +19,6 @@ def _thresholds(text: str) -> list[float]:
     return items
 
 
-_positive_float = positive_float
-
-
 def _drone(text: str):
     return None if text == "all" else seed_int(text)
 
@@ -80,7 +77,7 @@ def add_commands(sub) -> None:
     _dir(v)
     v.add_argument("--drone", type=_drone, default=0, metavar="D|all",
                    help="drone index, or `all` for the whole swarm's RGB (default 0)")
-    v.add_argument("--fps", type=_positive_float, default=10.0, help="frames per second (default 10)")
+    v.add_argument("--fps", type=positive_float, default=10.0, help="frames per second (default 10)")
     v.add_argument("--stride", type=positive_int,
                    help="use every STRIDE-th frame (default: at most 300 frames in the video)")
     _out(v, ".gif or .mp4 file")

@@ -56,28 +56,32 @@ def temp_path_for(final_path: str | os.PathLike) -> Path:
 
 
 @contextmanager
-def atomic_write(final_path: str | os.PathLike) -> Iterator[Path]:
+def atomic_write(final_path: str | os.PathLike, fsync: bool = True) -> Iterator[Path]:
     """Yield a temporary path to write; publish it as ``final_path`` on clean exit.
 
     The body must create the file at the yielded path and close it.  On clean exit the
     file and its directory are fsynced around ``os.replace`` (atomic on POSIX: readers see
     the old file or the complete new one, never a partial one).  On any exception
     (including KeyboardInterrupt) the temporary file is removed and the error re-raised.
+    ``fsync=False`` skips the two fsyncs, for writers of many small files that flush
+    once at the end (the rename is still atomic).
     """
     final = Path(final_path)
     tmp = temp_path_for(final)
     try:
         yield tmp
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        if fsync:
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
         os.replace(tmp, final)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    _fsync_dir(final.parent)
+    if fsync:
+        _fsync_dir(final.parent)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ...config import SwarmgenError
 from ...store import Manifest, clean_stale_temps, write_text_atomic
-from ...store.atomic import temp_path_for
+from ...store.atomic import atomic_write
 
 MARKER = ".swarmgen-export.json"
 
@@ -77,13 +77,8 @@ class ExportDir:
             self.skipped += 1
             return False
         final.parent.mkdir(parents=True, exist_ok=True)
-        tmp = temp_path_for(final)
-        try:
+        with atomic_write(final, fsync=False) as tmp:  # finish() flushes everything once
             tmp.write_bytes(data)
-            os.replace(tmp, final)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
         self.written += 1
         return True
 
