@@ -35,21 +35,18 @@ def baselines(cfg: TrainConfig, roots, n_classes: int, max_batches: int | None =
     """Metrics of the constant-mean-depth / majority-class predictor on the test split's
     targets (statistics from the clean training split).  It never looks at an image, so
     one result serves every scenario; only depth and classes are read."""
-    from ..data import SwarmDataset, SwarmLoader
+    from ..data import SwarmLoader
 
-    d = cfg.data
-    common = dict(fractions=d.fractions, block=d.block, gap=d.gap, split_seed=cfg.seed, size=d.size,
-                  depth_cap=d.depth_cap, dtype="uint8", modalities=("depth", "segmentation"))
+    ds = build_datasets(cfg, roots, splits=("train", "test"), modalities=("depth", "segmentation"))
     depth_sum = count = 0.0
     hist = torch.zeros(n_classes, dtype=torch.float64)
-    for batch in SwarmLoader(SwarmDataset(list(roots), split="train", **common), batch_size=cfg.batch_size):
+    for batch in SwarmLoader(ds["train"], batch_size=cfg.batch_size):
         depth_sum += float(batch.depth[batch.depth_valid].double().sum())
         count += float(batch.depth_valid.sum())
         hist += torch.bincount(batch.segmentation.reshape(-1).long(), minlength=n_classes).double()
     mean_depth, majority = depth_sum / max(count, 1.0), int(hist.argmax())
     m = Metrics(n_classes)
-    test = SwarmDataset(list(roots), split="test", **common)
-    for i, batch in enumerate(SwarmLoader(test, batch_size=cfg.batch_size)):
+    for i, batch in enumerate(SwarmLoader(ds["test"], batch_size=cfg.batch_size)):
         if max_batches is not None and i >= max_batches:
             break
         depth, valid, seg = batch.depth[:, 0], batch.depth_valid[:, 0], batch.segmentation.long()
