@@ -1,14 +1,20 @@
-"""PyTorch-side data: SwarmDataset, swarm graphs, leak-free splits, corruption policies.
+"""PyTorch-side data: SwarmDataset (a reader), composable transforms, swarm graphs,
+leak-free splits, corruption policies.
+
+    from swarmgen.data import SwarmDataset, SwarmLoader, TrainPolicy, transforms as T
 
 Importing this subpackage imports torch (``import swarmgen`` alone does not).
 """
 
+from . import transforms
 from .batching import SwarmLoader, collate
-from .dataset import IMAGENET_MEAN, IMAGENET_STD, SwarmDataset, attention_mask, normalize
+from .dataset import SwarmDataset, attention_mask, default_transform, normalize
 from .graph import EDGE_DIM, dense_mask, edge_features, knn_graph, radius_graph, relative_poses
 from .policy import SCENARIOS, EvalPolicy, TrainPolicy
+from .sample import SwarmData
 from .splits import block_splits
+from .transforms import IMAGENET_MEAN, IMAGENET_STD
 
-__all__ = ["EDGE_DIM", "IMAGENET_MEAN", "IMAGENET_STD", "SCENARIOS", "EvalPolicy", "SwarmDataset", "SwarmLoader",
-           "TrainPolicy", "attention_mask", "block_splits", "collate", "dense_mask", "edge_features", "knn_graph",
-           "normalize", "radius_graph", "relative_poses"]
+__all__ = ["EDGE_DIM", "IMAGENET_MEAN", "IMAGENET_STD", "SCENARIOS", "EvalPolicy", "SwarmData", "SwarmDataset",
+           "SwarmLoader", "TrainPolicy", "attention_mask", "block_splits", "collate", "default_transform",
+           "dense_mask", "edge_features", "knn_graph", "normalize", "radius_graph", "relative_poses", "transforms"]

@@ -22,7 +22,52 @@ import math
 from collections.abc import Sequence
 
 import torch
+import torch_geometric
 from torch_geometric.data import Batch, Data
+
+# Batch bookkeeping written here (and only here): ``Batch._slice_dict`` / ``_inc_dict``,
+# the per-key slices and increments that ``Batch.from_data_list`` records and that
+# ``get_example`` / ``to_data_list`` read back.  PyG has no public API to attach a
+# pre-batched tensor, so these private attributes are written directly; the versions
+# below are the ones tested (tests/data/test_batching_contract.py fails loudly when a
+# PyG release records them differently).  pyproject.toml pins the same range.
+PYG_TESTED = ((2, 5), (2, 9))  # [min, max) of torch_geometric major.minor
+
+
+def _pyg_version() -> tuple[int, int]:
+    major, minor = torch_geometric.__version__.split(".")[:2]
+    return int(major), int(minor)
+
+
+def check_pyg() -> None:
+    """Raise if the installed PyG is outside the tested range or keeps its batch
+    bookkeeping elsewhere (so a change never corrupts batches silently)."""
+    lo, hi = PYG_TESTED
+    v = _pyg_version()
+    if not lo <= v < hi:
+        raise RuntimeError(f"torch_geometric {torch_geometric.__version__} is untested with swarmgen's in-place "
+                           f"batches (tested: >={lo[0]}.{lo[1]},<{hi[0]}.{hi[1]}); install a tested version")
+    probe = Batch.from_data_list([Data(x=torch.zeros(2, 1), num_nodes=2)])
+    if not (isinstance(getattr(probe, "_slice_dict", None), dict) and isinstance(getattr(probe, "_inc_dict", None), dict)
+            and "x" in probe._slice_dict and "x" in probe._inc_dict):
+        raise RuntimeError(f"torch_geometric {torch_geometric.__version__} no longer records Batch._slice_dict/"
+                           "_inc_dict; swarmgen's in-place batches need updating")
+
+
+_checked = False
+
+
+def set_batch_key(batch: Batch, key: str, value: torch.Tensor, slices: torch.Tensor, inc: torch.Tensor) -> None:
+    """Attach ``value`` to ``batch`` as PyG's collation would have.
+
+    value  : the concatenation of every frame's tensor along its cat dimension
+    slices : (B + 1,) int64, frame b's part is ``value[slices[b]:slices[b + 1]]``
+    inc    : (B,) int64, what collation added to frame b's values (node offsets for
+             ``edge_index``, zeros for features)
+    """
+    batch[key] = value
+    batch._slice_dict[key] = slices
+    batch._inc_dict[key] = inc
 
 
 def empty(shape: tuple[int, ...], dtype: torch.dtype, shared: bool) -> torch.Tensor:
@@ -45,16 +90,24 @@ def assemble(small: list[Data], nodes: dict[str, torch.Tensor]) -> Batch:
     small : B ``Data`` objects with ``num_nodes`` set, holding every key except ``nodes``
     nodes : {key: (sum of num_nodes, ...) tensor}, frame b's rows at ``ptr[b]:ptr[b+1]``
     """
+    global _checked
+    if not _checked:
+        check_pyg()
+        _checked = True
     batch = Batch.from_data_list(small)
-    counts = torch.tensor([d.num_nodes for d in small], dtype=torch.int64)
-    slices = torch.cat([counts.new_zeros(1), counts.cumsum(0)])
+    slices = batch.ptr.clone()
+    zeros = torch.zeros(len(small), dtype=torch.int64)  # node-level keys are never incremented
     for key, value in nodes.items():
         if value.shape[0] != int(slices[-1]):
             raise ValueError(f"{key}: {value.shape[0]} rows for {int(slices[-1])} nodes")
-        batch[key] = value
-        batch._slice_dict[key] = slices  # what PyG records for a node-level key...
-        batch._inc_dict[key] = torch.zeros(len(small), dtype=torch.int64)  # ...never incremented
+        set_batch_key(batch, key, value, slices, zeros)
     return batch
+
+
+def frame_slices(batch) -> list[tuple[int, int]]:
+    """[(first row, end row)] of each frame's nodes in a batch."""
+    ptr = batch.ptr.tolist()
+    return list(zip(ptr[:-1], ptr[1:]))
 
 
 class Prebatched(Sequence):

@@ -1,36 +1,28 @@
-"""SwarmDataset: one sample = one frame of the whole swarm, as a PyG ``Data`` graph.
+"""SwarmDataset: a reader of swarmgen shards; one sample = one frame of the whole swarm.
 
-    from swarmgen.data import SwarmDataset, SwarmLoader, TrainPolicy
-    ds = SwarmDataset("data/nh16", split="train", threshold=25.0, corruption=TrainPolicy())
+    from swarmgen.data import SwarmDataset, SwarmLoader, TrainPolicy, transforms as T
+    ds = SwarmDataset("data/nh16", split="train", transform=T.Compose([
+        T.Corrupt(TrainPolicy()), T.Normalize(), T.LongLabels(),
+        T.RadiusGraph(25.0), T.PoseFeatures(scale=25.0)]))
     loader = SwarmLoader(ds, batch_size=4, num_workers=2, shuffle=True)   # PyG Batch per step
 
-(``torch_geometric.loader.DataLoader`` works too; SwarmLoader skips its collation
-copy, see batching.py.)
+The reader decides *what* is read: dataset directories or campaigns (``where=``,
+``split_by=``), the split's frames (``split=``, ``fractions``, ``block``, ``gap``, or
+``frames=``), ``stride``, ``drones``, ``modalities``, and how corrupted views are
+materialised (``variants=``).  Everything else is a transform (swarmgen/data/
+transforms.py, composable like ``torch_geometric.transforms``): graphs, edge features,
+resizing, normalisation, the corruption policy.  The keys of a sample are listed in
+swarmgen/data/sample.py.
 
-Keys of every sample (N drones, H x W pixels; node-level tensors have N first, so
-PyG's ``Batch`` concatenates them into one block-diagonal graph of B*N nodes):
+The keyword arguments of earlier releases still work and build the same chain
+(:func:`default_transform`): ``SwarmDataset(root, split="train", threshold=25.0,
+corruption=TrainPolicy(), size=(112, 112), dtype="uint8")``.  They and ``transform=``
+exclude each other.
 
-    images            (N, 3, H, W)  float32 normalised (default ImageNet mean/std), or
-                                    uint8 with ``dtype="uint8"`` (normalise on the device
-                                    with :func:`normalize`)
-    depth             (N, 1, H, W)  float32 metres, 0 where invalid
-    depth_valid       (N, 1, H, W)  bool (rendered surface and, if set, depth <= depth_cap)
-    segmentation      (N, H, W)     int64 class ids (uint8 with ``dtype="uint8"``)
-    instance          (N, H, W)     int64 instance ids        (with "instance" in modalities)
-    pose              (N, 4, 4)     float32 world_from_camera (OpenCV camera axes)
-    position          (N, 3)        float32 metres
-    quaternion        (N, 4)        float32 (w, x, y, z)
-    intrinsics        (N, 3, 3)     float32, scaled to the output size
-    corruption        (N,)          int64 index into ``corruption_types`` (-1 = clean)
-    intensity         (N,)          int64 1..5 (0 = clean)
-    drone             (N,)          int64 drone index in the flight
-    edge_index        (2, E)        int64, column (j, i) = message from j to i
-    edge_attr         (E, 10)       float32 pose of j in i's camera frame (see graph.py)
-    frame, time, source  (1,)       frame index, seconds, index of the dataset directory
-
-Splits are contiguous frame blocks with gaps (see splits.py); ``split="all"`` takes
-every frame (for splits by whole datasets, pass different directories).  HDF5 files
-are opened lazily in each process that reads (DataLoader workers included).
+``__getitems__`` (what DataLoader calls for a batch) decodes all frames of a batch
+straight into batch-sized buffers and applies the transforms once to the whole
+``Batch`` (batching.py); ``torch_geometric.loader.DataLoader`` works too.  HDF5 files are
+opened lazily in each process that reads (DataLoader workers included).
 
 ``root`` may be a campaign directory (``swarmgen campaign run``; or a list mixing
 campaigns and datasets): its finished runs are served together, ``where={"drones": 16,
@@ -38,35 +30,40 @@ campaigns and datasets): its finished runs are served together, ``where={"drones
 a predicate per key), ``split_by="runs"`` assigns whole runs (flights) to train / val /
 test by ``fractions`` instead of frame blocks, and ``ds.run_params[sample.source]``
 gives a sample's run parameters.  Runs with different drone counts batch into one PyG
-graph; different resolutions need ``size=``.
+graph; different resolutions need a ``Resize``.
 """
 
 from __future__ import annotations
 
+import json
+import math
 import os
+import warnings
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
-import cv2
 import h5py
 import numpy as np
 import torch
-# imported here, not lazily: importing torch_geometric (which pulls in triton through
-# torch._dynamo) after Mesa's software GL was used in this process segfaults
-from torch_geometric.data import Data
+from torch_geometric.data import Batch
 
 from ..config import ConfigError
 from ..corrupt import corrupt_view, get as get_corruption
 from ..store import ShardError, load_manifest, shard_name, variant_path
 from .batching import Prebatched, assemble, empty, in_worker
-from .graph import edge_features, knn_graph, radius_graph
 from .policy import EvalPolicy, TrainPolicy
 from .reader import ViewReader
-from .splits import block_splits
+from .sample import SwarmData
+from .splits import SPLITS, block_splits
+from . import transforms as T
+from .transforms import IMAGENET_MEAN, IMAGENET_STD, ReadRequest
 
-IMAGENET_MEAN = (0.485, 0.456, 0.406)
-IMAGENET_STD = (0.229, 0.224, 0.225)
 MODALITIES = ("rgb", "depth", "segmentation", "instance")
+VARIANTS = ("auto", "stored", "on_the_fly")
+GRAPHS = ("radius", "knn", "complete")
+# the keywords that build the default transform chain (default_transform)
+CONVENIENCE = ("size", "depth_cap", "graph", "threshold", "k", "self_loops", "corruption", "dtype", "mean", "std",
+               "pose_scale")
 
 
 def normalize(images: torch.Tensor, mean=IMAGENET_MEAN, std=IMAGENET_STD) -> torch.Tensor:
@@ -131,31 +128,104 @@ def expand_roots(roots, where: dict | None) -> tuple[list[Path], list[dict]]:
     return out, params
 
 
+
+
+def default_transform(size=None, depth_cap=None, graph="radius", threshold=25.0, k=4, self_loops=False,
+                      corruption=None, dtype="float", mean=IMAGENET_MEAN, std=IMAGENET_STD,
+                      pose_scale=None) -> T.Compose:
+    """The chain that SwarmDataset's convenience keywords stand for:
+    ``[Corrupt] [DepthCap] [Resize] [Normalize, LongLabels] graph PoseFeatures``.
+
+    graph : "radius" (``threshold`` metres, inf = complete), "knn" (``k``) or "complete"
+    dtype : "float" (normalised images, int64 labels) or "uint8" (stored bytes; normalise
+            on the device with :func:`normalize`)
+    """
+    if graph not in GRAPHS:
+        raise ConfigError(f"graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
+    if dtype not in ("float", "uint8"):
+        raise ConfigError(f"dtype must be 'float' or 'uint8', got {dtype!r}")
+    if corruption is not None and not isinstance(corruption, (TrainPolicy, EvalPolicy)):
+        raise ConfigError(f"corruption must be a TrainPolicy or EvalPolicy, got {type(corruption).__name__}")
+    steps = [T.Corrupt(corruption) if corruption is not None else None,
+             T.DepthCap(depth_cap) if depth_cap is not None else None,
+             T.Resize(size) if size is not None else None]
+    if dtype == "float":
+        steps += [T.Normalize(mean, std), T.LongLabels()]
+    steps.append({"radius": lambda: T.RadiusGraph(threshold, self_loops), "knn": lambda: T.KNNGraph(k, self_loops),
+                  "complete": lambda: T.CompleteGraph(self_loops)}[graph]())
+    steps.append(T.PoseFeatures(pose_scale))
+    return T.Compose(steps)
+
+
+def _flatten(transform) -> list:
+    if transform is None:
+        return []
+    if isinstance(transform, T.Compose):
+        return [x for t in transform.transforms for x in _flatten(t)]
+    return [transform]
+
+
 class SwarmDataset(torch.utils.data.Dataset):
-    def __init__(self, root: str | Path | Sequence[str | Path], split: str = "train", *,
+    """Frames of one or more swarmgen datasets (or campaigns), one sample per frame.
+
+    Parameters (reader)
+    ----------
+    root : a dataset directory (``swarmgen render --out``), a campaign directory, or a list
+    split : "train" | "val" | "test" | "all" (default "train"); not with ``frames``
+    fractions, block, gap, split_seed : the block split (swarmgen/data/splits.py)
+    frames : explicit frame indices (instead of a split)
+    stride : every k-th frame of the split
+    modalities : of "rgb", "depth", "segmentation", "instance" (default the first three)
+    drones : a subset of the flight's drone indices (graphs among them only)
+    variants : "auto" (stored ``swarmgen corrupt`` variant if present, else computed with
+        the same function: equal pixels), "stored" (missing = error) or "on_the_fly"
+    where, split_by : campaign filters and split by whole runs (module docstring)
+    transform : a callable, usually ``transforms.Compose([...])``; ``None`` = the default
+        chain of the convenience keywords below
+
+    Convenience keywords (build :func:`default_transform`; not with ``transform``):
+    size, depth_cap, graph ("radius"), threshold (25.0), k (4), self_loops (False),
+    corruption (a TrainPolicy / EvalPolicy), dtype ("float"), mean, std (ImageNet),
+    pose_scale (None: edge translations in metres).
+    """
+
+    def __init__(self, root: str | Path | Sequence[str | Path], split: str | None = None, *,
                  fractions=(0.75, 0.15, 0.10), block: int = 50, gap: int = 2, split_seed: int = 0,
                  frames: Sequence[int] | None = None, stride: int = 1,
                  modalities: Sequence[str] = ("rgb", "depth", "segmentation"),
-                 size: tuple[int, int] | None = None, drones: Sequence[int] | None = None,
-                 depth_cap: float | None = None, graph: str = "radius", threshold: float = 25.0,
-                 k: int = 4, self_loops: bool = False, corruption: TrainPolicy | EvalPolicy | None = None,
-                 variants: str = "stored", dtype: str = "float", mean=IMAGENET_MEAN, std=IMAGENET_STD,
-                 where: dict | None = None, split_by: str = "frames"):
+                 drones: Sequence[int] | None = None, variants: str = "auto",
+                 where: dict | None = None, split_by: str = "frames",
+                 transform: Callable | None = None, **convenience):
+        unknown = sorted(set(convenience) - set(CONVENIENCE))
+        if unknown:
+            raise TypeError(f"SwarmDataset got an unexpected keyword argument {unknown[0]!r}")
+        given = {k: v for k, v in convenience.items() if v is not None}
+        if transform is not None and given:
+            raise ConfigError(f"pass either transform= or the convenience keywords ({', '.join(sorted(given))}), "
+                              f"not both: put the equivalent transforms (swarmgen.data.transforms) in the chain")
+        if frames is not None and split is not None:
+            raise ConfigError(f"frames= picks the frames itself; drop split={split!r} (or drop frames=)")
+        split = "train" if split is None and frames is None else split
         roots = [root] if isinstance(root, (str, Path)) else list(root)
         if split_by not in ("frames", "runs"):
             raise ConfigError(f"split_by must be 'frames' or 'runs', got {split_by!r}")
         self.roots, self.run_params = expand_roots(roots, where)
         bad = sorted(set(modalities) - set(MODALITIES))
         if bad:
-            raise ConfigError(f"unknown modality {bad[0]!r}; valid: {', '.join(MODALITIES)}")
-        if split not in ("train", "val", "test", "all"):
+            hint = "; the images are 'rgb'" if bad[0] == "images" else ""
+            raise ConfigError(f"unknown modality {bad[0]!r}; valid: {', '.join(MODALITIES)}{hint}")
+        if split is not None and split not in SPLITS + ("all",):
             raise ConfigError(f"split must be train, val, test or all, got {split!r}")
-        if graph not in ("radius", "knn"):
-            raise ConfigError(f"graph must be 'radius' or 'knn', got {graph!r}")
-        if variants not in ("stored", "on_the_fly"):
-            raise ConfigError(f"variants must be 'stored' or 'on_the_fly', got {variants!r}")
-        if dtype not in ("float", "uint8"):
-            raise ConfigError(f"dtype must be 'float' or 'uint8', got {dtype!r}")
+        if variants not in VARIANTS:
+            raise ConfigError(f"variants must be one of {', '.join(VARIANTS)}, got {variants!r}")
+        self.transform = default_transform(**given) if transform is None else transform
+        steps = _flatten(self.transform)
+        corrupts = [t for t in steps if isinstance(t, T.Corrupt)]
+        if len(corrupts) > 1:
+            raise ConfigError("more than one T.Corrupt in the transform chain; use one policy")
+        self.corruption = corrupts[0].policy if corrupts else None
+        self.corruption_types = corrupts[0].types if corrupts else ()
+        self._batched = all(isinstance(t, T.BaseTransform) and t.batched for t in steps)
         self.manifests = [load_manifest(r) for r in self.roots]
         tables = [m.config.get("scene", {}).get("classes") for m in self.manifests]
         if any(t != tables[0] for t in tables):
@@ -166,12 +236,11 @@ class SwarmDataset(torch.utils.data.Dataset):
         for r, m in zip(self.roots, self.manifests):
             missing = [i for i in range(m.n_shards) if i not in m.shards]
             if missing:
-                raise ShardError(f"{r / shard_name(missing[0])}: shard not rendered; finish `swarmgen render {r}`")
+                raise ShardError(f"{r / shard_name(missing[0])}: shard not rendered; finish the dataset by rerunning "
+                                 f"`swarmgen render --out {r}` with the options that made it (recorded in "
+                                 f"{r / 'manifest.json'})")
         self.modalities = tuple(modalities)
-        self.size, self.depth_cap = size, depth_cap
-        self.graph, self.threshold, self.k, self.self_loops = graph, threshold, k, self_loops
-        self.corruption, self.variants, self.dtype = corruption, variants, dtype
-        self.mean, self.std = mean, std
+        self.variants = variants
         n_drones = self.manifests[0].n_drones
         self._subset = drones is not None
         self.drones = np.arange(n_drones) if drones is None else np.asarray(drones, np.int64)
@@ -179,11 +248,17 @@ class SwarmDataset(torch.utils.data.Dataset):
             raise ConfigError("drones= needs datasets with equal drone counts")
         if self.drones.size and (self.drones.min() < 0 or self.drones.max() >= n_drones):
             raise ConfigError(f"drones: indices must be in 0..{n_drones - 1}")
-        self.corruption_types = tuple(corruption.types) if corruption is not None else ()
-        for t in self.corruption_types:
-            get_corruption(t)
         if stride < 1:
             raise ConfigError(f"stride must be >= 1, got {stride}")
+        self.split, self.stride = split, stride
+        self.index = self._frames(split, frames, stride, fractions, block, gap, split_seed, split_by)
+        self._epoch = torch.zeros(1, dtype=torch.int64).share_memory_()  # seen by workers
+        self._files: dict[str, h5py.File] = {}
+        self._readers: dict[tuple[str, str], ViewReader] = {}
+        self._meta: dict[str, dict] = {}
+        self._pid = None
+
+    def _frames(self, split, frames, stride, fractions, block, gap, split_seed, split_by) -> list[tuple[int, int]]:
         index = []
         held = None  # split by runs: whole flights per split (block_splits over runs, no gaps needed)
         if split_by == "runs" and split != "all" and frames is None:
@@ -202,24 +277,58 @@ class SwarmDataset(torch.utils.data.Dataset):
             else:
                 chosen = block_splits(m.n_frames, fractions, block, gap, split_seed)[split]
             index += [(s, int(f)) for f in chosen[::stride]]
-        self.index = index
-        self._epoch = torch.zeros(1, dtype=torch.int64).share_memory_()  # seen by workers
-        self._mean_hwc = torch.tensor(mean, dtype=torch.float32) * 255.0  # for channels-last bytes
-        self._inv_std_hwc = 1.0 / (torch.tensor(std, dtype=torch.float32) * 255.0)
-        self._files: dict[str, h5py.File] = {}
-        self._readers: dict[tuple[str, str], ViewReader] = {}
-        self._meta: dict[str, dict] = {}
-        self._pid = None
+        if not index and frames is None:
+            total = sum(m.n_frames for m in self.manifests)
+            how = (f"{len(self.roots)} runs split by runs" if held is not None
+                   else f"{total} frames in blocks of {block}")
+            warnings.warn(f"the {split!r} split of {self._where()} is empty ({how}, fractions {tuple(fractions)}); "
+                          "render more frames, pass a smaller block=, or use split='all'", stacklevel=3)
+        return index
 
-    # --- bookkeeping -----------------------------------------------------------------
+    # --- what a user looks at ----------------------------------------------------------
     def __len__(self) -> int:
         return len(self.index)
+
+    @property
+    def num_classes(self) -> int:
+        """Number of segmentation classes (ids 0..num_classes-1)."""
+        return len(self.classes)
+
+    @property
+    def class_names(self) -> list[str]:
+        return [c["name"] for c in self.classes]
+
+    @property
+    def num_drones(self) -> int:
+        return len(self.drones)
+
+    def _where(self) -> str:
+        return str(self.roots[0]) if len(self.roots) == 1 else f"{len(self.roots)} datasets ({self.roots[0]}, ...)"
+
+    def __repr__(self) -> str:
+        total = sum(m.n_frames for m in self.manifests)
+        split = self.split if self.split is not None else "frames="
+        drones = (f"{len(self.drones)} of {self.manifests[0].n_drones}" if self._subset
+                  else str(self.manifests[0].n_drones) if len({m.n_drones for m in self.manifests}) == 1
+                  else "/".join(str(n) for n in sorted({m.n_drones for m in self.manifests})))
+        sizes = sorted({(int(m.config["trajectory"]["camera"]["height"]), int(m.config["trajectory"]["camera"]["width"]))
+                        for m in self.manifests})
+        lines = [f"root: {self._where()}",
+                 f"split: {split} ({len(self)} of {total} frames{f', stride {self.stride}' if self.stride > 1 else ''})",
+                 f"drones: {drones}",
+                 f"stored size: {', '.join(f'{h}x{w}' for h, w in sizes)}",
+                 f"modalities: {', '.join(self.modalities)}",
+                 f"classes: {self.num_classes} ({', '.join(self.class_names)})",
+                 f"variants: {self.variants}",
+                 "transform: " + repr(self.transform).replace("\n", "\n  ")]
+        return "SwarmDataset(\n  " + "\n  ".join(lines) + "\n)"
 
     def set_epoch(self, epoch: int) -> None:
         """Select the training corruptions of ``epoch`` (call before iterating, as for
         DistributedSampler; works with persistent workers)."""
         self._epoch[0] = int(epoch)
 
+    # --- files ----------------------------------------------------------------------------
     def _file(self, path: Path, expect: dict | None = None) -> h5py.File:
         """Open ``path`` once per process; ``expect`` = attributes it must have."""
         if self._pid != os.getpid():  # a fresh (worker) process: never share HDF5 handles
@@ -232,15 +341,13 @@ class SwarmDataset(torch.utils.data.Dataset):
                 self._files[key] = h5py.File(path, "r")
             except FileNotFoundError:
                 raise ShardError(f"{path}: missing; rerun the command that makes it "
-                                 "(`swarmgen render` / `swarmgen corrupt`)") from None
+                                 "(`swarmgen render --out DIR` / `swarmgen corrupt DIR`)") from None
             except OSError:
                 raise ShardError(f"{path}: not a readable HDF5 file (truncated or foreign); delete it "
                                  "and rerun the command that makes it") from None
             attrs = self._files[key].attrs
             for k, v in (expect or {}).items():
                 if k == "config":  # compare what decides the arrays: seed, scene, trajectory
-                    import json
-
                     try:
                         cfg = json.loads(attrs.get("config", "{}"))
                     except ValueError:
@@ -268,129 +375,131 @@ class SwarmDataset(torch.utils.data.Dataset):
         return state
 
     # --- samples and batches --------------------------------------------------------------
-    def __getitem__(self, idx: int) -> Data:
-        """One frame of the swarm as a PyG ``Data`` (keys in the module docstring)."""
-        small, nodes = self._load([idx])
-        return Data(**small[0].to_dict(), **nodes)
+    def __getitem__(self, idx: int) -> SwarmData:
+        """One frame of the swarm (keys in swarmgen/data/sample.py), transformed."""
+        small, nodes = self._read([self._request(idx)])
+        data = SwarmData(**small[0].to_dict(), **nodes)
+        return self.transform(data) if self.transform is not None else data
 
     def __getitems__(self, indices: Sequence[int]) -> Prebatched:
-        """The frames ``indices`` as one block-diagonal ``Batch``, images decoded in place
-        (used by DataLoader; :class:`SwarmLoader` passes it through without a copy)."""
-        small, nodes = self._load(list(indices))
-        return Prebatched(assemble(small, nodes))
+        """The frames ``indices`` as one block-diagonal ``Batch`` (used by DataLoader;
+        :class:`SwarmLoader` passes it through without a copy).  Images are decoded in
+        place into batch buffers and the transforms run once on the whole batch; a
+        chain with a transform that cannot take a batch runs frame by frame."""
+        indices = list(indices)
+        if not indices:
+            raise ValueError("no indices: a batch needs at least one frame")
+        requests = [self._request(i) for i in indices]
+        sizes = {self._stored_size(r.source) for r in requests}
+        if self._batched and len(sizes) == 1:
+            small, nodes = self._read(requests)
+            batch = assemble(small, nodes)
+            if self.transform is not None:
+                batch = self.transform(batch)
+            self._check_sizes(batch)
+            return Prebatched(batch)
+        items = []
+        for r in requests:
+            small, nodes = self._read([r])
+            data = SwarmData(**small[0].to_dict(), **nodes)
+            items.append(self.transform(data) if self.transform is not None else data)
+        self._check_sizes(items)
+        return Prebatched(Batch.from_data_list(items))
+
+    def _check_sizes(self, data) -> None:
+        frames = data if isinstance(data, list) else [data]
+        sizes = {tuple(d[k].shape[-2:]) for d in frames for k in ("rgb", "depth", "segmentation", "instance")
+                 if k in d}
+        if len(sizes) > 1:
+            raise ConfigError(f"frames of different resolutions {sorted(sizes)} in one batch; "
+                              "resize them (SwarmDataset(size=(H, W)) or T.Resize((H, W)))")
+
+    def _request(self, idx: int) -> ReadRequest:
+        s, frame = self.index[idx]
+        req = ReadRequest(frame=frame, source=s, seed=int(self.manifests[s].seed), epoch=int(self._epoch[0]),
+                          drones=self._drones_of(s))
+        if self.transform is not None and hasattr(self.transform, "plan"):
+            self.transform.plan(req)
+        return req
 
     def _drones_of(self, s: int) -> np.ndarray:
         return self.drones if self._subset else np.arange(self.manifests[s].n_drones)
 
-    def _out_size(self, s: int) -> tuple[int, int]:
-        if self.size is not None:
-            return tuple(self.size)
+    def _stored_size(self, s: int) -> tuple[int, int]:
         cam = self.manifests[s].config["trajectory"]["camera"]
         return int(cam["height"]), int(cam["width"])
 
-    def _load(self, indices: list[int]) -> tuple[list[Data], dict[str, torch.Tensor]]:
-        """Read ``indices`` into batch buffers: per-frame small graphs + node tensors."""
-        if not indices:
-            raise ValueError("no indices: a batch needs at least one frame")
-        where = [self.index[i] for i in indices]
-        counts = [len(self._drones_of(s)) for s, _ in where]
-        sizes = {self._out_size(s) for s, _ in where}
+    def _read(self, requests: list[ReadRequest]) -> tuple[list[SwarmData], dict[str, torch.Tensor]]:
+        """Read ``requests`` (frames of one stored size) into batch buffers, stored
+        dtypes: per-frame small ``SwarmData`` + node tensors (rows of all frames)."""
+        counts = [len(r.drones) for r in requests]
+        sizes = {self._stored_size(r.source) for r in requests}
         if len(sizes) > 1:
-            raise ConfigError(f"frames of different resolutions {sorted(sizes)} in one batch; "
-                              "pass size=(H, W) to SwarmDataset")
+            raise ConfigError(f"frames of different resolutions {sorted(sizes)} in one read")
         (h, w), rows, shared = sizes.pop(), sum(counts), in_worker()
-        u8 = self.dtype == "uint8"
         want = self.modalities
-        # raw buffers, stored dtypes; those delivered as they are live in shared memory
+        # raw buffers, stored dtypes; in shared memory inside a worker (no hand-over copy)
         buf = {}
         if "rgb" in want:
-            buf["rgb"] = empty((rows, h, w, 3), torch.uint8, shared and u8)
+            buf["rgb"] = empty((rows, h, w, 3), torch.uint8, shared)
         if "depth" in want:
             buf["depth"] = empty((rows, h, w), torch.float32, shared)
         if "segmentation" in want:
-            buf["segmentation"] = empty((rows, h, w), torch.uint8, shared and u8)
+            buf["segmentation"] = empty((rows, h, w), torch.uint8, shared)
         if "instance" in want:
             buf["instance"] = np.empty((rows, h, w), np.uint16)
         arrays = {k: v.numpy() if isinstance(v, torch.Tensor) else v for k, v in buf.items()}
         small, r0 = [], 0
-        for (s, frame), n in zip(where, counts):
-            slots = {k: a[r0:r0 + n] for k, a in arrays.items()}
-            small.append(self._fill(s, frame, slots))
+        for req, n in zip(requests, counts):
+            small.append(self._fill(req, {k: a[r0:r0 + n] for k, a in arrays.items()}))
             r0 += n
         nodes = {}
         if "rgb" in want:  # (rows, H, W, 3) bytes seen as (rows, 3, H, W): a channels-last view
-            img = buf["rgb"]
-            if not u8:
-                # cast, then in place: 2.5x faster than one type-promoting torch.sub(out=)
-                img = empty((rows, h, w, 3), torch.float32, shared).copy_(img)
-                img.sub_(self._mean_hwc).mul_(self._inv_std_hwc)
-            nodes["images"] = img.permute(0, 3, 1, 2)
+            nodes["rgb"] = buf["rgb"].permute(0, 3, 1, 2)
         if "depth" in want:
-            depth = buf["depth"]
             valid = empty((rows, h, w), torch.bool, shared)
-            np.greater(arrays["depth"], 0, out=valid.numpy())  # depth_cap zeroed what lies beyond it
-                                                               # (NumPy: 2x torch.gt's speed here)
-            nodes["depth"], nodes["depth_valid"] = depth[:, None], valid[:, None]
-        if "segmentation" in want:  # raw bytes in uint8 mode (cast on the device), else int64
-            seg = buf["segmentation"]
-            if not u8:
-                seg = empty((rows, h, w), torch.int64, shared).copy_(seg)
-            nodes["segmentation"] = seg
+            np.greater(arrays["depth"], 0, out=valid.numpy())  # (NumPy: 2x torch.gt's speed here)
+            nodes["depth"], nodes["depth_valid"] = buf["depth"][:, None], valid[:, None]
+        if "segmentation" in want:
+            nodes["segmentation"] = buf["segmentation"]
         if "instance" in want:
             inst = empty((rows, h, w), torch.int64, shared)
             np.copyto(inst.numpy(), arrays["instance"], casting="unsafe")
             nodes["instance"] = inst
         return small, nodes
 
-    def _fill(self, s: int, frame: int, slots: dict[str, np.ndarray]) -> Data:
-        """Write frame ``frame`` of dataset ``s`` into ``slots`` (stored dtypes, output
-        size); return the frame's small tensors as a ``Data``."""
+    def _fill(self, req: ReadRequest, slots: dict[str, np.ndarray]) -> SwarmData:
+        """Read the views of ``req`` into ``slots`` (stored dtypes and size); return the
+        frame's small tensors."""
+        s, frame = req.source, req.frame
         root, m = self.roots[s], self.manifests[s]
         shard, local = divmod(frame, m.frames_per_shard)
         path = root / m.shards[shard]["file"]
         meta = self._shard_meta(path, self._shard_expect(m, shard))
-        d = self._drones_of(s)
+        d = req.drones
         pick = None if len(d) == m.n_drones and bool(np.all(d == np.arange(m.n_drones))) else d
-        H, W = meta["size"]
-        resize = (H, W) != next(iter(slots.values())).shape[1:3] if slots else False
-        # read at the stored size: straight into the slots unless we resize afterwards
-        raw = {k: (np.empty((len(d), H, W) + v.shape[3:], v.dtype) if resize else v) for k, v in slots.items()}
         try:
-            for k, a in raw.items():
+            for k, a in slots.items():
                 self._reader(path, k).read(local, pick, a)
         except (OSError, KeyError, ValueError) as e:
-            raise ShardError(f"{path}: unreadable ({e}); delete it and rerun `swarmgen render`") from None
-
-        if "depth" in raw and self.depth_cap is not None:  # before any resize: beyond the cap = invalid
-            dep = raw["depth"]
-            dep[dep > self.depth_cap] = 0
-
-        kind, level = self._assignment(len(d), frame, m.seed)
-        if "rgb" in raw:
+            raise ShardError(f"{path}: unreadable ({e}); delete it and rerun `swarmgen render --out {root}` "
+                             "with the options that made it") from None
+        kind, level = req.corruption, req.intensity
+        if "rgb" in slots:
             for i in np.flatnonzero(kind >= 0):
-                self._variant(root, m, shard, local, frame, int(d[i]), raw["rgb"], i,
+                self._variant(root, m, shard, local, frame, int(d[i]), slots["rgb"], i,
                               self.corruption_types[kind[i]], int(level[i]))
-        K = meta["intrinsics"]
-        if resize:
-            rgb, depth, seg, inst, K = self._resize(raw.get("rgb"), raw.get("depth"), raw.get("segmentation"),
-                                                    raw.get("instance"), K, (H, W))
-            for k, v in (("rgb", rgb), ("depth", depth), ("segmentation", seg), ("instance", inst)):
-                if v is not None:
-                    np.copyto(slots[k], v, casting="unsafe")
-
-        pose = meta["world_from_camera"][local][d]
-        position = meta["position"][local][d]
-        ei = (radius_graph(position, self.threshold, self.self_loops) if self.graph == "radius"
-              else knn_graph(position, self.k, self.self_loops))
         f32 = torch.float32
-        return Data(
+        K = meta["intrinsics"]
+        return SwarmData(
             num_nodes=len(d),
-            pose=torch.as_tensor(pose, dtype=f32), position=torch.as_tensor(position, dtype=f32),
+            pose=torch.as_tensor(meta["world_from_camera"][local][d], dtype=f32),
+            position=torch.as_tensor(meta["position"][local][d], dtype=f32),
             quaternion=torch.as_tensor(meta["quaternion"][local][d], dtype=f32),
             intrinsics=torch.as_tensor(np.repeat(K[None], len(d), 0), dtype=f32),
-            edge_index=torch.from_numpy(ei), edge_attr=torch.from_numpy(edge_features(pose, ei)),
-            corruption=torch.from_numpy(kind), intensity=torch.from_numpy(level),
-            drone=torch.from_numpy(d.copy()), frame=torch.tensor([frame]),
+            corruption=torch.from_numpy(np.asarray(kind, np.int64).copy()),
+            intensity=torch.from_numpy(np.asarray(level, np.int64).copy()),
+            drone=torch.from_numpy(np.asarray(d, np.int64).copy()), frame=torch.tensor([frame]),
             time=torch.tensor([float(meta["time"][local])], dtype=torch.float64), source=torch.tensor([s]))
 
     def _shard_meta(self, path: Path, expect: dict) -> dict:
@@ -401,9 +510,8 @@ class SwarmDataset(torch.utils.data.Dataset):
             try:
                 self._meta[key] = {
                     **{k: f[k][()] for k in ("world_from_camera", "position", "quaternion", "time")},
-                    "intrinsics": f["intrinsics"][()].astype(np.float64),
-                    "size": tuple(f[next(n for n in MODALITIES if n in f)].shape[2:4])}
-            except (OSError, KeyError, StopIteration) as e:
+                    "intrinsics": f["intrinsics"][()].astype(np.float64)}
+            except (OSError, KeyError) as e:
                 raise ShardError(f"{path}: unreadable ({e!r}); delete it and rerun `swarmgen render`") from None
         return self._meta[key]
 
@@ -416,27 +524,21 @@ class SwarmDataset(torch.utils.data.Dataset):
             self._readers[key] = ViewReader(f[name])
         return self._readers[key]
 
-    def _assignment(self, n: int, frame: int, stream: int) -> tuple[np.ndarray, np.ndarray]:
-        """``stream``: the dataset's seed, so the runs of a campaign draw independently."""
-        if self.corruption is None:
-            return np.full(n, -1, np.int64), np.zeros(n, np.int64)
-        return self.corruption.assign(n, frame, int(self._epoch[0]), stream)
-
     def _variant(self, root, m, shard, local, frame, drone, rgb, i, name, level) -> None:
         """Replace view ``rgb[i]`` (drone ``drone``, clean) by its corrupted version."""
-        if self.variants == "on_the_fly":
+        key = f"{name}/{level}"
+        rec = m.variants.get(key, {}).get("shards", {}).get(shard)
+        path = variant_path(root, name, level, shard)
+        if self.variants == "on_the_fly" or (self.variants == "auto" and rec is None):
             if get_corruption(name).needs_context:
                 raise ConfigError(f"{name} cannot be computed on the fly by the loader; "
                                   f"store it with `swarmgen corrupt {root} --types {name}`")
             rgb[i] = corrupt_view(rgb[i], name, level, m.seed, frame, drone)[0]
             return
-        key = f"{name}/{level}"
-        rec = m.variants.get(key, {}).get("shards", {}).get(shard)
-        path = variant_path(root, name, level, shard)
         if rec is None:
             raise ShardError(f"{path}: variant {key} of shard {shard} is not stored; run "
                              f"`swarmgen corrupt {root} --types {name} --intensities {level}` "
-                             "or use variants='on_the_fly'")
+                             "or use variants='auto' or 'on_the_fly'")
         expect = {"corruption": name, "intensity": level, "shard_index": shard,
                   "source_sha256": m.shards[shard]["sha256"]}
         try:
@@ -444,28 +546,3 @@ class SwarmDataset(torch.utils.data.Dataset):
         except (OSError, KeyError, IndexError, ValueError) as e:
             raise ShardError(f"{path}: unreadable variant file ({e}); delete it and rerun "
                              f"`swarmgen corrupt {root} --types {name} --intensities {level}`") from None
-
-    def _resize(self, rgb, depth, seg, inst, K, hw):
-        (H, W), (h, w) = hw, self.size
-        sx, sy = w / W, h / H
-
-        def each(a, interp):
-            return np.stack([cv2.resize(x, (w, h), interpolation=interp) for x in a])
-
-        area = cv2.INTER_AREA if sx < 1 and sy < 1 else cv2.INTER_LINEAR
-        rgb = each(rgb, area) if rgb is not None else None
-        # NEAREST_EXACT samples the source pixel under the output pixel's centre (plain
-        # NEAREST takes the top-left one, shifting labels against RGB, depth and K)
-        seg = each(seg, cv2.INTER_NEAREST_EXACT) if seg is not None else None
-        inst = each(inst.astype(np.int32), cv2.INTER_NEAREST_EXACT) if inst is not None else None
-        if depth is not None:  # average valid depths only; a pixel is valid if most of it was
-            valid = (depth > 0).astype(np.float32)
-            num, den = each(depth * valid, area), each(valid, area)
-            depth = np.where(den > 0.5, num / np.maximum(den, 1e-6), 0).astype(np.float32)
-        K = K.copy()
-        # pixel centres at integer coordinates: u' + 0.5 = (u + 0.5) * sx
-        K[0, 0] *= sx
-        K[1, 1] *= sy
-        K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
-        K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
-        return rgb, depth, seg, inst, K

@@ -37,7 +37,7 @@ def test_all_runs_are_served_with_their_parameters(camp):
         s = ds[i]
         run = runs[int(s.source)]
         assert s.num_nodes == run.params["drones"] == ds.run_params[int(s.source)]["drones"]
-        alone = SwarmDataset(run.path, split="all", dtype="uint8", frames=[int(s.frame)])[0]
+        alone = SwarmDataset(run.path, dtype="uint8", frames=[int(s.frame)])[0]
         torch.testing.assert_close(s.images, alone.images, rtol=0, atol=0)
         torch.testing.assert_close(s.edge_attr, alone.edge_attr, rtol=0, atol=0)
 

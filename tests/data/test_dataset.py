@@ -115,7 +115,7 @@ def batches_equal(a, b, skip=()):
 def test_round_trip_float_mode(root, stored):
     ds = SwarmDataset(root, split="all", modalities=ALL)
     assert len(ds) == F
-    keys = {"images", "depth", "depth_valid", "segmentation", "instance", "pose", "position", "quaternion",
+    keys = {"rgb", "depth", "depth_valid", "segmentation", "instance", "pose", "position", "quaternion",
             "intrinsics", "corruption", "intensity", "drone", "edge_index", "edge_attr", "frame", "time",
             "source"}
     for i in range(F):
@@ -253,7 +253,7 @@ def test_dataset_splits_are_disjoint_leak_free_and_overridable(root):
     half = SwarmDataset(root, split="test", block=4, gap=1, fractions=(0.5, 0.0, 0.5))
     assert [f for _, f in half.index] == block_splits(F, (0.5, 0.0, 0.5), 4, 1)["test"].tolist()
     chosen = [3, 17, 4, 20]
-    ds = SwarmDataset(root, split="train", frames=chosen)
+    ds = SwarmDataset(root, frames=chosen)
     assert [int(ds[i].frame) for i in range(len(ds))] == chosen
     assert len(SwarmDataset(root, split="all")) == F
 
@@ -330,24 +330,26 @@ def test_eval_policy_in_the_dataset(root):
 
 def test_a_missing_stored_variant_is_an_error_naming_it(root, tmp_path):
     # a level that was never stored: every sample needs it, none falls back to clean
-    ds = SwarmDataset(root, split="all", corruption=EvalPolicy("full", types=("mb",), levels=(2,)))
+    ds = SwarmDataset(root, split="all", corruption=EvalPolicy("full", types=("mb",), levels=(2,)),
+                      variants="stored")
     for i in range(0, F, 5):
         with pytest.raises(ShardError) as e:
             ds[i]
         assert str(variant_path(root, "mb", 2, i // FPS)) in str(e.value)
-    ds = SwarmDataset(root, split="all", corruption=EvalPolicy("full", types=("sn",), levels=(1,)))
+    ds = SwarmDataset(root, split="all", corruption=EvalPolicy("full", types=("sn",), levels=(1,)),
+                      variants="stored")
     with pytest.raises(ShardError, match=str(variant_path(root, "sn", 1, 0))):
         ds[0]
     # a recorded variant whose file is gone
     d = shutil.copytree(root, tmp_path / "d")
     gone = variant_path(d, "mb", 3, 2)
     gone.unlink()
-    ds = SwarmDataset(d, split="all", corruption=EvalPolicy("full", types=("mb",), levels=(3,)))
+    ds = SwarmDataset(d, split="all", corruption=EvalPolicy("full", types=("mb",), levels=(3,)), variants="stored")
     ds[0]  # other shards still load
     with pytest.raises(ShardError, match=str(gone)):
         ds[2 * FPS + 1]
     # the training policy too: some sample of some epoch needs the missing file
-    ds = SwarmDataset(d, split="all", corruption=TrainPolicy(types=("mb",), levels=(3,)))
+    ds = SwarmDataset(d, split="all", corruption=TrainPolicy(types=("mb",), levels=(3,)), variants="stored")
     errors = 0
     for epoch in range(4):
         ds.set_epoch(epoch)

@@ -1,0 +1,480 @@
+"""Composable transforms of swarm samples, in the style of ``torch_geometric.transforms``.
+
+    from swarmgen.data import SwarmDataset, transforms as T
+    ds = SwarmDataset("data/nh16", split="train", transform=T.Compose([
+        T.Corrupt(TrainPolicy()),        # which views are read corrupted (stored or on the fly)
+        T.Resize((112, 112)),            # RGB area, labels and depth nearest, K rescaled
+        T.Normalize(),                   # uint8 RGB -> float32, ImageNet mean/std
+        T.LongLabels(),                  # segmentation uint8 -> int64 (cross-entropy targets)
+        T.RadiusGraph(25.0),             # edges j -> i within 25 m
+        T.PoseFeatures(scale=25.0),      # edge_attr: pose of j in i's frame, metres / 25
+    ]))
+
+A transform is a callable ``t(data) -> data`` on one frame (a :class:`SwarmData`, keys
+in swarmgen/data/sample.py).  Every transform in this module also accepts a ``Batch``
+of frames (node rows of all frames concatenated, ``batch.ptr`` marking each frame) and
+gives what transforming each frame and collating would give (tested), so the loader
+applies the chain once per batch to buffers it decoded in place
+(``SwarmDataset.__getitems__``).  A callable that is not a :class:`BaseTransform` (or
+sets ``batched = False``) works too; the loader then applies it frame by frame and
+collates with PyG, which costs a copy of every image.
+
+Two hooks:
+
+- ``forward(data)``: after reading (above).
+- ``plan(request)``: before reading; it may change *what* is read for a frame.
+  :class:`Corrupt` uses it to pick each drone's corrupted variant, which the reader
+  takes from ``swarmgen corrupt``'s files or computes with the same function (see
+  ``SwarmDataset(variants=)``); later transforms (a communication model's latency) can
+  ask for views of earlier frames the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import cv2
+import numpy as np
+import torch
+from torch_geometric.data import Batch
+
+from .batching import empty, frame_slices, in_worker, set_batch_key
+from .graph import EDGE_DIM, edge_features, knn_graph, radius_graph
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+@dataclass
+class ReadRequest:
+    """What the reader will read for one frame; ``plan`` hooks may change it.
+
+    frame, source : frame index in dataset ``source`` (an index of ``SwarmDataset.roots``)
+    seed          : that dataset's seed (the stream that keeps campaign runs independent)
+    epoch         : the epoch set by ``SwarmDataset.set_epoch``
+    drones        : (N,) int64 drone indices of the flight that make up the sample
+    corruption    : (N,) int64 index into ``corruption_types`` (-1 = clean view)
+    intensity     : (N,) int64 1..5 (0 = clean)
+    """
+
+    frame: int
+    source: int
+    seed: int
+    epoch: int
+    drones: np.ndarray
+    corruption: np.ndarray = field(default=None)
+    intensity: np.ndarray = field(default=None)
+
+    def __post_init__(self):
+        n = len(self.drones)
+        if self.corruption is None:
+            self.corruption = np.full(n, -1, np.int64)
+        if self.intensity is None:
+            self.intensity = np.zeros(n, np.int64)
+
+
+class BaseTransform:
+    """Base class: implement ``forward`` (for a frame and for a Batch), optionally ``plan``."""
+
+    batched = True  # forward() accepts a Batch of frames
+
+    def __call__(self, data):
+        return self.forward(data)
+
+    def forward(self, data):
+        raise NotImplementedError
+
+    def plan(self, request: ReadRequest) -> None:
+        """Change what is read for one frame (default: nothing)."""
+
+    def _args(self) -> str:
+        return ""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._args()})"
+
+
+class Compose(BaseTransform):
+    """Applies ``transforms`` in order (their ``plan`` hooks too)."""
+
+    def __init__(self, transforms: Sequence[Callable]):
+        self.transforms = [t for t in transforms if t is not None]
+        for t in self.transforms:
+            if not callable(t):
+                from ..config import ConfigError
+
+                raise ConfigError(f"transform {t!r} is not callable; pass transforms such as T.Resize((112, 112))")
+
+    @property
+    def batched(self) -> bool:
+        return all(getattr(t, "batched", False) and isinstance(t, BaseTransform) for t in self.transforms)
+
+    def forward(self, data):
+        for t in self.transforms:
+            data = t(data)
+        return data
+
+    def plan(self, request: ReadRequest) -> None:
+        for t in self.transforms:
+            if hasattr(t, "plan"):
+                t.plan(request)
+
+    def __iter__(self):
+        return iter(self.transforms)
+
+    def __len__(self) -> int:
+        return len(self.transforms)
+
+    def __repr__(self) -> str:
+        if not self.transforms:
+            return "Compose([])"
+        inner = ",\n".join(f"  {t!r}" for t in self.transforms)
+        return f"Compose([\n{inner}\n])"
+
+
+def _is_batch(data) -> bool:
+    return isinstance(data, Batch)
+
+
+def _alloc(shape, dtype: torch.dtype) -> torch.Tensor:
+    """A new buffer, in shared memory inside a DataLoader worker (no hand-over copy)."""
+    return empty(tuple(shape), dtype, in_worker())
+
+
+# --- corruption --------------------------------------------------------------------------
+
+class Corrupt(BaseTransform):
+    """Corrupt some drones' RGB views by ``policy`` (``TrainPolicy`` / ``EvalPolicy``).
+
+    The assignment is the policy's pure function of (policy seed, epoch, frame, dataset
+    seed), made in ``plan`` before reading; the reader then reads each assigned view's
+    stored variant (``swarmgen corrupt``) or computes it with the same function
+    (``SwarmDataset(variants=...)``), and ``forward`` leaves the sample as read:
+    ``corruption`` / ``intensity`` say what each drone got.  Corruptions apply to the
+    views at their stored size, before any other transform."""
+
+    def __init__(self, policy):
+        from ..corrupt import get as get_corruption
+
+        self.policy = policy
+        self.types = tuple(policy.types)
+        for t in self.types:
+            get_corruption(t)  # an unknown name is a ConfigError naming the valid ones
+
+    def plan(self, request: ReadRequest) -> None:
+        kind, level = self.policy.assign(len(request.drones), request.frame, request.epoch, request.seed)
+        request.corruption, request.intensity = kind, level
+
+    def forward(self, data):
+        return data
+
+    def _args(self) -> str:
+        return repr(self.policy)
+
+
+# --- depth -------------------------------------------------------------------------------
+
+class DepthCap(BaseTransform):
+    """Depth beyond ``max_depth`` metres becomes invalid (0, ``depth_valid`` False)."""
+
+    def __init__(self, max_depth: float):
+        if not max_depth > 0:
+            from ..config import ConfigError
+
+            raise ConfigError(f"depth_cap must be > 0 metres, got {max_depth}")
+        self.max_depth = float(max_depth)
+
+    def forward(self, data):
+        if "depth" in data:
+            far = data.depth > self.max_depth
+            data.depth = data.depth.masked_fill(far, 0.0)
+            if "depth_valid" in data:
+                data.depth_valid = data.depth_valid & ~far
+        return data
+
+    def _args(self) -> str:
+        return f"{self.max_depth:g}"
+
+
+# --- resizing ----------------------------------------------------------------------------
+
+DEPTH_RULES = ("nearest", "min")
+
+
+def _nearest_index(n_in: int, n_out: int) -> np.ndarray:
+    """Source index under each output pixel's centre: floor((i + 0.5) * n_in / n_out)
+    (what OpenCV's INTER_NEAREST_EXACT samples)."""
+    return np.minimum(np.floor((np.arange(n_out) + 0.5) * n_in / n_out).astype(np.int64), n_in - 1)
+
+
+def _min_valid(depth: np.ndarray, h: int, w: int) -> np.ndarray:
+    """(R, H, W) depth (0 = invalid) -> (R, h, w): the nearest valid surface in each
+    output pixel's footprint (source rows floor(i H / h) .. floor((i + 1) H / h) - 1, the
+    same for columns); an axis that is enlarged samples the nearest source pixel."""
+    R, H, W = depth.shape
+    d = np.where(depth > 0, depth, np.inf)
+    if h <= H:
+        d = np.minimum.reduceat(d, np.floor(np.arange(h) * H / h).astype(np.int64), axis=1)
+    else:
+        d = d[:, _nearest_index(H, h)]
+    if w <= W:
+        d = np.minimum.reduceat(d, np.floor(np.arange(w) * W / w).astype(np.int64), axis=2)
+    else:
+        d = d[:, :, _nearest_index(W, w)]
+    return np.where(np.isfinite(d), d, 0).astype(np.float32)
+
+
+class Resize(BaseTransform):
+    """Resize every image-like key to ``size = (h, w)`` and rescale ``intrinsics``.
+
+    - ``rgb``: area averaging when both axes shrink, else bilinear (it is a picture).
+    - ``segmentation``, ``instance``: the source pixel under the output pixel's centre
+      (OpenCV INTER_NEAREST_EXACT; plain NEAREST takes the top-left one and shifts
+      labels against K).
+    - ``depth`` + ``depth_valid``: never averaged (an average across an occlusion edge is
+      a depth no surface has).  ``depth="nearest"`` (default) samples the same source
+      pixel as the labels, so every output pixel's depth, class and instance describe
+      one surface point; ``depth="min"`` keeps the nearest valid surface of the pixel's
+      footprint (conservative for obstacles; disagrees with the labels at edges).
+      ``bench/depth_resize.py`` measures both against a native render at the output
+      size (docs/benchmarks.md).
+    - ``intrinsics``: pixel centres at integer coordinates, u' + 0.5 = (u + 0.5) * w / W.
+    """
+
+    IMAGE_KEYS = ("rgb",)
+    LABEL_KEYS = ("segmentation", "instance")
+
+    def __init__(self, size: tuple[int, int], depth: str = "nearest"):
+        from ..config import ConfigError
+
+        if len(size) != 2 or not all(int(s) >= 1 for s in size):
+            raise ConfigError(f"size must be (height, width) in pixels >= 1, got {size!r}")
+        if depth not in DEPTH_RULES:
+            raise ConfigError(f"Resize depth rule must be one of {', '.join(DEPTH_RULES)}, got {depth!r}")
+        self.size = (int(size[0]), int(size[1]))
+        self.depth = depth
+
+    def forward(self, data):
+        h, w = self.size
+        src = self._source_size(data)
+        if src is None or src == (h, w):
+            return data
+        H, W = src
+        for key in self.IMAGE_KEYS:
+            if key in data:
+                data[key] = self._image(data[key], h, w)
+        for key in self.LABEL_KEYS:
+            if key in data:
+                data[key] = self._label(data[key], h, w)
+        if "depth" in data:
+            dep = data.depth[:, 0].numpy()
+            if self.depth == "nearest":
+                out = dep[:, _nearest_index(H, h)][:, :, _nearest_index(W, w)]
+            else:
+                out = _min_valid(dep, h, w)
+            t = _alloc((len(dep), 1, h, w), torch.float32)
+            np.copyto(t.numpy()[:, 0], out)
+            data.depth = t
+            if "depth_valid" in data:
+                v = _alloc((len(dep), 1, h, w), torch.bool)
+                np.greater(out, 0, out=v.numpy()[:, 0])
+                data.depth_valid = v
+        if "intrinsics" in data:
+            K = data.intrinsics.clone()
+            sx, sy = w / W, h / H
+            K[:, 0, 0] *= sx
+            K[:, 1, 1] *= sy
+            K[:, 0, 2] = (K[:, 0, 2] + 0.5) * sx - 0.5
+            K[:, 1, 2] = (K[:, 1, 2] + 0.5) * sy - 0.5
+            data.intrinsics = K
+        return data
+
+    @staticmethod
+    def _source_size(data):
+        for key in ("rgb", "depth", "segmentation", "instance"):
+            if key in data:
+                return tuple(data[key].shape[-2:])
+        return None
+
+    def _image(self, x: torch.Tensor, h: int, w: int) -> torch.Tensor:
+        """(R, 3, H, W) (channels-last memory) -> (R, 3, h, w), channels-last."""
+        hwc = x.permute(0, 2, 3, 1).contiguous().numpy()  # a view for the reader's channels-last buffers
+        H, W = hwc.shape[1:3]
+        interp = cv2.INTER_AREA if h < H and w < W else cv2.INTER_LINEAR
+        out = _alloc((len(hwc), h, w, hwc.shape[3]), x.dtype)
+        o = out.numpy()
+        for i in range(len(hwc)):
+            cv2.resize(hwc[i], (w, h), dst=o[i], interpolation=interp)
+        return out.permute(0, 3, 1, 2)
+
+    @staticmethod
+    def _label(x: torch.Tensor, h: int, w: int) -> torch.Tensor:
+        H, W = x.shape[-2:]
+        a = x.numpy()[:, _nearest_index(H, h)][:, :, _nearest_index(W, w)]
+        out = _alloc(a.shape, x.dtype)
+        np.copyto(out.numpy(), a)
+        return out
+
+    def _args(self) -> str:
+        return f"size={self.size}" + (f", depth={self.depth!r}" if self.depth != "nearest" else "")
+
+
+# --- dtypes --------------------------------------------------------------------------------
+
+class Normalize(BaseTransform):
+    """``rgb`` uint8 -> float32 ``(x / 255 - mean) / std`` per channel (ImageNet's by
+    default), keeping the channels-last memory layout.  To normalise on the GPU instead,
+    leave it out and call :func:`swarmgen.data.normalize` on the device."""
+
+    def __init__(self, mean=IMAGENET_MEAN, std=IMAGENET_STD):
+        self.mean, self.std = tuple(float(m) for m in mean), tuple(float(s) for s in std)
+        self._mean = torch.tensor(self.mean, dtype=torch.float32) * 255.0
+        self._inv_std = 1.0 / (torch.tensor(self.std, dtype=torch.float32) * 255.0)
+
+    def forward(self, data):
+        if "rgb" not in data or data.rgb.dtype != torch.uint8:
+            return data
+        hwc = data.rgb.permute(0, 2, 3, 1)  # the stored bytes' layout
+        img = _alloc(hwc.shape, torch.float32).copy_(hwc)
+        # cast, then in place: 2.5x faster than one type-promoting torch.sub(out=)
+        img.sub_(self._mean).mul_(self._inv_std)
+        data.rgb = img.permute(0, 3, 1, 2)
+        return data
+
+    def _args(self) -> str:
+        if (self.mean, self.std) == (IMAGENET_MEAN, IMAGENET_STD):
+            return ""
+        return f"mean={self.mean}, std={self.std}"
+
+
+class LongLabels(BaseTransform):
+    """Class ids as int64 (what ``cross_entropy`` takes); ``keys`` default segmentation."""
+
+    def __init__(self, keys: Sequence[str] = ("segmentation",)):
+        self.keys = tuple(keys)
+
+    def forward(self, data):
+        for key in self.keys:
+            if key in data and data[key].dtype != torch.int64:
+                data[key] = _alloc(data[key].shape, torch.int64).copy_(data[key])
+        return data
+
+    def _args(self) -> str:
+        return "" if self.keys == ("segmentation",) else f"keys={self.keys}"
+
+
+# --- graphs ---------------------------------------------------------------------------------
+
+class _Graph(BaseTransform):
+    """Builds ``edge_index`` per frame from ``position`` (flow j -> i, see graph.py)."""
+
+    def edges(self, position: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def forward(self, data):
+        pos = data.position.double().numpy()
+        if not _is_batch(data):
+            data.edge_index = torch.from_numpy(self.edges(pos))
+            return data
+        parts, counts = [], []
+        for a, b in frame_slices(data):
+            ei = self.edges(pos[a:b]) + a
+            parts.append(ei)
+            counts.append(ei.shape[1])
+        ei = torch.from_numpy(np.concatenate(parts, axis=1) if parts else np.zeros((2, 0), np.int64))
+        slices = torch.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int64))
+        set_batch_key(data, "edge_index", ei, slices, data.ptr[:-1].clone())
+        if "edge_attr" in data:  # stale features of a previous graph
+            del data.edge_attr
+            data._slice_dict.pop("edge_attr", None)
+            data._inc_dict.pop("edge_attr", None)
+        return data
+
+
+class RadiusGraph(_Graph):
+    """Directed edges j -> i for every pair of drones within ``r`` metres
+    (``math.inf`` = every pair); ``loop`` adds i -> i.  Like ``T.RadiusGraph``."""
+
+    def __init__(self, r: float, loop: bool = False):
+        if not r > 0:
+            from ..config import ConfigError
+
+            raise ConfigError(f"graph radius must be > 0 metres (inf = complete), got {r}")
+        self.r, self.loop = float(r), bool(loop)
+
+    def edges(self, position):
+        return radius_graph(position, self.r, self.loop)
+
+    def _args(self) -> str:
+        return f"r={self.r:g}" + (", loop=True" if self.loop else "")
+
+
+class CompleteGraph(RadiusGraph):
+    """Every drone receives from every other (``loop`` adds i -> i)."""
+
+    def __init__(self, loop: bool = False):
+        super().__init__(math.inf, loop)
+
+    def _args(self) -> str:
+        return "loop=True" if self.loop else ""
+
+
+class KNNGraph(_Graph):
+    """Each drone receives from its ``k`` nearest others (ties broken by index)."""
+
+    def __init__(self, k: int, loop: bool = False):
+        if int(k) < 1:
+            from ..config import ConfigError
+
+            raise ConfigError(f"k must be >= 1, got {k}")
+        self.k, self.loop = int(k), bool(loop)
+
+    def edges(self, position):
+        return knn_graph(position, self.k, self.loop)
+
+    def _args(self) -> str:
+        return f"k={self.k}" + (", loop=True" if self.loop else "")
+
+
+class PoseFeatures(BaseTransform):
+    """``edge_attr`` (E, 10): the pose of source j in target i's camera frame,
+    ``[t / scale (3), r1 (3), r2 (3), |t| / scale (1)]`` (see graph.py).
+
+    The rotation entries are unit-scale; translations are metres, tens of them apart in
+    a swarm.  ``scale`` (metres) brings them to the same order: the graph's radius is
+    the natural choice (every edge then has |t| / scale <= 1), and the trainer uses it
+    (``data.pose_scale``).  ``scale=None`` keeps metres (the features before 0.2)."""
+
+    def __init__(self, scale: float | None = None):
+        if scale is not None and not (scale > 0 and math.isfinite(scale)):
+            from ..config import ConfigError
+
+            raise ConfigError(f"pose feature scale must be a finite number of metres > 0 or None, got {scale}")
+        self.scale = None if scale is None else float(scale)
+
+    def forward(self, data):
+        if "edge_index" not in data:
+            from ..config import ConfigError
+
+            raise ConfigError("PoseFeatures needs edge_index: put a graph transform (T.RadiusGraph, T.KNNGraph, "
+                              "T.CompleteGraph) before it")
+        feats = edge_features(data.pose.double().numpy(), data.edge_index.numpy())
+        if self.scale is not None:
+            feats[:, :3] /= self.scale
+            feats[:, 9] /= self.scale
+        attr = torch.from_numpy(feats)
+        if _is_batch(data):
+            slices = data._slice_dict["edge_index"]
+            set_batch_key(data, "edge_attr", attr, slices.clone(), torch.zeros(data.num_graphs, dtype=torch.int64))
+        else:
+            data.edge_attr = attr
+        return data
+
+    def _args(self) -> str:
+        return "" if self.scale is None else f"scale={self.scale:g}"
+
+
+__all__ = ["BaseTransform", "Compose", "CompleteGraph", "Corrupt", "DEPTH_RULES", "DepthCap", "EDGE_DIM",
+           "KNNGraph", "LongLabels", "Normalize", "PoseFeatures", "RadiusGraph", "ReadRequest", "Resize"]
