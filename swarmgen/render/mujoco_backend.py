@@ -19,6 +19,7 @@ import numpy as np
 
 from ..config import CameraConfig
 from ..scene import Scene
+from .gl import preload_bundled_llvm
 from .view import View, make_view
 
 
@@ -95,6 +96,7 @@ class MujocoRenderer:
     """Renders :class:`View` records of one scene with ``mujoco`` (see module doc)."""
 
     def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 0):
+        preload_bundled_llvm()  # before GL loads Mesa's LLVM (see swarmgen.render.gl)
         import mujoco
 
         self._mj = mujoco

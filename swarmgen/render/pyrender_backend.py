@@ -58,6 +58,7 @@ import numpy as np
 
 from ..config import CameraConfig
 from ..scene import Scene
+from .gl import preload_bundled_llvm
 from .view import View, make_view
 
 #: sky colour (sRGB, written as is): MuJoCo's gradient skybox near the horizon
@@ -342,6 +343,7 @@ class PyrenderRenderer:
     """Renders :class:`View` records of one scene with ``pyrender`` (see module doc)."""
 
     def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 0):
+        preload_bundled_llvm()  # before GL loads Mesa's LLVM (see swarmgen.render.gl)
         if os.environ.get("PYOPENGL_PLATFORM") not in ("egl", "osmesa"):
             from .gl import configure
             configure("auto")
