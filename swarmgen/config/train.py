@@ -40,12 +40,14 @@ class DataConfig:
     """How training samples are made from a swarmgen dataset."""
 
     threshold: float | None = 25.0     # communication radius in metres; null = complete graph
+    pose_scale: float | None = None    # metres that divide the edge features' translations (rotation entries are
+                                       # unit-scale); null = the threshold (50 m for a complete graph)
     size: tuple[int, int] | None = None  # (H, W) resize, multiples of 32; null = as stored (224 x 224)
     depth_cap: float | None = None     # metres; beyond it depth is invalid (null: only the sky is invalid)
     corruption_types: tuple[str, ...] = ("mb", "mb+sn")
     corruption_levels: tuple[int, ...] = (1, 3, 5)
     max_corrupt_fraction: float = 0.5  # the paper: 0..8 of 16 drones per training sample
-    variants: str = "stored"           # stored (swarmgen corrupt) | on_the_fly
+    variants: str = "auto"             # auto (stored if present, else computed: equal pixels) | stored | on_the_fly
     fractions: tuple[float, float, float] = (0.75, 0.15, 0.10)
     block: int = 50                    # frames per split block (see swarmgen.data.splits)
     gap: int = 2
@@ -54,6 +56,8 @@ class DataConfig:
     def __post_init__(self):
         require(self.threshold is None or self.threshold > 0,
                 f"data.threshold: must be > 0 metres or null (complete graph), got {self.threshold}")
+        require(self.pose_scale is None or (self.pose_scale > 0 and self.pose_scale != float("inf")),
+                f"data.pose_scale: must be > 0 metres (finite) or null (the threshold), got {self.pose_scale}")
         if self.size is not None:
             require(all(s >= 32 and s % 32 == 0 for s in self.size),
                     f"data.size: H and W must be multiples of 32 (MobileNetV2 strides), got {list(self.size)}")
@@ -63,8 +67,8 @@ class DataConfig:
                 f"data.corruption_levels: intensities must be in 1..5, got {list(self.corruption_levels)}")
         require(0.0 <= self.max_corrupt_fraction <= 1.0,
                 f"data.max_corrupt_fraction: must be in [0, 1], got {self.max_corrupt_fraction}")
-        require(self.variants in ("stored", "on_the_fly"),
-                f"data.variants: must be stored or on_the_fly, got {self.variants!r}")
+        require(self.variants in ("auto", "stored", "on_the_fly"),
+                f"data.variants: must be auto, stored or on_the_fly, got {self.variants!r}")
         require(abs(sum(self.fractions) - 1.0) < 1e-6 and min(self.fractions) >= 0,
                 f"data.fractions: train/val/test fractions must be >= 0 and sum to 1, got {list(self.fractions)}")
         require(self.block >= 1 and self.gap >= 0, "data.block must be >= 1 and data.gap >= 0")
@@ -90,6 +94,8 @@ class TrainConfig:
     max_steps_per_epoch: int | None = None  # cap (quick runs); null = the whole split
     max_val_batches: int | None = None
     select: str = "val_loss"           # best checkpoint by: val_loss | miou | abs_rel
+    timing: bool = False               # CUDA-synchronise every step and around the fusion module, so the
+                                       # compute / fusion figures are wall time (slower); off: launch time on CUDA
 
     def __post_init__(self):
         require(self.epochs >= 1, f"epochs: must be >= 1, got {self.epochs}")

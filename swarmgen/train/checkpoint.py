@@ -58,4 +58,8 @@ def load(path: Path) -> tuple[dict, TrainConfig]:
     if not isinstance(state, dict) or not {"config", "model", "epoch"} <= set(state):
         raise ConfigError(f"{path}: not a swarmgen checkpoint (no config/model/epoch); pass a file written by "
                           "`swarmgen train`")
-    return state, from_dict(TrainConfig, state["config"], f"{path}:config")
+    config = state["config"]
+    if isinstance(config, dict) and isinstance(config.get("data"), dict) and "pose_scale" not in config["data"]:
+        # written before edge features were scaled: its model was trained on metres
+        config = {**config, "data": {**config["data"], "pose_scale": 1.0}}
+    return state, from_dict(TrainConfig, config, f"{path}:config")

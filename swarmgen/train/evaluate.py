@@ -116,7 +116,7 @@ def _figures(kept, n: int, classes, out_dir: Path, scenario: str) -> list[str]:
                 return paths
             sel = batch.batch == b
             frame = int(batch.frame[b])
-            rgb = batch.images[sel].permute(0, 2, 3, 1).cpu().numpy()
+            rgb = batch.rgb[sel].permute(0, 2, 3, 1).cpu().numpy()
             path = out_dir / f"eval-{scenario}-source{int(batch.source[b])}-frame{frame:05d}.png"
             prediction_sheet(rgb, batch.depth[sel][:, 0].numpy(), batch.segmentation[sel].long().numpy(),
                              out.depth[sel.to(out.depth.device)][:, 0].float().cpu().numpy(),

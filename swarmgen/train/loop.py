@@ -15,8 +15,10 @@ trains on its DistributedSampler share; rank 0 validates and writes checkpoints.
 
 Timing, as the paper reports it: seconds per epoch (train + validation, data loading
 included) and in total, split into time waiting for data and compute, plus the fusion
-module's own forward and backward time (module hooks; CUDA is synchronised around
-them so the figures are wall time, not launch time).
+module's own forward and backward time (module hooks).  On CUDA, ``timing: true``
+synchronises after every step and around the fusion module so those figures are wall
+time; by default it does not (it slows training), and they are launch times, while the
+epoch times stay exact.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train
     common = dict(fractions=d.fractions, block=d.block, gap=d.gap, split_seed=cfg.seed, size=d.size,
                   depth_cap=d.depth_cap, graph="radius",
                   threshold=math.inf if d.threshold is None else d.threshold, variants=d.variants,
-                  dtype="uint8", modalities=tuple(modalities))
+                  dtype="uint8", modalities=tuple(modalities), pose_scale=pose_scale(cfg))
     out = {}
     for split in splits:
         corruption = (TrainPolicy(types=d.corruption_types, levels=d.corruption_levels,
@@ -60,6 +62,16 @@ def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train
             raise ConfigError(f"the {split} split of {', '.join(map(str, roots))} is empty; render more frames "
                               "or change data.fractions / data.block")
     return out
+
+
+def pose_scale(cfg: TrainConfig) -> float:
+    """Metres that divide the edge features' translations: ``data.pose_scale``, else the
+    graph threshold (every edge then has |t| <= 1, the scale of the rotation entries),
+    else 50 m for a complete graph (the paper's largest threshold)."""
+    d = cfg.data
+    if d.pose_scale is not None:
+        return float(d.pose_scale)
+    return 50.0 if d.threshold is None or math.isinf(d.threshold) else float(d.threshold)
 
 
 def train_depth_scale(dataset, samples: int = 64) -> float:
@@ -98,7 +110,7 @@ def forward(net, batch, device, amp: bool):
     """
     from ..data import normalize
 
-    x = normalize(batch.images.to(device, non_blocking=True))          # (B*N, 3, H, W) float, channels-last
+    x = normalize(batch.rgb.to(device, non_blocking=True))          # (B*N, 3, H, W) float, channels-last
     edge_index = batch.edge_index.to(device, non_blocking=True)        # (2, E)
     edge_attr = batch.edge_attr.to(device, non_blocking=True)          # (E, 10)
     nodes = batch.batch.to(device, non_blocking=True)                  # (B*N,)
@@ -127,9 +139,9 @@ def loss_terms(out, depth, valid, seg, cfg: TrainConfig):
 class FusionTimer:
     """Wall time of the fusion module's forward and backward passes (hooks)."""
 
-    def __init__(self, module: torch.nn.Module, device: torch.device):
+    def __init__(self, module: torch.nn.Module, device: torch.device, sync: bool = True):
         self.fwd = self.bwd = 0.0
-        self._sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+        self._sync = torch.cuda.synchronize if device.type == "cuda" and sync else (lambda: None)
         self._t = 0.0
 
         def start(*_):  # validation (eval mode) is not training time: not counted
@@ -235,7 +247,8 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
         if dist.rank == 0:
             log(f"resuming {out} after epoch {state['epoch']} (step {state['step']})")
     model = dist.wrap(net)
-    timer = FusionTimer(net.fusion, device)
+    sync = device.type == "cuda" and cfg.timing  # wall-time figures cost a synchronisation per step
+    timer = FusionTimer(net.fusion, device, sync)
 
     sampler_gen = torch.Generator()
     if dist.world > 1:
@@ -276,7 +289,7 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
             else:
                 loss.backward()
                 opt.step()                           # one step per batch of B frames
-            if device.type == "cuda":
+            if sync:
                 torch.cuda.synchronize()
             loss_sum += loss.item() * batch.num_graphs  # batch-size weighted: the mean loss per sample
             seen += batch.num_graphs
