@@ -19,6 +19,17 @@ def _thresholds(text: str) -> list[float]:
     return items
 
 
+def _sky_depth(text: str) -> float:
+    """--sky-depth: a number >= 0 or inf (the range against the far plane is checked by the export)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a depth in metres (a number, or inf), got {text!r}") from None
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be 0, inf or a positive depth in metres, got {text!r}")
+    return value
+
+
 def _drone(text: str):
     return None if text == "all" else seed_int(text)
 
@@ -111,6 +122,22 @@ def add_commands(sub) -> None:
     _dir(e)
     e.add_argument("out", type=Path, metavar="OUT", help="output directory")
     e.add_argument("--format", required=True, choices=tuple(FORMATS), help="output layout")
+    a = e.add_argument_group("airsim options", "the defaults give the layout of the paper's data, which its loader "
+                             "reads; see docs/export.md for AirSim's own conventions")
+    a.add_argument("--image-paths", choices=("absolute", "names"),
+                   help="ImageFile entries of airsim_rec.txt: absolute paths (default, opened as written) or bare "
+                   "file names in the images folder beside it (as AirSim's recorder writes)")
+    a.add_argument("--first-index", type=int, choices=(0, 1),
+                   help="number of the first vehicle: Drone0.. (default 0) or Drone1..")
+    a.add_argument("--sky-depth", type=_sky_depth, metavar="VALUE",
+                   help="depth in metres where nothing was hit: 0 (default, swarmgen's no-hit value), inf, or at "
+                   "least the camera's far plane, e.g. 65504 (AirSim's half-float ceiling)")
+    a.add_argument("--pfm-rows", choices=("bottom-up", "top-down"),
+                   help="PFM row order: bottom-up (default, the PFM specification, OpenCV) or top-down (AirSim's "
+                   "writers and airsim.read_pfm)")
+    a.add_argument("--settings", action="store_true", default=None,
+                   help="also write OUT/settings.json: AirSim settings with the capture settings (resolution, FOV) "
+                   "and the vehicle names")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_export)
 
@@ -175,5 +202,7 @@ def cmd_export(args) -> int:
         from ..config import SwarmgenError
 
         raise SwarmgenError(f"OUT {args.out}: inside the dataset directory; choose a directory outside {args.dir}")
-    print(export_dataset(args.dir, args.out, args.format, progress=not args.no_progress).text())
+    options = {k: getattr(args, k) for k in ("image_paths", "first_index", "sky_depth", "pfm_rows", "settings")
+               if getattr(args, k) is not None}
+    print(export_dataset(args.dir, args.out, args.format, progress=not args.no_progress, **options).text())
     return 0

@@ -35,10 +35,14 @@ class ExportSummary:
 
 
 def export_dataset(directory: str | os.PathLike, out: str | os.PathLike, fmt: str,
-                   progress: bool = False) -> ExportSummary:
-    """Export ``directory`` to ``out`` in format ``fmt`` (one of :data:`FORMATS`)."""
+                   progress: bool = False, **options) -> ExportSummary:
+    """Export ``directory`` to ``out`` in format ``fmt`` (one of :data:`FORMATS`);
+    ``options`` go to the format (``airsim``: the fields of :class:`.airsim.AirSimOptions`)."""
     if fmt not in FORMATS:
         raise SwarmgenError(f"--format {fmt!r}: unknown export format; valid: {', '.join(FORMATS)}")
+    if options and fmt != "airsim":
+        names = ", ".join("--" + k.replace("_", "-") for k in sorted(options))
+        raise SwarmgenError(f"{names}: only for --format airsim; drop it for --format {fmt}")
     from ...store import load_manifest
 
     t0 = time.perf_counter()
@@ -49,7 +53,7 @@ def export_dataset(directory: str | os.PathLike, out: str | os.PathLike, fmt: st
         m = load_manifest(directory)
         bar = tqdm(total=m.n_frames * m.n_drones, unit="view", desc=f"export {fmt}", delay=1.0)
     try:
-        target = FORMATS[fmt](directory, out, progress=bar.update if bar else None)
+        target = FORMATS[fmt](directory, out, progress=bar.update if bar else None, **options)
     finally:
         if bar is not None:
             bar.close()

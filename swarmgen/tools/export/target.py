@@ -49,8 +49,8 @@ class ExportDir:
                                     "directory for OUT") from None
             if old.get("identity") != identity:
                 what = old.get("identity", {}).get("format", "?")
-                raise SwarmgenError(f"{self.out}: holds an export (format {what}) of another dataset, format or "
-                                    "location; "
+                raise SwarmgenError(f"{self.out}: holds an export (format {what}) of another dataset, format, "
+                                    "location or export options; "
                                     "choose an empty or new directory for OUT, or delete it")
             self.complete = bool(old.get("complete"))
             for d, _, _ in os.walk(self.out):  # temporaries of a killed run
