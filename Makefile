@@ -25,14 +25,16 @@ $(VENV)/.stamp-system:
 	@[ -d $(VENV) ] || python3 -m venv $(VENV)
 	@touch $@
 
-# pyrender pins PyOpenGL==3.1.0, which breaks MuJoCo's EGL; install it without its
-# pins and give it its other dependencies explicitly (see pyproject's [pyrender] extra).
+# Everything: the core (reading) plus every extra (pyproject.toml).  pyrender pins
+# PyOpenGL==3.1.0, which breaks MuJoCo's EGL: its extra holds its other dependencies and
+# pyrender itself goes in without its pins; so does imagecorruptions (it asks for
+# opencv-python, which would clash with opencv-python-headless).
+EXTRAS := render,tools,data,train,test,campaign,pyrender
 $(VENV)/.stamp-python: pyproject.toml $(VENV)/.stamp-system
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q torch==$(TORCH) torchvision==$(TORCHVISION)
-	$(PIP) install -q -e '.[test,data,campaign]'
+	$(PIP) install -q -e '.[$(EXTRAS)]'
 	$(PIP) install -q --no-deps pyrender==0.1.45 imagecorruptions==1.1.2
-	$(PIP) install -q freetype-py imageio 'networkx>=3.2' 'pyglet<2' six
 	@touch $@
 
 demo: install
@@ -43,8 +45,7 @@ test: install
 	$(VENV)/bin/pytest -q
 
 bench: install
-	$(PY) bench/render.py
-	$(PY) bench/storage.py $(DEMO_OUT)/shard-00000.h5 || echo "(run make demo first for the storage benchmark)"
+	$(PY) bench/run_all.py
 
 clean-demo:
 	rm -rf $(DEMO_OUT)
