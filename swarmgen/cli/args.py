@@ -45,3 +45,20 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(2, f"swarmgen: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+# what rendering imports (the `render` extra), checked before a command writes anything
+RENDER_MODULES = ("mujoco", "OpenGL", "trimesh")
+# what training and evaluation import (the `train` extra)
+TRAIN_MODULES = ("torch", "torch_geometric", "torchvision")
+
+
+def require(*modules: str) -> None:
+    """Raise ModuleNotFoundError (``name`` = the module) for the first of ``modules`` that
+    is not installed.  Commands call it before writing anything; ``swarmgen.cli.main``
+    turns the error into one line naming the extra to install (``swarmgen[render]``)."""
+    import importlib.util
+
+    for module in modules:
+        if importlib.util.find_spec(module) is None:
+            raise ModuleNotFoundError(f"No module named {module!r}", name=module)

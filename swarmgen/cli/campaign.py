@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .args import Parser, positive_int
+from .args import RENDER_MODULES, Parser, positive_int, require
 
 
 def add_commands(sub) -> None:
@@ -51,6 +51,9 @@ def cmd_run(args) -> int:
     from ..campaign import load_campaign, run_campaign
 
     spec = load_campaign(args.file)
+    backends = {r.config.render.backend for r in spec.runs}
+    require(*RENDER_MODULES, *(("pyrender",) if "pyrender" in backends else ()),
+            *(("ray",) if args.executor == "ray" else ()))
     summary = run_campaign(spec, args.out, executor=args.executor, workers=args.workers, address=args.address,
                            progress=not args.no_progress)
     print(summary.text())

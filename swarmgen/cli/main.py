@@ -1,7 +1,12 @@
 """The ``swarmgen`` command: parse arguments, build a config, call one library function.
 
 Errors in the user's input are one line on stderr (``swarmgen: error: ...``) and exit
-status 2; nothing is written before the input has been validated.
+status 2; nothing is written before the input has been validated.  So is a command
+whose optional dependencies are not installed: it names the module and the extra that
+installs it (``pip install 'swarmgen[render]'``), see :data:`MODULE_EXTRAS`.
+
+Conventions: what a command reads is positional (``DIR``, ``FILE``, ``CHECKPOINT``),
+what it writes is ``--out``; the exceptions and their reasons are in docs/cli.md.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from ..config import (
     load_yaml,
 )
 from ..config.render import BACKENDS, GL_PLATFORMS, SHADOW_MODES
-from .args import Parser, positive_int, seed_int
+from .args import RENDER_MODULES, Parser, positive_int, require, seed_int
 
 # modules that add more subcommands: ``add_commands(subparsers)``; each imports its
 # heavy dependencies inside the handlers, so building the parser stays light
@@ -29,10 +34,58 @@ from . import campaign as _campaign, tools as _tools, train as _train  # noqa: E
 COMMAND_MODULES = (_tools, _train, _campaign)
 
 
+# Third-party modules of the optional extras (pyproject.toml) -> the extras that install
+# them, the first being the one to name when the command's own extra does not have it.
+MODULE_EXTRAS: dict[str, tuple[str, ...]] = {
+    "torch": ("data",), "torch_geometric": ("data",), "blosc": ("data",),
+    "torchvision": ("train",),
+    "mujoco": ("render",), "OpenGL": ("render",), "trimesh": ("render",),
+    "matplotlib": ("tools",),
+    "cv2": ("data", "render", "tools"), "scipy": ("data", "render", "tools"),
+    "tqdm": ("render", "tools"), "PIL": ("render", "tools"),
+    "ray": ("campaign",), "psutil": ("campaign",),
+    "pyrender": ("pyrender",), "freetype": ("pyrender",), "imageio": ("pyrender",), "pyglet": ("pyrender",),
+}
+# the extra of each command (the first word, or the first two where they differ)
+COMMAND_EXTRAS: dict[str, str] = {
+    "render": "render", "corrupt": "render", "scene": "render", "campaign": "render",
+    "preview": "tools", "plot": "tools", "video": "tools", "inspect": "tools", "verify": "tools",
+    "export": "tools", "train": "train", "eval": "train", "reproduce": "train",
+}
+# pyrender pins PyOpenGL==3.1.0, which breaks MuJoCo's EGL: it goes in without its pins
+PYRENDER_HINT = "pip install 'swarmgen[pyrender]' && pip install --no-deps pyrender==0.1.45"
+
+
+def missing_extra(command: str, module: str) -> str | None:
+    """The one-line message for ``command`` failing to import the third-party ``module``
+    (a dotted name is fine), or None when ``module`` is not one of an extra's."""
+    top = module.split(".")[0]
+    extras = MODULE_EXTRAS.get(top)
+    if extras is None:
+        return None
+    own = COMMAND_EXTRAS.get(command.split()[0])
+    extra = own if own in extras else extras[0]
+    how = PYRENDER_HINT if extra == "pyrender" else f"pip install 'swarmgen[{extra}]'"
+    return f"{command} needs {top}; install it with {how}"
+
+
+def _command_name(args, argv: list[str]) -> str:
+    if args is None:  # failed while parsing: the first word that names a command
+        return next((a for a in argv if a in COMMAND_EXTRAS), "swarmgen")
+    words = [getattr(args, "command", None) or "swarmgen"]
+    for attr in ("scene_command", "plot_command", "campaign_command", "experiment"):
+        if getattr(args, attr, None):
+            words.append(getattr(args, attr))
+    return " ".join(words)
+
+
 def _corruption_names() -> str:
     from ..corrupt import names
 
-    return ", ".join(names())
+    try:
+        return ", ".join(names())
+    except ModuleNotFoundError as e:  # the corruptions need OpenCV: the parser still builds without it
+        return f"(listed once {e.name} is installed: pip install 'swarmgen[render]')"
 
 
 def _name_list(text: str) -> list[str]:
@@ -55,7 +108,7 @@ def _level_list(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers 1..5, got {text!r}") from None
     bad = [i for i in items if not 1 <= i <= 5]
     if bad or not items:
-        raise argparse.ArgumentTypeError(f"intensities must be in 1..5, got {text!r}")
+        raise argparse.ArgumentTypeError(f"intensities (severities) must be in 1..5, got {text!r}")
     return sorted(set(items))
 
 
@@ -98,12 +151,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("corrupt", help="add corrupted RGB variants (motion blur, noise, weather) to a dataset",
                        description="Write corrupted copies of every RGB view next to the shards "
-                       "(DIR/variants/TYPE-INTENSITY/). Resumable; the clean shards are never modified.")
+                       "(DIR/variants/TYPE-INTENSITY/). Resumable; the clean shards are never modified. No --out: "
+                       "the variants belong to the dataset they were made from and are found there by the loader "
+                       "and the tools.")
     c.add_argument("dir", type=Path, metavar="DIR", help="dataset directory made by `swarmgen render`")
     c.add_argument("--types", type=_name_list, default=["mb", "mb+sn"],
                    help="comma-separated corruption names (default mb,mb+sn); valid: " + _corruption_names())
-    c.add_argument("--intensities", type=_level_list, default=[1, 3, 5],
-                   help="comma-separated intensities 1..5 (default 1,3,5)")
+    c.add_argument("--intensities", "--severities", dest="intensities", type=_level_list, default=[1, 3, 5],
+                   help="comma-separated intensities 1..5 (default 1,3,5); --severities is the same "
+                   "(ImageNet-C's word for it)")
     c.add_argument("--workers", type=positive_int, default=1, help="local worker processes (default 1)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=cmd_corrupt)
@@ -136,6 +192,7 @@ def render_config(args) -> DatasetConfig:
 
 
 def cmd_render(args) -> int:
+    require(*RENDER_MODULES, *(("pyrender",) if args.backend == "pyrender" else ()))
     from ..pipeline.render import render_dataset
 
     cfg = render_config(args)
@@ -173,10 +230,17 @@ def cmd_scene_export(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = None
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
+    except ModuleNotFoundError as e:
+        words = sys.argv[1:] if argv is None else list(argv)
+        message = missing_extra(_command_name(args, words), e.name) if e.name else None
+        if message is None:  # not an optional dependency: a bug, keep the traceback
+            raise
+        print(f"swarmgen: error: {message}", file=sys.stderr)
+        return 2
     except SwarmgenError as e:
         print(f"swarmgen: error: {e}", file=sys.stderr)
         return 2

@@ -8,7 +8,17 @@ import json
 from pathlib import Path
 
 from ..config import ConfigError, TrainConfig, load_yaml
-from .args import Parser, finite_float, nonneg_float, positive_float, positive_int, seed_int
+from .args import (
+    RENDER_MODULES,
+    TRAIN_MODULES,
+    Parser,
+    finite_float,
+    nonneg_float,
+    positive_float,
+    positive_int,
+    require,
+    seed_int,
+)
 
 _metres = finite_float(0.0, False, "a positive distance in metres or 'inf'")
 
@@ -31,6 +41,16 @@ def _size(text: str) -> tuple[int, int]:
     return h, w
 
 
+def _add_data_option(p) -> None:
+    p.add_argument("--data", dest="data_opt", type=Path, nargs="+", default=[], metavar="DIR",
+                   help="the same as the DIR arguments (kept for older scripts)")
+
+
+def _data_dirs(args) -> list[Path]:
+    """The dataset directories of the DIR arguments and ``--data``, in the order given."""
+    return list(args.data) + list(args.data_opt)
+
+
 def _add_device(p) -> None:
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the config's, cpu)")
     p.add_argument("--workers", type=seed_int, default=None, help="DataLoader worker processes (default 0)")
@@ -41,7 +61,8 @@ def add_commands(sub) -> None:
                        description="Train on the train split with corruption-robust sampling, validate on the "
                        "clean val split every epoch, keep OUT/last.pt and OUT/best.pt. Rerun to resume. "
                        "Runs under torchrun for DistributedDataParallel.")
-    t.add_argument("--data", type=Path, nargs="+", required=True, metavar="DIR", help="dataset directories")
+    t.add_argument("data", type=Path, nargs="*", metavar="DIR", help="dataset or campaign directories")
+    _add_data_option(t)
     t.add_argument("--out", type=Path, required=True, help="run directory (checkpoints, summary.json)")
     t.add_argument("--config", type=Path, help="training YAML (TrainConfig keys); flags override it")
     t.add_argument("--fusion", help=f"fusion module: {', '.join(FUSION_NAMES)} (default gat)")
@@ -70,21 +91,28 @@ def add_commands(sub) -> None:
                        description="AbsRel, SqRel, RMSE, RMSE log, delta<1.25 on valid pixels (metres); mIoU, "
                        "pixel accuracy and per-class IoU from a dataset-level confusion matrix; beside the "
                        "constant-depth / majority-class baselines.")
-    e.add_argument("--checkpoint", type=Path, required=True, help="a .pt file from swarmgen train (best.pt)")
-    e.add_argument("--data", type=Path, nargs="+", metavar="DIR", help="datasets (default: the training ones)")
+    e.add_argument("checkpoint", type=Path, nargs="?", metavar="CHECKPOINT",
+                   help="a .pt file from swarmgen train (RUN/best.pt)")
+    e.add_argument("data", type=Path, nargs="*", metavar="DIR", help="datasets (default: the training ones)")
+    e.add_argument("--checkpoint", dest="checkpoint_opt", type=Path, metavar="CHECKPOINT",
+                   help="the same as the CHECKPOINT argument (then every positional argument is a DIR)")
+    _add_data_option(e)
     e.add_argument("--scenario", choices=("none", "partial", "full", "all"), default="all",
                    help="corruption scenario of the test inputs (default all)")
     e.add_argument("--max-batches", type=positive_int, help="evaluate only this many batches")
     e.add_argument("--visualize", type=seed_int, default=0, metavar="N",
                    help="write input / ground truth / prediction sheets of N test frames")
-    e.add_argument("--json", type=Path, help="also write the results to this JSON file")
+    e.add_argument("--out", "--json", dest="json", type=Path, metavar="FILE",
+                   help="also write the results to this JSON file (--json is the same); --visualize sheets go "
+                   "into its directory (default: beside the checkpoint)")
     _add_device(e)
     e.set_defaults(func=cmd_eval)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's experiments")
     rsub = r.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT", parser_class=Parser)
     t1 = rsub.add_parser("table1", help="GAT vs CA at thresholds 12/25/50 (Table I)")
-    t1.add_argument("--data", type=Path, nargs="+", metavar="DIR", help="rendered + corrupted dataset(s)")
+    t1.add_argument("data", type=Path, nargs="*", metavar="DIR", help="rendered + corrupted dataset(s)")
+    _add_data_option(t1)
     t1.add_argument("--out", type=Path, required=True, help="output directory (runs, table1.md, table1.csv)")
     t1.add_argument("--quick", action="store_true", help="tiny dataset and few steps: end to end in minutes on a CPU")
     t1.add_argument("--config", type=Path, help="training YAML for every cell")
@@ -122,11 +150,15 @@ def _check_fusion(cfg: TrainConfig) -> None:
 
 
 def cmd_train(args) -> int:
-    from ..train import train
-
+    data = _data_dirs(args)
+    if not data:
+        raise ConfigError("train: give the dataset directories: swarmgen train DIR [DIR ...] --out RUN")
     cfg = train_config(args)
     _check_fusion(cfg)
-    summary = train(cfg, args.data, args.out)
+    require(*TRAIN_MODULES)
+    from ..train import train
+
+    summary = train(cfg, data, args.out)
     print(f"trained {summary['epochs']} epochs ({summary['steps']} steps) in {summary['total_s']:.1f} s "
           f"({summary['seconds_per_epoch']:.1f} s/epoch; data wait {summary['data_wait_s']:.1f} s, compute "
           f"{summary['compute_s']:.1f} s); best {summary['best']}; checkpoints in {args.out}")
@@ -152,13 +184,20 @@ def format_eval(result: dict) -> str:
 
 
 def cmd_eval(args) -> int:
+    checkpoint, data = args.checkpoint, _data_dirs(args)
+    if args.checkpoint_opt is not None:  # --checkpoint given: the positional arguments are all datasets
+        checkpoint, data = args.checkpoint_opt, ([checkpoint] if checkpoint is not None else []) + data
+    if checkpoint is None:
+        raise ConfigError("eval: give the checkpoint: swarmgen eval RUN/best.pt [DIR ...]")
+    if args.json is not None and not args.json.parent.is_dir():
+        raise ConfigError(f"--out {args.json}: its directory does not exist; create it or choose another path")
+    require(*TRAIN_MODULES, *(("matplotlib",) if args.visualize else ()))
     from ..store.atomic import write_text_atomic
     from ..train import evaluate
 
-    if args.json is not None and not args.json.parent.is_dir():
-        raise ConfigError(f"--json {args.json}: its directory does not exist; create it or choose another path")
-    result = evaluate(args.checkpoint, args.data, args.scenario, device=args.device, workers=args.workers or 0,
-                      max_batches=args.max_batches, visualize=args.visualize)
+    result = evaluate(checkpoint, data or None, args.scenario, device=args.device, workers=args.workers or 0,
+                      max_batches=args.max_batches, visualize=args.visualize,
+                      vis_dir=args.json.parent if args.json is not None else None)
     print(format_eval(result))
     if args.json:
         write_text_atomic(args.json, json.dumps(result, indent=1) + "\n")
@@ -167,11 +206,12 @@ def cmd_eval(args) -> int:
 
 
 def cmd_table1(args) -> int:
+    require(*TRAIN_MODULES, *(RENDER_MODULES if args.quick and not _data_dirs(args) else ()))
     from ..train import reproduce_table1
     from ..train.table import markdown
 
     cfg = train_config(args)
-    rows = reproduce_table1(args.out, args.data, base=cfg, scenario=args.scenario, quick=args.quick,
+    rows = reproduce_table1(args.out, _data_dirs(args) or None, base=cfg, scenario=args.scenario, quick=args.quick,
                             quick_epochs=args.epochs)
     print(markdown(rows))
     return 0
