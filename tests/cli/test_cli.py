@@ -128,3 +128,197 @@ def test_scene_export_gltf_round_trip(tmp_path, capsys):
     names = {c.name for c in scene.classes}
     assert {n.rsplit("_", 1)[0] for n in loaded.geometry} <= names
     assert all(g.visual.uv is not None for g in loaded.geometry.values())
+
+
+# --- missing extras: one line naming the extra, exit 2, nothing written ------------------------
+
+# Runs swarmgen's main() with the listed top-level modules made uninstallable (as in an
+# environment without their extra); argv[1] = comma-separated modules, the rest = swarmgen's.
+BLOCKED = """
+import importlib.abc, sys
+blocked = set(sys.argv[1].split(","))
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in blocked:
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, Block())
+from swarmgen.cli.main import main
+raise SystemExit(main(sys.argv[2:]))
+"""
+CORE = {"numpy", "h5py", "hdf5plugin", "yaml"}
+EVERY_EXTRA = "cv2,tqdm,scipy,torch,torch_geometric,torchvision,blosc,mujoco,OpenGL,trimesh,matplotlib,PIL,pyrender,ray"
+
+
+def run_blocked(modules: str, *argv, cwd=ROOT):
+    return subprocess.run([sys.executable, "-c", BLOCKED, modules, *map(str, argv)], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("modules, argv, line", [
+    ("mujoco", ["render", "--out", "{o}"], "render needs mujoco; install it with pip install 'swarmgen[render]'"),
+    ("OpenGL", ["render", "--out", "{o}"], "render needs OpenGL; install it with pip install 'swarmgen[render]'"),
+    ("pyrender", ["render", "--out", "{o}", "--backend", "pyrender"],
+     "render needs pyrender; install it with pip install 'swarmgen[pyrender]' && pip install --no-deps "
+     "pyrender==0.1.45"),
+    ("trimesh", ["scene", "export", "--out", "{o}/s.glb"],
+     "scene export needs trimesh; install it with pip install 'swarmgen[render]'"),
+    ("cv2", ["corrupt", "{o}", "--types", "mb"], "corrupt needs cv2; install it with pip install 'swarmgen[render]'"),
+    ("torchvision", ["train", "{o}/data", "--out", "{o}"],
+     "train needs torchvision; install it with pip install 'swarmgen[train]'"),
+    ("torch", ["eval", "{o}/best.pt"], "eval needs torch; install it with pip install 'swarmgen[data]'"),
+    ("matplotlib", ["eval", "{o}/best.pt", "--visualize", "2"],
+     "eval needs matplotlib; install it with pip install 'swarmgen[tools]'"),
+    ("trimesh", ["reproduce", "table1", "--quick", "--out", "{o}"],
+     "reproduce table1 needs trimesh; install it with pip install 'swarmgen[render]'"),
+    ("ray", ["campaign", "run", "campaigns/generalisation.yaml", "--out", "{o}", "--executor", "ray"],
+     "campaign run needs ray; install it with pip install 'swarmgen[campaign]'"),
+])
+def test_a_missing_extra_is_one_line_naming_it(tmp_path, modules, argv, line):
+    out = tmp_path / "o"
+    res = run_blocked(modules, *[a.format(o=out) for a in argv])
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert one_line_error(res.stderr) == f"swarmgen: error: {line}"
+    assert not out.exists()
+
+
+def test_the_parser_and_core_commands_need_no_extra(tmp_path):
+    """With every extra's modules missing, --help works (the corruption names say what lists
+    them) and the commands that only read manifests run."""
+    res = run_blocked(EVERY_EXTRA, "corrupt", "--help")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "--severities" in res.stdout and "pip install 'swarmgen[render]'" in " ".join(res.stdout.split())
+    res = run_blocked(EVERY_EXTRA, "campaign", "plan", "campaigns/generalisation.yaml")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "runs" in res.stdout
+
+
+def test_a_missing_core_module_is_a_bug_not_an_install_hint(tmp_path):
+    """Only the extras' modules become the one-line hint; anything else keeps its traceback."""
+    res = run_blocked("h5py", "render", "--out", tmp_path / "o")
+    assert res.returncode == 1 and "Traceback" in res.stderr and "No module named 'h5py'" in res.stderr
+
+
+def test_every_extra_named_exists_in_pyproject():
+    import tomllib
+
+    from swarmgen.cli.main import COMMAND_EXTRAS, MODULE_EXTRAS
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    named = {e for es in MODULE_EXTRAS.values() for e in es} | set(COMMAND_EXTRAS.values())
+    assert named <= set(extras), named - set(extras)
+    # each module's first extra really lists its distribution
+    dist = {"cv2": "opencv-python-headless", "OpenGL": "PyOpenGL", "PIL": "pillow", "freetype": "freetype-py",
+            "yaml": "pyyaml"}
+    for module, (first, *_) in MODULE_EXTRAS.items():
+        if module == "pyrender":  # installed --no-deps beside its extra (see PYRENDER_HINT)
+            continue
+        wanted = dist.get(module, module).lower().replace("_", "-")
+        names = [r.split(";")[0].split("[")[0].split("<")[0].split(">")[0].split("=")[0].strip().lower()
+                 .replace("_", "-") for r in extras[first]]
+        assert wanted in names, f"{module}: not in the [{first}] extra ({names})"
+    core = [r.split(">")[0].split("=")[0].lower() for r in tomllib.loads(
+        (ROOT / "pyproject.toml").read_text())["project"]["dependencies"]]
+    assert {"mujoco", "pyopengl", "trimesh", "matplotlib", "torch"}.isdisjoint(core)
+
+
+# --- conventions: inputs positional, outputs --out --------------------------------------------
+
+def leaf_parsers(parser=None, prefix=()):
+    """(command words, parser) of every runnable subcommand."""
+    import argparse
+
+    from swarmgen.cli.main import build_parser
+
+    parser = parser or build_parser()
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield prefix, parser
+        return
+    for name, p in subs[0].choices.items():
+        yield from leaf_parsers(p, prefix + (name,))
+
+
+def test_inputs_are_positional_and_no_option_but_out_is_required():
+    required = {(" ".join(words), s) for words, p in leaf_parsers() for a in p._actions
+                if a.required and a.option_strings for s in a.option_strings[:1]}
+    assert {r for r in required if r[1] != "--out"} == {("export", "--format")}  # a layout, not an input
+    for words, p in leaf_parsers():
+        positional = [a.metavar or a.dest for a in p._actions if not a.option_strings and a.dest != "help"]
+        assert all(m in ("DIR", "FILE", "CHECKPOINT", "OUT") for m in positional), (words, positional)
+
+
+@pytest.mark.parametrize("words", [("render",), ("scene", "export"), ("preview",), ("plot", "trajectory"),
+                                   ("plot", "graph"), ("plot", "corruptions"), ("video",), ("train",), ("eval",),
+                                   ("reproduce", "table1"), ("campaign", "run")])
+def test_commands_that_write_take_out(words):
+    parsers = dict(leaf_parsers())
+    assert any("--out" in a.option_strings for a in parsers[words]._actions), words
+
+
+def test_severities_is_intensities():
+    from swarmgen.cli.main import build_parser
+
+    p = build_parser()
+    a = p.parse_args(["corrupt", "d", "--severities", "5,1"])
+    b = p.parse_args(["corrupt", "d", "--intensities", "1,5"])
+    assert a.intensities == b.intensities == [1, 5]
+
+
+def test_severities_out_of_range_is_one_line(capsys, tmp_path):
+    rc, err = run_main(capsys, "corrupt", str(tmp_path), "--severities", "0,6")
+    assert rc == 2 and "--severities" in one_line_error(err) and "1..5" in err
+
+
+class Called(Exception):
+    """Raised by the stand-ins below with the arguments they got (main() does not catch it)."""
+
+
+def record(*args, **kwargs):
+    raise Called(args, kwargs)
+
+
+@pytest.mark.parametrize("argv, checkpoint, data", [
+    (["eval", "r/best.pt"], "r/best.pt", []),
+    (["eval", "r/best.pt", "d1", "d2"], "r/best.pt", ["d1", "d2"]),
+    (["eval", "--checkpoint", "r/best.pt", "d1"], "r/best.pt", ["d1"]),           # the older form
+    (["eval", "--checkpoint", "r/best.pt", "--data", "d1", "d2"], "r/best.pt", ["d1", "d2"]),
+])
+def test_eval_takes_the_checkpoint_and_datasets_positionally(monkeypatch, argv, checkpoint, data):
+    import swarmgen.train as train
+
+    monkeypatch.setattr(train, "evaluate", record)
+    with pytest.raises(Called) as e:
+        main(argv)
+    (ck, roots, _), kw = e.value.args
+    assert str(ck) == checkpoint and [str(r) for r in roots or []] == data and kw["vis_dir"] is None
+
+
+@pytest.mark.parametrize("flag", ["--out", "--json"])
+def test_eval_out_is_the_results_file_and_json_its_old_name(monkeypatch, tmp_path, flag):
+    import swarmgen.train as train
+
+    monkeypatch.setattr(train, "evaluate", record)
+    with pytest.raises(Called) as e:
+        main(["eval", "r/best.pt", flag, str(tmp_path / "e.json")])
+    assert e.value.args[1]["vis_dir"] == tmp_path  # --visualize sheets go beside the results
+
+
+@pytest.mark.parametrize("argv, data", [
+    (["train", "d1", "d2", "--out", "o"], ["d1", "d2"]),
+    (["train", "--data", "d1", "d2", "--out", "o"], ["d1", "d2"]),     # the older form
+    (["train", "d1", "--out", "o", "--data", "d2"], ["d1", "d2"]),
+])
+def test_train_takes_the_datasets_positionally(monkeypatch, argv, data):
+    import swarmgen.train as train
+
+    monkeypatch.setattr(train, "train", record)
+    with pytest.raises(Called) as e:
+        main(argv)
+    (_, roots, out), _ = e.value.args
+    assert [str(r) for r in roots] == data and str(out) == "o"
+
+
+def test_train_without_datasets_is_one_line(capsys, tmp_path):
+    rc, err = run_main(capsys, "train", "--out", str(tmp_path / "o"))
+    assert rc == 2 and "swarmgen train DIR" in one_line_error(err)
+    assert not (tmp_path / "o").exists()
