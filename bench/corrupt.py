@@ -1,23 +1,33 @@
 """Corruption speed against imagecorruptions 1.1.2, one thread, 224 x 224, same images.
 
-    .venv/bin/python bench/corrupt.py [--images 20] [--data DIR]
+    .venv/bin/python bench/corrupt.py [--images 20] [--data DIR] [--rounds 3] [--types a,b]
+        [--json PATH]
 
 For every registered corruption that has an imagecorruptions counterpart and every
-intensity 1..5, prints ms per image for swarmgen and for the reference (measured in
-the same run, interleaved, on the same images: views of DIR if given, else
-procedural test images) and the ratio reference / swarmgen.
+intensity 1..5, prints ms per image for swarmgen and for the reference, on the same
+images (views of DIR's first shard spread over frames and drones if given, else
+procedural test images), one OpenCV thread: ``--rounds`` rounds, each timing
+swarmgen then the reference over all images (order alternating per round), median
+per image; and the ratio reference / swarmgen.  The reference is imagecorruptions'
+function on a PIL image; ``mb+sn`` is its motion_blur, cast to uint8, then
+shot_noise.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
 
-from swarmgen.corrupt import apply, names
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchlib import Report, add_common_args, alternating  # noqa: E402
+
+from swarmgen.corrupt import apply, names  # noqa: E402
 
 REFERENCE = {"mb": "motion_blur", "sn": "shot_noise", "defocus_blur": "defocus_blur",
              "brightness": "brightness", "contrast": "contrast", "gaussian_noise": "gaussian_noise",
@@ -49,37 +59,49 @@ def reference_fn(name: str):
     return lambda x, s: fn(Image.fromarray(x), s)
 
 
-def timed(fn, imgs, rounds=3) -> float:
-    per = []
-    for _ in range(rounds):
-        t = time.perf_counter()
-        for x in imgs:
-            fn(x)
-        per.append((time.perf_counter() - t) / len(imgs) * 1000)
-    return statistics.median(per)
+def per_image_ms(fn, imgs) -> float:
+    t = time.perf_counter()
+    for x in imgs:
+        fn(x)
+    return (time.perf_counter() - t) / len(imgs) * 1000
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--images", type=int, default=20)
     ap.add_argument("--data", default=None, help="a swarmgen dataset to take views from")
     ap.add_argument("--types", default=None, help="comma-separated subset")
-    args = ap.parse_args()
+    ap.add_argument("--rounds", type=int, default=3)
+    add_common_args(ap)
+    args = ap.parse_args(argv)
+    rep = Report("corrupt", argv)
     cv2.setNumThreads(1)
     np.float_ = np.float64  # imagecorruptions' fog predates NumPy 2
     imgs = images(args.images, args.data)
     todo = args.types.split(",") if args.types else [n for n in names() if n in REFERENCE or n == "mb+sn"]
-    print(f"{len(imgs)} images 224x224, one thread; ms per image (median of 3 rounds)")
-    print(f"{'type':15s} {'level':>5s} {'swarmgen':>9s} {'reference':>10s} {'ratio':>6s}")
+    rep.print(f"{len(imgs)} images {imgs[0].shape[1]}x{imgs[0].shape[0]} "
+              f"({'views of ' + args.data if args.data else 'procedural'}), one thread; ms per image, "
+              f"median of {args.rounds} interleaved rounds")
+    rows = []
     for name in todo:
         ref = reference_fn(name)
         for level in range(1, 6):
             rng = np.random.default_rng(level)
             np.random.seed(level)
-            ours = timed(lambda x: apply(name, x, level, rng), imgs)
-            theirs = timed(lambda x: ref(x, level), imgs)
-            print(f"{name:15s} {level:5d} {ours:9.2f} {theirs:10.2f} {theirs / ours:6.1f}x", flush=True)
+            fns = {"swarmgen": lambda x: apply(name, x, level, rng), "reference": lambda x: ref(x, level)}
+            ms = {k: [] for k in fns}
+            for k in range(args.rounds):
+                for who in alternating(list(fns), k):
+                    ms[who].append(per_image_ms(fns[who], imgs))
+            ours, theirs = statistics.median(ms["swarmgen"]), statistics.median(ms["reference"])
+            rows.append([name, level, rep.figure(f"{name}.{level}.swarmgen_ms", ours, ".2f"),
+                         rep.figure(f"{name}.{level}.reference_ms", theirs, ".2f"),
+                         rep.figure(f"{name}.{level}.ratio", theirs / ours, ".1f") + "x"])
+    rep.table(["type", "level", "swarmgen ms", "imagecorruptions ms", "ratio"], rows)
+    rep.figure("images", len(imgs))
+    rep.save(args.json)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -4,7 +4,10 @@ Usage::
 
     .venv/bin/python bench/fusion.py [--drones 16 64 256 1024] [--frames 4] [--degree 8]
                                      [--repeats 5] [--model-drones 16 64] [--model-size 64]
-                                     [--device cpu|cuda]
+                                     [--device cpu|cuda] [--quick] [--json PATH]
+
+``--quick`` (what ``make bench`` uses): swarms of at most 256 drones, whole-model step
+at 16 drones only.
 
 For each swarm size N, ``--frames`` frames (the trainer's batch, default 4) of N drones
 at random positions (a 200 m x 200 m square, 40-60 m altitude, random yaw, 45-70 deg
@@ -44,6 +47,9 @@ import torch.nn.functional as F
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+sys.path.insert(0, str(ROOT / "bench"))
+from benchlib import Report, add_common_args, rotated  # noqa: E402
 
 from swarmgen.data.graph import edge_features, radius_graph
 from swarmgen.models import build_model
@@ -160,7 +166,12 @@ def main(argv=None) -> int:
                     help="CPU threads for torch (default 1: on a shared 2-core machine two OpenMP threads "
                          "spin against other processes and run up to 100x slower)")
     ap.add_argument("--seed", type=int, default=0)
+    add_common_args(ap)
     args = ap.parse_args(argv)
+    if args.quick:  # what `make bench` uses
+        args.drones = [n for n in args.drones if n <= 256]
+        args.model_drones = [n for n in args.model_drones if n <= 16]
+    rep = Report("fusion", argv)
     torch.set_num_threads(args.threads)
     if args.device == "cuda" and not torch.cuda.is_available():
         print("--device cuda: no CUDA device visible to torch", file=sys.stderr)
@@ -184,50 +195,57 @@ def main(argv=None) -> int:
             runs[("model ca", n)] = ModelStep("ca", graph, n * args.frames, args.model_size, device, args.seed)
 
     dev = torch.cuda.get_device_name(device) if device.type == "cuda" else f"CPU, {torch.get_num_threads()} threads"
-    print(f"device {dev}; torch {torch.__version__}; {args.frames} frames per batch; "
-          f"1 warm-up + {args.repeats} interleaved repeats, median ms (forward + backward)")
-    for n in sizes:
-        deg, thr = info[n]
-        print(f"  {n:5d} drones: threshold {thr:6.2f} m (median over frames), mean in-degree {deg:.2f}")
+    rep.print(f"device {dev}; torch {torch.__version__}; {args.frames} frames per batch; "
+              f"1 warm-up + {args.repeats} interleaved repeats, median ms (forward + backward)")
     keys = list(runs)
     times: dict[tuple, list[float]] = {k: [] for k in keys}
-    for rep in range(args.repeats + 1):
-        order = keys[rep % len(keys):] + keys[:rep % len(keys)]
-        for key in order:
+    for rep_i in range(args.repeats + 1):
+        for key in rotated(keys, rep_i):
             dt = timed(runs[key], device)
-            if rep > 0:
+            if rep_i > 0:
                 times[key].append(dt * 1000)
-        print(f"  repeat {rep}{' (warm-up)' if rep == 0 else ''} done", flush=True)
+        print(f"  repeat {rep_i}{' (warm-up)' if rep_i == 0 else ''} done", flush=True)
     ms = {k: statistics.median(v) for k, v in times.items()}
 
-    cols = ["gat", "ca"] + ([] if args.no_complete else ["ca complete"])
-    print()
-    print("| drones | frames | threshold (m) | mean degree | gat fusion ms | ca fusion ms | ca/gat |"
-          + ("" if args.no_complete else " ca complete-graph ms |")
-          + f" model step gat ms ({args.model_size}px) | gat share | model step ca ms | ca share |")
-    print("|---" * (12 if not args.no_complete else 11) + "|")
+    header = ["drones", "threshold (m)", "mean degree", "gat fusion ms", "ca fusion ms", "ca/gat"]
+    if not args.no_complete:
+        header.append("ca complete-graph ms")
+    header += [f"model step gat ms ({args.model_size}px)", "gat share", "model step ca ms", "ca share"]
+    rows = []
     for n in sizes:
         deg, thr = info[n]
-        row = f"| {n} | {args.frames} | {thr:.2f} | {deg:.2f} | {ms[('gat', n)]:.2f} | {ms[('ca', n)]:.2f} | " \
-              f"{ms[('ca', n)] / ms[('gat', n)]:.2f} |"
+        row = [n, rep.figure(f"{n}.threshold_m", thr, ".2f"), rep.figure(f"{n}.degree", deg, ".2f"),
+               rep.figure(f"{n}.gat_ms", ms[("gat", n)], ".2f"), rep.figure(f"{n}.ca_ms", ms[("ca", n)], ".2f"),
+               rep.figure(f"{n}.ca_per_gat", ms[("ca", n)] / ms[("gat", n)], ".2f")]
         if not args.no_complete:
-            row += f" {ms[('ca complete', n)]:.2f} |"
+            row.append(rep.figure(f"{n}.ca_complete_ms", ms[("ca complete", n)], ".2f"))
         for name in ("gat", "ca"):
             key = (f"model {name}", n)
             if key in ms:
-                row += f" {ms[key]:.0f} | {100 * ms[(name, n)] / ms[key]:.1f}% |"
+                row += [rep.figure(f"{n}.model_{name}_ms", ms[key], ".0f"),
+                        rep.figure(f"{n}.{name}_share_pct", 100 * ms[(name, n)] / ms[key], ".1f") + " %"]
             else:
-                row += " - | - |"
-        print(row)
-    print()
+                row += ["-", "-"]
+        rows.append(row)
+    rep.print()
+    rep.table(header, rows)
+    rep.print()
+    cols = ["gat", "ca"] + ([] if args.no_complete else ["ca complete"])
     for col in cols:
         per = {n: ms[(col, n)] for n in sizes}
-        print(f"growth {col:12s} fusion: {growth(sizes, per)}")
+        rep.print(f"growth {col:12s} fusion: {growth(sizes, per)}")
     for name in ("gat", "ca"):
         per = {n: ms[(f"model {name}", n)] for n in sizes if (f"model {name}", n) in ms}
         if len(per) > 1:
-            print(f"growth model step {name:3s}: {growth(sorted(per), per)}")
-    print("(x4 per 4x drones = linear in swarm size, x16 = quadratic; 'share' = fusion alone / whole model step)")
+            rep.print(f"growth model step {name:3s}: {growth(sorted(per), per)}")
+    rep.print("(x4 per 4x drones = linear in swarm size, x16 = quadratic; 'share' = fusion alone / whole model step)")
+    for col in cols:
+        for a, b in itertools.pairwise(sizes):
+            if b == 4 * a:
+                rep.figure(f"growth.{col.replace(' ', '_')}.{a}_{b}", ms[(col, b)] / ms[(col, a)], ".2f")
+    rep.figure("frames", args.frames)
+    rep.figure("repeats", args.repeats)
+    rep.save(args.json)
     return 0
 
 

@@ -3,21 +3,26 @@
 Usage::
 
     .venv/bin/python bench/loader.py [--data DIR] [--samples 200] [--rounds 3] [--workers 0 1 2]
+        [--quick] [--json PATH]
+
+(``--repeat N`` is the same as ``--rounds N``.)
 
 ``--data`` defaults to ``data/nh16`` when it exists; otherwise a 16-drone 224 x 224
 dataset of ``--frames`` (100) frames is rendered into a temporary directory first
 (``swarmgen render`` in a subprocess; deleted at the end).
 
 Measured, for the same fixed list of ``--samples`` frames (a seeded shuffle of the
-dataset's frames, cycled if it has fewer; every measurement reads the same frames):
+dataset's frames, cycled if it has fewer; every measurement reads the same frames in
+the same order; the loaders get the list as their ``sampler``):
 
 * ``raw``: one process opens the shard files with h5py and reads
   ``rgb``, ``depth`` and ``segmentation`` of each frame (``f[name][local]``: HDF5
   chunk read + filter decode, nothing else);
 * ``decode``: the loader's floor: the same arrays decoded by ``swarmgen.data.reader.
   ViewReader`` (compressed chunk bytes -> c-blosc -> a reused buffer), nothing else;
-* ``loader``: ``SwarmLoader(SwarmDataset(..., split="all", modalities=("rgb", "depth",
-  "segmentation")), batch_size=4)`` (graph built, radius 25 m) with ``num_workers``
+* ``loader``: ``SwarmLoader(SwarmDataset(root, split="all", modalities=("rgb", "depth",
+  "segmentation"), dtype=...), batch_size=4, sampler=frames)`` (graph built with the
+  default radius) with ``num_workers``
   0, 1, 2 (persistent workers), for ``dtype="float"`` (normalised float32 images) and
   ``dtype="uint8"`` (normalise on the device); plus PyG's own ``DataLoader`` over the
   same dataset (it re-collates the samples) for comparison;
@@ -28,8 +33,10 @@ dataset's frames, cycled if it has fewer; every measurement reads the same frame
 Round 0 warms the page cache and the workers and is discarded; then ``--rounds``
 rounds run every measurement once, in an order rotated each round (interleaved, so
 machine noise hits all alike).  The table gives the median samples/s (one sample =
-one frame of all drones), images/s (samples x drones) and raw/loader = raw rate /
-loader rate (1.0 = no overhead over reading the bytes).
+one frame of all drones), images/s (samples x drones), raw/loader = raw rate /
+loader rate (1.0 = no overhead over h5py reading the same bytes) and decode/loader =
+decode-floor rate / loader rate (1.0 = the loader does nothing but decode chunks).
+``--quick`` (what ``make bench`` uses): workers 0 and 2 only.
 """
 
 from __future__ import annotations
@@ -55,6 +62,9 @@ import torch  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+sys.path.insert(0, str(ROOT / "bench"))
+from benchlib import Report, add_common_args, rotated  # noqa: E402
 
 from swarmgen.data import SwarmDataset, SwarmLoader  # noqa: E402
 from swarmgen.data.reader import ViewReader  # noqa: E402
@@ -134,9 +144,12 @@ class Decode(Raw):
 class Loader:
     def __init__(self, root: Path, frames: list[int], dtype: str, workers: int, batch_size: int,
                  kind: str = "swarm", step_ms: float = 0.0):
-        self.ds = SwarmDataset(root, split="all", frames=frames, modalities=MODALITIES, dtype=dtype)
+        self.ds = SwarmDataset(root, split="all", modalities=MODALITIES, dtype=dtype)
+        n = load_manifest(root).n_frames
+        if len(self.ds) != n:
+            raise SystemExit(f"{root}: split='all' has {len(self.ds)} samples, the manifest {n} frames")
         cls = SwarmLoader if kind == "swarm" else torch_geometric.loader.DataLoader
-        self.loader = cls(self.ds, batch_size=batch_size, shuffle=False, num_workers=workers,
+        self.loader = cls(self.ds, batch_size=batch_size, sampler=list(frames), num_workers=workers,
                           persistent_workers=workers > 0)
         self.n_drones = len(self.ds.drones)
         self.step = step_ms / 1000.0
@@ -157,11 +170,15 @@ def main(argv=None) -> int:
     ap.add_argument("--data", type=Path, default=None, help="dataset directory (default data/nh16 or render one)")
     ap.add_argument("--frames", type=int, default=100, help="frames to render when no dataset is given")
     ap.add_argument("--samples", type=int, default=200, help="samples per measurement (>= 200 recommended)")
-    ap.add_argument("--rounds", type=int, default=3, help="timed interleaved rounds (median reported)")
+    ap.add_argument("--rounds", "--repeat", type=int, default=3, help="timed interleaved rounds (median reported)")
     ap.add_argument("--workers", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--batch-size", type=int, default=4)
     ap.add_argument("--step-ms", type=float, default=25.0, help="simulated training step per batch (0 = skip)")
+    add_common_args(ap)
     args = ap.parse_args(argv)
+    if args.quick:
+        args.workers = [w for w in args.workers if w != 1] or [0]
+    rep = Report("loader", argv)
 
     root, tmp = ensure_data(args)
     try:
@@ -171,12 +188,12 @@ def main(argv=None) -> int:
         cam = cfg["trajectory"]["camera"]
         stored = sum(r["bytes"] for r in m.shards.values()) / m.n_frames
         decoded = m.n_drones * cam["height"] * cam["width"] * (3 + 4 + 1)
-        print(f"data {root}: {m.n_drones} drones, {cam['width']}x{cam['height']}, {m.n_frames} frames, "
-              f"compression {cfg['render'].get('compression', '?')}; {stored / 1e6:.2f} MB/frame on disk, "
-              f"{decoded / 1e6:.2f} MB/frame of rgb+depth+segmentation decoded")
-        print(f"{os.cpu_count()} CPUs, torch {torch.__version__} ({torch.get_num_threads()} threads), "
-              f"{args.samples} samples per measurement, batch {args.batch_size}, "
-              f"1 warm-up + {args.rounds} interleaved rounds", flush=True)
+        rep.print(f"data {root}: {m.n_drones} drones, {cam['width']}x{cam['height']}, {m.n_frames} frames, "
+                  f"compression {cfg['render'].get('compression', '?')}; {stored / 1e6:.2f} MB/frame on disk, "
+                  f"{decoded / 1e6:.2f} MB/frame of rgb+depth+segmentation decoded")
+        rep.print(f"{os.cpu_count()} CPUs, torch {torch.__version__} ({torch.get_num_threads()} threads), "
+                  f"{args.samples} samples per measurement, batch {args.batch_size}, "
+                  f"1 warm-up + {args.rounds} interleaved rounds")
 
         runs: dict[tuple, object] = {("raw", "-", "-"): Raw(root), ("decode", "-", "-"): Decode(root)}
         for dtype in ("float", "uint8"):
@@ -190,7 +207,7 @@ def main(argv=None) -> int:
         times: dict[tuple, list[float]] = {k: [] for k in runs}
         keys = list(runs)
         for rnd in range(args.rounds + 1):
-            order = keys[rnd % len(keys):] + keys[:rnd % len(keys)]
+            order = rotated(keys, rnd)
             for key in order:
                 t0 = time.perf_counter()
                 n, _ = runs[key].run(frames)
@@ -203,22 +220,31 @@ def main(argv=None) -> int:
         runs[("decode", "-", "-")].close()
 
         rate = {k: statistics.median(v) for k, v in times.items()}
-        raw = rate[("raw", "-", "-")]
-        print()
-        print("| path | dtype | workers | samples/s | images/s | raw/loader | min..max samples/s |")
-        print("|---|---|---|---|---|---|---|")
+        raw, floor = rate[("raw", "-", "-")], rate[("decode", "-", "-")]
+        rows = []
         for key in keys:
             what = {"raw": "raw h5py read (rgb+depth+seg), 1 process",
                     "decode": "chunk decode only (ViewReader), 1 process",
                     "loader": "SwarmDataset + SwarmLoader",
                     "pyg": "SwarmDataset + torch_geometric DataLoader",
                     "step": f"SwarmLoader, consumer busy {args.step_ms:g} ms/batch"}[key[0]]
+            name = "_".join(str(k) for k in key if k != "-")
             lo, hi = min(times[key]), max(times[key])
-            print(f"| {what} | {key[1]} | {key[2]} | {rate[key]:.1f} | {rate[key] * m.n_drones:.0f} | "
-                  f"{raw / rate[key]:.2f} | {lo:.1f}..{hi:.1f} |")
+            rows.append([what, key[1], key[2], rep.figure(f"{name}.samples_s", rate[key], ".1f"),
+                         rep.figure(f"{name}.images_s", rate[key] * m.n_drones, ".0f"),
+                         rep.figure(f"{name}.raw_per", raw / rate[key], ".2f"),
+                         rep.figure(f"{name}.decode_per", floor / rate[key], ".2f"),
+                         f"{lo:.1f}..{hi:.1f}"])
+        rep.print()
+        rep.table(["path", "dtype", "workers", "samples/s", "images/s", "raw/loader", "decode/loader",
+                   "min..max samples/s"], rows)
         if args.step_ms > 0:
-            print(f"\n(busy-consumer rows: the ceiling is {args.batch_size} / {args.step_ms:g} ms = "
-                  f"{args.batch_size / args.step_ms * 1000:.0f} samples/s, reached only if loading overlaps the step)")
+            rep.print(f"\n(busy-consumer rows: the ceiling is {args.batch_size} / {args.step_ms:g} ms = "
+                      f"{rep.figure('step_ceiling', args.batch_size / args.step_ms * 1000, '.0f')} samples/s, "
+                      "reached only if loading overlaps the step)")
+        rep.figure("samples", args.samples)
+        rep.figure("rounds", args.rounds)
+        rep.save(args.json)
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)

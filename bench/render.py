@@ -1,80 +1,140 @@
-"""Render speed: whole pipeline vs renderer vs raw rasteriser, side by side.
+"""Render speed: raw rasteriser vs View records vs render job, for shadow and MSAA settings.
 
-    .venv/bin/python bench/render.py [--views 320] [--frames 40] [--workers 2]
+    .venv/bin/python bench/render.py [--views 240] [--frames 100] [--workers 2]
+        [--configs baked:0 off:0 map:0 baked:4] [--rounds 3] [--quick] [--json PATH]
 
-Prints views/s at 224x224 on the default scene (all three modalities) for
-  raw     the GL calls only (both passes + read-back), MuJoCo backend
-  view    complete View records (raw + id/depth decoding)
-  job-1   `render_dataset` with 1 worker, shards written (scene build included)
-  job-N   the same with N workers
-and the ratios raw/view and raw/job-1 (pipeline overhead; 1.0 = none).  Raw and view
-are interleaved in rounds so machine noise hits both alike.
+Default scene (seed 0), default flight, 224 x 224, MuJoCo backend (the product's
+default).  One MuJoCo renderer per ``shadows:msaa`` configuration, all live in one
+process; ``--views`` poses spread evenly over the flight are split into ``--rounds``
+chunks, and each round measures every configuration on the same chunk (order
+rotated each round, so machine noise hits all alike; medians printed):
+
+* ``raw``  ``Renderer.draw`` per view: camera pose, both GL passes (RGB; ids +
+  depth) and their read-back, no decoding (``benchlib.draw_rate``; the same
+  definition as ``bench/render_backends.py``);
+* ``view`` ``Renderer.render``: raw + decoding into a View (ids -> labels, depth).
+
+Then, for the first configuration, ``render_dataset`` of 16 drones x ``--frames``
+frames into a temporary directory, shards written (blosc):
+
+* ``job, 1 worker``: in this process; its scene is already built (not timed), its
+  renderer is created inside the timing;
+* ``job, N workers``: N fresh (spawned) processes, each building its own scene and
+  renderer inside the timing.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from swarmgen.config import DatasetConfig, RenderConfig, rng_for
-from swarmgen.flight import plan_flight
-from swarmgen.pipeline.render import _scene, render_dataset
-from swarmgen.render import make_renderer
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchlib import Report, add_common_args, draw_rate, render_rate, rotated  # noqa: E402
+
+from swarmgen.config import DatasetConfig, RenderConfig, rng_for  # noqa: E402
+from swarmgen.flight import plan_flight  # noqa: E402
+from swarmgen.pipeline.render import render_dataset  # noqa: E402
+from swarmgen.render import make_renderer  # noqa: E402
+from swarmgen.scene import build_scene  # noqa: E402
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--views", type=int, default=320)
-    ap.add_argument("--frames", type=int, default=40, help="frames of the job benchmark (16 drones)")
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--views", type=int, default=240, help="views per configuration (split into rounds)")
+    ap.add_argument("--frames", type=int, default=100, help="frames of the job benchmark (16 drones)")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--shadows", default="baked")
+    ap.add_argument("--configs", nargs="+", default=["baked:0", "off:0", "map:0", "baked:4"],
+                    help="shadows:msaa pairs; the first is the one the jobs use")
     ap.add_argument("--gl", default="auto")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--msaa", type=int, default=0)
-    args = ap.parse_args()
+    add_common_args(ap)
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.views, args.frames = min(args.views, 150), min(args.frames, 50)
+    rep = Report("render", argv)
+    configs = []
+    for c in args.configs:
+        shadows, _, msaa = c.partition(":")
+        configs.append((shadows, int(msaa or 0)))
 
-    cfg = DatasetConfig(render=RenderConfig(shadows=args.shadows, gl=args.gl, msaa=args.msaa))
-    scene = _scene(cfg)
-    plan = plan_flight(cfg.trajectory, rng_for(cfg.seed, "flight"))
+    base = DatasetConfig()
+    default = RenderConfig()
+    t = time.perf_counter()
+    scene = build_scene(base.scene, rng_for(base.scene_seed, "scene"))
+    t_scene = time.perf_counter() - t
+    plan = plan_flight(base.trajectory, rng_for(base.seed, "flight"))
     poses = plan.world_from_camera.reshape(-1, 4, 4)
-    pick = np.linspace(0, len(poses) - 1, args.views).astype(int)
-    r = make_renderer("mujoco", scene, cfg.trajectory.camera, args.shadows, args.gl, args.msaa)
-    r.render(poses[0])
-    rates = {"raw": [], "view": []}
+    pick = poses[np.linspace(0, len(poses) - 1, args.views).astype(int)]
+    camera = base.trajectory.camera
+
+    renderers = {}
+    for shadows, msaa in configs:
+        r = make_renderer(default.backend, scene, camera, shadows, args.gl, msaa)
+        for T in pick[:3]:  # warm-up: shaders, textures, shadow map
+            r.render(T)
+        renderers[shadows, msaa] = r
+    rates = {(c, kind): [] for c in configs for kind in ("raw", "view")}
     per = max(1, args.views // args.rounds)
     for k in range(args.rounds):
         chunk = pick[k * per:(k + 1) * per]
-        for name, fn in (("raw", r.draw), ("view", r.render)):
-            t = time.perf_counter()
-            for i in chunk:
-                fn(poses[i])
-            rates[name].append(len(chunk) / (time.perf_counter() - t))
-    r.close()
-    raw, view = statistics.median(rates["raw"]), statistics.median(rates["view"])
+        for c in rotated(configs, k):
+            rates[c, "raw"].append(draw_rate(renderers[c], chunk))
+            rates[c, "view"].append(render_rate(renderers[c], chunk))
+    for r in renderers.values():
+        r.close()
+    med = {key: statistics.median(v) for key, v in rates.items()}
 
-    import os
-    platform = os.environ.get("SWARMGEN_GL")
+    first = configs[0]
     job = {}
     for w in (1, args.workers):
-        jcfg = dataclasses.replace(cfg, trajectory=dataclasses.replace(cfg.trajectory, frames=args.frames),
-                                   render=dataclasses.replace(cfg.render, frames_per_shard=max(1, args.frames // 4)))
-        with tempfile.TemporaryDirectory() as tmp:
-            s = render_dataset(jcfg, tmp, workers=w, progress=False)
-            job[w] = s.views_per_second
-    print(f"scene: {len(scene.parts)} parts, {scene.n_triangles} triangles; 224x224; shadows={args.shadows}; "
-          f"gl={platform}; msaa={args.msaa}")
-    print(f"raw rasteriser      {raw:7.1f} views/s")
-    print(f"View records        {view:7.1f} views/s   (raw/view = {raw / view:.2f})")
-    print(f"job, 1 worker       {job[1]:7.1f} views/s   (raw/job = {raw / job[1]:.2f}, scene build included)")
-    print(f"job, {args.workers} workers      {job[args.workers]:7.1f} views/s")
-    full = 16 * 1400 / job[args.workers]
-    print(f"=> 16 x 1400 dataset at {args.workers} workers: ~{full / 60:.1f} min")
+        cfg = dataclasses.replace(
+            base, trajectory=dataclasses.replace(base.trajectory, frames=args.frames),
+            render=dataclasses.replace(default, shadows=first[0], msaa=first[1], gl=args.gl,
+                                       frames_per_shard=max(1, args.frames // 4)))
+        with tempfile.TemporaryDirectory(prefix="swarmgen-bench-render-") as tmp:
+            job[w] = render_dataset(cfg, tmp, workers=w, progress=False)
+
+    rep.print(f"scene: {len(scene.parts)} parts, {scene.n_triangles} triangles (built in {t_scene:.1f} s); "
+              f"{camera.width}x{camera.height}; backend {default.backend}; gl={os.environ.get('SWARMGEN_GL')}; "
+              f"{len(pick)} views per configuration in {args.rounds} interleaved rounds (median)")
+    rows = []
+    for c in configs:
+        key = f"{c[0]}_msaa{c[1]}"
+        raw = rep.figure(f"{key}.raw", med[c, "raw"], ".1f")
+        view = rep.figure(f"{key}.view", med[c, "view"], ".1f")
+        ratio = rep.figure(f"{key}.raw_per_view", med[c, "raw"] / med[c, "view"], ".2f")
+        rel = rep.figure(f"{key}.raw_vs_first", med[c, "raw"] / med[first, "raw"], ".2f")
+        rounds = " / ".join(f"{x:.1f}" for x in rates[c, "raw"])
+        rows.append([c[0], c[1], raw, view, ratio, rel, rounds])
+    rep.print()
+    rep.table(["shadows", "msaa", "raw views/s", "View views/s", "raw/view",
+               f"raw rate / {first[0]}, msaa {first[1]}", "raw per round"], rows)
+    raw0 = med[first, "raw"]
+    rep.print()
+    jrows = []
+    for w in (1, args.workers):
+        s = job[w]
+        rate = rep.figure(f"job{w}.rate", s.views_per_second, ".1f")
+        ratio = rep.figure(f"job{w}.raw_per_job", raw0 / s.views_per_second, ".2f")
+        what = ("1 worker, in this process (scene prebuilt)" if w == 1
+                else f"{w} workers, spawned (each builds its scene)")
+        jrows.append([what, rep.figure(f"job{w}.views", s.views, ","),
+                      rep.figure(f"job{w}.seconds", s.seconds, ".1f"), rate, ratio])
+    rep.table([f"render_dataset, {first[0]}, msaa {first[1]}", "views", "seconds", "views/s",
+               "raw/job"], jrows)
+    rep.figure("views", len(pick))
+    rep.figure("scene_seconds", t_scene, ".1f")
+    rep.save(args.json)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

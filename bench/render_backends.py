@@ -1,15 +1,19 @@
 """Render speed of the two backends, MuJoCo and pyrender, side by side.
 
-    .venv/bin/python bench/render_backends.py [--views 200] [--width 224 --height 224]
-        [--shadows baked|map|off] [--gl auto|egl|osmesa] [--msaa 4] [--rounds 3]
+    .venv/bin/python bench/render_backends.py [--views 200] [--size 224]
+        [--shadows baked|map|off] [--gl auto|egl|osmesa] [--msaa 0] [--rounds 3]
+        [--quick] [--json PATH]
 
-Default scene and default flight (poses spread evenly over all frames and drones).
-For each backend prints views/s of
-  view   complete View records (rgb + depth + segmentation + instance), ``render``
-  raw    the rasteriser calls only, both passes with read-back:
-         MuJoCo  : mjr_setBuffer + mjr_render + mjr_readPixels (mjv_updateScene untimed)
-         pyrender: the two pyrender ``Renderer.render`` calls (camera pose untimed)
-and the ratio pyrender / mujoco.  Both renderers stay live in one process; the
+Defaults are the product's (``RenderConfig()``: baked shadows, msaa 0, gl auto),
+default scene and flight (poses spread evenly over all frames and drones).  For each
+backend prints views/s of
+
+* ``raw``  ``Renderer.draw`` per view: camera pose, both GL passes and their
+  read-back, no decoding (``benchlib.draw_rate``: the same definition as
+  ``bench/render.py``);
+* ``view`` complete View records (rgb + depth + segmentation + instance), ``render``;
+
+and the ratios pyrender / MuJoCo.  Both renderers stay live in one process; the
 backends are interleaved in rounds (order alternating) so machine noise hits both
 alike, and the medians over rounds are printed.
 """
@@ -19,61 +23,41 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from swarmgen.config import CameraConfig, DatasetConfig, rng_for
-from swarmgen.flight import plan_flight
-from swarmgen.render import make_renderer
-from swarmgen.scene import build_scene
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchlib import Report, add_common_args, alternating, draw_rate, render_rate  # noqa: E402
+
+from swarmgen.config import CameraConfig, DatasetConfig, RenderConfig, rng_for  # noqa: E402
+from swarmgen.flight import plan_flight  # noqa: E402
+from swarmgen.render import make_renderer  # noqa: E402
+from swarmgen.scene import build_scene  # noqa: E402
 
 BACKENDS = ("mujoco", "pyrender")
 
 
-def _mujoco_raw(r, T: np.ndarray) -> float:
-    """Seconds of MuJoCo's GL calls for one view (mirrors ``MujocoRenderer.draw``)."""
-    mj, m, d = r._mj, r.model, r.data
-    d.cam_xpos[0] = T[:3, 3]
-    d.cam_xmat[0] = (T[:3, :3] @ np.diag([1.0, -1.0, -1.0])).ravel()
-    r._gl.make_current()
-    mj.mjv_updateScene(m, d, r._opt, None, r._cam, mj.mjtCatBit.mjCAT_ALL, r._scn)
-    flags = r._scn.flags
-    t = time.perf_counter()
-    for seg, ctx, idc, depth in ((0, r._ctx_rgb, r._rgb, None), (1, r._ctx_seg, r._idc, r._depth)):
-        flags[mj.mjtRndFlag.mjRND_SEGMENT] = seg
-        flags[mj.mjtRndFlag.mjRND_IDCOLOR] = seg
-        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, ctx)
-        mj.mjr_render(r._rect, r._scn, ctx)
-        mj.mjr_readPixels(idc, depth, r._rect, ctx)
-    return time.perf_counter() - t
-
-
-def _pyrender_raw(r, T: np.ndarray) -> float:
-    """Seconds of the two pyrender ``Renderer.render`` calls for one view."""
-    r.set_pose(T)
-    t = time.perf_counter()
-    r.raw_passes()
-    return time.perf_counter() - t
-
-
-RAW = {"mujoco": _mujoco_raw, "pyrender": _pyrender_raw}
-
-
-def main() -> None:
+def main(argv=None) -> int:
+    default = RenderConfig()
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--width", type=int, default=224)
-    ap.add_argument("--height", type=int, default=224)
+    ap.add_argument("--size", type=int, default=224, help="image width = height, pixels")
     ap.add_argument("--views", type=int, default=200)
-    ap.add_argument("--shadows", default="baked", choices=("baked", "map", "off"))
-    ap.add_argument("--gl", default="auto", choices=("auto", "egl", "osmesa"))
-    ap.add_argument("--msaa", type=int, default=4)
+    ap.add_argument("--shadows", default=default.shadows, choices=("baked", "map", "off"))
+    ap.add_argument("--gl", default=default.gl, choices=("auto", "egl", "osmesa"))
+    ap.add_argument("--msaa", type=int, default=default.msaa)
     ap.add_argument("--rounds", type=int, default=3)
-    args = ap.parse_args()
+    add_common_args(ap)
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.views = min(args.views, 120)
+    rep = Report("render_backends", argv)
 
     cfg = DatasetConfig()
-    camera = CameraConfig(width=args.width, height=args.height, fov=cfg.trajectory.camera.fov,
-                          near=cfg.trajectory.camera.near, far=cfg.trajectory.camera.far)
+    c0 = cfg.trajectory.camera
+    camera = CameraConfig(width=args.size, height=args.size, fov=c0.fov, near=c0.near, far=c0.far)
     t = time.perf_counter()
     scene = build_scene(cfg.scene, rng_for(cfg.scene_seed, "scene"))
     t_scene = time.perf_counter() - t
@@ -94,30 +78,32 @@ def main() -> None:
     per = max(1, args.views // args.rounds)
     for k in range(args.rounds):
         chunk = pick[k * per:(k + 1) * per]
-        for name in (BACKENDS if k % 2 == 0 else BACKENDS[::-1]):
-            r = renderers[name]
-            t = time.perf_counter()
-            for T in chunk:
-                r.render(T)
-            rates[name, "view"].append(len(chunk) / (time.perf_counter() - t))
-            spent = sum(RAW[name](r, T) for T in chunk)
-            rates[name, "raw"].append(len(chunk) / spent)
+        for name in alternating(BACKENDS, k):
+            rates[name, "raw"].append(draw_rate(renderers[name], chunk))
+            rates[name, "view"].append(render_rate(renderers[name], chunk))
     for name in ("pyrender", "mujoco"):  # pyrender first: MuJoCo's close frees in the current context
         renderers[name].close()
 
     med = {key: statistics.median(v) for key, v in rates.items()}
-    print(f"scene: {len(scene.parts)} parts, {scene.n_triangles} triangles (built in {t_scene:.1f} s); "
-          f"{args.width}x{args.height}; shadows={args.shadows}; msaa={args.msaa}; "
-          f"gl={os.environ.get('SWARMGEN_GL')}; {args.views} views in {args.rounds} rounds; "
-          f"{os.cpu_count()} CPUs")
-    print("setup: " + ", ".join(f"{n} {t_init[n]:.1f} s" for n in BACKENDS))
-    print(f"{'':10s}{'view/s':>10s}{'raw/s':>10s}   rounds (view)")
+    rep.print(f"scene: {len(scene.parts)} parts, {scene.n_triangles} triangles (built in {t_scene:.1f} s); "
+              f"{args.size}x{args.size}; shadows={args.shadows}; msaa={args.msaa}; "
+              f"gl={os.environ.get('SWARMGEN_GL')}; {per * args.rounds} views in {args.rounds} interleaved "
+              f"rounds (median); {os.cpu_count()} CPUs")
+    rep.print("renderer setup: " + ", ".join(f"{n} {t_init[n]:.1f} s" for n in BACKENDS))
+    rep.print()
+    rows = []
     for name in BACKENDS:
-        rounds = " ".join(f"{x:.1f}" for x in rates[name, "view"])
-        print(f"{name:10s}{med[name, 'view']:10.1f}{med[name, 'raw']:10.1f}   {rounds}")
-    print(f"{'ratio':10s}{med['pyrender', 'view'] / med['mujoco', 'view']:10.2f}"
-          f"{med['pyrender', 'raw'] / med['mujoco', 'raw']:10.2f}   (pyrender / mujoco)")
+        rows.append([name, rep.figure(f"{name}.raw", med[name, "raw"], ".1f"),
+                     rep.figure(f"{name}.view", med[name, "view"], ".1f"),
+                     " / ".join(f"{x:.1f}" for x in rates[name, "view"])])
+    rows.append(["pyrender / mujoco",
+                 rep.figure("ratio.raw", med["pyrender", "raw"] / med["mujoco", "raw"], ".2f"),
+                 rep.figure("ratio.view", med["pyrender", "view"] / med["mujoco", "view"], ".2f"), ""])
+    rep.table(["backend", "raw views/s", "View views/s", "View views/s per round"], rows)
+    rep.figure("views", per * args.rounds)
+    rep.save(args.json)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -2,9 +2,10 @@
 
 Usage::
 
-    .venv/bin/python bench/storage.py data/demo/shard-00000.h5 [--rounds 3] [--tmp DIR]
+    .venv/bin/python bench/storage.py data/demo/shard-00000.h5 [--frames 10] [--rounds 3]
+        [--tmp DIR] [--json PATH]
 
-Re-encodes the shard's arrays with each compression (none, lzf, gzip, blosc) into a
+Re-encodes the shard's arrays (its first ``--frames`` frames; default all) with each compression (none, lzf, gzip, blosc) into a
 temporary directory and prints, per compression, the median over ``--rounds``
 interleaved rounds (the order rotates each round) of:
 
@@ -20,12 +21,15 @@ Needs only ``swarmgen.store`` (and numpy, h5py, hdf5plugin).
 from __future__ import annotations
 
 import argparse
-import sys
+import dataclasses
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchlib import Report, add_common_args, rotated  # noqa: E402
 
 from swarmgen.store import COMPRESSIONS, ShardReader, read_shard, write_shard  # noqa: E402
 from swarmgen.store.shard import SCHEMA  # noqa: E402
@@ -59,19 +63,24 @@ def main(argv=None) -> int:
     ap.add_argument("shard", type=Path, help="a swarmgen shard (.h5)")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved repetitions (median reported)")
     ap.add_argument("--tmp", type=Path, default=None, help="directory for the re-encoded files")
+    ap.add_argument("--frames", type=int, default=None, help="use the shard's first N frames (default all)")
+    add_common_args(ap)
     args = ap.parse_args(argv)
+    rep = Report("storage", argv)
 
-    data = read_shard(args.shard)
+    data = read_shard(args.shard, frames=None if args.frames is None else slice(0, args.frames))
+    start = int(data.attrs["frame_start"])
+    data = dataclasses.replace(data, attrs={**data.attrs, "frame_stop": start + data.n_frames})
     raw = data.nbytes
     F, N = data.n_frames, data.n_drones
     H, W = data.image_size
-    print(f"{args.shard}: {F} frames x {N} drones x {H}x{W}, {raw / 1e6:.1f} MB uncompressed, "
-          f"{args.rounds} rounds (median)")
+    rep.print(f"{args.shard}: {rep.figure('frames', F)} frames x {N} drones x {H}x{W}, all modalities, "
+              f"{rep.figure('raw_mb', raw / 1e6, '.1f')} MB uncompressed, {args.rounds} interleaved rounds (median); "
+              "reads from the page cache")
     results: dict[str, list[dict]] = {c: [] for c in COMPRESSIONS}
     with tempfile.TemporaryDirectory(dir=args.tmp, prefix="swarmgen-bench-") as tmp:
         for rnd in range(args.rounds):
-            k = rnd % len(COMPRESSIONS)
-            for comp in COMPRESSIONS[k:] + COMPRESSIONS[:k]:
+            for comp in rotated(list(COMPRESSIONS), rnd):
                 res = bench_one(data, Path(tmp) / f"{comp}.h5", comp)
                 if rnd == 0:
                     check_equal(data, res.pop("frames"), comp)
@@ -80,12 +89,15 @@ def main(argv=None) -> int:
 
     med = {c: {k: statistics.median(r[k] for r in rs) for k in ("bytes", "write", "read")} for c, rs in results.items()}
     base = med["none"]["bytes"]
-    header = f"{'compression':<12}{'bytes':>14}{'ratio':>8}{'write MB/s':>12}{'read MB/s':>12}{'ms/frame':>10}"
-    print(header)
-    print("-" * len(header))
+    rows = []
     for c, m in med.items():
-        print(f"{c:<12}{int(m['bytes']):>14,}{base / m['bytes']:>8.2f}{raw / m['write'] / 1e6:>12.1f}"
-              f"{raw / m['read'] / 1e6:>12.1f}{m['read'] / F * 1e3:>10.2f}")
+        rows.append([c, rep.figure(f"{c}.bytes", int(m["bytes"]), ","),
+                     rep.figure(f"{c}.ratio", base / m["bytes"], ".2f"),
+                     rep.figure(f"{c}.write_mbs", raw / m["write"] / 1e6, ".0f"),
+                     rep.figure(f"{c}.read_mbs", raw / m["read"] / 1e6, ".0f"),
+                     rep.figure(f"{c}.ms_frame", m["read"] / F * 1e3, ".1f")])
+    rep.table(["compression", "bytes", "ratio", "write MB/s", "read MB/s", f"ms per {N}-drone frame"], rows)
+    rep.save(args.json)
     return 0
 
 
