@@ -79,12 +79,14 @@ class AirSimOptions:
         v = self.sky_depth
         if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or v < 0 or 0 < v < far:
             raise SwarmgenError(f"--sky-depth {v!r}: must be 0 (no hit), inf, or at least the camera's far plane "
-                                f"({far:g} m) so that no surface has that depth, e.g. {HALF_FLOAT_MAX:g} (AirSim's half-float ceiling)")
+                                f"({far:g} m) so that no surface has that depth, e.g. {HALF_FLOAT_MAX:g} "
+                                "(AirSim's half-float ceiling)")
 
     def changed(self) -> dict:
         """The options that differ from the defaults (what the export marker records)."""
         default = AirSimOptions()
-        return {f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) != getattr(default, f.name)}
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if getattr(self, f.name) != getattr(default, f.name)}
 
 
 def vehicle(drone: int, first_index: int = 0) -> str:
