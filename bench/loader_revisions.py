@@ -1,0 +1,85 @@
+"""The loader's batch path at two git revisions, interleaved in one run (a ratio).
+
+    .venv/bin/python bench/loader_revisions.py DATASET --base c6daa72 [--rounds 5] [--batches 12]
+
+Checks out ``--base`` into a temporary git worktree, then alternates rounds of the same
+measurement between that tree and the working tree (each round a fresh process, so
+both pay the same warm-up): ``SwarmDataset(DATASET, split="all", ...)`` through the
+keyword API both revisions share, ``__getitems__`` of batches of 4 frames in a fixed
+order, ``num_workers=0``.  Prints seconds per batch (median of rounds) per mode and
+the ratio new / base.  Used for the reader + transforms refactor (docs/benchmarks.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+# run inside each tree: prints {mode: seconds per batch}
+INNER = r"""
+import json, sys, time
+import numpy as np
+import torch_geometric.loader  # noqa: F401
+from swarmgen.data import SwarmDataset
+root, batches, bs = sys.argv[1], int(sys.argv[2]), 4
+modes = {"uint8 (trainer)": dict(dtype="uint8"), "float": dict(), "uint8 112x112": dict(dtype="uint8", size=(112, 112))}
+out = {}
+for name, kw in modes.items():
+    ds = SwarmDataset(root, split="all", **kw)
+    order = np.random.default_rng(0).permutation(len(ds))
+    ds.__getitems__(list(order[:bs]))  # open files, warm caches
+    t = time.perf_counter()
+    for b in range(batches):
+        idx = [int(i) for i in order[(b * bs) % len(ds):][:bs]]
+        if len(idx) < bs:
+            idx = [int(i) for i in order[:bs]]
+        ds.__getitems__(idx)
+    out[name] = (time.perf_counter() - t) / batches
+print(json.dumps(out))
+"""
+
+
+def run(tree: Path, dataset: str, batches: int) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    res = subprocess.run([sys.executable, "-c", INNER, dataset, str(batches)], cwd=tree, env=env,
+                         capture_output=True, text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("dataset")
+    ap.add_argument("--base", required=True, help="git revision to compare the working tree with")
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--batches", type=int, default=12)
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Path(tmp) / "base"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(base), a.base],
+                       check=True, capture_output=True)
+        try:
+            times = {"base": [], "new": []}
+            for r in range(a.rounds):  # interleaved: base, new, base, new, ...
+                for name, tree in (("base", base), ("new", REPO)):
+                    times[name].append(run(tree, a.dataset, a.batches))
+                print(f"round {r + 1}/{a.rounds} done", file=sys.stderr)
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(base)], capture_output=True)
+    print(f"loader __getitems__, batches of 4 frames, {a.dataset}, {a.rounds} interleaved rounds x {a.batches} batches")
+    print(f"{'mode':<18} {'base ' + a.base[:10]:>18} {'working tree':>14} {'new / base':>11}")
+    for mode in times["base"][0]:
+        b = statistics.median(t[mode] for t in times["base"])
+        n = statistics.median(t[mode] for t in times["new"])
+        print(f"{mode:<18} {b * 1e3:>15.1f} ms {n * 1e3:>11.1f} ms {n / b:>11.3f}")
+
+
+if __name__ == "__main__":
+    main()
