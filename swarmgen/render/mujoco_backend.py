@@ -7,10 +7,17 @@ collisions off.  Each view takes two passes sharing one
 1. RGB through a multisampled context (anti-aliased colour);
 2. segmentation (``mjRND_SEGMENT | mjRND_IDCOLOR``: flat colour = scene-geom index)
    through a context with multisampling OFF, reading colour and depth together, so
-   ids are never blended at borders and depth is sampled at the pixel centre.
+   ids are never blended at borders and depth is sampled at the pixel centre;
+   :func:`.decode.decode_ids` maps colours to parts (unknown codes: nothing hit).
 
-Depth is read with ``mjDEPTH_ZEROFAR`` (reversed-z, best precision far away) and
-converted to metres: z = near * far / (d * (far - near) + near).
+Depth is read with ``mjDEPTH_ZEROFAR`` (reversed z: near -> 1, far -> 0) and converted
+to metres: z = near * far / (d * (far - near) + near).  MuJoCo's offscreen depth buffer
+is 32-bit float (``GL_FRAMEBUFFER_ATTACHMENT_COMPONENT_TYPE`` = ``GL_FLOAT``, 32 bits,
+queried on both contexts here), and the read-back values are not on a 2^-24 grid, so
+reversed z is rasterised, not just remapped on read: float steps shrink with d, so the
+depth step is ~2^-24 * z (0.01 mm at 200 m) at every distance.  (pyrender's buffer is
+24-bit fixed point, where reversed z would gain nothing: steps of z^2 / (near * 2^24),
+5 mm at 200 m with near = 0.5 m; see :mod:`.pyrender_backend`.)
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import numpy as np
 
 from ..config import CameraConfig
 from ..scene import Scene
+from .decode import decode_ids, focal_length
 from .gl import preload_bundled_llvm
 from .view import View, make_view
 
@@ -72,7 +80,7 @@ def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa
                              dir=(-scene.sun_direction).tolist(), castshadow=shadows == "map",
                              diffuse=[sun.intensity] * 3, ambient=[sun.ambient] * 3,
                              specular=[0, 0, 0])
-    vfov = 2 * np.degrees(np.arctan(camera.height / 2 / _focal(camera)))
+    vfov = 2 * np.degrees(np.arctan(camera.height / 2 / focal_length(camera)))
     spec.worldbody.add_camera(name="cam", fovy=vfov)
     return spec.compile()
 
@@ -86,10 +94,6 @@ def draw_order(scene: Scene) -> np.ndarray:
     """
     top = np.array([p.vertices[:, 2].max() for p in scene.parts])
     return np.argsort(-top, kind="stable")
-
-
-def _focal(camera: CameraConfig) -> float:
-    return camera.width / 2 / np.tan(np.radians(camera.fov) / 2)
 
 
 class MujocoRenderer:
@@ -128,8 +132,9 @@ class MujocoRenderer:
         self._lut = None
 
     def _scene_lut(self) -> np.ndarray:
-        """Scene-geom index -> part index (-1 for non-part geoms); the scene is static,
-        so the order of ``scn.geoms`` is the same every frame."""
+        """Id code (scene-geom index + 1; 0 = background) -> part index, -1 for the
+        background and non-part geoms; the scene is static, so the order of
+        ``scn.geoms`` is the same every frame."""
         mj = self._mj
         scn = self._scn
         lut = np.full(scn.ngeom + 1, -1, np.int64)
@@ -169,9 +174,7 @@ class MujocoRenderer:
 
     def _decode(self) -> View:
         c = self.camera
-        idc = self._idc[::-1].astype(np.int64)  # GL rows are bottom-first
-        code = idc[..., 0] | (idc[..., 1] << 8) | (idc[..., 2] << 16)  # 0 = background
-        part = self._lut[np.minimum(code, len(self._lut) - 1)]
+        part = decode_ids(self._idc[::-1], self._lut)  # GL rows are bottom-first
         dz = self._depth[::-1]
         depth = c.near * c.far / (dz * (c.far - c.near) + c.near)
         return make_view(self._rgb[::-1].copy(), part, depth, c.far, self._instance_of_part, self._class_of_part)

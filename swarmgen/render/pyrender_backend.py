@@ -12,7 +12,8 @@ pyrender ``Renderer`` bound to one GL context (EGL or OSMesa, whichever
 2. ids: the id mesh (per-vertex colour = part index + 1 in 24-bit RGB) drawn with
    ``RenderFlags.FLAT`` (no lighting, no textures) straight into the single-sample
    framebuffer, reading colour and depth together, so ids are never blended at
-   borders and depth is sampled at the pixel centre.
+   borders and depth is sampled at the pixel centre; :func:`.decode.decode_ids`
+   turns the colours back into part indices (unknown codes: nothing hit).
 
 Faces are wound counter-clockwise seen from outside (the scene convention), so back
 faces are culled in both passes (nearly halves the shading work; same pixels).
@@ -58,6 +59,7 @@ import numpy as np
 
 from ..config import CameraConfig
 from ..scene import Scene
+from .decode import decode_ids, focal_length, id_colors
 from .gl import preload_bundled_llvm
 from .view import View, make_view
 
@@ -103,10 +105,6 @@ def _import_pyrender():
     return pyrender
 
 
-def _focal(camera: CameraConfig) -> float:
-    return camera.width / 2 / np.tan(np.radians(camera.fov) / 2)
-
-
 def sun_lighting(sun, sun_direction: np.ndarray) -> tuple[float, float]:
     """pyrender (ambient, directional intensity) matching MuJoCo's brightness.
 
@@ -142,14 +140,6 @@ def _merge(parts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     faces = np.concatenate([p.faces.astype(np.int64) + o for p, o in zip(parts, offsets)])
     uv = np.concatenate([p.uv for p in parts]).astype(np.float64)
     return vertices, faces, uv
-
-
-def id_colors(n_vertices_per_part) -> np.ndarray:
-    """(V, 4) uint8 per-vertex RGBA: (part index + 1) in 24-bit little-endian RGB."""
-    code = np.repeat(np.arange(1, len(n_vertices_per_part) + 1, dtype=np.int64),
-                     n_vertices_per_part)
-    return np.stack([code & 255, (code >> 8) & 255, (code >> 16) & 255,
-                     np.full_like(code, 255)], axis=1).astype(np.uint8)
 
 
 def build_pyrender_scene(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
@@ -192,7 +182,7 @@ def build_pyrender_scene(scene: Scene, camera: CameraConfig, shadows: str = "bak
     sun = pyrender.DirectionalLight(color=np.ones(3), intensity=intensity)
     prs.add(sun, pose=_look_along(scene.sun_direction), name="sun")
     c = camera
-    f = _focal(c)
+    f = focal_length(c)
     # pyrender's principal point is in pixel units with pixel centres at i + 0.5
     # (top-left origin after its row flip); OpenCV's cx = (W - 1) / 2 is W / 2 there
     cam = pyrender.IntrinsicsCamera(fx=f, fy=f, cx=c.width / 2.0, cy=c.height / 2.0,
@@ -361,6 +351,7 @@ class PyrenderRenderer:
         self._gl_from_cv = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV -> OpenGL camera axes
         self._class_of_part = np.array([p.class_id for p in scene.parts], np.uint8)
         self._instance_of_part = np.array([p.instance_id for p in scene.parts], np.uint16)
+        self._part_of_code = np.arange(-1, len(scene.parts))  # code = part index + 1 (id_colors)
         self._rgb = self._idc = self._dz = None
 
     def set_pose(self, world_from_camera: np.ndarray) -> None:
@@ -395,10 +386,8 @@ class PyrenderRenderer:
 
     def _decode(self) -> View:
         c = self.camera
-        idc = self._idc[::-1].astype(np.int64)  # GL rows are bottom-first
-        code = idc[..., 0] | (idc[..., 1] << 8) | (idc[..., 2] << 16)  # 0 = background
-        dz = self._dz[::-1]
-        part = np.where((dz < 1.0) & (code <= len(self._class_of_part)), code - 1, -1)
+        dz = self._dz[::-1]  # GL rows are bottom-first
+        part = np.where(dz < 1.0, decode_ids(self._idc[::-1], self._part_of_code), -1)
         ndc = 2.0 * dz.astype(np.float64) - 1.0
         depth = 2.0 * c.near * c.far / (c.far + c.near - ndc * (c.far - c.near))
         return make_view(self._rgb[::-1].copy(), part, depth, c.far, self._instance_of_part, self._class_of_part)

@@ -26,11 +26,13 @@ ROOT = Path(__file__).resolve().parents[2]
 BACKENDS = ("mujoco", "pyrender")
 CAM = CameraConfig(width=96, height=96)
 
-# Depth tolerance: both backends read a 24-bit depth buffer; one step of it is
-# dz ~ z^2 / (near * 2^24), i.e. 0.3 mm at 50 m and 5 mm at 200 m, and float32
-# vertices / matrices add ~1e-5 relative.  1 cm + 0.1 % of depth is >= 10x that
-# out to ~300 m yet catches a half-pixel shift of the principal point (a ground
-# pixel's depth changes by several % per pixel in these oblique views).
+# Depth tolerance: pyrender reads a 24-bit fixed-point depth buffer, one step of
+# which is dz ~ z^2 / (near * 2^24), i.e. 0.3 mm at 50 m and 5 mm at 200 m; MuJoCo
+# rasterises reversed z into a 32-bit float buffer (~2^-24 * z, far finer; see
+# swarmgen.render.mujoco_backend), and float32 vertices / matrices add ~1e-5
+# relative to both.  1 cm + 0.1 % of depth is >= 10x the coarser (pyrender's) out to
+# ~300 m yet catches a half-pixel shift of the principal point (a ground pixel's
+# depth changes by several % per pixel in these oblique views).
 ABS_TOL, REL_TOL = 0.01, 1e-3
 
 
