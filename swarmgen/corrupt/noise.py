@@ -3,10 +3,12 @@
 Shot noise is ``Poisson(x * c) / c`` on intensities x in [0, 1] (c = 60, 25, 12, 5, 3
 per severity).  An 8-bit image has only 256 distinct rates per severity, so the
 sampler inverts each rate's cumulative distribution (float64, from SciPy) with a
-guide table: U ~ Uniform[0, 1) picks a starting count from a 1024-bucket table and a
-few vectorised steps finish the search.  This is inverse-transform sampling, exact up
-to float64 rounding of the CDF; it only uses a different (seeded) uniform stream
-than NumPy's Poisson sampler, so the statistics are Poisson's, not an approximation.
+guide table: U ~ Uniform[0, 1) picks a starting count from a 4096-bucket table
+(:data:`_BUCKETS` per pixel value) and a few vectorised steps finish the search.
+This is inverse-transform sampling, exact up to float64 rounding of the CDF; it only
+uses a different (seeded) uniform stream than NumPy's Poisson sampler, so the
+statistics are Poisson's, not an approximation.  Output pixels are rounded,
+rint(min(k / c, 1) * 255), where imagecorruptions truncates (``np.uint8``).
 """
 
 from __future__ import annotations

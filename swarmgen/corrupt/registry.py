@@ -7,6 +7,12 @@ A corruption is a function ``fn(image, severity, rng) -> (corrupted, params)``:
 - returns (H, W, 3) uint8 (rounded, clipped) and a dict of the parameters actually
   drawn (float values, e.g. ``{"angle": 12.5}``), stored next to the images.
 
+Rounding: every corruption rounds its float result to the nearest integer
+(:func:`to_uint8`, or OpenCV's ``convertScaleAbs``, which rounds the same way), where
+``imagecorruptions.corrupt`` truncates with ``np.uint8``; at equal float results ours
+are therefore 0 or 1 higher, half a grey level on average (the reference's
+truncation darkens every image by that much).
+
 Registered names are what ``swarmgen corrupt --types`` accepts; composite names
 (``mb+sn``) apply their parts in order with one generator.
 """

@@ -31,7 +31,7 @@ Reading needs only h5py (plus ``import hdf5plugin`` for blosc-compressed shards)
         meta = dict(f.attrs)                       # format_version, seed, frame_start, ...
         classes = json.loads(f.attrs["classes"])   # [{"id": 0, "name": ..., "color": ...}]
         K = f["intrinsics"][()]                    # (3,3)
-        for i in range(f["rgb"].shape[0]):         # one chunk read per modality and frame
+        for i in range(f["rgb"].shape[0]):         # frame i: N chunk reads (one per view) per modality
             rgb, depth = f["rgb"][i], f["depth"][i]           # (N,H,W,3) u8, (N,H,W) f32 m
             seg, inst = f["segmentation"][i], f["instance"][i]
             T = f["world_from_camera"][i]          # (N,4,4)
@@ -195,10 +195,12 @@ def _filter_kwargs(compression: str) -> dict:
     raise ValueError(f"compression {compression!r} is not one of {', '.join(COMPRESSIONS)}")
 
 
-def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "lzf") -> Path:
+def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "blosc") -> Path:
     """Write ``data`` to ``path`` atomically (appears only when complete); return the path.
 
-    ``compression`` is one of :data:`COMPRESSIONS`.  All four image modalities are
+    ``compression`` is one of :data:`COMPRESSIONS`; the default, ``blosc``, is the one of
+    ``RenderConfig.compression`` (``swarmgen render --compression``) and of
+    :func:`~swarmgen.store.variant.write_variant`.  All four image modalities are
     required and ``attrs["frame_stop"] - attrs["frame_start"]`` must equal F >= 1.
     """
     path = Path(path)

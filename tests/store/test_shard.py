@@ -76,6 +76,17 @@ def test_round_trip_bit_for_bit(tmp_path, compression):
         assert isinstance(f.attrs["config"], str)
 
 
+def test_default_compression_is_the_render_default(tmp_path):
+    """write_shard without ``compression`` writes what ``swarmgen render`` writes."""
+    from swarmgen.config import RenderConfig
+
+    default = write_shard(tmp_path / "a.h5", make_data())
+    product = write_shard(tmp_path / "b.h5", make_data(), RenderConfig().compression)
+    with h5py.File(default) as f, h5py.File(product) as g:
+        for name in IMAGE_MODALITIES:
+            assert f[name]._filters == g[name]._filters, name
+
+
 def test_plain_h5py_reader_from_docstring(tmp_path):
     data = make_data()
     path = write_shard(tmp_path / "s.h5", data, compression="gzip")
