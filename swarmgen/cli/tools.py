@@ -118,9 +118,11 @@ def add_commands(sub) -> None:
     e = sub.add_parser("export", help="write the dataset in another layout (AirSim recording, plain PNG/NPY)",
                        description="Export into OUT: `airsim` = the AirSim recording layout (Drone{i}/"
                        "airsim_rec.txt, images, corrupt_* folders; NED poses), `png` = plain per-view PNG/NPY "
-                       "files. OUT must be empty or a previous export of the same dataset (then it resumes).")
+                       "files. --out must be empty or a previous export of the same dataset (then it resumes).")
     _dir(e)
-    e.add_argument("out", type=Path, metavar="OUT", help="output directory")
+    e.add_argument("--out", type=Path, dest="out_dir", metavar="OUT",
+                   help="output directory (required; the older `export DIR OUT` form still works)")
+    e.add_argument("old_out", type=Path, nargs="?", metavar="OUT", help=argparse.SUPPRESS)
     e.add_argument("--format", required=True, choices=tuple(FORMATS), help="output layout")
     a = e.add_argument_group("airsim options", "the defaults give the layout of the paper's data, which its loader "
                              "reads; see docs/export.md for AirSim's own conventions")
@@ -196,8 +198,14 @@ def cmd_verify(args) -> int:
 
 
 def cmd_export(args) -> int:
+    from ..config import SwarmgenError
     from ..tools.export import export_dataset
 
+    if args.out_dir is not None and args.old_out is not None:
+        raise SwarmgenError(f"export: two output directories ({args.old_out} and --out {args.out_dir}); give only --out")
+    args.out = args.out_dir if args.out_dir is not None else args.old_out
+    if args.out is None:
+        raise SwarmgenError("export: give the output directory with --out OUT")
     if args.out.resolve() == args.dir.resolve() or args.dir.resolve() in args.out.resolve().parents:
         from ..config import SwarmgenError
 

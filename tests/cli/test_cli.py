@@ -247,7 +247,7 @@ def test_inputs_are_positional_and_no_option_but_out_is_required():
         assert all(m in ("DIR", "FILE", "CHECKPOINT", "OUT") for m in positional), (words, positional)
 
 
-@pytest.mark.parametrize("words", [("render",), ("scene", "export"), ("preview",), ("plot", "trajectory"),
+@pytest.mark.parametrize("words", [("render",), ("scene", "export"), ("export",), ("preview",), ("plot", "trajectory"),
                                    ("plot", "graph"), ("plot", "corruptions"), ("video",), ("train",), ("eval",),
                                    ("reproduce", "table1"), ("campaign", "run")])
 def test_commands_that_write_take_out(words):
@@ -322,3 +322,15 @@ def test_train_without_datasets_is_one_line(capsys, tmp_path):
     rc, err = run_main(capsys, "train", "--out", str(tmp_path / "o"))
     assert rc == 2 and "swarmgen train DIR" in one_line_error(err)
     assert not (tmp_path / "o").exists()
+
+
+def test_export_takes_out_and_refuses_two_or_no_outputs(capsys, tmp_path):
+    p = __import__("swarmgen.cli.main", fromlist=["build_parser"]).build_parser()
+    a = p.parse_args(["export", "d", "--format", "png", "--out", "o"])
+    assert str(a.out_dir) == "o" and a.old_out is None
+    rc, err = run_main(capsys, "export", str(tmp_path), str(tmp_path / "b"), "--format", "png", "--out",
+                       str(tmp_path / "a"))
+    assert rc == 2 and "give only --out" in one_line_error(err)
+    rc, err = run_main(capsys, "export", str(tmp_path), "--format", "png")
+    assert rc == 2 and "--out OUT" in one_line_error(err)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -72,7 +72,7 @@ def test_verify_exit_status(fresh_copy, capsys):
 
 
 def test_export_command(dataset, tmp_path, capsys):
-    rc, out, _ = run(capsys, "export", dataset, "--format", "png", tmp_path / "o", "--no-progress")
+    rc, out, _ = run(capsys, "export", dataset, "--format", "png", "--out", tmp_path / "o", "--no-progress")
     assert rc == 0 and out.startswith(f"wrote {tmp_path / 'o'} (png):")
     rc, out, _ = run(capsys, "export", dataset, tmp_path / "o", "--format", "png", "--no-progress")
     assert rc == 0 and "nothing to do" in out
