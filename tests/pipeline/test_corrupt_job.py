@@ -69,7 +69,7 @@ def test_rerun_completes_only_what_is_missing_and_workers_do_not_matter(dataset,
 
 @pytest.mark.parametrize("argv,expect", [
     (["--types", "mb,blur"], "unknown corruption 'blur'"),
-    (["--intensities", "1,6"], "intensities must be in 1..5"),
+    (["--intensities", "1,6"], "must be in 1..5"),  # "intensities (severities) ..." since --severities
     (["--intensities", "x"], "expected comma-separated integers"),
 ])
 def test_bad_input_exits_2_and_writes_nothing(dataset, tmp_path, capsys, argv, expect):
