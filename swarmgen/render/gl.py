@@ -139,6 +139,11 @@ def configure(requested: str = "auto") -> str:
     call or by the ``SWARMGEN_GL`` variable a parent exported) is reused.
     First calls :func:`preload_bundled_llvm` (nothing here has loaded GL yet).
     """
+    import importlib.util
+
+    for module in ("mujoco", "OpenGL"):  # a missing Python package, not missing Mesa: say which
+        if importlib.util.find_spec(module) is None:
+            raise ModuleNotFoundError(f"No module named {module!r}", name=module)
     preload_bundled_llvm()
     current = os.environ.get("SWARMGEN_GL")
     if current and requested in ("auto", current):

@@ -34,10 +34,6 @@ def quick_dataset(out: Path, log: Callable[[str], None] = print) -> Path:
     """Render (or resume) the tiny quick-mode dataset into ``out``."""
     from ..config import CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig
     from ..config import TrajectoryConfig
-    # PyG (through torch._dynamo) loads triton's LLVM, which segfaults once Mesa's llvmpipe
-    # has run in this process: import it before rendering, as swarmgen.data does
-    import torch_geometric  # noqa: F401
-
     from ..pipeline.corrupt import corrupt_dataset
     from ..pipeline.render import render_dataset
 

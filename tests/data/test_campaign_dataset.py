@@ -6,7 +6,6 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import torch_geometric  # noqa: F401  (before anything renders: see test_dataset.py)
 import numpy as np
 import pytest
 import torch

@@ -15,9 +15,6 @@ import h5py
 import numpy as np
 import pytest
 import torch
-# Import PyG (and through it torch._dynamo / triton) before anything renders: loading
-# triton after Mesa's llvmpipe is in the process (any in-process render) segfaults.
-import torch_geometric.loader  # noqa: F401
 from torch_geometric.loader import DataLoader
 
 from swarmgen.config import (

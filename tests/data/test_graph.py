@@ -12,8 +12,6 @@ import numpy as np
 import pytest
 import torch
 from scipy.spatial.transform import Rotation
-# PyG (and through it triton) is imported up front: loading triton after a render put
-# Mesa's llvmpipe in the process segfaults (see test_dataset.py).
 from torch_geometric.data import Batch, Data
 from torch_geometric.loader import DataLoader
 

@@ -12,7 +12,6 @@ import cv2
 import numpy as np
 import pytest
 import torch
-import torch_geometric.loader  # noqa: F401  (see test_dataset.py)
 from torch_geometric.data import Batch
 
 from swarmgen.config import ConfigError

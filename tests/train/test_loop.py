@@ -11,8 +11,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-# PyG (triton) before anything renders in this process (see tests/data/test_dataset.py)
-import torch_geometric  # noqa: F401
 import numpy as np
 import pytest
 import torch
@@ -237,8 +235,9 @@ def test_cuda_training_with_and_without_amp(tiny, tmp_path, amp):
 
 
 def test_quick_table1_end_to_end_in_a_fresh_process(tmp_path):
-    """Renders its tiny dataset and trains all six cells in one process (a render before
-    PyG is imported used to segfault here), writing the table."""
+    """Renders its tiny dataset and trains all six cells in one process, writing the
+    table (a render before importing PyG segfaulted until swarmgen.render.gl preloaded
+    triton's LLVM; tests/test_import_order.py)."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "swarmgen.cli.main", "reproduce", "table1", "--quick", "--epochs", "1",
            "--out", str(tmp_path / "t")]
