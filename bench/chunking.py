@@ -23,7 +23,7 @@ import h5py
 import hdf5plugin
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.append(str(Path(__file__).resolve().parent))
 from benchlib import Report, add_common_args  # noqa: E402
 
 NAMES = ("rgb", "depth", "segmentation")

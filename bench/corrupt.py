@@ -24,7 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.append(str(Path(__file__).resolve().parent))
 from benchlib import Report, add_common_args, alternating  # noqa: E402
 
 from swarmgen.corrupt import apply, names  # noqa: E402

@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.append(str(Path(__file__).resolve().parent))
 from benchlib import Report, add_common_args  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -48,7 +48,7 @@ import torch.nn.functional as F
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-sys.path.insert(0, str(ROOT / "bench"))
+sys.path.append(str(ROOT / "bench"))
 from benchlib import Report, add_common_args, rotated  # noqa: E402
 
 from swarmgen.data.graph import edge_features, radius_graph

@@ -1,7 +1,7 @@
 """Render speed: raw rasteriser vs View records vs render job, for shadow and MSAA settings.
 
     .venv/bin/python bench/render.py [--views 240] [--frames 100] [--workers 2]
-        [--configs baked:0 off:0 map:0 baked:4] [--rounds 3] [--quick] [--json PATH]
+        [--configs baked:0 off:0 map:0 baked:4] [--rounds 5] [--quick] [--json PATH]
 
 Default scene (seed 0), default flight, 224 x 224, MuJoCo backend (the product's
 default).  One MuJoCo renderer per ``shadows:msaa`` configuration, all live in one
@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.append(str(Path(__file__).resolve().parent))
 from benchlib import Report, add_common_args, draw_rate, render_rate, rotated  # noqa: E402
 
 from swarmgen.config import DatasetConfig, RenderConfig, rng_for  # noqa: E402
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     ap.add_argument("--configs", nargs="+", default=["baked:0", "off:0", "map:0", "baked:4"],
                     help="shadows:msaa pairs; the first is the one the jobs use")
     ap.add_argument("--gl", default="auto")
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=5)
     add_common_args(ap)
     args = ap.parse_args(argv)
     if args.quick:

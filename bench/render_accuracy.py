@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.append(str(Path(__file__).resolve().parent))
 from benchlib import Report, add_common_args  # noqa: E402
 
 BACKENDS = ("mujoco", "pyrender")
@@ -196,14 +196,17 @@ def main(argv=None) -> int:
             name,
             rep.figure(f"{name}.depth_within_tol_pct", 100 * float(np.mean(err[interior] <= tol[interior])),
                        ".3f"),
+            rep.figure(f"{name}.depth_outside_px", int(np.sum(err[interior] > tol[interior])), ","),
             rep.figure(f"{name}.depth_median_err_mm", 1000 * float(np.median(err[interior])), ".3f"),
             rep.figure(f"{name}.depth_p99_err_mm", 1000 * float(np.quantile(err[interior], 0.99)), ".2f"),
             rep.figure(f"{name}.hit_agree_pct", 100 * float(np.mean((depth > 0) == hit)), ".3f"),
             rep.figure(f"{name}.class_agree_pct", 100 * float(np.mean(seg[hit] == truth["class_id"][hit])), ".3f"),
+            rep.figure(f"{name}.class_differ_px", int(np.sum(seg[hit] != truth["class_id"][hit])), ","),
         ])
     rep.print()
-    rep.table(["backend", "depth within 1 cm + 0.1 % (% of interior px)", "median depth error (mm)",
-               "99th pct depth error (mm)", "hit / miss agree (% of px)", "class id agree (% of hit px)"], rows)
+    rep.table(["backend", "depth within 1 cm + 0.1 % (% of interior px)", "interior px outside",
+               "median depth error (mm)", "99th pct depth error (mm)", "hit / miss agree (% of px)",
+               "class id agree (% of hit px)", "hit px with another class"], rows)
     (da, sa), (db, sb) = stacks["mujoco"], stacks["pyrender"]
     both = (da > 0) & (db > 0)
     dtol = ABS_TOL + REL_TOL * np.maximum(da, db)

@@ -1,7 +1,7 @@
 """Render speed of the two backends, MuJoCo and pyrender, side by side.
 
     .venv/bin/python bench/render_backends.py [--views 200] [--size 224]
-        [--shadows baked|map|off] [--gl auto|egl|osmesa] [--msaa 0] [--rounds 3]
+        [--shadows baked|map|off] [--gl auto|egl|osmesa] [--msaa 0] [--rounds 5]
         [--quick] [--json PATH]
 
 Defaults are the product's (``RenderConfig()``: baked shadows, msaa 0, gl auto),
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.append(str(Path(__file__).resolve().parent))
 from benchlib import Report, add_common_args, alternating, draw_rate, render_rate  # noqa: E402
 
 from swarmgen.config import CameraConfig, DatasetConfig, RenderConfig, rng_for  # noqa: E402
@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     ap.add_argument("--shadows", default=default.shadows, choices=("baked", "map", "off"))
     ap.add_argument("--gl", default=default.gl, choices=("auto", "egl", "osmesa"))
     ap.add_argument("--msaa", type=int, default=default.msaa)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=5)
     add_common_args(ap)
     args = ap.parse_args(argv)
     if args.quick:

@@ -28,7 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.append(str(Path(__file__).resolve().parent))
 from benchlib import Report, add_common_args, rotated  # noqa: E402
 
 from swarmgen.store import COMPRESSIONS, ShardReader, read_shard, write_shard  # noqa: E402
