@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .base import require
+from .traffic import TrafficConfig
 
 
 @dataclass(frozen=True)
@@ -88,8 +89,12 @@ class SceneConfig:
     classes: tuple[ClassSpec, ...] = DEFAULT_CLASSES
     sun: SunConfig = field(default_factory=SunConfig)
     ground_texture_resolution: float = 0.25
+    #: road traffic; YAML ``traffic: moving`` is short for ``traffic: {mode: moving}``
+    traffic: TrafficConfig | str = field(default_factory=TrafficConfig)
 
     def __post_init__(self):
+        if isinstance(self.traffic, str):
+            object.__setattr__(self, "traffic", TrafficConfig(mode=self.traffic))
         require(self.seed is None or 0 <= self.seed < 2**63, f"seed: must be null or an integer >= 0, got {self.seed}")
         require(self.generator.isidentifier(), f"generator: {self.generator!r} is not a generator name")
         ids = [c.id for c in self.classes]
