@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .base import require
+from .conditions import DEFAULT_CONDITIONS, ConditionSpec, condition_table, visibility_ok
 from .traffic import TrafficConfig
 
 
@@ -32,7 +33,11 @@ DEFAULT_CLASSES = (
 
 @dataclass(frozen=True)
 class SunConfig:
-    """Directional sun: azimuth (degrees clockwise from north = +y) and elevation."""
+    """Directional sun: azimuth (degrees clockwise from north = +y) and elevation.
+
+    The ``sun:`` key of scene files from before conditions existed: it sets the sun of
+    the ``clear_noon`` condition (its defaults are clear_noon's); other conditions have
+    their own sun (:class:`~swarmgen.config.conditions.ConditionSpec`)."""
 
     azimuth: float = 135.0
     elevation: float = 50.0
@@ -89,6 +94,14 @@ class SceneConfig:
     classes: tuple[ClassSpec, ...] = DEFAULT_CLASSES
     sun: SunConfig = field(default_factory=SunConfig)
     ground_texture_resolution: float = 0.25
+    # conditions (docs/conditions.md): the table is the built-in one with ``conditions``
+    # entries added or replacing by name; ``condition`` picks one; the overrides below
+    # (null = the condition's own) change the picked one, e.g. for campaign sweeps
+    condition: str = "clear_noon"
+    conditions: tuple[ConditionSpec, ...] = ()
+    visibility: float | str | None = None
+    sun_azimuth: float | None = None
+    sun_elevation: float | None = None
     #: road traffic; YAML ``traffic: moving`` is short for ``traffic: {mode: moving}``
     traffic: TrafficConfig | str = field(default_factory=TrafficConfig)
 
@@ -107,6 +120,51 @@ class SceneConfig:
             require(False, f"classes: missing class {missing[0]!r}; the generator needs {sorted(need)}")
         require(0.05 <= self.ground_texture_resolution <= 2.0,
                 "ground_texture_resolution: metres per texel must be in [0.05, 2]")
+        if isinstance(self.visibility, float) and self.visibility == float("inf"):
+            object.__setattr__(self, "visibility", "inf")  # configs stay valid JSON
+        self.condition_spec()  # validates the table, the name and the overrides
+
+    def condition_table(self) -> dict[str, ConditionSpec]:
+        """Name -> :class:`ConditionSpec` of this scene (built-in table, ``sun`` applied to
+        clear_noon, then the ``conditions`` entries)."""
+        from dataclasses import replace
+
+        defaults = list(DEFAULT_CONDITIONS)
+        if self.sun != SunConfig():
+            require(all(c.name != "clear_noon" for c in self.conditions),
+                    "sun: clear_noon is also given under conditions; set its sun in one place")
+            s = self.sun
+            defaults[0] = replace(defaults[0], sun_azimuth=s.azimuth % 360.0, sun_elevation=s.elevation,
+                                  sun_intensity=s.intensity, ambient=s.ambient)
+        return condition_table(defaults, self.conditions)
+
+    def without_condition(self) -> "SceneConfig":
+        """This spec with the light (``sun`` and every condition field) at the defaults: the
+        same geometry and albedo, lit by clear_noon (``scene.lighting.relight`` re-lights it)."""
+        from dataclasses import replace
+
+        return replace(self, sun=SunConfig(), condition="clear_noon", conditions=(), visibility=None,
+                       sun_azimuth=None, sun_elevation=None)
+
+    def condition_spec(self) -> ConditionSpec:
+        """The condition this scene is rendered under, with the overrides applied."""
+        from dataclasses import replace
+
+        table = self.condition_table()
+        require(self.condition in table, f"condition: unknown {self.condition!r}; valid: {', '.join(table)}")
+        spec = table[self.condition]
+        over = {}
+        if self.visibility is not None:
+            require(visibility_ok(self.visibility),
+                    f"visibility: must be metres > 0 or inf, got {self.visibility!r}")
+            over["visibility"] = self.visibility
+        if self.sun_azimuth is not None:
+            over["sun_azimuth"] = self.sun_azimuth % 360.0
+        if self.sun_elevation is not None:
+            require(0 < self.sun_elevation <= 90,
+                    f"sun_elevation: must be in (0, 90] degrees, got {self.sun_elevation}")
+            over["sun_elevation"] = self.sun_elevation
+        return replace(spec, **over) if over else spec
 
     def class_id(self, name: str) -> int:
         for c in self.classes:

@@ -62,15 +62,26 @@ class RenderSummary:
                 f"{self.shards_total} shards complete, {self.bytes_on_disk / 1e6:.1f} MB on disk")
 
 
-def _scene(cfg: DatasetConfig):
-    from ..scene import build_scene
-
-    key = ("scene", to_json(cfg.scene), cfg.scene_seed)
+def _cached(kind: str, key: tuple, make):
+    key = (kind, *key)
     if key not in _CACHE:
-        for k in [k for k in _CACHE if k[0] == "scene"]:  # one scene per process (campaigns visit many)
+        for k in [k for k in _CACHE if k[0] == kind]:  # one per process (campaigns visit many)
             del _CACHE[k]
-        _CACHE[key] = build_scene(cfg.scene, rng_for(cfg.scene_seed, "scene"))
+        _CACHE[key] = make()
     return _CACHE[key]
+
+
+def _scene(cfg: DatasetConfig):
+    """The scene of ``cfg``: its geometry is built once per process and re-lit per
+    condition (``relight`` gives the same arrays as building under the condition)."""
+    from ..scene import build_scene
+    from ..scene.lighting import relight
+
+    geometry = cfg.scene.without_condition()
+    base = _cached("scene-geometry", (to_json(geometry), cfg.scene_seed),
+                   lambda: build_scene(geometry, rng_for(cfg.scene_seed, "scene")))
+    return _cached("scene", (to_json(cfg.scene), cfg.scene_seed),
+                   lambda: relight(base, cfg.scene.condition_spec()))
 
 
 def _close_renderers() -> None:
@@ -103,6 +114,7 @@ def shard_attrs(cfg: DatasetConfig, index: int, start: int, stop: int) -> dict:
         "swarmgen_version": __version__,
         "backend": cfg.render.backend,
         "shadows": cfg.render.shadows,
+        "condition": json.dumps(scene.condition.attrs(), sort_keys=True),
     }
 
 

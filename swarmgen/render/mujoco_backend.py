@@ -28,6 +28,7 @@ from ..config import CameraConfig
 from ..scene import Scene
 from .decode import decode_ids, focal_length
 from .gl import preload_bundled_llvm
+from .atmosphere import atmosphere_for
 from .view import View, make_view
 
 
@@ -60,9 +61,10 @@ def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa
         tex.data = img.tobytes()
         mat = spec.add_material(name=name, specular=0.0, shininess=0.0, reflectance=0.0)
         mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
+    cond = scene.condition  # sun, ambient and sky of the scene's condition
     spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     rgb1=[0.55, 0.7, 0.9], rgb2=[0.85, 0.9, 0.95], width=256, height=256)
+                     rgb1=list(cond.sky_top), rgb2=list(cond.sky_bottom), width=256, height=256)
 
     for i in draw_order(scene):
         part = scene.parts[i]
@@ -74,11 +76,12 @@ def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa
         spec.worldbody.add_geom(name=f"g{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"m{i}",
                                 material=part.texture, contype=0, conaffinity=0, group=0)
 
-    sun = scene.sun
     spec.worldbody.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
                              pos=(scene.sun_direction * 500).tolist(),
-                             dir=(-scene.sun_direction).tolist(), castshadow=shadows == "map",
-                             diffuse=[sun.intensity] * 3, ambient=[sun.ambient] * 3,
+                             dir=(-scene.sun_direction).tolist(),
+                             castshadow=shadows == "map" and cond.sun_shadows,
+                             diffuse=[cond.sun_intensity * c for c in cond.sun_color],
+                             ambient=[cond.ambient * c for c in cond.ambient_color],
                              specular=[0, 0, 0])
     vfov = 2 * np.degrees(np.arctan(camera.height / 2 / focal_length(camera)))
     spec.worldbody.add_camera(name="cam", fovy=vfov)
@@ -130,6 +133,7 @@ class MujocoRenderer:
         self._class_of_part = np.array([scene.parts[i].class_id for i in order], np.uint8)
         self._instance_of_part = np.array([scene.parts[i].instance_id for i in order], np.uint16)
         self._lut = None
+        self._atmosphere = atmosphere_for(scene.condition, camera)  # None in clear air
 
     def _scene_lut(self) -> np.ndarray:
         """Id code (scene-geom index + 1; 0 = background) -> part index, -1 for the
@@ -177,7 +181,8 @@ class MujocoRenderer:
         part = decode_ids(self._idc[::-1], self._lut)  # GL rows are bottom-first
         dz = self._depth[::-1]
         depth = c.near * c.far / (dz * (c.far - c.near) + c.near)
-        return make_view(self._rgb[::-1].copy(), part, depth, c.far, self._instance_of_part, self._class_of_part)
+        return make_view(self._rgb[::-1].copy(), part, depth, c.far, self._instance_of_part, self._class_of_part,
+                         atmosphere=self._atmosphere)
 
     def close(self) -> None:
         self._gl.make_current()  # free our GL objects in our context, not another backend's

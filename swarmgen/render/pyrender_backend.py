@@ -61,10 +61,11 @@ from ..config import CameraConfig
 from ..scene import Scene
 from .decode import decode_ids, focal_length, id_colors
 from .gl import preload_bundled_llvm
+from .atmosphere import atmosphere_for
 from .view import View, make_view
 
-#: sky colour (sRGB, written as is): MuJoCo's gradient skybox near the horizon
-SKY = (0.70, 0.80, 0.92)
+#: the sky is cleared to the condition's horizon colour, the middle of MuJoCo's
+#: gradient skybox (``ConditionSpec.sky_horizon``; clear_noon: 0.70, 0.80, 0.925)
 #: light scale fitted (least squares, 62 views of the default scene) so pyrender's
 #: gamma-encoded output matches MuJoCo's on average; see :func:`sun_lighting`
 LIGHT_GAIN = 0.875
@@ -105,8 +106,8 @@ def _import_pyrender():
     return pyrender
 
 
-def sun_lighting(sun, sun_direction: np.ndarray) -> tuple[float, float]:
-    """pyrender (ambient, directional intensity) matching MuJoCo's brightness.
+def sun_lighting(condition, sun_direction: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """pyrender (ambient RGB, sun colour RGB, sun intensity) matching MuJoCo's brightness.
 
     MuJoCo shades in sRGB: out = tex * (ambient + intensity * n.l).  pyrender's PBR
     shader (metallic 0, roughness 1) works in linear light and gamma-encodes:
@@ -114,12 +115,22 @@ def sun_lighting(sun, sun_direction: np.ndarray) -> tuple[float, float]:
     Matching at n.l = 0 and at upward-facing ground (n.l = sun z) gives A and I; the
     gamma curve is concave, so mid n.l (walls, tree sides) and dark texels (the sRGB
     curve's linear toe) come out brighter, which :data:`LIGHT_GAIN` evens out.
+    Coloured light (the condition's sun and ambient colours) is matched per channel;
+    the sun's intensity is its brightest channel's, its colour the channels relative to it.
     """
     nl = max(float(sun_direction[2]), 0.05)
-    ambient = sun.ambient ** 2.2
     k = 0.96 * 0.96 / np.pi
-    target = min(sun.ambient + sun.intensity * nl, 1.0) ** 2.2
-    return LIGHT_GAIN * ambient, LIGHT_GAIN * max(target - ambient, 0.0) / (k * nl)
+    amb, sun = [], []
+    for c in range(3):
+        a_c = condition.ambient * condition.ambient_color[c]
+        i_c = condition.sun_intensity * condition.sun_color[c]
+        ambient = a_c ** 2.2
+        target = min(a_c + i_c * nl, 1.0) ** 2.2
+        amb.append(LIGHT_GAIN * ambient)
+        sun.append(LIGHT_GAIN * max(target - ambient, 0.0) / (k * nl))
+    peak = max(sun)
+    color = np.array(sun) / peak if peak > 0 else np.ones(3)
+    return np.array(amb), color, peak
 
 
 def _look_along(z_axis: np.ndarray) -> np.ndarray:
@@ -147,8 +158,8 @@ def build_pyrender_scene(scene: Scene, camera: CameraConfig, shadows: str = "bak
     import trimesh
 
     pyrender = _import_pyrender()
-    ambient, intensity = sun_lighting(scene.sun, scene.sun_direction)
-    prs = pyrender.Scene(bg_color=[*SKY, 1.0], ambient_light=[ambient] * 3)
+    ambient, sun_color, intensity = sun_lighting(scene.condition, scene.sun_direction)
+    prs = pyrender.Scene(bg_color=[*scene.condition.sky_horizon, 1.0], ambient_light=ambient)
 
     color_meshes = []
     for name in scene.textures:
@@ -179,7 +190,7 @@ def build_pyrender_scene(scene: Scene, camera: CameraConfig, shadows: str = "bak
     id_mesh = pyrender.Mesh([primitive], name="ids", is_visible=False)
     prs.add(id_mesh, name="ids")
 
-    sun = pyrender.DirectionalLight(color=np.ones(3), intensity=intensity)
+    sun = pyrender.DirectionalLight(color=sun_color, intensity=intensity)
     prs.add(sun, pose=_look_along(scene.sun_direction), name="sun")
     c = camera
     f = focal_length(c)
@@ -346,7 +357,10 @@ class PyrenderRenderer:
         lo, hi = np.asarray(scene.bounds, float)
         self._renderer.shadow_box = ((lo + hi) / 2, 0.525 * float(np.linalg.norm(hi - lo)))
         flags = pyrender.RenderFlags
-        self._rgb_flags = flags.OFFSCREEN | (flags.SHADOWS_DIRECTIONAL if shadows == "map" else 0)
+        cast = shadows == "map" and scene.condition.sun_shadows
+        self._rgb_flags = flags.OFFSCREEN | (flags.SHADOWS_DIRECTIONAL if cast else 0)
+        self._sky = [*scene.condition.sky_horizon, 1.0]
+        self._atmosphere = atmosphere_for(scene.condition, camera)  # None in clear air
         self._id_flags = flags.OFFSCREEN | flags.FLAT
         self._gl_from_cv = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV -> OpenGL camera axes
         self._class_of_part = np.array([p.class_id for p in scene.parts], np.uint8)
@@ -365,7 +379,7 @@ class PyrenderRenderer:
         for m in self._color_meshes:
             m.is_visible = True
         self._id_mesh.is_visible = False
-        prs.bg_color = [*SKY, 1.0]
+        prs.bg_color = self._sky
         r.single_sample = r.samples <= 1
         self._rgb, _ = r.render(prs, self._rgb_flags)
         for m in self._color_meshes:
@@ -390,7 +404,8 @@ class PyrenderRenderer:
         part = np.where(dz < 1.0, decode_ids(self._idc[::-1], self._part_of_code), -1)
         ndc = 2.0 * dz.astype(np.float64) - 1.0
         depth = 2.0 * c.near * c.far / (c.far + c.near - ndc * (c.far - c.near))
-        return make_view(self._rgb[::-1].copy(), part, depth, c.far, self._instance_of_part, self._class_of_part)
+        return make_view(self._rgb[::-1].copy(), part, depth, c.far, self._instance_of_part, self._class_of_part,
+                         atmosphere=self._atmosphere)
 
     def close(self) -> None:
         if self._renderer is None:

@@ -12,7 +12,9 @@ import numpy as np
 class View:
     """What one camera sees.
 
-    rgb          : (H, W, 3) uint8, sRGB
+    rgb          : (H, W, 3) uint8, the renderer's output values (textures are sRGB-coded,
+                   lighting is applied to them without a gamma step), with the
+                   condition's atmosphere applied (:mod:`.atmosphere`)
     depth        : (H, W) float32, metres, planar z-depth along the optical axis;
                    0.0 = invalid (sky, or beyond the camera's far range)
     segmentation : (H, W) uint8 semantic class id (sky = background class 0)
@@ -52,13 +54,17 @@ def ids_to_labels(part_index: np.ndarray, instance_of_part: np.ndarray,
 
 
 def make_view(rgb: np.ndarray, part_index: np.ndarray, depth: np.ndarray, far: float,
-              instance_of_part: np.ndarray, class_of_part: np.ndarray) -> View:
+              instance_of_part: np.ndarray, class_of_part: np.ndarray, atmosphere=None) -> View:
     """Assemble a View from a backend's raw buffers (rows already top-first).
 
     Pixels with no geometry or at/after the far plane get depth 0, class 0 and
     instance 0 together, so ``depth == 0`` exactly where ``instance == 0``.
+    ``atmosphere`` (an :class:`.atmosphere.Atmosphere`, or None for clear air) is
+    applied to ``rgb`` with the final (stored) depth.
     """
     part = np.where(depth >= far * 0.9999, -1, part_index)
     seg, inst = ids_to_labels(part, instance_of_part, class_of_part)
     depth = np.where(part < 0, 0.0, depth).astype(np.float32)
+    if atmosphere is not None:
+        rgb = atmosphere(rgb, depth)
     return View(rgb, depth, seg, inst)

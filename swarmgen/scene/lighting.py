@@ -6,9 +6,17 @@ direction onto the ground plane and the projections are rasterised (OpenCV) into
 shadow mask.  This is exact for shadows on the ground layer (most of what a
 down-looking camera sees) and costs nothing per frame; shadows that objects cast on
 other objects are left to the renderer's shadow map (``--shadows map``).
+
+The sun is the scene's condition's (:class:`~swarmgen.config.ConditionSpec`): a
+:class:`GroundBake` keeps the unlit ground paint and the shadow casters, so
+:func:`relight` re-bakes the same geometry under another condition without building
+the scene again (the result is the same as building it under that condition).  A
+condition whose sun casts no hard shadows (``sun_shadows: false``, overcast) bakes none.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import cv2
 import numpy as np
@@ -40,3 +48,46 @@ def ground_shadow_mask(triangles: np.ndarray, sun_dir: np.ndarray, ground: Groun
         cv2.fillConvexPoly(mask, tri, 255, lineType=cv2.LINE_8, shift=4)
     soft = cv2.GaussianBlur(mask.astype(np.float32) / 255.0, (0, 0), sigmaX=0.8)
     return np.clip(soft, 0, 1)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class GroundBake:
+    """What baking needs, kept so a scene can be relit (see the module doc).
+
+    ground  : the painted ground map (unlit, float RGB 0..255; never modified here)
+    casters : (T, 3, 3) float64 world corners of every triangle that casts a baked shadow
+    """
+
+    ground: GroundMap
+    casters: np.ndarray
+
+    def shadowed(self, condition) -> np.ndarray:
+        """(H, W, 3) uint8 ground texture with the shadows of ``condition``'s sun.
+
+        In shadow only the ambient term remains, per colour channel c:
+        factor_c = 1 - shadow * direct_c / (direct_c + ambient_c), with
+        direct_c = sun_intensity * sun_color_c * sun_z and ambient_c = ambient * ambient_color_c.
+        """
+        img = self.ground.img
+        if not condition.sun_shadows or condition.sun_intensity == 0:
+            return np.clip(img, 0, 255).astype(np.uint8)
+        sun = sun_direction(condition.sun_azimuth, condition.sun_elevation)
+        shadow = ground_shadow_mask(self.casters, sun, self.ground)
+        lit = condition.sun_intensity * np.asarray(condition.sun_color, float) * sun[2]
+        ambient = condition.ambient * np.asarray(condition.ambient_color, float)
+        ratio = lit / (lit + ambient)
+        # one float64 scalar per channel, as the grey (single-factor) bake computed it
+        factor = np.stack([1.0 - shadow * ratio[c] for c in range(3)], axis=-1)
+        return np.clip(img * factor.astype(np.float32), 0, 255).astype(np.uint8)
+
+
+def relight(scene, condition):
+    """``scene`` (a :class:`~swarmgen.scene.Scene`) under ``condition``: the same parts
+    and albedo textures, the condition's sun direction and re-baked ground shadows."""
+    if scene.condition == condition:
+        return scene
+    if scene.bake is None:
+        raise ValueError("relight: this scene keeps no GroundBake; build it under the condition instead")
+    return dataclasses.replace(scene, condition=condition,
+                               sun_direction=sun_direction(condition.sun_azimuth, condition.sun_elevation),
+                               shadowed_textures={"ground": scene.bake.shadowed(condition)})

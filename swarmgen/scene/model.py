@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import ClassSpec, SunConfig
+from ..config import ClassSpec, ConditionSpec
 
 
 @dataclass(frozen=True)
@@ -41,20 +41,24 @@ class Part:
 
 @dataclass(frozen=True)
 class Scene:
-    """A static scene: parts, textures (H, W, 3) uint8, class table and sun.
+    """A static scene: parts, textures (H, W, 3) uint8, class table and condition.
 
-    sun_direction : (3,) float64 unit vector from the scene towards the sun, world.
+    condition     : the light and air it is rendered under (sun, sky, atmosphere);
+                    ``lighting.relight`` gives the same scene under another one.
+    sun_direction : (3,) float64 unit vector from the scene towards the condition's sun, world.
     bounds        : (2, 3) float64 min / max corner of the map's geometry, metres.
     shadowed_textures : textures with baked ground shadows (same keys as textures).
+    bake          : what re-baking the shadows under another condition needs (or None).
     """
 
     parts: tuple[Part, ...]
     textures: dict[str, np.ndarray]
     classes: tuple[ClassSpec, ...]
-    sun: SunConfig
+    condition: ConditionSpec
     sun_direction: np.ndarray
     bounds: np.ndarray
     shadowed_textures: dict[str, np.ndarray] = field(default_factory=dict)
+    bake: "object | None" = None  # lighting.GroundBake
 
     def texture(self, name: str, shadows: str = "baked") -> np.ndarray:
         """Texture ``name`` with baked sun shadows when ``shadows == "baked"``."""

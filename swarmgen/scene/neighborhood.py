@@ -18,7 +18,7 @@ import numpy as np
 
 from ..config import SceneConfig
 from . import shapes
-from .lighting import ground_shadow_mask, sun_direction
+from .lighting import GroundBake, sun_direction
 from .model import Part, Scene
 from .registry import register
 from .textures import Atlas, GroundMap
@@ -163,20 +163,17 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 _residential(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
             _street_trees(b, name, nb, rng, bx0, by0, bx1, by1, kerb)
 
-    # --- baked sun shadows on the ground texture
-    sun = sun_direction(cfg.sun.azimuth, cfg.sun.elevation)
+    # --- baked sun shadows on the ground texture, under the scene's condition (lighting.py)
+    condition = cfg.condition_spec()
+    sun = sun_direction(condition.sun_azimuth, condition.sun_elevation)
     albedo = ground.image()
     casters = [p.vertices[p.faces] for p in b.parts if p.texture == "atlas" and p.name != "fields"]
-    shadow = ground_shadow_mask(np.concatenate(casters), sun, ground)
-    lit = cfg.sun.intensity * sun[2]
-    # in shadow only the ambient term remains: factor = ambient / (ambient + direct)
-    factor = 1.0 - shadow * (lit / (lit + cfg.sun.ambient))
-    ground.shade(factor.astype(np.float32))
+    bake = GroundBake(ground, np.concatenate(casters))
     textures = {"atlas": atlas.image(rng), "ground": albedo}
-    shadowed = {"ground": ground.image()}
+    shadowed = {"ground": bake.shadowed(condition)}
     allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])
     bounds = np.array([allv.min(0), allv.max(0)])
-    return Scene(tuple(b.parts), textures, cfg.classes, cfg.sun, sun, bounds, shadowed)
+    return Scene(tuple(b.parts), textures, cfg.classes, condition, sun, bounds, shadowed, bake=bake)
 
 
 def _vehicle(b: _Builder, name, nb, rng, x, y, heading, z) -> None:
