@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from ..config import (
+    DEFAULT_CONDITIONS,
     DatasetConfig,
     RenderConfig,
     SceneConfig,
@@ -146,6 +147,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=RenderConfig.msaa,
                    help="multisample anti-aliasing of RGB (samples per pixel; 0 = off, fastest). Depth and "
                    "ids are always single-sample")
+    r.add_argument("--condition", metavar="NAME",
+                   help="time of day, sky and atmosphere from the scene's condition table (default: the scene "
+                   "spec's, clear_noon); built in: " + ", ".join(c.name for c in DEFAULT_CONDITIONS)
+                   + " (list them with `swarmgen scene conditions`)")
+    r.add_argument("--visibility", type=_visibility, metavar="METRES",
+                   help="meteorological visibility overriding the condition's (inf = clear air, no atmosphere)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_render)
 
@@ -171,14 +178,39 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", type=Path, required=True, help="output .glb file")
     e.add_argument("--shadows", choices=("baked", "off"), default="baked", help="bake sun shadows into textures")
     e.set_defaults(func=cmd_scene_export)
+    sc = ssub.add_parser("conditions", help="list the scene's conditions (sun, sky, atmosphere)",
+                         description="Print the condition table of a scene spec (the built-in one without --scene): "
+                         "sun, ambient light, visibility and extinction; * marks the spec's chosen condition.")
+    sc.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in table)")
+    sc.set_defaults(func=cmd_scene_conditions)
     for module in COMMAND_MODULES:  # each adds its subcommands with set_defaults(func=...)
         module.add_commands(sub)
     return parser
 
 
+def _visibility(text: str):
+    """--visibility: metres > 0, or inf (no atmosphere)."""
+    if text.strip().lower() == "inf":
+        return "inf"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected metres (a number > 0) or inf, got {text!r}") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"must be metres > 0 or inf, got {text!r}")
+    return value
+
+
+def scene_config(args) -> SceneConfig:
+    """The scene spec of ``--scene`` (or the built-in one) with ``--condition`` / ``--visibility``."""
+    scene = load_yaml(SceneConfig, args.scene) if args.scene else SceneConfig()
+    over = {k: getattr(args, k) for k in ("condition", "visibility") if getattr(args, k, None) is not None}
+    return dataclasses.replace(scene, **over) if over else scene
+
+
 def render_config(args) -> DatasetConfig:
     """The dataset config of ``swarmgen render`` arguments (YAML files, then flags)."""
-    scene = load_yaml(SceneConfig, args.scene) if args.scene else SceneConfig()
+    scene = scene_config(args)
     traj = load_yaml(TrajectoryConfig, args.trajectory) if args.trajectory else TrajectoryConfig()
     over = {k: getattr(args, k) for k in ("drones", "frames") if getattr(args, k) is not None}
     cam = {k: getattr(args, k) for k in ("width", "height") if getattr(args, k) is not None}
@@ -226,6 +258,22 @@ def cmd_scene_export(args) -> int:
     with atomic_write(args.out) as tmp:
         Path(tmp).write_bytes(data)
     print(f"wrote {args.out} ({len(scene.parts)} parts, {scene.n_triangles} triangles, {len(data) / 1e6:.1f} MB)")
+    return 0
+
+
+def cmd_scene_conditions(args) -> int:
+    cfg = load_yaml(SceneConfig, args.scene) if args.scene else SceneConfig()
+    rows = [["", "name", "sun az", "sun el", "sun colour", "sun", "shadows", "ambient", "visibility m",
+             "beta 1/m", "airlight"]]
+    for name, c in cfg.condition_table().items():
+        rgb = lambda v: ",".join(f"{x:.2f}" for x in v)  # noqa: E731
+        rows.append(["*" if name == cfg.condition else "", name, f"{c.sun_azimuth:g}", f"{c.sun_elevation:g}",
+                     rgb(c.sun_color), f"{c.sun_intensity:g}", "yes" if c.sun_shadows else "no",
+                     f"{c.ambient:g}", c.visibility if c.visibility == "inf" else f"{c.visibility:g}", f"{c.beta:.3g}", rgb(c.airlight)])
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        print("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
+    print("(* = the spec's condition; colours linear RGB 0..1; beta = 3.912 / visibility; docs/conditions.md)")
     return 0
 
 

@@ -1,5 +1,5 @@
 """``swarmgen`` subcommands of the tools subpackage (registered by cli/main.py):
-preview, plot {trajectory,graph,corruptions}, video, inspect, verify, export."""
+preview, plot {trajectory,graph,corruptions,conditions}, video, inspect, verify, export."""
 
 from __future__ import annotations
 
@@ -81,6 +81,18 @@ def add_commands(sub) -> None:
     c.add_argument("--drone", type=seed_int, default=0, help="drone index (default 0)")
     _out(c)
     c.set_defaults(func=cmd_plot_corruptions)
+    pc = psub.add_parser("conditions", help="one view rendered under every condition of its scene, side by side",
+                         description="Render one view of a dataset (DIR) or of a scene spec (--scene, with the "
+                         "default flight) under every condition of the scene's table (time of day, sky, "
+                         "atmosphere) and write them side by side. Needs the render extra.")
+    pc.add_argument("dir", type=Path, metavar="DIR", nargs="?", help="dataset directory made by `swarmgen render`")
+    pc.add_argument("--scene", type=Path, help="scene spec YAML instead of DIR (the default flight flies over it)")
+    pc.add_argument("--seed", type=seed_int, default=0, help="dataset seed with --scene (default 0)")
+    pc.add_argument("--frame", type=seed_int, help="global frame number (default: a middle frame)")
+    pc.add_argument("--drone", type=seed_int, default=0, help="drone index (default 0)")
+    pc.add_argument("--out", type=Path, help="PNG file to write (default: named after the dataset or scene, in "
+                    "the current directory)")
+    pc.set_defaults(func=cmd_plot_conditions)
 
     v = sub.add_parser("video", help="animated GIF or MP4 of one drone or the whole swarm",
                        description="An animated GIF (or MP4, by the --out suffix) through the flight: one "
@@ -169,6 +181,33 @@ def cmd_plot_corruptions(args) -> int:
     from ..tools.plots import plot_corruptions
 
     print(plot_corruptions(args.dir, args.frame, args.drone, args.out))
+    return 0
+
+
+def cmd_plot_conditions(args) -> int:
+    from ..config import DatasetConfig, SceneConfig, SwarmgenError, from_dict, load_yaml
+    from .args import RENDER_MODULES, require
+
+    if (args.dir is None) == (args.scene is None):
+        raise SwarmgenError("plot conditions: give a dataset directory DIR or --scene FILE (one of them)")
+    require(*RENDER_MODULES)
+    if args.dir is not None:
+        from ..store import load_manifest
+
+        cfg = from_dict(DatasetConfig, load_manifest(args.dir).config, f"{args.dir}/manifest.json")
+        name = args.dir.resolve().name
+    else:
+        cfg = DatasetConfig(seed=args.seed, scene=load_yaml(SceneConfig, args.scene))
+        name = args.scene.stem
+    frame = cfg.trajectory.frames // 2 if args.frame is None else args.frame
+    out = args.out or Path(f"{name}-conditions-f{frame:05d}-d{args.drone}.png")
+    if out.suffix.lower() != ".png":
+        raise SwarmgenError(f"--out {out}: pictures are written as PNG; give a path ending in .png")
+    from ..pipeline.conditions import condition_views
+    from ..tools.plots import plot_conditions
+
+    views = condition_views(cfg, frame, args.drone)
+    print(plot_conditions(views, out, f"{name}: frame {frame}, drone {args.drone} under every condition"))
     return 0
 
 

@@ -131,7 +131,7 @@ DEFAULT_CONDITIONS: tuple[ConditionSpec, ...] = (
                   sun_intensity=0.75, ambient=0.3, ambient_color=(0.88, 0.94, 1.0),
                   sky_top=(0.45, 0.62, 0.86), sky_bottom=(0.93, 0.86, 0.78), airlight=(0.86, 0.84, 0.82)),
     ConditionSpec("clear_sunset", sun_azimuth=290.0, sun_elevation=7.0, sun_color=(1.0, 0.62, 0.36),
-                  sun_intensity=0.8, ambient=0.25, ambient_color=(0.78, 0.74, 0.92),
+                  sun_intensity=0.9, ambient=0.32, ambient_color=(0.80, 0.76, 0.92),
                   sky_top=(0.30, 0.38, 0.62), sky_bottom=(0.98, 0.62, 0.40), airlight=(0.92, 0.68, 0.52)),
     ConditionSpec("overcast", sun_azimuth=135.0, sun_elevation=90.0, sun_intensity=0.4, sun_shadows=False,
                   ambient=0.5, ambient_color=(0.96, 0.98, 1.0),

@@ -1,9 +1,11 @@
-"""Plots of a dataset's flight and corruptions (``swarmgen plot trajectory|graph|corruptions``)."""
+"""Plots of a dataset's flight, corruptions and conditions
+(``swarmgen plot trajectory|graph|corruptions|conditions``)."""
 
+from .conditions import plot_conditions
 from .corruptions import plot_corruptions
 from .graph import plot_graph
 from .trajectory import plot_trajectory
 
 PLOTS = {"trajectory": plot_trajectory, "graph": plot_graph, "corruptions": plot_corruptions}
 
-__all__ = ["PLOTS", "plot_corruptions", "plot_graph", "plot_trajectory"]
+__all__ = ["PLOTS", "plot_conditions", "plot_corruptions", "plot_graph", "plot_trajectory"]
