@@ -134,6 +134,14 @@ class MujocoRenderer:
         self._instance_of_part = np.array([scene.parts[i].instance_id for i in order], np.uint16)
         self._lut = None
         self._atmosphere = atmosphere_for(scene.condition, camera)  # None in clear air
+        # moving vehicles: their geoms' world poses at t = 0 (MuJoCo re-centres mesh
+        # geoms, so a part's motion is composed with the compiled geom pose)
+        self._traffic = scene.traffic if len(scene.moving_parts) else None
+        if self._traffic is not None:
+            geom_of_part = np.argsort(order)
+            self._moving_geoms = geom_of_part[scene.moving_parts]
+            self._xpos0 = self.data.geom_xpos[self._moving_geoms].copy()  # (M, 3)
+            self._xmat0 = self.data.geom_xmat[self._moving_geoms].reshape(-1, 3, 3).copy()
 
     def _scene_lut(self) -> np.ndarray:
         """Id code (scene-geom index + 1; 0 = background) -> part index, -1 for the
@@ -148,14 +156,24 @@ class MujocoRenderer:
                 lut[i + 1] = g.objid
         return lut
 
-    def render(self, world_from_camera: np.ndarray) -> View:
-        self.draw(world_from_camera)
+    def render(self, world_from_camera: np.ndarray, time: float = 0.0) -> View:
+        self.draw(world_from_camera, time)
         return self._decode()
 
-    def draw(self, world_from_camera: np.ndarray) -> None:
+    def pose_traffic(self, time: float) -> None:
+        """Move the moving vehicles' geoms to their poses at ``time`` seconds."""
+        D = self._traffic.deltas([time])[0]  # (M, 4, 4)
+        R = D[:, :3, :3]
+        self.data.geom_xmat[self._moving_geoms] = (R @ self._xmat0).reshape(-1, 9)
+        self.data.geom_xpos[self._moving_geoms] = np.einsum("mij,mj->mi", R, self._xpos0) + D[:, :3, 3]
+
+    def draw(self, world_from_camera: np.ndarray, time: float = 0.0) -> None:
         """The GL work of one view (both passes and read-back), without decoding;
-        ``bench/render.py`` times it as the raw rasteriser cost."""
+        ``bench/render.py`` times it as the raw rasteriser cost.  ``time`` (seconds)
+        poses the moving vehicles."""
         mj, m, d = self._mj, self.model, self.data
+        if self._traffic is not None:
+            self.pose_traffic(time)
         R = np.asarray(world_from_camera, float)[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # CV -> GL axes
         d.cam_xpos[0] = world_from_camera[:3, 3]
         d.cam_xmat[0] = R.ravel()

@@ -154,16 +154,22 @@ def _merge(parts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def build_pyrender_scene(scene: Scene, camera: CameraConfig, shadows: str = "baked"):
-    """``(pyrender.Scene, camera node, colour meshes, id mesh)`` for ``scene``."""
+    """``(pyrender.Scene, camera node, colour meshes, id mesh)`` for ``scene``.
+
+    Moving vehicles (``scene.moving_parts``) are left out of the merged meshes: each
+    gets a colour node ``moving_rgb_{i}`` and an id node ``moving_ids_{i}`` (part
+    index i), whose pose :meth:`PyrenderRenderer.pose_traffic` sets per frame; their
+    colour meshes are in the returned list too."""
     import trimesh
 
     pyrender = _import_pyrender()
     ambient, sun_color, intensity = sun_lighting(scene.condition, scene.sun_direction)
     prs = pyrender.Scene(bg_color=[*scene.condition.sky_horizon, 1.0], ambient_light=ambient)
 
-    color_meshes = []
+    moving = set(int(i) for i in scene.moving_parts)
+    color_meshes, materials = [], {}
     for name in scene.textures:
-        parts = [p for p in scene.parts if p.texture == name]
+        parts = [p for i, p in enumerate(scene.parts) if p.texture == name and i not in moving]
         if not parts:
             continue
         vertices, faces, uv = _merge(parts)
@@ -174,14 +180,34 @@ def build_pyrender_scene(scene: Scene, camera: CameraConfig, shadows: str = "bak
             name=name, baseColorTexture=pyrender.Texture(source=image, source_channels="RGB"),
             baseColorFactor=[1.0, 1.0, 1.0, 1.0], metallicFactor=0.0, roughnessFactor=1.0,
             alphaMode="OPAQUE", doubleSided=False)
+        materials[name] = material
         mesh = pyrender.Mesh.from_trimesh(tm, material=material, smooth=False)
         mesh.name = name
         prs.add(mesh, name=name)
         color_meshes.append(mesh)
 
     # id mesh: every vertex of part i carries colour i + 1; no normals (never lit)
-    vertices, faces, _ = _merge(scene.parts)
     colors = id_colors([len(p.vertices) for p in scene.parts])
+    if moving:
+        start = np.cumsum([0] + [len(p.vertices) for p in scene.parts])
+        id_material = pyrender.MetallicRoughnessMaterial(
+            baseColorFactor=[1.0, 1.0, 1.0, 1.0], alphaMode="OPAQUE", doubleSided=False)
+        for i in sorted(moving):
+            p = scene.parts[i]
+            tm = trimesh.Trimesh(p.vertices, p.faces, process=False,
+                                 visual=trimesh.visual.TextureVisuals(uv=p.uv.astype(np.float64)))
+            mesh = pyrender.Mesh.from_trimesh(tm, material=materials[p.texture], smooth=False)
+            prs.add(mesh, name=f"moving_rgb_{i}")
+            color_meshes.append(mesh)
+            prim = pyrender.Primitive(positions=p.vertices.astype(np.float32), indices=p.faces.astype(np.uint32),
+                                      color_0=colors[start[i]:start[i + 1]], mode=pyrender.GLTF.TRIANGLES,
+                                      material=id_material)
+            prs.add(pyrender.Mesh([prim], name=f"moving_ids_{i}", is_visible=False), name=f"moving_ids_{i}")
+        static = [i for i in range(len(scene.parts)) if i not in moving]
+        colors = np.concatenate([colors[start[i]:start[i + 1]] for i in static])
+        vertices, faces, _ = _merge([scene.parts[i] for i in static])
+    else:
+        vertices, faces, _ = _merge(scene.parts)
     primitive = pyrender.Primitive(
         positions=vertices.astype(np.float32), indices=faces.astype(np.uint32),
         color_0=colors, mode=pyrender.GLTF.TRIANGLES,
@@ -367,6 +393,14 @@ class PyrenderRenderer:
         self._instance_of_part = np.array([p.instance_id for p in scene.parts], np.uint16)
         self._part_of_code = np.arange(-1, len(scene.parts))  # code = part index + 1 (id_colors)
         self._rgb = self._idc = self._dz = None
+        # moving vehicles: (colour node, id node) per moving part, posed per frame
+        self._traffic = scene.traffic if len(scene.moving_parts) else None
+        self._moving_nodes = []
+        if self._traffic is not None:
+            by_name = {n.name: n for n in self.scene.nodes}
+            self._moving_nodes = [(by_name[f"moving_rgb_{i}"], by_name[f"moving_ids_{i}"])
+                                  for i in scene.moving_parts]
+        self._posed_at = None
 
     def set_pose(self, world_from_camera: np.ndarray) -> None:
         self.scene.set_pose(self._cam_node, np.asarray(world_from_camera, float) @ self._gl_from_cv)
@@ -379,23 +413,39 @@ class PyrenderRenderer:
         for m in self._color_meshes:
             m.is_visible = True
         self._id_mesh.is_visible = False
+        for _, node in self._moving_nodes:
+            node.mesh.is_visible = False
         prs.bg_color = self._sky
         r.single_sample = r.samples <= 1
         self._rgb, _ = r.render(prs, self._rgb_flags)
         for m in self._color_meshes:
             m.is_visible = False
         self._id_mesh.is_visible = True
+        for _, node in self._moving_nodes:
+            node.mesh.is_visible = True
         prs.bg_color = [0.0, 0.0, 0.0, 1.0]  # id 0 = nothing hit
         r.single_sample = True
         self._idc, self._dz = r.render(prs, self._id_flags)
 
-    def draw(self, world_from_camera: np.ndarray) -> None:
-        """The GL work of one view (pose, both passes and read-back), without decoding."""
+    def pose_traffic(self, time: float) -> None:
+        """Move the moving vehicles' nodes to their poses at ``time`` seconds."""
+        if self._traffic is None or self._posed_at == time:
+            return
+        for (rgb, ids), D in zip(self._moving_nodes, self._traffic.deltas([time])[0]):
+            self.scene.set_pose(rgb, D)
+            self.scene.set_pose(ids, D)
+        self._renderer._shadow_maps_drawn.clear()  # the shadow map shows the vehicles: redraw
+        self._posed_at = time
+
+    def draw(self, world_from_camera: np.ndarray, time: float = 0.0) -> None:
+        """The GL work of one view (pose, both passes and read-back), without decoding;
+        ``time`` (seconds) poses the moving vehicles."""
         self.set_pose(world_from_camera)
+        self.pose_traffic(time)
         self.raw_passes()
 
-    def render(self, world_from_camera: np.ndarray) -> View:
-        self.draw(world_from_camera)
+    def render(self, world_from_camera: np.ndarray, time: float = 0.0) -> View:
+        self.draw(world_from_camera, time)
         return self._decode()
 
     def _decode(self) -> View:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..config import ClassSpec, ConditionSpec
+from .traffic import Traffic
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,9 @@ class Scene:
     bounds        : (2, 3) float64 min / max corner of the map's geometry, metres.
     shadowed_textures : textures with baked ground shadows (same keys as textures).
     bake          : what re-baking the shadows under another condition needs (or None).
+    traffic       : the vehicles (poses, sizes, and the simulation of the moving ones);
+                    None when the scene has no vehicle.  A moving vehicle's part holds
+                    its vertices at t = 0; ``traffic.deltas(times)`` moves it.
     """
 
     parts: tuple[Part, ...]
@@ -59,6 +63,25 @@ class Scene:
     bounds: np.ndarray
     shadowed_textures: dict[str, np.ndarray] = field(default_factory=dict)
     bake: "object | None" = None  # lighting.GroundBake
+    traffic: Traffic | None = None
+
+    @property
+    def moving_parts(self) -> np.ndarray:
+        """(M,) indices of the parts that move (empty when traffic is parked or none)."""
+        if self.traffic is None:
+            return np.zeros(0, np.int64)
+        return self.traffic.moving_parts
+
+    def part_vertices(self, time: float | None = None) -> list[np.ndarray]:
+        """Every part's (V, 3) vertices posed at ``time`` seconds (None: as stored, t = 0)."""
+        verts = [p.vertices for p in self.parts]
+        moving = self.moving_parts
+        if time is None or len(moving) == 0:
+            return verts
+        delta = self.traffic.deltas([time])[0]
+        for i, D in zip(moving, delta):
+            verts[i] = verts[i] @ D[:3, :3].T + D[:3, 3]
+        return verts
 
     def texture(self, name: str, shadows: str = "baked") -> np.ndarray:
         """Texture ``name`` with baked sun shadows when ``shadows == "baked"``."""
@@ -80,13 +103,14 @@ class Scene:
     def class_table(self) -> list[dict]:
         return [{"id": c.id, "name": c.name, "color": list(c.color)} for c in self.classes]
 
-    def merged(self):
+    def merged(self, time: float | None = None):
         """All parts as one trimesh mesh with per-face ``class_id`` / ``instance_id``
-        in ``face_attributes`` (for ray casting and export)."""
+        in ``face_attributes`` (for ray casting and export), moving vehicles posed at
+        ``time`` seconds (None: as stored, their t = 0 pose)."""
         import trimesh
 
         offsets = np.cumsum([0] + [len(p.vertices) for p in self.parts])
-        vertices = np.concatenate([p.vertices for p in self.parts])
+        vertices = np.concatenate(self.part_vertices(time))
         faces = np.concatenate([p.faces + o for p, o in zip(self.parts, offsets)])
         mesh = trimesh.Trimesh(vertices, faces, process=False)
         mesh.face_attributes["class_id"] = np.concatenate(

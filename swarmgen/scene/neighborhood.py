@@ -22,6 +22,7 @@ from .lighting import GroundBake, sun_direction
 from .model import Part, Scene
 from .registry import register
 from .textures import Atlas, GroundMap
+from .traffic import IDM_S0, VEHICLE_KINDS, Traffic, TrafficSim, build_road_graph
 
 # ground paint (RGB)
 ASPHALT, LANE, SIDEWALK = (72, 72, 76), (235, 225, 180), (178, 176, 170)
@@ -48,6 +49,7 @@ class _Builder:
     def __init__(self, cfg: SceneConfig, atlas: Atlas, ground: GroundMap):
         self.cfg, self.atlas, self.ground = cfg, atlas, ground
         self.parts: list[Part] = []
+        self.vehicles: list[dict] = []  # one record per vehicle part (see _add_vehicle)
 
     def _part(self, name, cls, vertices, faces, uv, texture):
         self.parts.append(Part(name, self.cfg.class_id(cls), len(self.parts) + 1,
@@ -116,7 +118,12 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
             else:
                 ground.fill_rect(c - 0.08, s, c + 0.08, s + 3.0, LANE)
 
-    # --- traffic in lanes
+    # --- traffic in lanes (every mode makes the same random draws, so the rest of the
+    # scene is the same; "none" adds no vehicle, "moving" snaps vehicles onto the road
+    # graph's lanes and drops those that would overlap or stand in a crossing)
+    mode = cfg.traffic.mode
+    graph = build_road_graph(xs, ys, (x_lo, y_lo, x_hi, y_hi), rw) if mode == "moving" else None
+    on_lane: dict[int, list[tuple[float, float]]] = {}  # lane -> (centre arc, length) placed
     for k, (x0, y0, x1, y1, axis) in enumerate(segments):
         length = (x1 - x0) if axis == 0 else (y1 - y0)
         n = rng.poisson(length * nb.cars_per_road_km / 1000.0)
@@ -132,8 +139,18 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 px, py, heading = x0 + s, c - offset, 0.0 if lane > 0 else np.pi
             else:
                 px, py, heading = c + offset, y0 + s, np.pi / 2 if lane > 0 else -np.pi / 2
+            lane_heading = heading
             heading += rng.normal(0, 0.02)
-            _vehicle(b, f"traffic_{k}_{int(s)}", nb, rng, px, py, heading, z_road)
+            pieces, kind = _vehicle_pieces(nb, rng)
+            if mode == "none":
+                continue
+            sim = None
+            if mode == "moving":
+                sim = _lane_slot(graph, on_lane, pieces, px, py, lane_heading)
+                if sim is None:
+                    continue
+                (px, py), heading = graph.lanes[sim[0]].pose(np.array([sim[1]]))[0][0], lane_heading
+            _add_vehicle(b, f"traffic_{k}_{int(s)}", pieces, kind, px, py, heading, z_road, sim)
 
     # --- blocks
     xb = np.concatenate([[x_lo], xs, [x_hi]])
@@ -167,23 +184,90 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     condition = cfg.condition_spec()
     sun = sun_direction(condition.sun_azimuth, condition.sun_elevation)
     albedo = ground.image()
-    casters = [p.vertices[p.faces] for p in b.parts if p.texture == "atlas" and p.name != "fields"]
+    # moving vehicles cast no baked shadow (it would stay behind as a ghost)
+    moving = {v["part"] for v in b.vehicles if v["sim"] is not None}
+    casters = [p.vertices[p.faces] for i, p in enumerate(b.parts)
+               if p.texture == "atlas" and p.name != "fields" and i not in moving]
     bake = GroundBake(ground, np.concatenate(casters))
     textures = {"atlas": atlas.image(rng), "ground": albedo}
     shadowed = {"ground": bake.shadowed(condition)}
     allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])
     bounds = np.array([allv.min(0), allv.max(0)])
-    return Scene(tuple(b.parts), textures, cfg.classes, condition, sun, bounds, shadowed, bake=bake)
+    traffic = _traffic(b, graph, cfg, rng) if b.vehicles else None
+    return Scene(tuple(b.parts), textures, cfg.classes, condition, sun, bounds, shadowed, bake=bake,
+                 traffic=traffic)
+
+
+def _traffic(b: _Builder, graph, cfg: SceneConfig, rng) -> Traffic:
+    """The scene's vehicle records and, in ``moving`` mode, their simulation.  The
+    simulation's seed is drawn from ``rng`` after everything else (so it changes no
+    other draw), and only when something moves."""
+    vs = b.vehicles
+    moving = np.array([v["sim"] is not None for v in vs])
+    sim_index = np.cumsum(moving) - 1
+    sim = None
+    if moving.any():
+        seed = int(rng.integers(2**63))
+        tc = cfg.traffic
+        mv = [v for v in vs if v["sim"] is not None]
+        speed = np.random.default_rng(seed).uniform(*tc.speed_range, len(mv))
+        sim = TrafficSim(graph, [v["sim"][0] for v in mv], [v["sim"][1] for v in mv],
+                         [v["size"][0] for v in mv], speed, seed, tc.time_step)
+    part = np.array([v["part"] for v in vs], np.int64)
+    return Traffic(part_index=part,
+                   instance_id=np.array([b.parts[i].instance_id for i in part], np.uint16),
+                   class_id=np.array([b.parts[i].class_id for i in part], np.uint8),
+                   kind=np.array([VEHICLE_KINDS.index(v["kind"]) for v in vs], np.uint8),
+                   size=np.array([v["size"] for v in vs], np.float64).reshape(-1, 3),
+                   centre_local=np.array([v["centre"] for v in vs], np.float64).reshape(-1, 3),
+                   origin=np.array([v["origin"] for v in vs], np.float64).reshape(-1, 4),
+                   moving=moving, sim_index=np.where(moving, sim_index, -1), sim=sim)
+
+
+def _local_box(pieces) -> tuple[np.ndarray, np.ndarray]:
+    """(size (3,), centre (3,)) of the axis-aligned box of ``pieces`` in their own frame."""
+    v = np.concatenate([mesh.vertices for mesh, _, _ in pieces])
+    lo, hi = v.min(0), v.max(0)
+    return hi - lo, (hi + lo) / 2
+
+
+def _lane_slot(graph, on_lane, pieces, x, y, heading):
+    """(lane, centre arc length) for a vehicle placed at (x, y) along ``heading`` if it
+    fits wholly on a lane of ``graph`` clear of the vehicles already there, else None."""
+    where = graph.locate(x, y, heading)
+    if where is None:
+        return None
+    lane, s = where
+    length = float(_local_box(pieces)[0][0])
+    if s - length / 2 < 0.5 or s + length / 2 > graph.lanes[lane].length - 0.5:
+        return None
+    for s2, l2 in on_lane.get(lane, []):
+        if abs(s - s2) < (length + l2) / 2 + IDM_S0:
+            return None
+    on_lane.setdefault(lane, []).append((s, length))
+    return lane, s
+
+
+def _vehicle_pieces(nb, rng) -> tuple[list, str]:
+    """A random car or truck in its own frame, and its kind."""
+    if rng.uniform() < nb.truck_fraction:
+        return shapes.truck(rng.uniform(6.5, 9.5), rng.uniform(2.3, 2.6), rng.uniform(3.0, 3.8),
+                            int(rng.integers(9)), int(rng.integers(4))), "truck"
+    return shapes.car(rng.uniform(3.9, 5.0), rng.uniform(1.7, 2.0), rng.uniform(1.4, 1.8),
+                      int(rng.integers(9))), "car"
+
+
+def _add_vehicle(b: _Builder, name, pieces, kind, x, y, heading, z, sim=None) -> None:
+    """Add a vehicle part at (x, y, z, heading); ``sim`` = (lane, arc) if it drives."""
+    size, centre = _local_box(pieces)
+    b.add_object(name, "vehicle", shapes.place(pieces, x, y, heading, z))
+    b.vehicles.append({"part": len(b.parts) - 1, "kind": kind, "size": size, "centre": centre,
+                       "origin": (float(x), float(y), float(z), float(heading)), "sim": sim})
 
 
 def _vehicle(b: _Builder, name, nb, rng, x, y, heading, z) -> None:
-    if rng.uniform() < nb.truck_fraction:
-        pieces = shapes.truck(rng.uniform(6.5, 9.5), rng.uniform(2.3, 2.6), rng.uniform(3.0, 3.8),
-                              int(rng.integers(9)), int(rng.integers(4)))
-    else:
-        pieces = shapes.car(rng.uniform(3.9, 5.0), rng.uniform(1.7, 2.0), rng.uniform(1.4, 1.8),
-                            int(rng.integers(9)))
-    b.add_object(name, "vehicle", shapes.place(pieces, x, y, heading, z))
+    pieces, kind = _vehicle_pieces(nb, rng)
+    _add_vehicle(b, name, pieces, kind, x, y, heading, z)
 
 
 def _tree(b: _Builder, name, rng, x, y, z, scale=1.0) -> None:

@@ -43,14 +43,15 @@ def _tolerance(depth):
 class RayCaster:
     """Nearest hit of rays on all scene triangles (two-sided), in float64."""
 
-    def __init__(self, scene, chunk: int = 128):
-        mesh = scene.merged()
+    def __init__(self, scene, chunk: int = 128, time: float | None = None):
+        mesh = scene.merged(time)  # moving vehicles posed at ``time`` (None: t = 0)
         tri = np.asarray(mesh.triangles, np.float64)
         self.v0, self.e1, self.e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
         counts = np.array([len(p.faces) for p in scene.parts])  # merged() keeps part order
         self.first, self.count = np.cumsum(counts) - counts, counts
-        self.lo = np.array([p.vertices.min(0) for p in scene.parts]) - 1e-3
-        self.hi = np.array([p.vertices.max(0) for p in scene.parts]) + 1e-3
+        verts = scene.part_vertices(time)
+        self.lo = np.array([v.min(0) for v in verts]) - 1e-3
+        self.hi = np.array([v.max(0) for v in verts]) + 1e-3
         self.class_id = np.asarray(mesh.face_attributes["class_id"])
         self.instance_id = np.asarray(mesh.face_attributes["instance_id"])
         self.chunk = chunk

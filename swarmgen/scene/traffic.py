@@ -1,0 +1,506 @@
+"""Road traffic: a road graph and a deterministic traffic simulation (pure NumPy).
+
+Conventions as in :mod:`.model`: world x east, y north, z up, metres, seconds;
+headings are radians counter-clockwise from +x (east).
+
+**Road graph** (:func:`build_road_graph`).  The neighbourhood's road lines (full-width
+east-west roads at ``ys``, full-height north-south roads at ``xs``, all ``road_width``
+wide) become nodes and directed lanes.  Every crossing is a node whose *box* is the
+``road_width`` x ``road_width`` square where the two roads overlap; a road that runs on
+for at least :data:`MIN_LANE` beyond its last crossing ends in a dead-end node (its box
+is the road's last ``road_width`` metres).  Between consecutive nodes of a road run
+two lanes, one per direction, on the right-hand side: a lane of direction ``d`` is
+offset by ``road_width / 4`` to the right of the centre line and spans from one box's
+edge to the next.  Inside a box, *connectors* join an incoming lane to every outgoing
+lane except its reverse: straight (a line), right turn (quarter circle of radius
+``road_width / 4`` about the kerb corner), left turn (radius ``3 road_width / 4``
+about the far corner); a dead end has one connector, a U-turn (line, half circle of
+radius ``road_width / 4`` about the box centre, line).
+
+**Simulation** (:class:`TrafficSim`).  Each vehicle follows a route of lanes and
+connectors, choosing its next connector at random (from its own seeded stream) when
+the route runs short.  Speeds follow the Intelligent Driver Model towards the
+vehicle's desired speed, with the nearest obstacle ahead along its own route as the
+leader: the rear of another vehicle on the same lane (or on the lane after a granted
+box), or the stop line of a box it does not hold.  A box is a mutual-exclusion zone:
+a vehicle is granted it only when no other vehicle holds it and the lane beyond has
+room for the whole vehicle, and holds it until its rear has left the box.  A step
+never moves a front closer than :data:`MIN_GAP_HARD` to the obstacle ahead (the
+obstacle only moves forward), so vehicles on one lane cannot overlap, and boxes hold
+one vehicle at a time.
+
+The state is stepped on the fixed grid ``t_k = k * dt`` from t = 0 and kept; asking
+for a later time steps further.  The simulation is causal (step k depends only on
+steps < k), so the pose at time t is the same whatever was asked before: a pure
+function of (scene, t).  Poses between steps interpolate the arc length along the
+route linearly; position and heading are exact functions of arc length.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: shortest lane (m) between a road's last crossing and the map edge that still gets
+#: a dead-end node (shorter stubs are not driven)
+MIN_LANE = 14.0
+#: IDM parameters: max acceleration, comfortable deceleration (m/s^2), jam gap (m),
+#: time headway (s), acceleration exponent
+IDM_A, IDM_B, IDM_S0, IDM_T, IDM_DELTA = 1.5, 2.0, 2.0, 1.2, 4.0
+#: hard floor of the bumper-to-obstacle gap a step may leave (m)
+MIN_GAP_HARD = 0.5
+#: strongest braking the model applies (m/s^2); the gap clamp backs it up
+MAX_BRAKE = 8.0
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A path primitive.  ``kind`` "line": from ``start`` along unit ``direction``;
+    "arc": about ``centre`` with ``radius``, from angle ``angle0`` (radians), turning
+    counter-clockwise if ``turn`` = +1, clockwise if -1.  ``length`` in metres."""
+
+    kind: str
+    length: float
+    start: tuple[float, float] = (0.0, 0.0)
+    direction: tuple[float, float] = (1.0, 0.0)
+    centre: tuple[float, float] = (0.0, 0.0)
+    radius: float = 0.0
+    angle0: float = 0.0
+    turn: int = 1
+
+
+def _line(p, d, length) -> Segment:
+    return Segment("line", float(length), start=(float(p[0]), float(p[1])), direction=(float(d[0]), float(d[1])))
+
+
+def _arc(centre, radius, start_point, turn, sweep) -> Segment:
+    a0 = float(np.arctan2(start_point[1] - centre[1], start_point[0] - centre[0]))
+    return Segment("arc", float(radius * sweep), centre=(float(centre[0]), float(centre[1])),
+                   radius=float(radius), angle0=a0, turn=int(turn))
+
+
+def segment_pose(seg: Segment, u: np.ndarray):
+    """Pose at arc length ``u`` (N,) along ``seg``: (xy (N, 2), heading (N,), curvature (N,))."""
+    u = np.asarray(u, np.float64)
+    if seg.kind == "line":
+        d = np.array(seg.direction)
+        xy = np.array(seg.start) + u[:, None] * d
+        return xy, np.full(len(u), np.arctan2(d[1], d[0])), np.zeros(len(u))
+    a = seg.angle0 + seg.turn * u / seg.radius
+    xy = np.array(seg.centre) + seg.radius * np.stack([np.cos(a), np.sin(a)], axis=1)
+    return xy, a + seg.turn * np.pi / 2, np.full(len(u), seg.turn / seg.radius)
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A lane or a connector: consecutive segments (tangent-continuous), total ``length``.
+
+    lane : lane id for a lane piece, -1 for a connector
+    node : for a lane the node at its end, for a connector the node whose box it crosses
+    """
+
+    segments: tuple[Segment, ...]
+    length: float
+    lane: int = -1
+    node: int = -1
+
+    def pose(self, u: np.ndarray):
+        """(xy (N, 2), heading (N,), curvature (N,)) at arc lengths ``u`` (N,) in [0, length]."""
+        u = np.asarray(u, np.float64)
+        xy, hd, k = np.empty((len(u), 2)), np.empty(len(u)), np.empty(len(u))
+        s0 = 0.0
+        for i, seg in enumerate(self.segments):
+            last = i == len(self.segments) - 1
+            m = (u >= s0) & ((u < s0 + seg.length) | last)
+            if m.any():
+                xy[m], hd[m], k[m] = segment_pose(seg, np.clip(u[m] - s0, 0.0, seg.length))
+            s0 += seg.length
+        return xy, hd, k
+
+
+@dataclass
+class RoadGraph:
+    """Nodes, right-hand lanes and connectors of a road grid (see the module doc).
+
+    node_centre  : (n_nodes, 2) box centres, metres
+    lanes        : lane pieces (one line segment each); ``lanes[i].node`` = node at its end
+    lane_from    : (n_lanes,) node at each lane's start
+    connectors   : (in lane, out lane) -> connector piece
+    exits        : in lane -> out lanes reachable through its end node (sorted)
+    """
+
+    road_width: float
+    node_centre: np.ndarray
+    lanes: list[Piece]
+    lane_from: np.ndarray
+    connectors: dict[tuple[int, int], Piece] = field(default_factory=dict)
+    exits: dict[int, list[int]] = field(default_factory=dict)
+
+    def locate(self, x: float, y: float, heading: float, tol: float = 0.25):
+        """(lane id, arc length) of the lane through (x, y) driving along ``heading``, or None."""
+        d = np.array([np.cos(heading), np.sin(heading)])
+        for i, lane in enumerate(self.lanes):
+            seg = lane.segments[0]
+            if np.dot(d, seg.direction) < 0.99:
+                continue
+            rel = np.array([x, y]) - np.array(seg.start)
+            along = float(rel @ np.array(seg.direction))
+            across = float(abs(rel[0] * seg.direction[1] - rel[1] * seg.direction[0]))
+            if across < tol and 0.0 <= along <= seg.length:
+                return i, along
+        return None
+
+
+def _right(d: np.ndarray) -> np.ndarray:
+    return np.array([d[1], -d[0]])
+
+
+def _connector(c: np.ndarray, h: float, o: float, d: np.ndarray, d2: np.ndarray, node: int) -> Piece:
+    """Connector through the box at ``c`` (half size ``h``, lane offset ``o``) from
+    direction ``d`` into direction ``d2`` (unit axis vectors)."""
+    entry = c - h * d + o * _right(d)
+    cross = d[0] * d2[1] - d[1] * d2[0]
+    if np.dot(d, d2) > 0.5:  # straight
+        segs = (_line(entry, d, 2 * h),)
+    elif cross < -0.5:  # right turn: clockwise about the kerb corner
+        r = h - o
+        segs = (_arc(entry + r * _right(d), r, entry, -1, np.pi / 2),)
+    elif cross > 0.5:  # left turn: counter-clockwise about the far corner
+        r = h + o
+        segs = (_arc(entry - r * _right(d), r, entry, 1, np.pi / 2),)
+    else:  # U-turn: in to the centre line, half circle to the left, out again
+        mid = c + o * _right(d)
+        segs = (_line(entry, d, h), _arc(c, o, mid, 1, np.pi), _line(c - o * _right(d), -d, h))
+    return Piece(segs, float(sum(s.length for s in segs)), node=node)
+
+
+def build_road_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float, float, float],
+                     road_width: float) -> RoadGraph:
+    """The road graph of east-west roads at ``ys`` and north-south roads at ``xs`` (centre
+    lines, metres) on the map ``bounds`` = (x_lo, y_lo, x_hi, y_hi)."""
+    x_lo, y_lo, x_hi, y_hi = bounds
+    h, o = road_width / 2, road_width / 4
+    nodes: dict[tuple, int] = {}
+    centres: list[tuple[float, float]] = []
+
+    def node(key, xy):
+        if key not in nodes:
+            nodes[key] = len(centres)
+            centres.append(xy)
+        return nodes[key]
+
+    lanes: list[Piece] = []
+    lane_from: list[int] = []
+    lane_dir: list[np.ndarray] = []
+    roads = [(0, float(y), np.sort(xs), x_lo, x_hi) for y in ys] + [(1, float(x), np.sort(ys), y_lo, y_hi) for x in xs]
+    for axis, c, cuts, lo, hi in roads:
+        keys = []
+        for i, a in enumerate(cuts):  # crossings are shared by the two roads
+            ix = i if axis == 0 else int(np.flatnonzero(xs == c)[0])
+            iy = int(np.flatnonzero(ys == c)[0]) if axis == 0 else i
+            keys.append((("cross", ix, iy), float(a)))
+        pos = [a for _, a in keys]
+        ends = []
+        first = pos[0] - h if pos else hi
+        if first - (lo + 2 * h) >= MIN_LANE:
+            ends.append(((("end", axis, c, "lo"), lo + h)))
+        last = pos[-1] + h if pos else lo
+        if (hi - 2 * h) - last >= MIN_LANE and (pos or ends):
+            ends.append(((("end", axis, c, "hi"), hi - h)))
+        chain = sorted(keys + ends, key=lambda kv: kv[1])
+        ids = [node(k, (a, c) if axis == 0 else (c, a)) for k, a in chain]
+        along = np.array([1.0, 0.0]) if axis == 0 else np.array([0.0, 1.0])
+        for (k0, a0), (k1, a1), n0, n1 in zip(chain[:-1], chain[1:], ids[:-1], ids[1:]):
+            length = a1 - a0 - 2 * h
+            if length <= 0:
+                continue
+            for d, start_a, nf, nt in ((along, a0 + h, n0, n1), (-along, a1 - h, n1, n0)):
+                base = np.array([start_a, c]) if axis == 0 else np.array([c, start_a])
+                start = base + o * _right(d)
+                lanes.append(Piece((_line(start, d, length),), float(length), lane=len(lanes), node=nt))
+                lane_from.append(nf)
+                lane_dir.append(d)
+    g = RoadGraph(road_width, np.array(centres, np.float64).reshape(-1, 2), lanes, np.array(lane_from, np.int64))
+    out_of: dict[int, list[int]] = {}
+    for j in range(len(lanes)):
+        out_of.setdefault(int(lane_from[j]), []).append(j)
+    for i, lane in enumerate(lanes):
+        n = lane.node
+        outs = out_of.get(n, [])
+        forward = [j for j in outs if np.dot(lane_dir[j], lane_dir[i]) > -0.5]
+        choice = forward or [j for j in outs if np.dot(lane_dir[j], lane_dir[i]) <= -0.5]
+        g.exits[i] = sorted(choice)
+        for j in choice:
+            g.connectors[(i, j)] = _connector(g.node_centre[n], h, o, lane_dir[i], lane_dir[j], n)
+    return g
+
+
+# --------------------------------------------------------------------------- simulation
+
+
+class _Route:
+    """One vehicle's route: pieces, their start offsets along the vehicle's path, and
+    their occupancy keys (lane id >= 0, or -1 - node for a connector)."""
+
+    def __init__(self, piece: Piece):
+        self.pieces: list[Piece] = [piece]
+        self.offsets: list[float] = [0.0]
+        self.keys: list[int] = [piece.lane]
+        self.lane = piece.lane  # id of the last lane appended
+        self.end = piece.length
+
+
+class TrafficSim:
+    """Vehicles driving on a :class:`RoadGraph` (see the module doc).
+
+    graph   : the road graph
+    lane    : (V,) int, each vehicle's lane at t = 0
+    s0      : (V,) float, arc length of each vehicle's centre along that lane at t = 0, m
+    length  : (V,) float, vehicle lengths, m (bumper to bumper)
+    speed   : (V,) float, desired speeds, m/s (also the speed at t = 0)
+    seed    : int, seeds each vehicle's stream of turn choices
+    dt      : simulation step, s
+
+    Initial vehicles must lie wholly on their lanes without overlapping.
+    """
+
+    def __init__(self, graph: RoadGraph, lane, s0, length, speed, seed: int, dt: float = 0.1):
+        self.graph, self.dt = graph, float(dt)
+        self.length = [float(x) for x in length]
+        self.v0 = [float(x) for x in speed]
+        V = len(self.length)
+        self._rngs = [np.random.default_rng(q) for q in np.random.SeedSequence(seed).spawn(V)]
+        self.routes = [_Route(graph.lanes[int(l)]) for l in lane]
+        self._s = [float(x) for x in s0]
+        self._v = list(self.v0)
+        self._kf = [0] * V  # route piece of each front / rear
+        self._kr = [0] * V
+        self._held = [-1] * V        # node held by each vehicle
+        self._held_end = [0.0] * V   # path offset where that box ends
+        self._holder = [-1] * len(graph.node_centre)
+        self._history = [np.array(self._s)]  # arc length at t_k, one (V,) per step
+
+    # -- routes
+    def _extend(self, i: int, upto: float) -> None:
+        r, g = self.routes[i], self.graph
+        while r.end < upto:
+            exits = g.exits.get(r.lane, [])
+            if not exits:  # cannot happen on a grid (every lane end has a U-turn at least)
+                return
+            j = exits[int(self._rngs[i].integers(len(exits)))] if len(exits) > 1 else exits[0]
+            conn = g.connectors[(r.lane, j)]
+            for piece, key in ((conn, -1 - conn.node), (g.lanes[j], j)):
+                r.offsets.append(r.end)
+                r.pieces.append(piece)
+                r.keys.append(key)
+                r.end += piece.length
+            r.lane = j
+
+    # -- stepping
+    def _step(self) -> None:
+        dt, L, v0 = self.dt, self.length, self.v0
+        s, v = self._s, self._v
+        V = len(s)
+        sqrt_ab2 = 2.0 * math.sqrt(IDM_A * IDM_B)
+        look = [max(60.0, v[i] * v[i] / (2 * IDM_B) + 30.0) for i in range(V)]
+        occ: dict[int, list[tuple[float, int]]] = {}  # piece key -> (rear on piece, vehicle)
+        for i in range(V):
+            r = self.routes[i]
+            front, rear = s[i] + L[i] / 2, s[i] - L[i] / 2
+            if r.end < front + look[i] + 20.0:
+                self._extend(i, front + look[i] + 60.0)
+            offs, n = r.offsets, len(r.offsets)
+            kf, kr = self._kf[i], self._kr[i]
+            while kf + 1 < n and offs[kf + 1] <= front:
+                kf += 1
+            while kr + 1 < n and offs[kr + 1] <= rear:
+                kr += 1
+            self._kf[i], self._kr[i] = kf, kr
+            for k in range(kr, kf + 1):
+                occ.setdefault(r.keys[k], []).append((rear - offs[k], i))
+        new_s, new_v = list(s), list(v)
+        for i in range(V):
+            r = self.routes[i]
+            offs, keys, pieces = r.offsets, r.keys, r.pieces
+            front = s[i] + L[i] / 2
+            gap, v_lead = math.inf, 0.0
+            k = self._kf[i]
+            while k < len(pieces) and offs[k] - front < look[i]:
+                for rear_local, j in occ.get(keys[k], ()):
+                    if j != i:
+                        d = offs[k] + rear_local - front
+                        if -1e-6 <= d < gap:
+                            gap, v_lead = d, v[j]
+                if gap < math.inf:
+                    break
+                if keys[k] >= 0 and k + 1 < len(pieces):  # a box ahead
+                    node = pieces[k].node
+                    if self._held[i] != node and not self._try_enter(i, node, offs[k + 1] - front, r, k, occ):
+                        gap, v_lead = offs[k + 1] - front, 0.0
+                        break
+                k += 1
+            vi = v[i]
+            acc = 1.0 - (vi / v0[i]) ** IDM_DELTA
+            if gap < math.inf:
+                s_star = IDM_S0 + max(0.0, vi * IDM_T + vi * (vi - v_lead) / sqrt_ab2)
+                acc -= (s_star / max(gap, 1e-3)) ** 2
+            acc = max(IDM_A * acc, -MAX_BRAKE)
+            vn = max(0.0, vi + acc * dt)
+            ds = 0.5 * (vi + vn) * dt
+            if gap < math.inf:
+                limit = max(0.0, gap - MIN_GAP_HARD)
+                if ds > limit:
+                    ds = limit
+                    vn = min(vn, 2.0 * ds / dt)
+            new_s[i] = s[i] + ds
+            new_v[i] = vn
+        self._s, self._v = new_s, new_v
+        for i in range(V):  # release boxes the rear has left
+            if self._held[i] >= 0 and new_s[i] - L[i] / 2 >= self._held_end[i]:
+                self._holder[self._held[i]] = -1
+                self._held[i] = -1
+        self._history.append(np.array(new_s))
+
+    def _try_enter(self, i, node, stop, r: _Route, k, occ) -> bool:
+        """Grant box ``node`` to vehicle ``i`` (``stop`` metres before it) if possible."""
+        if self._holder[node] >= 0 or self._held[i] >= 0 or k + 2 >= len(r.pieces):
+            return False
+        v = self._v[i]
+        if stop > v * v / (2 * IDM_B) + v * IDM_T + IDM_S0 + 3.0:  # not near yet
+            return False
+        need = self.length[i] + IDM_S0
+        for rear_local, j in occ.get(r.keys[k + 2], ()):
+            if j != i and rear_local < need:
+                return False
+        for _, j in occ.get(-1 - node, ()):  # someone's tail still in the box
+            if j != i:
+                return False
+        self._holder[node] = i
+        self._held[i] = node
+        self._held_end[i] = r.offsets[k + 2]
+        return True
+
+    def arc_length(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(s (F, V) arc length of each centre along its route, m; speed (F, V), m/s)
+        at ``times`` (F,) seconds (negative times clamp to 0)."""
+        t = np.maximum(np.asarray(times, np.float64), 0.0)
+        kmax = int(np.floor(t.max() / self.dt)) + 1 if len(t) else 0
+        while len(self._history) <= kmax:
+            self._step()
+        hist = np.asarray(self._history[:kmax + 1])
+        k = np.minimum(np.floor(t / self.dt).astype(np.int64), kmax - 1) if kmax > 0 else np.zeros(len(t), int)
+        frac = (t - k * self.dt) / self.dt
+        s0, s1 = hist[k], hist[k + 1]
+        return s0 + frac[:, None] * (s1 - s0), (s1 - s0) / self.dt
+
+    def poses(self, times: np.ndarray):
+        """Centre poses at ``times`` (F,): (xy (F, V, 2) m, heading (F, V) rad,
+        speed (F, V) m/s, yaw rate (F, V) rad/s)."""
+        s, speed = self.arc_length(times)
+        F, V = s.shape
+        xy, hd, yaw = np.empty((F, V, 2)), np.empty((F, V)), np.empty((F, V))
+        for i, r in enumerate(self.routes):
+            offs = np.asarray(r.offsets)
+            k = np.clip(np.searchsorted(offs, s[:, i], side="right") - 1, 0, len(r.pieces) - 1)
+            for kk in np.unique(k):
+                m = k == kk
+                p_xy, p_hd, p_k = r.pieces[kk].pose(s[m, i] - offs[kk])
+                xy[m, i], hd[m, i], yaw[m, i] = p_xy, p_hd, p_k * speed[m, i]
+        return xy, hd, speed, yaw
+
+
+# --------------------------------------------------------------------------- scene record
+
+#: vehicle kinds (``Traffic.kind``)
+VEHICLE_KINDS = ("car", "truck")
+
+
+@dataclass(eq=False)
+class Traffic:
+    """Every vehicle of a scene (parked and in-lane), and the simulation that drives
+    the moving ones.  V vehicles, M of them moving.
+
+    part_index   : (V,) int64 index of each vehicle's part in ``Scene.parts``
+    instance_id  : (V,) uint16, class_id (V,) uint8 (the part's ids)
+    kind         : (V,) uint8 index into :data:`VEHICLE_KINDS`
+    size         : (V, 3) float64 length, width, height of the oriented box, metres
+    centre_local : (V, 3) float64 box centre in the vehicle frame (x forward, z up from
+                   the reference point), metres
+    origin       : (V, 4) float64 reference pose at t = 0 (x, y, z metres, heading rad):
+                   the pose the part's vertices were placed at
+    moving       : (V,) bool, driven by ``sim`` (vehicle ``sim_index[v]`` there)
+    sim          : :class:`TrafficSim` or None when nothing moves
+    """
+
+    part_index: np.ndarray
+    instance_id: np.ndarray
+    class_id: np.ndarray
+    kind: np.ndarray
+    size: np.ndarray
+    centre_local: np.ndarray
+    origin: np.ndarray
+    moving: np.ndarray
+    sim_index: np.ndarray
+    sim: TrafficSim | None = None
+
+    @property
+    def moving_parts(self) -> np.ndarray:
+        """(M,) part indices of the moving vehicles (the order of :meth:`deltas`)."""
+        return self.part_index[self.moving]
+
+    def reference(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Reference poses at ``times`` (F,) s: (xy (F, V, 2) m, heading (F, V) rad,
+        speed (F, V) m/s, yaw rate (F, V) rad/s); parked vehicles keep their origin."""
+        t = np.atleast_1d(np.asarray(times, np.float64))
+        F, V = len(t), len(self.part_index)
+        xy = np.broadcast_to(self.origin[:, :2], (F, V, 2)).copy()
+        hd = np.broadcast_to(self.origin[:, 3], (F, V)).copy()
+        speed, yaw = np.zeros((F, V)), np.zeros((F, V))
+        if self.sim is not None and self.moving.any():
+            m = self.moving
+            s_xy, s_hd, s_v, s_yaw = self.sim.poses(t)
+            idx = self.sim_index[m]
+            xy[:, m], hd[:, m], speed[:, m], yaw[:, m] = s_xy[:, idx], s_hd[:, idx], s_v[:, idx], s_yaw[:, idx]
+        return xy, hd, speed, yaw
+
+    def states(self, times) -> dict[str, np.ndarray]:
+        """The vehicle table at ``times`` (F,) seconds, world frame:
+
+        position (F, V, 3) float64 box centre, m; heading (F, V) float64 yaw of the
+        length axis, rad counter-clockwise from +x; velocity (F, V, 3) float64 of the
+        box centre, m/s."""
+        xy, hd, speed, yaw = self.reference(times)
+        c, s = np.cos(hd), np.sin(hd)
+        cx, cy = self.centre_local[:, 0], self.centre_local[:, 1]
+        off = np.stack([c * cx - s * cy, s * cx + c * cy], axis=-1)  # (F, V, 2)
+        F, V = hd.shape
+        position = np.empty((F, V, 3))
+        position[..., :2] = xy + off
+        position[..., 2] = self.origin[:, 2] + self.centre_local[:, 2]
+        velocity = np.zeros((F, V, 3))
+        velocity[..., 0] = speed * c - yaw * off[..., 1]
+        velocity[..., 1] = speed * s + yaw * off[..., 0]
+        return {"position": position, "heading": hd, "velocity": velocity}
+
+    def deltas(self, times) -> np.ndarray:
+        """(F, M, 4, 4) rigid motions ``world_from_part(t) @ inv(world_from_part(0))`` of
+        the moving vehicles (order of :attr:`moving_parts`) at ``times`` (F,) s."""
+        t = np.atleast_1d(np.asarray(times, np.float64))
+        m = self.moving
+        out = np.zeros((len(t), int(m.sum()), 4, 4))
+        if not m.any():
+            return out
+        xy, hd, _, _ = self.reference(t)
+        xy, dh = xy[:, m], hd[:, m] - self.origin[m, 3]
+        c, s = np.cos(dh), np.sin(dh)
+        x0, y0 = self.origin[m, 0], self.origin[m, 1]
+        out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
+        out[..., 2, 2] = out[..., 3, 3] = 1.0
+        out[..., 0, 3] = xy[..., 0] - (c * x0 - s * y0)
+        out[..., 1, 3] = xy[..., 1] - (s * x0 + c * y0)
+        return out
