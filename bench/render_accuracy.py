@@ -3,7 +3,7 @@
     .venv/bin/python bench/render_accuracy.py [--size 96] [--poses 10] [--json PATH]
 
 The default scene (seed 0) is exported to binary glTF (``swarmgen.scene.export.
-gltf_bytes``, what ``swarmgen tools export`` writes) and loaded back with trimesh;
+gltf_bytes``, what ``swarmgen scene export`` writes) and loaded back with trimesh;
 every pixel centre of ``--poses`` views from the default 16-drone flight (spread
 over frames and drones) plus one level view with sky is ray cast on those triangles
 (float64 Moller-Trumbore, nearest hit, two-sided; XY tiles of the triangles prune

@@ -28,6 +28,7 @@ import json
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -158,6 +159,7 @@ def main(argv=None) -> int:
                "machine": machine(), "benchmarks": {}}
     print(f"{date}: {results['machine']['cpu']}, {results['machine']['cores']} cores, "
           f"{results['machine']['memory_gb']} GiB, {results['machine']['gl']}", flush=True)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # kill: stop the child, delete the dataset
     work = Path(tempfile.mkdtemp(prefix="swarmgen-bench-", dir=args.tmp))
     failed = []
     t_all = time.perf_counter()
