@@ -153,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
                    + " (list them with `swarmgen scene conditions`)")
     r.add_argument("--visibility", type=_visibility, metavar="METRES",
                    help="meteorological visibility overriding the condition's (inf = clear air, no atmosphere)")
+    r.add_argument("--traffic", metavar="MODE",
+                   help="in-lane vehicles: parked (default, the static scene), moving (they drive the road "
+                   "graph; parked cars stay) or none; speed range etc. in the scene spec's traffic:")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_render)
 
@@ -211,6 +214,8 @@ def scene_config(args) -> SceneConfig:
 def render_config(args) -> DatasetConfig:
     """The dataset config of ``swarmgen render`` arguments (YAML files, then flags)."""
     scene = scene_config(args)
+    if getattr(args, "traffic", None) is not None:  # validated by TrafficConfig (one-line error)
+        scene = dataclasses.replace(scene, traffic=dataclasses.replace(scene.traffic, mode=args.traffic))
     traj = load_yaml(TrajectoryConfig, args.trajectory) if args.trajectory else TrajectoryConfig()
     over = {k: getattr(args, k) for k in ("drones", "frames") if getattr(args, k) is not None}
     cam = {k: getattr(args, k) for k in ("width", "height") if getattr(args, k) is not None}

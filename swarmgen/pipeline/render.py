@@ -137,7 +137,7 @@ def render_shard_data(cfg: DatasetConfig, index: int, progress=None) -> ShardDat
     inst = np.empty((F, N, H, W), np.uint16)
     for f in range(F):
         for d in range(N):
-            v = renderer.render(plan.world_from_camera[f, d])
+            v = renderer.render(plan.world_from_camera[f, d], time=float(plan.times[f]))
             rgb[f, d], depth[f, d], seg[f, d], inst[f, d] = v.rgb, v.depth, v.segmentation, v.instance
         if progress is not None:
             progress(N)
@@ -145,7 +145,21 @@ def render_shard_data(cfg: DatasetConfig, index: int, progress=None) -> ShardDat
                      position=plan.positions, quaternion=plan.quaternions,
                      world_from_camera=plan.world_from_camera, time=plan.times,
                      frame_index=plan.frame_index.astype(np.int64), intrinsics=plan.K,
-                     attrs=shard_attrs(cfg, index, start, stop))
+                     attrs=shard_attrs(cfg, index, start, stop),
+                     vehicles=vehicle_table(_scene(cfg), plan.times))
+
+
+def vehicle_table(scene, times: np.ndarray) -> dict | None:
+    """The shard's vehicle table (``store.shard.VEHICLE_SCHEMA``) at ``times`` (F,) s,
+    or None for a scene without vehicles.  A pure function of (scene, times)."""
+    tr = scene.traffic
+    if tr is None:
+        return None
+    st = tr.states(times)
+    return {"instance_id": tr.instance_id.astype(np.uint16), "class_id": tr.class_id.astype(np.uint8),
+            "kind": tr.kind.astype(np.uint8), "moving": tr.moving.astype(np.uint8),
+            "size": tr.size.astype(np.float64), "position": st["position"],
+            "heading": st["heading"], "velocity": st["velocity"]}
 
 
 def _adopt(cfg: DatasetConfig, out: Path, index: int) -> bool:

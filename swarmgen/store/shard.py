@@ -14,6 +14,18 @@ Layout of ``shard-XXXXX.h5`` (F frames, N drones, H x W pixels), all datasets at
     frame_index        (F,)        int64    global frame number in the dataset
     intrinsics         (3,3)       float64  pinhole K (pixels), shared by all cameras
 
+Optional vehicle table (group ``vehicles``, V vehicles of the scene, parked and moving;
+written by ``swarmgen render`` whenever the scene has vehicles; world frame, metres)::
+
+    vehicles/instance_id  (V,)      uint16   instance id (as in ``instance``), same all flight
+    vehicles/class_id     (V,)      uint8    semantic class id
+    vehicles/kind         (V,)      uint8    index into the group attribute ``kinds`` (JSON list)
+    vehicles/moving       (V,)      uint8    1 = driven by the traffic simulation
+    vehicles/size         (V,3)     float64  box length, width, height, metres
+    vehicles/position     (F,V,3)   float64  box centre at each frame's time, metres
+    vehicles/heading      (F,V)     float64  yaw of the length axis, rad CCW from +x (east)
+    vehicles/velocity     (F,V,3)   float64  velocity of the box centre, m/s
+
 Image datasets are chunked one view per chunk, ``chunks=(1,1,H,W[,3])`` (measured by
 bench/chunking.py: faster to decode even for whole frames, 5.7x for one drone), and
 compressed with ``none``, ``lzf`` (h5py built-in), ``gzip`` (level 1) or ``blosc``
@@ -51,6 +63,8 @@ import numpy as np
 from swarmgen import FORMAT_VERSION
 from swarmgen.config.base import SwarmgenError
 
+from swarmgen.scene.traffic import VEHICLE_KINDS
+
 from .atomic import atomic_write
 
 IMAGE_MODALITIES = ("rgb", "depth", "segmentation", "instance")
@@ -69,6 +83,19 @@ SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
     "time": (np.dtype(np.float64), ("F",), "seconds"),
     "frame_index": (np.dtype(np.int64), ("F",), "global frame number"),
     "intrinsics": (np.dtype(np.float64), (3, 3), "pinhole K, pixels"),
+}
+
+
+# the vehicle table (group "vehicles"): name -> (dtype, shape template, description)
+VEHICLE_SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
+    "instance_id": (np.dtype(np.uint16), ("V",), "instance id per vehicle"),
+    "class_id": (np.dtype(np.uint8), ("V",), "semantic class id per vehicle"),
+    "kind": (np.dtype(np.uint8), ("V",), "index into the group attribute kinds"),
+    "moving": (np.dtype(np.uint8), ("V",), "1 = driven by the traffic simulation"),
+    "size": (np.dtype(np.float64), ("V", 3), "box length, width, height, metres"),
+    "position": (np.dtype(np.float64), ("F", "V", 3), "box centre, metres, world frame"),
+    "heading": (np.dtype(np.float64), ("F", "V"), "yaw of the length axis, rad CCW from +x"),
+    "velocity": (np.dtype(np.float64), ("F", "V", 3), "box centre velocity, m/s, world frame"),
 }
 
 
@@ -118,6 +145,7 @@ class ShardData:
     frame_index: np.ndarray
     intrinsics: np.ndarray
     attrs: dict
+    vehicles: dict | None = None  # the vehicle table (VEHICLE_SCHEMA names -> arrays) or None
 
     def __post_init__(self) -> None:
         dims: dict[str, int] = {}
@@ -135,6 +163,21 @@ class ShardData:
                 if n != expected:
                     bound = ", ".join(f"{k}={v}" for k, v in dims.items())
                     raise ValueError(f"ShardData.{name}: expected {want} ({bound}), got shape {arr.shape}")
+        if self.vehicles is not None:
+            if not isinstance(self.vehicles, dict) or set(self.vehicles) != set(VEHICLE_SCHEMA):
+                got = sorted(self.vehicles) if isinstance(self.vehicles, dict) else type(self.vehicles).__name__
+                raise ValueError(f"ShardData.vehicles: expected a dict with keys {sorted(VEHICLE_SCHEMA)}, got {got}")
+            vdims = {"F": dims["F"]}
+            for name, (dtype, template, _) in VEHICLE_SCHEMA.items():
+                arr = self.vehicles[name]
+                want = f"dtype {dtype} with shape ({','.join(map(str, template))})"
+                if not isinstance(arr, np.ndarray) or arr.dtype != dtype or arr.ndim != len(template):
+                    raise ValueError(f"ShardData.vehicles[{name!r}]: expected {want}, got {getattr(arr, 'shape', arr)!r:.60}")
+                for sym, n in zip(template, arr.shape):
+                    expected = vdims.setdefault(sym, n) if isinstance(sym, str) else sym
+                    if n != expected:
+                        raise ValueError(f"ShardData.vehicles[{name!r}]: expected {want} "
+                                         f"(F={vdims['F']}, V={vdims.get('V')}), got shape {arr.shape}")
         if self.depth is not None and not np.all((self.depth >= 0) & (self.depth < np.inf)):
             raise ValueError("ShardData.depth: values must be finite and >= 0 metres, never NaN (0.0 = invalid)")
         if not isinstance(self.attrs, dict):
@@ -178,7 +221,8 @@ class ShardData:
     @property
     def nbytes(self) -> int:
         """Uncompressed size of all arrays, bytes."""
-        return sum(getattr(self, n).nbytes for n in SCHEMA if getattr(self, n) is not None)
+        table = sum(a.nbytes for a in self.vehicles.values()) if self.vehicles is not None else 0
+        return table + sum(getattr(self, n).nbytes for n in SCHEMA if getattr(self, n) is not None)
 
 
 def _filter_kwargs(compression: str) -> dict:
@@ -225,6 +269,11 @@ def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "bl
                 else:
                     ds = f.create_dataset(name, data=arr)
                 ds.attrs["description"] = description
+            if data.vehicles is not None:
+                g = f.create_group("vehicles")
+                g.attrs["kinds"] = json.dumps(list(VEHICLE_KINDS))
+                for name, (_, _, description) in VEHICLE_SCHEMA.items():
+                    g.create_dataset(name, data=data.vehicles[name]).attrs["description"] = description
             for key, value in data.attrs.items():
                 f.attrs[key] = value
     return path
@@ -321,10 +370,23 @@ class ShardReader:
                     for k, i in enumerate(sel):  # chunk-aligned single-frame reads
                         ds.read_direct(out, np.s_[i], np.s_[k])
                     arrays[name] = out
-        except OSError as e:
+            vehicles = None
+            if "vehicles" in self._f:
+                name = "vehicles"
+                g = self._f["vehicles"]
+                vehicles = {}
+                for key, (_, template, _) in VEHICLE_SCHEMA.items():
+                    ds = g[key]
+                    if template[0] != "F":
+                        vehicles[key] = ds[()]
+                    elif isinstance(sel, slice):
+                        vehicles[key] = ds[sel]
+                    else:
+                        vehicles[key] = ds[()][sel]
+        except (OSError, KeyError) as e:
             raise self._error(f"corrupt data in dataset {name!r} ({e})") from None
         try:
-            return ShardData(attrs=dict(self.attrs), **arrays)
+            return ShardData(attrs=dict(self.attrs), vehicles=vehicles, **arrays)
         except ValueError as e:
             raise self._error(f"inconsistent contents ({e})") from None
 
