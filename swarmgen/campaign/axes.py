@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import typing
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 from ..config import ConfigError, DatasetConfig, to_dict
 from ..config.base import _convert
@@ -32,6 +32,7 @@ class Axis:
     to ``paths[0]`` and ``paths[1]`` (``resolution: [w, h]``); with ``scalar_pair`` a
     single number means the same number for both entries of the pair.  An axis with no
     paths (``replica``) changes nothing but the run id, and so the run's seed.
+    ``prepare(value, where)``, if given, checks or rewrites a raw value first.
     """
 
     name: str
@@ -39,13 +40,41 @@ class Axis:
     paths: tuple[str, ...] = ()
     scalar_pair: bool = False
     split: bool = False
+    prepare: Callable[[Any, str], Any] | None = None
+
+
+def _traffic_mode(value: Any, where: str) -> Any:
+    if _is_number(value):
+        raise ConfigError(f"{where}: traffic is the traffic mode (moving, parked or none), got the number "
+                          f"{value!r}; vary traffic_density for cars per km of road")
+    from ..config import TRAFFIC_MODES
+
+    if value not in TRAFFIC_MODES:
+        raise ConfigError(f"{where}: unknown traffic mode {value!r}; valid: {', '.join(TRAFFIC_MODES)}")
+    return value
+
+
+def _visibility(value: Any, where: str) -> Any:
+    if _is_number(value) and value == float("inf"):
+        return "inf"  # YAML .inf: kept as the string, configs stay JSON
+    if not ((_is_number(value) and 0 < value < float("inf")) or value == "inf"):
+        raise ConfigError(f"{where}: visibility must be metres > 0 or inf, got {value!r}")
+    return value
 
 
 AXES: dict[str, Axis] = {a.name: a for a in (
     Axis("scene_seed", "seed of the procedural scene (integer >= 0)", ("scene.seed",)),
     Axis("scene_size", "map extent in metres: a number (square) or [x, y]",
          ("scene.neighborhood.size",), scalar_pair=True),
-    Axis("traffic", "moving cars per km of road", ("scene.neighborhood.cars_per_road_km",)),
+    Axis("traffic", "traffic mode: moving, parked or none", ("scene.traffic.mode",), prepare=_traffic_mode),
+    Axis("traffic_density", "in-lane cars per km of road", ("scene.neighborhood.cars_per_road_km",)),
+    Axis("condition", "name of a condition in the scene's table (time of day, sky, atmosphere): clear_noon, "
+         "clear_morning, clear_sunset, overcast, hazy, foggy, or one the scene spec adds", ("scene.condition",)),
+    Axis("visibility", "metres (or inf), overriding the condition's visibility", ("scene.visibility",),
+         prepare=_visibility),
+    Axis("sun_elevation", "sun elevation in degrees (0, 90], overriding the condition's", ("scene.sun_elevation",)),
+    Axis("sun_azimuth", "sun azimuth in degrees clockwise from north, overriding the condition's",
+         ("scene.sun_azimuth",)),
     Axis("trees_per_lot", "garden trees per lot, [low, high] (or one integer for both)",
          ("scene.neighborhood.trees_per_lot",), scalar_pair=True),
     Axis("drones", "number of drones in the formation", ("trajectory.drones",)),
@@ -87,6 +116,8 @@ def field_type(path: str) -> Any:
             raise ConfigError(f"unknown axis {path!r}: {at} has no key {p!r}; valid keys there: {', '.join(names)}")
         tp = hints[p]
         where.append(p)
+        if p != parts[-1]:  # a field such as ``TrafficConfig | str`` (a shorthand): its sub-keys are the dataclass's
+            tp = next((a for a in typing.get_args(tp) if dataclasses.is_dataclass(a)), tp)
     return tp
 
 
@@ -111,6 +142,8 @@ def _is_number(v: Any) -> bool:
 
 def canonical(axis: Axis, value: Any, where: str) -> Any:
     """``value`` converted to the type of the field(s) ``axis`` sets, in plain JSON form."""
+    if axis.prepare is not None:
+        value = axis.prepare(value, where)
     if not axis.paths:  # replica
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise ConfigError(f"{where}: {axis.name} must be an integer >= 0, got {value!r}")
