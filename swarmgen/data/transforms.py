@@ -271,7 +271,7 @@ class Resize(BaseTransform):
         if "depth" in data:
             dep = data.depth[:, 0].numpy()
             if self.depth == "nearest":
-                out = dep[:, _nearest_index(H, h)][:, :, _nearest_index(W, w)]
+                out = dep[:, _nearest_index(H, h)[:, None], _nearest_index(W, w)[None, :]]
             else:
                 out = _min_valid(dep, h, w)
             t = _alloc((len(dep), 1, h, w), torch.float32)
@@ -312,7 +312,7 @@ class Resize(BaseTransform):
     @staticmethod
     def _label(x: torch.Tensor, h: int, w: int) -> torch.Tensor:
         H, W = x.shape[-2:]
-        a = x.numpy()[:, _nearest_index(H, h)][:, :, _nearest_index(W, w)]
+        a = x.numpy()[:, _nearest_index(H, h)[:, None], _nearest_index(W, w)[None, :]]  # one gather
         out = _alloc(a.shape, x.dtype)
         np.copyto(out.numpy(), a)
         return out
