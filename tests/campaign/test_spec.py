@@ -187,3 +187,46 @@ def test_campaign_time_on_n_machines_pays_a_scene_build_per_worker_of_a_run():
     longest = max(x.view_seconds / x.run.n_shards + x.scene_seconds for x in est)
     assert ten == pytest.approx(work_10 / 20 + longest / 2 + WORKER_START_SECONDS)
     assert one / 10 < ten < one / 8  # sub-linear: 20 workers build each scene 20 times, not twice
+
+
+def test_condition_axes_sweep_conditions_altitudes_and_pitches_like_skyscenes():
+    s = spec({"product": {"condition": ["clear_noon", "clear_sunset", "foggy"], "altitude": [35, 60],
+                          "pitch": [-90, -60]}},
+             {"runs": [{"condition": "hazy", "visibility": "inf", "sun_elevation": 20, "sun_azimuth": 270}]})
+    assert len(s.runs) == 13
+    by = {(r.params.get("condition"), r.params.get("altitude"), tuple(r.params.get("pitch", ()))): r for r in s.runs}
+    r = by["foggy", 60.0, (-90.0, -90.0)]
+    c = r.config.scene.condition_spec()
+    assert c.name == "foggy" and c.beta == pytest.approx(3.912 / 250.0)
+    assert r.config.trajectory.path.altitude == 60.0
+    hazy = s.runs[-1].config.scene.condition_spec()
+    assert (hazy.name, hazy.visibility, hazy.beta, hazy.sun_elevation, hazy.sun_azimuth) == ("hazy", "inf", 0.0, 20.0, 270.0)
+    # run parameters are what SwarmDataset(where=...) filters on
+    assert sum(r.params.get("condition") == "foggy" for r in s.runs) == 4
+    # YAML .inf is the same run as inf
+    again = spec({"runs": [{"condition": "hazy", "visibility": float("inf"), "sun_elevation": 20, "sun_azimuth": 270}]})
+    assert again.runs[0].id == s.runs[-1].id
+
+
+def test_traffic_is_the_mode_and_the_density_axis_is_traffic_density():
+    s = spec({"product": {"traffic": ["moving", "none"], "traffic_density": [10, 40]}},
+             scene={"neighborhood": {"size": [200.0, 200.0]}, "traffic": {"speed_range": [5.0, 9.0]}})
+    assert len(s.runs) == 4
+    for r in s.runs:
+        t = r.config.scene.traffic
+        assert t.mode == r.params["traffic"] and t.speed_range == (5.0, 9.0)  # the base's other keys stay
+        assert r.config.scene.neighborhood.cars_per_road_km == r.params["traffic_density"]
+
+
+@pytest.mark.parametrize("run,message", [
+    ({"traffic": 25}, "traffic is the traffic mode (moving, parked or none), got the number 25; vary traffic_density"),
+    ({"traffic": "driving"}, "unknown traffic mode 'driving'; valid: moving, parked, none"),
+    ({"condition": "night"}, "condition: unknown 'night'; valid: clear_noon, clear_morning, clear_sunset, overcast"),
+    ({"visibility": 0}, "visibility must be metres > 0 or inf, got 0"),
+    ({"sun_elevation": 120}, "sun_elevation: must be in (0, 90]"),
+    ({"traffic_density": 5, "scene.neighborhood.cars_per_road_km": 5}, "both set scene.neighborhood.cars_per_road_km"),
+])
+def test_bad_condition_and_traffic_axes_are_one_line_errors(run, message):
+    with pytest.raises(ConfigError) as e:
+        spec({"runs": [run]})
+    assert message in str(e.value) and "\n" not in str(e.value), str(e.value)
