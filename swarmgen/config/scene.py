@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from .base import require
 from .conditions import DEFAULT_CONDITIONS, ConditionSpec, condition_table, visibility_ok
-from .traffic import TrafficConfig
+from .traffic import TRAFFIC_MODES, TrafficConfig
 
 
 @dataclass(frozen=True)
@@ -102,12 +103,13 @@ class SceneConfig:
     visibility: float | str | None = None
     sun_azimuth: float | None = None
     sun_elevation: float | None = None
-    #: road traffic; YAML ``traffic: moving`` is short for ``traffic: {mode: moving}``
-    traffic: TrafficConfig | str = field(default_factory=TrafficConfig)
+    #: road traffic (a :class:`TrafficConfig`); YAML ``traffic: moving`` is short for
+    #: ``traffic: {mode: moving}``.  Typed Any so that __post_init__, not the generic
+    #: union check, reports a bad value (the message names the bad key).
+    traffic: Any = field(default_factory=TrafficConfig)
 
     def __post_init__(self):
-        if isinstance(self.traffic, str):
-            object.__setattr__(self, "traffic", TrafficConfig(mode=self.traffic))
+        object.__setattr__(self, "traffic", _traffic_config(self.traffic))
         require(self.seed is None or 0 <= self.seed < 2**63, f"seed: must be null or an integer >= 0, got {self.seed}")
         require(self.generator.isidentifier(), f"generator: {self.generator!r} is not a generator name")
         ids = [c.id for c in self.classes]
@@ -171,3 +173,17 @@ class SceneConfig:
             if c.name == name:
                 return c.id
         raise KeyError(name)
+
+
+def _traffic_config(value) -> TrafficConfig:
+    """``SceneConfig.traffic`` from a TrafficConfig, a mode name or a mapping."""
+    from .base import ConfigError, from_dict
+
+    if isinstance(value, TrafficConfig):
+        return value
+    if isinstance(value, str):
+        return TrafficConfig(mode=value)
+    if isinstance(value, dict):
+        return from_dict(TrafficConfig, value, "traffic")
+    raise ConfigError(f"traffic: expected one of {', '.join(TRAFFIC_MODES)} or a mapping "
+                      f"(mode, speed_range, time_step), got {value!r}")

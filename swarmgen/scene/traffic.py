@@ -6,16 +6,17 @@ headings are radians counter-clockwise from +x (east).
 **Road graph** (:func:`build_road_graph`).  The neighbourhood's road lines (full-width
 east-west roads at ``ys``, full-height north-south roads at ``xs``, all ``road_width``
 wide) become nodes and directed lanes.  Every crossing is a node whose *box* is the
-``road_width`` x ``road_width`` square where the two roads overlap; a road that runs on
-for at least :data:`MIN_LANE` beyond its last crossing ends in a dead-end node (its box
-is the road's last ``road_width`` metres).  Between consecutive nodes of a road run
-two lanes, one per direction, on the right-hand side: a lane of direction ``d`` is
+``road_width`` x ``road_width`` square where the two roads overlap.  The stubs between
+a road's last crossing and the map edge are not driven (a 9 m road is too narrow for a
+truck to turn on at a dead end, and leaving the map would break continuity).  Between
+consecutive crossings of a road run two lanes, one per direction, on the right-hand side: a lane of direction ``d`` is
 offset by ``road_width / 4`` to the right of the centre line and spans from one box's
 edge to the next.  Inside a box, *connectors* join an incoming lane to every outgoing
 lane except its reverse: straight (a line), right turn (quarter circle of radius
 ``road_width / 4`` about the kerb corner), left turn (radius ``3 road_width / 4``
-about the far corner); a dead end has one connector, a U-turn (line, half circle of
-radius ``road_width / 4`` about the box centre, line).
+about the far corner).  Only where no other exit exists (a map with a single road
+line) a lane ends in a U-turn (line, half circle of radius ``road_width / 4`` about
+the box centre, line), which trucks overhang slightly.
 
 **Simulation** (:class:`TrafficSim`).  Each vehicle follows a route of lanes and
 connectors, choosing its next connector at random (from its own seeded stream) when
@@ -43,9 +44,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: shortest lane (m) between a road's last crossing and the map edge that still gets
-#: a dead-end node (shorter stubs are not driven)
-MIN_LANE = 14.0
 #: IDM parameters: max acceleration, comfortable deceleration (m/s^2), jam gap (m),
 #: time headway (s), acceleration exponent
 IDM_A, IDM_B, IDM_S0, IDM_T, IDM_DELTA = 1.5, 2.0, 2.0, 1.2, 4.0
@@ -204,15 +202,7 @@ def build_road_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float,
             ix = i if axis == 0 else int(np.flatnonzero(xs == c)[0])
             iy = int(np.flatnonzero(ys == c)[0]) if axis == 0 else i
             keys.append((("cross", ix, iy), float(a)))
-        pos = [a for _, a in keys]
-        ends = []
-        first = pos[0] - h if pos else hi
-        if first - (lo + 2 * h) >= MIN_LANE:
-            ends.append(((("end", axis, c, "lo"), lo + h)))
-        last = pos[-1] + h if pos else lo
-        if (hi - 2 * h) - last >= MIN_LANE and (pos or ends):
-            ends.append(((("end", axis, c, "hi"), hi - h)))
-        chain = sorted(keys + ends, key=lambda kv: kv[1])
+        chain = sorted(keys, key=lambda kv: kv[1])
         ids = [node(k, (a, c) if axis == 0 else (c, a)) for k, a in chain]
         along = np.array([1.0, 0.0]) if axis == 0 else np.array([0.0, 1.0])
         for (k0, a0), (k1, a1), n0, n1 in zip(chain[:-1], chain[1:], ids[:-1], ids[1:]):
