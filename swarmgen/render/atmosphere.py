@@ -13,9 +13,9 @@ the law speaks of; there is no tone curve after it.  Per pixel and channel:
   ``depth`` the stored planar z-depth (metres) and (u, v) = (column, row) the pixel
   centre (:mod:`swarmgen.flight.camera`); pixels with depth 0 (sky, beyond the far
   plane) have infinite range: t = 0, they take the airlight.
-* rounding: to the nearest integer (``np.rint``, halves to even), then clipped to
-  0..255, so ``|out - (lit * t + 255 * airlight * (1 - t))| <= 0.5``; t is computed in
-  float32 (relative error ~1e-7, far below the rounding step).
+* rounding: to the nearest integer (``np.rint``, halves to even), so
+  ``|out - (lit * t + 255 * airlight * (1 - t))| <= 0.5`` (plus float32 error, ~1e-4 of
+  a level: t and the blend are computed in float32).
 
 beta = 0 (visibility inf) returns ``rgb`` unchanged (no work, bit-identical).
 This is physics on the 3-D scene (distance-dependent), unlike the ``fog`` corruption,
@@ -37,17 +37,28 @@ def ray_length_factor(K: np.ndarray, height: int, width: int) -> np.ndarray:
 
 def transmittance(depth: np.ndarray, factor: np.ndarray, beta: float) -> np.ndarray:
     """(H, W) float32 t = exp(-beta * depth * factor); 0 where depth == 0 (no hit)."""
-    t = np.exp(np.float32(-beta) * (depth.astype(np.float32, copy=False) * factor))
+    t = depth.astype(np.float32, copy=False) * factor
+    t *= np.float32(-beta)
+    np.exp(t, out=t)
     t[depth <= 0] = 0.0
     return t
 
 
 def blend(rgb: np.ndarray, t: np.ndarray, airlight) -> np.ndarray:
-    """(H, W, 3) uint8 rint(rgb * t + 255 * airlight * (1 - t)) (see the module doc)."""
-    a = np.float32(255.0) * np.asarray(airlight, np.float32)
-    t3 = t[..., None]
-    out = rgb.astype(np.float32) * t3 + a * (np.float32(1.0) - t3)
-    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    """(H, W, 3) uint8 rint(rgb * t + 255 * airlight * (1 - t)) (see the module doc).
+
+    Computed as a + (rgb - a) * t in float32 with OpenCV's element-wise operations
+    (NumPy's broadcast over the channel axis costs ~4x more here); a convex combination
+    of values in 0..255, so no clipping is needed."""
+    import cv2
+
+    a = tuple(255.0 * float(c) for c in airlight)
+    x = rgb.astype(np.float32)
+    cv2.subtract(x, a, dst=x)
+    cv2.multiply(x, cv2.merge([t, t, t]), dst=x)
+    cv2.add(x, a, dst=x)
+    np.rint(x, out=x)
+    return x.astype(np.uint8)
 
 
 def apply_atmosphere(rgb: np.ndarray, depth: np.ndarray, K: np.ndarray, beta: float,
