@@ -1,7 +1,7 @@
 """Render speed: raw rasteriser vs View records vs render job, for shadow and MSAA settings.
 
     .venv/bin/python bench/render.py [--views 240] [--frames 100] [--workers 2]
-        [--configs baked:0 off:0 map:0 baked:4] [--rounds 5] [--quick] [--json PATH]
+        [--configs baked:0 off:0 map:0 baked:4] [--conditions NAME ...] [--rounds 5] [--quick] [--json PATH]
 
 Default scene (seed 0), default flight, 224 x 224, MuJoCo backend (the product's
 default).  One MuJoCo renderer per ``shadows:msaa`` configuration, all live in one
@@ -13,6 +13,13 @@ rotated each round, so machine noise hits all alike; medians printed):
   depth) and their read-back, no decoding (``benchlib.draw_rate``; the same
   definition as ``bench/render_backends.py``);
 * ``view`` ``Renderer.render``: raw + decoding into a View (ids -> labels, depth).
+
+Conditions (``--conditions``, default every built-in one): one more renderer per
+condition, on the same scene re-lit (``scene.lighting.relight``) with the first
+configuration's shadows and MSAA, measured in the same rounds (the rotation covers
+configurations and conditions together); its View rate includes the atmosphere.
+``clear_noon`` is the default, so its renderer is a second copy of the first
+configuration's: the two View rates differ by noise only.
 
 Then, for the first configuration, ``render_dataset`` of 16 drones x ``--frames``
 frames into a temporary directory, shards written (blosc):
@@ -44,6 +51,7 @@ from swarmgen.flight import plan_flight  # noqa: E402
 from swarmgen.pipeline.render import render_dataset  # noqa: E402
 from swarmgen.render import make_renderer  # noqa: E402
 from swarmgen.scene import build_scene  # noqa: E402
+from swarmgen.scene.lighting import relight  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -53,6 +61,8 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--configs", nargs="+", default=["baked:0", "off:0", "map:0", "baked:4"],
                     help="shadows:msaa pairs; the first is the one the jobs use")
+    ap.add_argument("--conditions", nargs="*", default=None,
+                    help="conditions measured beside the configurations (default: every built-in one)")
     ap.add_argument("--gl", default="auto")
     ap.add_argument("--rounds", type=int, default=5)
     add_common_args(ap)
@@ -75,24 +85,32 @@ def main(argv=None) -> int:
     pick = poses[np.linspace(0, len(poses) - 1, args.views).astype(int)]
     camera = base.trajectory.camera
 
+    table = base.scene.condition_table()
+    conditions = list(table) if args.conditions is None else args.conditions
     renderers = {}
     for shadows, msaa in configs:
         r = make_renderer(default.backend, scene, camera, shadows, args.gl, msaa)
         for T in pick[:3]:  # warm-up: shaders, textures, shadow map
             r.render(T)
         renderers[shadows, msaa] = r
-    rates = {(c, kind): [] for c in configs for kind in ("raw", "view")}
+    first = configs[0]
+    for name in conditions:
+        r = make_renderer(default.backend, relight(scene, table[name]), camera, first[0], args.gl, first[1])
+        for T in pick[:3]:
+            r.render(T)
+        renderers["condition", name] = r
+    keys = configs + [("condition", n) for n in conditions]
+    rates = {(c, kind): [] for c in keys for kind in ("raw", "view")}
     per = max(1, args.views // args.rounds)
     for k in range(args.rounds):
         chunk = pick[k * per:(k + 1) * per]
-        for c in rotated(configs, k):
+        for c in rotated(keys, k):
             rates[c, "raw"].append(draw_rate(renderers[c], chunk))
             rates[c, "view"].append(render_rate(renderers[c], chunk))
     for r in renderers.values():
         r.close()
     med = {key: statistics.median(v) for key, v in rates.items()}
 
-    first = configs[0]
     job = {}
     for w in (1, args.workers):
         cfg = dataclasses.replace(
@@ -130,6 +148,21 @@ def main(argv=None) -> int:
                       rep.figure(f"job{w}.seconds", s.seconds, ".1f"), rate, ratio])
     rep.table([f"render_dataset, {first[0]}, msaa {first[1]}", "views", "seconds", "views/s",
                "raw/job"], jrows)
+    if conditions:
+        rep.print()
+        noon = ("condition", "clear_noon") if "clear_noon" in conditions else first
+        crows = []
+        for n in conditions:
+            c = ("condition", n)
+            cond = table[n]
+            crows.append([n, "inf" if cond.visibility == "inf" else f"{cond.visibility:g}",
+                          rep.figure(f"condition.{n}.raw", med[c, "raw"], ".1f"),
+                          rep.figure(f"condition.{n}.view", med[c, "view"], ".1f"),
+                          rep.figure(f"condition.{n}.cost_vs_clear_noon", med[noon, "view"] / med[c, "view"], ".3f"),
+                          rep.figure(f"condition.{n}.cost_vs_first", med[first, "view"] / med[c, "view"], ".3f"),
+                          " / ".join(f"{x:.1f}" for x in rates[c, "view"])])
+        rep.table(["condition", "visibility m", "raw views/s", "View views/s", "View cost / clear_noon's",
+                   f"View cost / {first[0]}, msaa {first[1]}'s", "View per round"], crows)
     rep.figure("views", len(pick))
     rep.figure("scene_seconds", t_scene, ".1f")
     rep.save(args.json)
