@@ -51,6 +51,9 @@ IDM_A, IDM_B, IDM_S0, IDM_T, IDM_DELTA = 1.5, 2.0, 2.0, 1.2, 4.0
 MIN_GAP_HARD = 0.5
 #: strongest braking the model applies (m/s^2); the gap clamp backs it up
 MAX_BRAKE = 8.0
+#: lateral acceleration allowed in turns (m/s^2): a turn of radius r is driven at
+#: most at sqrt(A_LAT r) (2.6 m/s round a right-turn kerb, 4.5 m/s turning left)
+A_LAT = 3.0
 
 
 # --------------------------------------------------------------------------- geometry
@@ -100,12 +103,14 @@ class Piece:
 
     lane : lane id for a lane piece, -1 for a connector
     node : for a lane the node at its end, for a connector the node whose box it crosses
+    vmax : speed limit on the piece, m/s (sqrt(A_LAT r) on turns, inf elsewhere)
     """
 
     segments: tuple[Segment, ...]
     length: float
     lane: int = -1
     node: int = -1
+    vmax: float = math.inf
 
     def pose(self, u: np.ndarray):
         """(xy (N, 2), heading (N,), curvature (N,)) at arc lengths ``u`` (N,) in [0, length]."""
@@ -174,7 +179,8 @@ def _connector(c: np.ndarray, h: float, o: float, d: np.ndarray, d2: np.ndarray,
     else:  # U-turn: in to the centre line, half circle to the left, out again
         mid = c + o * _right(d)
         segs = (_line(entry, d, h), _arc(c, o, mid, 1, np.pi), _line(c - o * _right(d), -d, h))
-    return Piece(segs, float(sum(s.length for s in segs)), node=node)
+    radius = min([sg.radius for sg in segs if sg.kind == "arc"], default=math.inf)
+    return Piece(segs, float(sum(sg.length for sg in segs)), node=node, vmax=math.sqrt(A_LAT * radius))
 
 
 def build_road_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float, float, float],
@@ -297,7 +303,7 @@ class TrafficSim:
         s, v = self._s, self._v
         V = len(s)
         sqrt_ab2 = 2.0 * math.sqrt(IDM_A * IDM_B)
-        look = [max(60.0, v[i] * v[i] / (2 * IDM_B) + 30.0) for i in range(V)]
+        look = [60.0 if x * x < 60.0 * IDM_B else x * x / (2 * IDM_B) + 30.0 for x in v]  # max(60, brake + 30)
         occ: dict[int, list[tuple[float, int]]] = {}  # piece key -> (rear on piece, vehicle)
         for i in range(V):
             r = self.routes[i]
@@ -314,40 +320,60 @@ class TrafficSim:
             for k in range(kr, kf + 1):
                 occ.setdefault(r.keys[k], []).append((rear - offs[k], i))
         new_s, new_v = list(s), list(v)
+        inf, held, kfs, krs, get = math.inf, self._held, self._kf, self._kr, occ.get
         for i in range(V):
             r = self.routes[i]
             offs, keys, pieces = r.offsets, r.keys, r.pieces
-            front = s[i] + L[i] / 2
-            gap, v_lead = math.inf, 0.0
-            k = self._kf[i]
-            while k < len(pieces) and offs[k] - front < look[i]:
-                for rear_local, j in occ.get(keys[k], ()):
+            n_pieces = len(pieces)
+            si, vi = s[i], v[i]
+            front = si + L[i] / 2
+            gap, v_lead = inf, 0.0
+            k, horizon = kfs[i], front + look[i]
+            while k < n_pieces and offs[k] < horizon:
+                for rear_local, j in get(keys[k], ()):
                     if j != i:
                         d = offs[k] + rear_local - front
                         if -1e-6 <= d < gap:
                             gap, v_lead = d, v[j]
-                if gap < math.inf:
+                if gap < inf:
                     break
-                if keys[k] >= 0 and k + 1 < len(pieces):  # a box ahead
+                if keys[k] >= 0 and k + 1 < n_pieces:  # a box ahead
                     node = pieces[k].node
-                    if self._held[i] != node and not self._try_enter(i, node, offs[k + 1] - front, r, k, occ):
+                    if held[i] != node and not self._try_enter(i, node, offs[k + 1] - front, r, k, occ):
                         gap, v_lead = offs[k + 1] - front, 0.0
                         break
                 k += 1
-            vi = v[i]
             acc = 1.0 - (vi / v0[i]) ** IDM_DELTA
-            if gap < math.inf:
-                s_star = IDM_S0 + max(0.0, vi * IDM_T + vi * (vi - v_lead) / sqrt_ab2)
-                acc -= (s_star / max(gap, 1e-3)) ** 2
-            acc = max(IDM_A * acc, -MAX_BRAKE)
-            vn = max(0.0, vi + acc * dt)
+            if gap < inf:
+                s_star = vi * IDM_T + vi * (vi - v_lead) / sqrt_ab2
+                s_star = IDM_S0 + (s_star if s_star > 0.0 else 0.0)
+                acc -= (s_star / (gap if gap > 1e-3 else 1e-3)) ** 2
+            acc *= IDM_A
+            # turns ahead: slow down (at IDM_B) to each turn's speed limit by its start
+            v_allow = inf
+            for k in range(krs[i], min(kfs[i] + 4, n_pieces)):
+                p = pieces[k]
+                if p.vmax < inf and offs[k] + p.length > si:
+                    ahead = offs[k] - si
+                    va = math.sqrt(p.vmax * p.vmax + 2.0 * IDM_B * (ahead if ahead > 0.0 else 0.0))
+                    if va < v_allow:
+                        v_allow = va
+            if vi + acc * dt > v_allow:
+                acc = min(acc, (v_allow - vi) / dt)
+            if acc < -MAX_BRAKE:
+                acc = -MAX_BRAKE
+            vn = vi + acc * dt
+            if vn < 0.0:
+                vn = 0.0
             ds = 0.5 * (vi + vn) * dt
-            if gap < math.inf:
-                limit = max(0.0, gap - MIN_GAP_HARD)
+            if gap < inf:
+                limit = gap - MIN_GAP_HARD
+                if limit < 0.0:
+                    limit = 0.0
                 if ds > limit:
                     ds = limit
                     vn = min(vn, 2.0 * ds / dt)
-            new_s[i] = s[i] + ds
+            new_s[i] = si + ds
             new_v[i] = vn
         self._s, self._v = new_s, new_v
         for i in range(V):  # release boxes the rear has left

@@ -121,11 +121,13 @@ def test_positions_continuous_in_time(moving, track):
     dh = np.abs(np.angle(np.exp(1j * (h[1::2] - h[0::2]))))
     assert dp.max() < 14.0 * 1e-3 * 1.5 + 1e-6  # no jumps: at most ~ v_max * dt
     assert dh.max() < 0.05
-    # and velocity is the derivative of position
-    pos, _, vel, _ = track
-    fd = (pos[2:] - pos[:-2]) / (TIMES[2] - TIMES[0])
-    err = np.linalg.norm(fd - vel[1:-1], axis=-1)
-    assert np.median(err) < 0.05
+    # and velocity is the derivative of position (central differences within a step)
+    mid = TIMES[::4] + 0.05
+    h = 1e-4
+    lo, hi, at = tr.states(mid - h), tr.states(mid + h), tr.states(mid)
+    fd = (hi["position"] - lo["position"]) / (2 * h)
+    err = np.linalg.norm(fd - at["velocity"], axis=-1)[:, tr.moving]
+    assert np.percentile(err, 99) < 0.01 and err.max() < 0.5
 
 
 def test_pose_is_a_pure_function_of_time():
