@@ -32,13 +32,16 @@ def shots(moving_scene):
     tr = moving_scene.traffic
     out = []
     for t in TIMES:
-        pos = tr.states([t])["position"][0][tr.moving]
-        for k in range(3):
-            x, y, _ = pos[k]
+        st = tr.states([t])
+        pos = st["position"][0][tr.moving]
+        driving = np.flatnonzero(np.linalg.norm(st["velocity"][0][tr.moving], axis=-1) > 1.0)
+        assert len(driving) >= 3
+        for k, v in enumerate(driving[:3]):
+            x, y, _ = pos[v]
             yaw = 40.0 + 100.0 * k
-            R = camera_rotation(yaw, -55.0, 0.0)
+            R = camera_rotation(yaw, -60.0, 0.0)
             fwd = R[:, 2]
-            eye = np.array([x, y, 0.0]) - fwd * (25.0 / max(-fwd[2], 0.2))
+            eye = np.array([x, y, 0.0]) - fwd * (15.0 / -fwd[2])
             out.append((t, world_from_camera(eye, R)))
     return out
 
