@@ -13,6 +13,7 @@ nav:
   - Quickstart: quickstart.md
   - Seeing and trusting a dataset: tools.md
   - Dataset format: format.md
+  - Conditions (time of day, sky, atmosphere): conditions.md
   - Export (AirSim, PNG): export.md
   - Loading for training: loader.md
   - Campaigns (many runs, Ray): campaigns.md

@@ -25,9 +25,14 @@ classes:                       # semantic class table, written into every shard
   - {id: 2, name: road, color: [128, 64, 128]}       # carriageways with lane marks, sidewalks, kerbs
   - {id: 3, name: vegetation, color: [60, 180, 60]}  # trees, hedges, lawns, parks, meadows
   - {id: 4, name: vehicle, color: [30, 90, 230]}     # cars and trucks, moving or parked
-sun:
+sun:                           # the sun of clear_noon (the older key; other conditions have their own)
   azimuth: 135.0               # degrees clockwise from north
   elevation: 50.0              # degrees above the horizon
   intensity: 0.8               # direct light
   ambient: 0.35                # sky light (what remains in shadow)
 ground_texture_resolution: 0.25  # metres per texel of the painted ground map
+condition: clear_noon          # time of day, sky, atmosphere (docs/conditions.md; list: swarmgen scene conditions)
+conditions: []                 # entries added to the built-in condition table, or replacing one by name
+visibility: null               # metres or inf, overriding the condition's (null: its own)
+sun_azimuth: null              # degrees, overriding the condition's sun (null: its own)
+sun_elevation: null
