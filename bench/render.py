@@ -22,7 +22,10 @@ configurations and conditions together); its View rate includes the atmosphere.
 configuration's: the two View rates differ by noise only.
 
 Then, for the first configuration, ``render_dataset`` of 16 drones x ``--frames``
-frames into a temporary directory, shards written (blosc):
+frames into a temporary directory, shards written (blosc), ``--job-rounds`` times
+each (order alternating), every job preceded by a raw measurement of the first
+configuration (one round's chunk of views), so that raw/job compares rates taken
+side by side:
 
 * ``job, 1 worker``: in this process; its scene is already built (not timed), its
   renderer is created inside the timing;
@@ -44,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.append(str(Path(__file__).resolve().parent))
-from benchlib import Report, add_common_args, draw_rate, render_rate, rotated  # noqa: E402
+from benchlib import Report, add_common_args, alternating, draw_rate, render_rate, rotated  # noqa: E402
 
 from swarmgen.config import DatasetConfig, RenderConfig, rng_for  # noqa: E402
 from swarmgen.flight import plan_flight  # noqa: E402
@@ -65,10 +68,11 @@ def main(argv=None) -> int:
                     help="conditions measured beside the configurations (default: every built-in one)")
     ap.add_argument("--gl", default="auto")
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--job-rounds", type=int, default=2, help="runs of each render job (median)")
     add_common_args(ap)
     args = ap.parse_args(argv)
     if args.quick:
-        args.views, args.frames = min(args.views, 150), min(args.frames, 50)
+        args.views, args.frames = min(args.views, 150), min(args.frames, 30)
     rep = Report("render", argv)
     configs = []
     for c in args.configs:
@@ -107,18 +111,22 @@ def main(argv=None) -> int:
         for c in rotated(keys, k):
             rates[c, "raw"].append(draw_rate(renderers[c], chunk))
             rates[c, "view"].append(render_rate(renderers[c], chunk))
-    for r in renderers.values():
-        r.close()
     med = {key: statistics.median(v) for key, v in rates.items()}
 
-    job = {}
-    for w in (1, args.workers):
-        cfg = dataclasses.replace(
-            base, trajectory=dataclasses.replace(base.trajectory, frames=args.frames),
-            render=dataclasses.replace(default, shadows=first[0], msaa=first[1], gl=args.gl,
-                                       frames_per_shard=max(1, args.frames // 4)))
-        with tempfile.TemporaryDirectory(prefix="swarmgen-bench-render-") as tmp:
-            job[w] = render_dataset(cfg, tmp, workers=w, progress=False)
+    cfg = dataclasses.replace(
+        base, trajectory=dataclasses.replace(base.trajectory, frames=args.frames),
+        render=dataclasses.replace(default, shadows=first[0], msaa=first[1], gl=args.gl,
+                                   frames_per_shard=max(1, args.frames // 4)))
+    workers = [1, args.workers]
+    jobs = {w: [] for w in workers}
+    job_raw = []
+    for k in range(args.job_rounds):
+        for w in alternating(workers, k):
+            job_raw.append(draw_rate(renderers[first], pick[:per]))
+            with tempfile.TemporaryDirectory(prefix="swarmgen-bench-render-") as tmp:
+                jobs[w].append(render_dataset(cfg, tmp, workers=w, progress=False))
+    for r in renderers.values():
+        r.close()
 
     rep.print(f"scene: {len(scene.parts)} parts, {scene.n_triangles} triangles (built in {t_scene:.1f} s); "
               f"{camera.width}x{camera.height}; backend {default.backend}; gl={os.environ.get('SWARMGEN_GL')}; "
@@ -135,19 +143,22 @@ def main(argv=None) -> int:
     rep.print()
     rep.table(["shadows", "msaa", "raw views/s", "View views/s", "raw/view",
                f"raw rate / {first[0]}, msaa {first[1]}", "raw per round"], rows)
-    raw0 = med[first, "raw"]
+    raw0 = statistics.median(job_raw)
     rep.print()
+    rep.print(f"render jobs, {args.job_rounds} runs each (median); raw rate of {first[0]}, msaa {first[1]} "
+              f"measured before each job: {rep.figure('job.raw', raw0, '.1f')} views/s (median)")
     jrows = []
-    for w in (1, args.workers):
-        s = job[w]
-        rate = rep.figure(f"job{w}.rate", s.views_per_second, ".1f")
-        ratio = rep.figure(f"job{w}.raw_per_job", raw0 / s.views_per_second, ".2f")
+    for w in workers:
+        rate_ = statistics.median(s.views_per_second for s in jobs[w])
+        rate = rep.figure(f"job{w}.rate", rate_, ".1f")
+        ratio = rep.figure(f"job{w}.raw_per_job", raw0 / rate_, ".2f")
         what = ("1 worker, in this process (scene prebuilt)" if w == 1
                 else f"{w} workers, spawned (each builds its scene)")
-        jrows.append([what, rep.figure(f"job{w}.views", s.views, ","),
-                      rep.figure(f"job{w}.seconds", s.seconds, ".1f"), rate, ratio])
+        jrows.append([what, rep.figure(f"job{w}.views", jobs[w][0].views, ","),
+                      rep.figure(f"job{w}.seconds", statistics.median(s.seconds for s in jobs[w]), ".1f"),
+                      rate, ratio, " / ".join(f"{s.views_per_second:.1f}" for s in jobs[w])])
     rep.table([f"render_dataset, {first[0]}, msaa {first[1]}", "views", "seconds", "views/s",
-               "raw/job"], jrows)
+               "raw/job", "views/s per run"], jrows)
     if conditions:
         rep.print()
         noon = ("condition", "clear_noon") if "clear_noon" in conditions else first
