@@ -51,6 +51,8 @@ IDM_A, IDM_B, IDM_S0, IDM_T, IDM_DELTA = 1.5, 2.0, 2.0, 1.2, 4.0
 MIN_GAP_HARD = 0.5
 #: strongest braking the model applies (m/s^2); the gap clamp backs it up
 MAX_BRAKE = 8.0
+#: spacing of the vehicles' route keys in the flat segment table (longer than any route, m)
+ROUTE_SPAN = 1e7
 #: lateral acceleration allowed in turns (m/s^2): a turn of radius r is driven at
 #: most at sqrt(A_LAT r) (2.6 m/s round a right-turn kerb, 4.5 m/s turning left)
 A_LAT = 3.0
@@ -279,7 +281,10 @@ class TrafficSim:
         self._held = [-1] * V        # node held by each vehicle
         self._held_end = [0.0] * V   # path offset where that box ends
         self._holder = [-1] * len(graph.node_centre)
-        self._history = [np.array(self._s)]  # arc length at t_k, one (V,) per step
+        self._hist = np.empty((256, V))  # arc length at t_k (row k), rows < self._steps filled
+        self._hist[0] = self._s
+        self._steps = 1
+        self._table = None  # segment table of the routes (see _segments), rebuilt as they grow
 
     # -- routes
     def _extend(self, i: int, upto: float) -> None:
@@ -380,7 +385,10 @@ class TrafficSim:
             if self._held[i] >= 0 and new_s[i] - L[i] / 2 >= self._held_end[i]:
                 self._holder[self._held[i]] = -1
                 self._held[i] = -1
-        self._history.append(np.array(new_s))
+        if self._steps == len(self._hist):
+            self._hist = np.concatenate([self._hist, np.empty_like(self._hist)])
+        self._hist[self._steps] = new_s
+        self._steps += 1
 
     def _try_enter(self, i, node, stop, r: _Route, k, occ) -> bool:
         """Grant box ``node`` to vehicle ``i`` (``stop`` metres before it) if possible."""
@@ -406,28 +414,59 @@ class TrafficSim:
         at ``times`` (F,) seconds (negative times clamp to 0)."""
         t = np.maximum(np.asarray(times, np.float64), 0.0)
         kmax = int(np.floor(t.max() / self.dt)) + 1 if len(t) else 0
-        while len(self._history) <= kmax:
+        while self._steps <= kmax:
             self._step()
-        hist = np.asarray(self._history[:kmax + 1])
+        hist = self._hist
         k = np.minimum(np.floor(t / self.dt).astype(np.int64), kmax - 1) if kmax > 0 else np.zeros(len(t), int)
         frac = (t - k * self.dt) / self.dt
         s0, s1 = hist[k], hist[k + 1]
         return s0 + frac[:, None] * (s1 - s0), (s1 - s0) / self.dt
 
+    def _segments(self) -> dict[str, np.ndarray]:
+        """Every route's segments as flat arrays (S,), ordered by vehicle then path
+        offset; ``key`` = vehicle * ROUTE_SPAN + start offset is sorted."""
+        n = sum(len(r.pieces) for r in self.routes)
+        if self._table is not None and self._table["n_pieces"] == n:
+            return self._table
+        rows = []
+        for i, r in enumerate(self.routes):
+            for off, piece in zip(r.offsets, r.pieces):
+                o = off
+                for sg in piece.segments:
+                    rows.append((i, o, sg.kind == "arc", *sg.start, *sg.direction, *sg.centre, sg.radius,
+                                 sg.angle0, sg.turn))
+                    o += sg.length
+        a = np.array(rows, np.float64)
+        vid = a[:, 0].astype(np.int64)
+        self._table = {"n_pieces": n, "key": vid * ROUTE_SPAN + a[:, 1], "start_off": a[:, 1],
+                       "arc": a[:, 2] > 0, "start": a[:, 3:5], "dir": a[:, 5:7], "centre": a[:, 7:9],
+                       "radius": a[:, 9], "angle0": a[:, 10], "turn": a[:, 11],
+                       "first": np.searchsorted(vid, np.arange(len(self.routes)))}
+        return self._table
+
     def poses(self, times: np.ndarray):
         """Centre poses at ``times`` (F,): (xy (F, V, 2) m, heading (F, V) rad,
         speed (F, V) m/s, yaw rate (F, V) rad/s)."""
         s, speed = self.arc_length(times)
-        F, V = s.shape
-        xy, hd, yaw = np.empty((F, V, 2)), np.empty((F, V)), np.empty((F, V))
-        for i, r in enumerate(self.routes):
-            offs = np.asarray(r.offsets)
-            k = np.clip(np.searchsorted(offs, s[:, i], side="right") - 1, 0, len(r.pieces) - 1)
-            for kk in np.unique(k):
-                m = k == kk
-                p_xy, p_hd, p_k = r.pieces[kk].pose(s[m, i] - offs[kk])
-                xy[m, i], hd[m, i], yaw[m, i] = p_xy, p_hd, p_k * speed[m, i]
-        return xy, hd, speed, yaw
+        tb = self._segments()
+        V = s.shape[1]
+        q = np.arange(V) * ROUTE_SPAN + s  # (F, V)
+        seg = np.searchsorted(tb["key"], q, side="right") - 1
+        seg = np.maximum(seg, tb["first"][None, :])  # s < 0 cannot occur; guard anyway
+        u = s - tb["start_off"][seg]
+        arc = tb["arc"][seg]
+        # lines
+        d = tb["dir"][seg]
+        xy = tb["start"][seg] + u[..., None] * d
+        hd = np.arctan2(d[..., 1], d[..., 0])
+        curv = np.zeros_like(u)
+        if arc.any():
+            r, turn = tb["radius"][seg][arc], tb["turn"][seg][arc]
+            ang = tb["angle0"][seg][arc] + turn * u[arc] / r
+            xy[arc] = tb["centre"][seg][arc] + r[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+            hd[arc] = ang + turn * np.pi / 2
+            curv[arc] = turn / r
+        return xy, hd, speed, curv * speed
 
 
 # --------------------------------------------------------------------------- scene record
@@ -488,7 +527,7 @@ class Traffic:
         """The vehicle table at ``times`` (F,) seconds, world frame:
 
         position (F, V, 3) float64 box centre, m; heading (F, V) float64 yaw of the
-        length axis, rad counter-clockwise from +x; velocity (F, V, 3) float64 of the
+        length axis, rad counter-clockwise from +x, in [-pi, pi); velocity (F, V, 3) float64 of the
         box centre, m/s."""
         xy, hd, speed, yaw = self.reference(times)
         c, s = np.cos(hd), np.sin(hd)
@@ -501,7 +540,8 @@ class Traffic:
         velocity = np.zeros((F, V, 3))
         velocity[..., 0] = speed * c - yaw * off[..., 1]
         velocity[..., 1] = speed * s + yaw * off[..., 0]
-        return {"position": position, "heading": hd, "velocity": velocity}
+        heading = (hd + np.pi) % (2 * np.pi) - np.pi  # in [-pi, pi)
+        return {"position": position, "heading": heading, "velocity": velocity}
 
     def deltas(self, times) -> np.ndarray:
         """(F, M, 4, 4) rigid motions ``world_from_part(t) @ inv(world_from_part(0))`` of
