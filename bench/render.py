@@ -21,6 +21,12 @@ configurations and conditions together); its View rate includes the atmosphere.
 ``clear_noon`` is the default, so its renderer is a second copy of the first
 configuration's: the two View rates differ by noise only.
 
+Moving traffic (unless ``--no-traffic``): one more renderer, on the default scene
+with ``traffic: moving``, the first configuration's shadows and MSAA, measured in the
+same rounds; every pose is drawn at its flight frame's time, so each view also poses
+the moving vehicles (``traffic.deltas`` + geom poses).  The traffic simulation over the
+flight is run before the timing (once per scene and process).
+
 Then, for the first configuration, ``render_dataset`` of 16 drones x ``--frames``
 frames into a temporary directory, shards written (blosc), ``--job-rounds`` times
 each (order alternating), every job preceded by a raw measurement of the first
@@ -57,6 +63,52 @@ from swarmgen.scene import build_scene  # noqa: E402
 from swarmgen.scene.lighting import relight  # noqa: E402
 
 
+class _AtFrameTime:
+    """A renderer that renders each pose at its flight frame's time (moving traffic);
+    ``times`` maps a pose's bytes to seconds."""
+
+    def __init__(self, renderer, times: dict):
+        self.r, self.times = renderer, times
+
+    def draw(self, T):
+        self.r.draw(T, self.times[T.tobytes()])
+
+    def render(self, T):
+        return self.r.render(T, self.times[T.tobytes()])
+
+    def close(self):
+        self.r.close()
+
+
+def _moving_traffic_renderer(base, plan, pick, camera, first, gl):
+    """The default scene with ``traffic: moving`` (first configuration's shadows and
+    MSAA), its simulation run over the whole flight before any timing (once per scene
+    and process: not a per-view cost), warmed up like the others."""
+    scene = build_scene(dataclasses.replace(base.scene, traffic="moving"), rng_for(base.scene_seed, "scene"))
+    scene.traffic.states(plan.times)
+    n = plan.world_from_camera.shape[1]
+    flat = plan.world_from_camera.reshape(-1, 4, 4)
+    times = {T.tobytes(): float(plan.times[i // n]) for i, T in enumerate(flat)}
+    r = _AtFrameTime(make_renderer(RenderConfig().backend, scene, camera, first[0], gl, first[1]), times)
+    for T in pick[:3]:
+        r.render(T)
+    return r
+
+
+def _paired_cost(static, moving, poses) -> float:
+    """Median over ``poses`` of (moving View time / static View time), each pose
+    rendered by both back to back (order alternating): robust to slow load changes."""
+    ratios = []
+    for k, T in enumerate(poses):
+        dt = {}
+        for name, r in ((("s", static), ("m", moving)) if k % 2 == 0 else (("m", moving), ("s", static))):
+            t = time.perf_counter()
+            r.render(T)
+            dt[name] = time.perf_counter() - t
+        ratios.append(dt["m"] / dt["s"])
+    return statistics.median(ratios)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--views", type=int, default=240, help="views per configuration (split into rounds)")
@@ -67,6 +119,7 @@ def main(argv=None) -> int:
     ap.add_argument("--conditions", nargs="*", default=None,
                     help="conditions measured beside the configurations (default: every built-in one)")
     ap.add_argument("--gl", default="auto")
+    ap.add_argument("--no-traffic", action="store_true", help="skip the moving-traffic row")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--job-rounds", type=int, default=2, help="runs of each render job (median)")
     add_common_args(ap)
@@ -104,6 +157,9 @@ def main(argv=None) -> int:
             r.render(T)
         renderers["condition", name] = r
     keys = configs + [("condition", n) for n in conditions]
+    if not args.no_traffic:  # moving traffic beside the static default, same rounds
+        renderers["traffic", "moving"] = _moving_traffic_renderer(base, plan, pick, camera, first, args.gl)
+        keys.append(("traffic", "moving"))
     rates = {(c, kind): [] for c in keys for kind in ("raw", "view")}
     per = max(1, args.views // args.rounds)
     for k in range(args.rounds):
@@ -112,6 +168,8 @@ def main(argv=None) -> int:
             rates[c, "raw"].append(draw_rate(renderers[c], chunk))
             rates[c, "view"].append(render_rate(renderers[c], chunk))
     med = {key: statistics.median(v) for key, v in rates.items()}
+    if not args.no_traffic:
+        paired = _paired_cost(renderers[first], renderers["traffic", "moving"], pick)
 
     cfg = dataclasses.replace(
         base, trajectory=dataclasses.replace(base.trajectory, frames=args.frames),
@@ -174,6 +232,20 @@ def main(argv=None) -> int:
                           " / ".join(f"{x:.1f}" for x in rates[c, "view"])])
         rep.table(["condition", "visibility m", "raw views/s", "View views/s", "View cost / clear_noon's",
                    f"View cost / {first[0]}, msaa {first[1]}'s", "View per round"], crows)
+    if not args.no_traffic:
+        rep.print()
+        c = ("traffic", "moving")
+        rep.table(["scene", "raw views/s", "View views/s", f"View cost / {first[0]}, msaa {first[1]}'s (static)",
+                   "View per round"],
+                  [["static default (traffic: parked)", f"{med[first, 'raw']:.1f}", f"{med[first, 'view']:.1f}", "1.000",
+                    " / ".join(f"{x:.1f}" for x in rates[first, "view"])],
+                   ["traffic: moving", rep.figure("traffic.moving.raw", med[c, "raw"], ".1f"),
+                    rep.figure("traffic.moving.view", med[c, "view"], ".1f"),
+                    rep.figure("traffic.moving.cost_vs_static", med[first, "view"] / med[c, "view"], ".3f"),
+                    " / ".join(f"{x:.1f}" for x in rates[c, "view"])]])
+        rep.print(f"paired per view (each pose rendered by both, order alternating, median of the "
+                  f"{len(pick)} time ratios): moving / static View cost = "
+                  f"{rep.figure('traffic.moving.paired_cost_vs_static', paired, '.3f')}")
     rep.figure("views", len(pick))
     rep.figure("scene_seconds", t_scene, ".1f")
     rep.save(args.json)
