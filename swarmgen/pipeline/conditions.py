@@ -9,6 +9,7 @@ geometry is built once and re-lit per condition (``scene.lighting.relight``).
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 
@@ -39,8 +40,6 @@ def condition_views(cfg: DatasetConfig, frame: int, drone: int,
             one = dataclasses.replace(cfg, scene=scene,
                                       render=dataclasses.replace(cfg.render, frames_per_shard=1))
             data = render_shard_data(one, frame)
-            import json
-
             out.append((name, data.rgb[0, drone], json.loads(data.attrs["condition"])))
     finally:
         _close_renderers()
