@@ -104,6 +104,23 @@ def assemble(small: list[Data], nodes: dict[str, torch.Tensor]) -> Batch:
     return batch
 
 
+def complete_bookkeeping(batch: Batch) -> None:
+    """Record the slices of tensors a transform added to ``batch`` without them: a
+    tensor with one row per node is node-level (frame b's rows at ``ptr[b]:ptr[b+1]``,
+    never incremented).  Anything else a batched transform must record itself
+    (:func:`set_batch_key`)."""
+    n = int(batch.ptr[-1])
+    for key in list(batch.keys()):
+        if key in batch._slice_dict or key in ("batch", "ptr", "num_nodes"):
+            continue
+        value = batch[key]
+        if torch.is_tensor(value) and value.dim() > 0 and value.shape[0] == n:
+            set_batch_key(batch, key, value, batch.ptr.clone(), torch.zeros(batch.num_graphs, dtype=torch.int64))
+        else:
+            raise ValueError(f"a transform added {key!r} to a batch without its slices; record them with "
+                             "swarmgen.data.batching.set_batch_key")
+
+
 def frame_slices(batch) -> list[tuple[int, int]]:
     """[(first row, end row)] of each frame's nodes in a batch."""
     ptr = batch.ptr.tolist()

@@ -50,7 +50,7 @@ from torch_geometric.data import Batch
 from ..config import ConfigError
 from ..corrupt import corrupt_view, get as get_corruption
 from ..store import ShardError, load_manifest, shard_name, variant_path
-from .batching import Prebatched, assemble, empty, in_worker
+from .batching import Prebatched, assemble, complete_bookkeeping, empty, in_worker
 from .policy import EvalPolicy, TrainPolicy
 from .reader import ViewReader
 from .sample import SwarmData
@@ -63,7 +63,7 @@ VARIANTS = ("auto", "stored", "on_the_fly")
 GRAPHS = ("radius", "knn", "complete")
 # the keywords that build the default transform chain (default_transform)
 CONVENIENCE = ("size", "depth_cap", "graph", "threshold", "k", "self_loops", "corruption", "dtype", "mean", "std",
-               "pose_scale")
+               "pose_scale", "comm")
 
 
 def normalize(images: torch.Tensor, mean=IMAGENET_MEAN, std=IMAGENET_STD) -> torch.Tensor:
@@ -132,9 +132,9 @@ def expand_roots(roots, where: dict | None) -> tuple[list[Path], list[dict]]:
 
 def default_transform(size=None, depth_cap=None, graph="radius", threshold=25.0, k=4, self_loops=False,
                       corruption=None, dtype="float", mean=IMAGENET_MEAN, std=IMAGENET_STD,
-                      pose_scale=None) -> T.Compose:
+                      pose_scale=None, comm=None) -> T.Compose:
     """The chain that SwarmDataset's convenience keywords stand for:
-    ``[Corrupt] [DepthCap] [Resize] [Normalize, LongLabels] graph PoseFeatures``.
+    ``[Corrupt] [DepthCap] [Resize] [Normalize, LongLabels] graph [CommModel] PoseFeatures``.
 
     graph : "radius" (``threshold`` metres, inf = complete), "knn" (``k``) or "complete"
     dtype : "float" (normalised images, int64 labels) or "uint8" (stored bytes; normalise
@@ -153,6 +153,12 @@ def default_transform(size=None, depth_cap=None, graph="radius", threshold=25.0,
         steps += [T.Normalize(mean, std), T.LongLabels()]
     steps.append({"radius": lambda: T.RadiusGraph(threshold, self_loops), "knn": lambda: T.KNNGraph(k, self_loops),
                   "complete": lambda: T.CompleteGraph(self_loops)}[graph]())
+    if comm is not None:
+        from .comm import CommModel
+
+        if not isinstance(comm, CommModel):
+            raise ConfigError(f"comm must be a swarmgen.data.CommModel, got {type(comm).__name__}")
+        steps.append(comm)
     steps.append(T.PoseFeatures(pose_scale))
     return T.Compose(steps)
 
@@ -224,6 +230,7 @@ class SwarmDataset(torch.utils.data.Dataset):
         if len(corrupts) > 1:
             raise ConfigError("more than one T.Corrupt in the transform chain; use one policy")
         self.corruption = corrupts[0].policy if corrupts else None
+        self._corrupt = corrupts[0] if corrupts else None
         self.corruption_types = corrupts[0].types if corrupts else ()
         self._batched = all(isinstance(t, T.BaseTransform) and t.batched for t in steps)
         self.manifests = [load_manifest(r) for r in self.roots]
@@ -396,6 +403,7 @@ class SwarmDataset(torch.utils.data.Dataset):
             batch = assemble(small, nodes)
             if self.transform is not None:
                 batch = self.transform(batch)
+                complete_bookkeeping(batch)
             self._check_sizes(batch)
             return Prebatched(batch)
         items = []
@@ -416,8 +424,11 @@ class SwarmDataset(torch.utils.data.Dataset):
 
     def _request(self, idx: int) -> ReadRequest:
         s, frame = self.index[idx]
-        req = ReadRequest(frame=frame, source=s, seed=int(self.manifests[s].seed), epoch=int(self._epoch[0]),
-                          drones=self._drones_of(s))
+        m = self.manifests[s]
+        traj = m.config["trajectory"]
+        req = ReadRequest(frame=frame, source=s, seed=int(m.seed), epoch=int(self._epoch[0]),
+                          drones=self._drones_of(s), frame_period=float(traj["duration"]) / int(traj["frames"]),
+                          n_flight=int(m.n_drones))
         if self.transform is not None and hasattr(self.transform, "plan"):
             self.transform.plan(req)
         return req
@@ -448,12 +459,23 @@ class SwarmDataset(torch.utils.data.Dataset):
             buf["segmentation"] = empty((rows, h, w), torch.uint8, shared)
         if "instance" in want:
             buf["instance"] = np.empty((rows, h, w), np.uint16)
+        comm_images = "rgb" in want and any(r.comm_images for r in requests)
+        if comm_images and not all(r.comm_images for r in requests):
+            raise ConfigError("a batch mixes frames with and without communicated images; use one CommModel")
+        comm_rgb = empty((rows, h, w, 3), torch.uint8, shared) if comm_images else None
         arrays = {k: v.numpy() if isinstance(v, torch.Tensor) else v for k, v in buf.items()}
         small, r0 = [], 0
         for req, n in zip(requests, counts):
-            small.append(self._fill(req, {k: a[r0:r0 + n] for k, a in arrays.items()}))
+            data = self._fill(req, {k: a[r0:r0 + n] for k, a in arrays.items()})
+            if req.comm_frame is not None:
+                self._fill_comm(req, data, comm_rgb.numpy()[r0:r0 + n] if comm_images else None)
+            for key, value in req.extras.items():
+                data[key] = torch.from_numpy(np.ascontiguousarray(value))
+            small.append(data)
             r0 += n
         nodes = {}
+        if comm_images:
+            nodes["rgb_comm"] = comm_rgb.permute(0, 3, 1, 2)
         if "rgb" in want:  # (rows, H, W, 3) bytes seen as (rows, 3, H, W): a channels-last view
             nodes["rgb"] = buf["rgb"].permute(0, 3, 1, 2)
         if "depth" in want:
@@ -501,6 +523,26 @@ class SwarmDataset(torch.utils.data.Dataset):
             intensity=torch.from_numpy(np.asarray(level, np.int64).copy()),
             drone=torch.from_numpy(np.asarray(d, np.int64).copy()), frame=torch.tensor([frame]),
             time=torch.tensor([float(meta["time"][local])], dtype=torch.float64), source=torch.tensor([s]))
+
+    def _fill_comm(self, req: ReadRequest, data, rgb: np.ndarray | None) -> None:
+        """What the drones of ``req`` sent for frame ``req.comm_frame`` (CommModel): the
+        true poses then (``pose_sent``; noise is added by the transform) and, into
+        ``rgb``, the views then (corrupted as the policy made that frame)."""
+        s = req.source
+        m = self.manifests[s]
+        sent = max(int(req.comm_frame), 0)  # comm_frame < 0: nothing sent yet (edges dropped)
+        data.comm_frame = torch.tensor([int(req.comm_frame) if req.comm_frame >= 0 else -1])
+        shard, local = divmod(sent, m.frames_per_shard)
+        path = self.roots[s] / m.shards[shard]["file"]
+        meta = self._shard_meta(path, self._shard_expect(m, shard))
+        data.pose_sent = torch.as_tensor(meta["world_from_camera"][local][req.drones], dtype=torch.float32)
+        if rgb is None:
+            return
+        past = ReadRequest(frame=sent, source=s, seed=req.seed, epoch=req.epoch, drones=req.drones,
+                           frame_period=req.frame_period, n_flight=req.n_flight)
+        if self._corrupt is not None:
+            self._corrupt.plan(past)
+        self._fill(past, {"rgb": rgb})
 
     def _shard_meta(self, path: Path, expect: dict) -> dict:
         """The small arrays of a shard (poses, times, K), read once per process."""

@@ -57,6 +57,10 @@ class ReadRequest:
     drones        : (N,) int64 drone indices of the flight that make up the sample
     corruption    : (N,) int64 index into ``corruption_types`` (-1 = clean view)
     intensity     : (N,) int64 1..5 (0 = clean)
+    frame_period  : seconds between frames of that flight; n_flight: its drone count
+    comm_frame    : the frame whose observations and poses neighbours receive (CommModel;
+                    None = no communication model); comm_images: read them (rgb_comm)
+    extras        : {key: array} attached to the sample as read (node-level: N rows)
     """
 
     frame: int
@@ -66,6 +70,11 @@ class ReadRequest:
     drones: np.ndarray
     corruption: np.ndarray = field(default=None)
     intensity: np.ndarray = field(default=None)
+    frame_period: float = 0.0
+    n_flight: int = 0
+    comm_frame: int | None = None
+    comm_images: bool = False
+    extras: dict = field(default_factory=dict)
 
     def __post_init__(self):
         n = len(self.drones)
@@ -243,7 +252,7 @@ class Resize(BaseTransform):
     - ``intrinsics``: pixel centres at integer coordinates, u' + 0.5 = (u + 0.5) * w / W.
     """
 
-    IMAGE_KEYS = ("rgb",)
+    IMAGE_KEYS = ("rgb", "rgb_comm")
     LABEL_KEYS = ("segmentation", "instance")
 
     def __init__(self, size: tuple[int, int], depth: str = "nearest"):
@@ -333,14 +342,17 @@ class Normalize(BaseTransform):
         self._mean = torch.tensor(self.mean, dtype=torch.float32) * 255.0
         self._inv_std = 1.0 / (torch.tensor(self.std, dtype=torch.float32) * 255.0)
 
+    KEYS = ("rgb", "rgb_comm")
+
     def forward(self, data):
-        if "rgb" not in data or data.rgb.dtype != torch.uint8:
-            return data
-        hwc = data.rgb.permute(0, 2, 3, 1)  # the stored bytes' layout
-        img = _alloc(hwc.shape, torch.float32).copy_(hwc)
-        # cast, then in place: 2.5x faster than one type-promoting torch.sub(out=)
-        img.sub_(self._mean).mul_(self._inv_std)
-        data.rgb = img.permute(0, 3, 1, 2)
+        for key in self.KEYS:
+            if key not in data or data[key].dtype != torch.uint8:
+                continue
+            hwc = data[key].permute(0, 2, 3, 1)  # the stored bytes' layout
+            img = _alloc(hwc.shape, torch.float32).copy_(hwc)
+            # cast, then in place: 2.5x faster than one type-promoting torch.sub(out=)
+            img.sub_(self._mean).mul_(self._inv_std)
+            data[key] = img.permute(0, 3, 1, 2)
         return data
 
     def _args(self) -> str:
@@ -460,7 +472,11 @@ class PoseFeatures(BaseTransform):
 
             raise ConfigError("PoseFeatures needs edge_index: put a graph transform (T.RadiusGraph, T.KNNGraph, "
                               "T.CompleteGraph) before it")
-        feats = edge_features(data.pose.double().numpy(), data.edge_index.numpy())
+        if "pose_comm" in data:  # what the drones know (CommModel): sender's message in receiver's estimate
+            feats = _comm_features(data.pose_est.double().numpy(), data.pose_comm.double().numpy(),
+                                   data.edge_index.numpy())
+        else:
+            feats = edge_features(data.pose.double().numpy(), data.edge_index.numpy())
         if self.scale is not None:
             feats[:, :3] /= self.scale
             feats[:, 9] /= self.scale
@@ -474,6 +490,19 @@ class PoseFeatures(BaseTransform):
 
     def _args(self) -> str:
         return "" if self.scale is None else f"scale={self.scale:g}"
+
+
+def _comm_features(pose_est: np.ndarray, pose_comm: np.ndarray, edge_index: np.ndarray) -> np.ndarray:
+    """Edge features of ``edge_index`` from the receivers' own estimates (``pose_est``,
+    targets) and the senders' communicated poses (``pose_comm``, sources): the same
+    layout as :func:`graph.edge_features`."""
+    src, dst = edge_index
+    Ri, ti = pose_est[dst, :3, :3], pose_est[dst, :3, 3]
+    Rj, tj = pose_comm[src, :3, :3], pose_comm[src, :3, 3]
+    R = np.swapaxes(Ri, 1, 2) @ Rj
+    t = np.einsum("eji,ej->ei", Ri, tj - ti)
+    return np.concatenate([t, R[:, :, 0], R[:, :, 1], np.linalg.norm(t, axis=1, keepdims=True)],
+                          axis=1).astype(np.float32)
 
 
 __all__ = ["BaseTransform", "Compose", "CompleteGraph", "Corrupt", "DEPTH_RULES", "DepthCap", "EDGE_DIM",
