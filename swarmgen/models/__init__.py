@@ -11,9 +11,10 @@ alone stays light).  Depends on no other swarmgen subpackage.
 from __future__ import annotations
 
 from . import cross_attention, graph_fusion  # noqa: F401  (register the fusions)
+from .messages import COMPRESSIONS, POSE_BYTES, feature_bytes, message_edges
 from .model import ModelOutput, SwarmNet, build_model
 from .pose import EDGE_DIM, IDENTITY_EDGE
 from .registry import FUSIONS, fusion_class, fusion_names, register_fusion
 
-__all__ = ["EDGE_DIM", "FUSIONS", "IDENTITY_EDGE", "ModelOutput", "SwarmNet", "build_model", "fusion_class",
+__all__ = ["COMPRESSIONS", "EDGE_DIM", "FUSIONS", "POSE_BYTES", "feature_bytes", "message_edges", "IDENTITY_EDGE", "ModelOutput", "SwarmNet", "build_model", "fusion_class",
            "fusion_names", "register_fusion"]

@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .messages import Messaging
 from .pose import EDGE_DIM
 from .registry import register_fusion
 
@@ -60,7 +61,10 @@ class DenseCrossAttention(nn.Module):
     ``lin_value``, ``lin_edge``, ``lin_skip``) so state dicts transfer both ways.
 
     forward(x (N, in_dim), edge_index (2, E), edge_attr (E, edge_dim), batch (N,) or None,
-            dense=None: the output of ``dense_graph`` when several layers share one graph)
+            dense=None: the output of ``dense_graph`` when several layers share one graph,
+            x_src=None: (N, in_dim) the vectors the drones sent; given, keys and values of
+            j != i come from ``x_src[j]`` while queries, the skip path and a self-loop's
+            key/value (if the graph has one) come from ``x`` (bipartite attention))
         -> (N, heads * channels)
     """
 
@@ -76,7 +80,7 @@ class DenseCrossAttention(nn.Module):
         self.lin_skip = nn.Linear(in_dim, width)
 
     def forward(self, x: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor,
-                batch: torch.Tensor | None = None, dense=None) -> torch.Tensor:
+                batch: torch.Tensor | None = None, dense=None, x_src: torch.Tensor | None = None) -> torch.Tensor:
         from torch_geometric.utils import to_dense_batch
 
         n, h, c = x.shape[0], self.heads, self.channels
@@ -85,13 +89,20 @@ class DenseCrossAttention(nn.Module):
             batch = torch.zeros(n, dtype=torch.long, device=x.device)
         m = node_mask.shape[1]
         q, _ = to_dense_batch(self.lin_query(x).view(n, h, c), batch, max_num_nodes=m)  # (B, M, H, C)
-        k, _ = to_dense_batch(self.lin_key(x).view(n, h, c), batch, max_num_nodes=m)
-        v, _ = to_dense_batch(self.lin_value(x).view(n, h, c), batch, max_num_nodes=m)
+        src = x if x_src is None else x_src
+        k, _ = to_dense_batch(self.lin_key(src).view(n, h, c), batch, max_num_nodes=m)
+        v, _ = to_dense_batch(self.lin_value(src).view(n, h, c), batch, max_num_nodes=m)
         w_e = self.lin_edge.weight.view(h, c, -1)                          # (H, C, D)
         pose = pose.to(q.dtype)
         q_e = torch.einsum("bihc,hcd->bihd", q, w_e.to(q.dtype))           # W_e^T q_i, (B, M, H, D)
-        scores = (torch.einsum("bihc,bjhc->bhij", q, k)
-                  + torch.einsum("bihd,bijd->bhij", q_e, pose)) / math.sqrt(c)  # (B, H, M, M)
+        qk = torch.einsum("bihc,bjhc->bhij", q, k)
+        if x_src is not None:  # a self-loop attends to the drone's own key, not the one it sent
+            k_own, _ = to_dense_batch(self.lin_key(x).view(n, h, c), batch, max_num_nodes=m)
+            v_own, _ = to_dense_batch(self.lin_value(x).view(n, h, c), batch, max_num_nodes=m)
+            eye = torch.eye(m, dtype=torch.bool, device=x.device)
+            own = torch.einsum("bihc,bihc->bhi", q, k_own)[..., None].expand(-1, -1, -1, m)
+            qk = torch.where(eye, own, qk)
+        scores = (qk + torch.einsum("bihd,bijd->bhij", q_e, pose)) / math.sqrt(c)  # (B, H, M, M)
         allowed = adj[:, None]                                             # (B, 1, M, M)
         scores = scores.masked_fill(~allowed, float("-inf"))
         # a drone with no senders: a finite row keeps softmax NaN-free; its weights are zeroed next
@@ -102,12 +113,15 @@ class DenseCrossAttention(nn.Module):
         out = (torch.einsum("bhij,bjhc->bihc", alpha, v)
                + torch.einsum("bihd,hcd->bihc", torch.einsum("bhij,bijd->bihd", alpha, pose.to(v.dtype)),
                               w_e.to(v.dtype)))                             # (B, M, H, C)
+        if x_src is not None:
+            a_ii = torch.diagonal(alpha, dim1=-2, dim2=-1).permute(0, 2, 1)[..., None]  # (B, M, H, 1)
+            out = out + a_ii * (v_own - v)
         out = out.reshape(out.shape[0], m, h * c)[node_mask]                # (N, H*C), node order
         return out + self.lin_skip(x)
 
 
 @register_fusion("ca", rank=1)
-class CrossAttentionFusion(nn.Module):
+class CrossAttentionFusion(Messaging, nn.Module):
     """Cross-attention baseline: two ``DenseCrossAttention`` layers in the ``gat`` fusion's layout.
 
     Layer 1: ``heads`` heads x ``hidden // heads`` channels concatenated (N, hidden), ELU;
@@ -115,6 +129,11 @@ class CrossAttentionFusion(nn.Module):
     graph is padded to dense tensors once per call and shared by both layers; there is
     no Python loop over drones or frames.  Pass a complete graph for all-to-all
     cross-attention or a thresholded one for masked attention.
+
+    ``x_sent`` (N, in_dim): the vectors the drones sent (see ``graph_fusion``'s module
+    docstring: layer 1 attends to the neighbours' sent vectors, layer 2 to the senders'
+    first-layer states computed from them).  Each layer is one round; a message is the
+    layer's input vector (``swarmgen.models.messages``).
     """
 
     def __init__(self, in_dim: int, hidden: int, out_dim: int, *, heads: int = 8, dropout: float = 0.1,
@@ -125,7 +144,17 @@ class CrossAttentionFusion(nn.Module):
         self.act = nn.ELU()
 
     def forward(self, x: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor,
-                batch: torch.Tensor | None = None) -> torch.Tensor:
+                batch: torch.Tensor | None = None, x_sent: torch.Tensor | None = None) -> torch.Tensor:
+        log = self.log
+        log.clear()
         dense = dense_graph(edge_index, edge_attr, batch, x.shape[0])
-        x = self.act(self.layer1(x, edge_index, edge_attr, batch, dense))
-        return self.layer2(x, edge_index, edge_attr, batch, dense)
+        if x_sent is None and self.compression == "none":
+            log.note(x)
+            x = self.act(self.layer1(x, edge_index, edge_attr, batch, dense))
+            log.note(x)
+            return self.layer2(x, edge_index, edge_attr, batch, dense)
+        s = x if x_sent is None else x_sent
+        s1 = log.send(s, self.compression)
+        h_own = self.act(self.layer1(x, edge_index, edge_attr, batch, dense, x_src=s1))
+        h_sent = h_own if x_sent is None else self.act(self.layer1(s, edge_index, edge_attr, batch, dense, x_src=s1))
+        return self.layer2(h_own, edge_index, edge_attr, batch, dense, x_src=log.send(h_sent, self.compression))

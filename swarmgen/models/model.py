@@ -10,6 +10,13 @@ Data flow for M = B*N drone images (B frames of N drones)::
 
 Each drone keeps its own spatial features and gains its fused message through the
 broadcast concat (the published model replaced node features with one edge's message).
+
+With ``images_comm`` (M, 3, H, W), the views the drones *sent* (``rgb_comm`` of a
+batch under latency), those are encoded too (one encoder pass over both) and their
+node vectors are what neighbours receive: ``fusion(node, ..., x_sent=node_comm)``;
+the decoders see only the drone's own view.  Without it nothing changes.  What a
+fusion sends, and its size in bytes: ``swarmgen.models.messages``
+(``net.fusion.message_bytes()`` after a forward).
 """
 
 from __future__ import annotations
@@ -42,7 +49,8 @@ class SwarmNet(nn.Module):
     forward(images (M, 3, H, W) float, ImageNet-normalised, H and W multiples of 32,
             edge_index (2, E) int64 (column (j, i) = j sends to i, block-diagonal over frames),
             edge_attr (E, 10) float (pose of j in i's camera frame),
-            batch (M,) int64 frame of each image) -> ModelOutput
+            batch (M,) int64 frame of each image,
+            images_comm (M, 3, H, W) or None: the views the drones sent) -> ModelOutput
     """
 
     def __init__(self, fusion: nn.Module, n_classes: int, *, hidden: int = 128, out_dim: int = 64,
@@ -65,12 +73,25 @@ class SwarmNet(nn.Module):
         nn.init.constant_(self.depth_decoder.head.bias, math.log(math.e - 1.0))
 
     def forward(self, images: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor,
-                batch: torch.Tensor) -> ModelOutput:
+                batch: torch.Tensor, images_comm: torch.Tensor | None = None) -> ModelOutput:
         _check_inputs(images, edge_index, edge_attr, batch)
-        *skips, bottleneck = self.encoder(images)
-        fmap = self.project(bottleneck)                                   # (M, hidden, h, w)
-        node = fmap.mean(dim=(2, 3))                                      # (M, hidden)
-        fused = self.fusion(node, edge_index, edge_attr, batch)           # (M, out_dim)
+        if images_comm is not None and getattr(self.fusion, "communicates", True):
+            if images_comm.shape != images.shape:
+                raise ValueError(f"images_comm must have the shape of images {tuple(images.shape)}, "
+                                 f"got {tuple(images_comm.shape)}")
+            m = images.shape[0]
+            *skips, bottleneck = self.encoder(torch.cat([images, images_comm.to(images.dtype)]))
+            skips = [s[:m] for s in skips]
+            both = self.project(bottleneck)
+            fmap = both[:m]                                               # (M, hidden, h, w) own view
+            node = fmap.mean(dim=(2, 3))                                  # (M, hidden)
+            sent = both[m:].mean(dim=(2, 3))                              # (M, hidden) what each drone sent
+            fused = self.fusion(node, edge_index, edge_attr, batch, x_sent=sent)
+        else:
+            *skips, bottleneck = self.encoder(images)
+            fmap = self.project(bottleneck)                               # (M, hidden, h, w)
+            node = fmap.mean(dim=(2, 3))                                  # (M, hidden)
+            fused = self.fusion(node, edge_index, edge_attr, batch)       # (M, out_dim)
         fused = fused.to(fmap.dtype)[:, :, None, None].expand(-1, -1, *fmap.shape[2:])
         combined = self.combine(torch.cat([fmap, fused], dim=1))
         raw = self.depth_decoder(combined, skips)
@@ -95,13 +116,15 @@ def _check_inputs(images, edge_index, edge_attr, batch) -> None:
 
 def build_model(fusion: str = "gat", n_classes: int = 5, *, hidden: int = 128, heads: int = 8, out_dim: int = 64,
                 dropout: float = 0.1, edge_dim: int = EDGE_DIM, depth_scale: float = 50.0,
-                backbone_weights: str | None = None) -> SwarmNet:
+                backbone_weights: str | None = None, compression: str = "none") -> SwarmNet:
     """Build a SwarmNet with the named fusion (one of ``fusion_names()``).
 
     ``backbone_weights``: path of a torchvision MobileNetV2 state dict to start the
     encoder from (never downloaded); None = random initialisation, recorded in
     ``net.backbone_source``.  ValueError (one line) for an unknown fusion, bad sizes, or a
-    missing, unreadable or ill-fitting weights file.
+    missing, unreadable or ill-fitting weights file.  ``compression``: none, fp16 or int8
+    quantisation of the sent features (``swarmgen.models.messages``; settable later with
+    ``net.fusion.set_compression``).
     """
     cls = fusion_class(fusion)
     for name, value in (("n_classes", n_classes), ("hidden", hidden), ("heads", heads), ("out_dim", out_dim)):
@@ -116,6 +139,7 @@ def build_model(fusion: str = "gat", n_classes: int = 5, *, hidden: int = 128, h
     if not (isinstance(depth_scale, (int, float)) and math.isfinite(depth_scale) and depth_scale > 0):
         raise ValueError(f"depth_scale must be a positive number of metres, got {depth_scale!r}")
     module = cls(hidden, hidden, out_dim, heads=heads, dropout=dropout, edge_dim=edge_dim)
+    module.set_compression(compression)
     net = SwarmNet(module, n_classes, hidden=hidden, out_dim=out_dim, depth_scale=depth_scale)
     if backbone_weights is not None:
         net.backbone_source = load_backbone(net.encoder, backbone_weights)
