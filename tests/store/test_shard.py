@@ -20,7 +20,7 @@ from swarmgen.store import (  # noqa: E402
     COMPRESSIONS, IMAGE_MODALITIES, ShardData, ShardError, ShardReader, read_shard, shard_name, write_shard,
 )
 
-ARRAYS = [f.name for f in dataclasses.fields(ShardData) if f.name != "attrs"]
+ARRAYS = [f.name for f in dataclasses.fields(ShardData) if f.name not in ("attrs", "vehicles")]  # vehicles: test_vehicle_table.py
 
 
 def make_data(F=3, N=2, H=6, W=8, seed=0, frame_start=30, **attrs) -> ShardData:
