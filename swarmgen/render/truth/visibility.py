@@ -1,0 +1,102 @@
+"""Which other drones see each pixel's surface point (co-visibility) and pairwise overlap.
+
+For drone i's pixel (u, v) with planar depth d > 0 at frame t, the surface point is
+``X = T_i (d K^-1 [u, v, 1])`` (world, metres; ``T_i`` = world_from_camera, OpenCV
+axes).  Drone j != i sees X when, at the same time t (every drone sees the same world
+state, moving vehicles included):
+
+1. X lies in front of j: ``z_j = (T_j^-1 X)_z > 0``;
+2. it projects inside j's image: ``(u_j, v_j) = K_j x_j / z_j`` with
+   ``-0.5 <= u_j < W - 0.5`` and ``-0.5 <= v_j < H - 0.5``;
+3. it is not occluded there: ``z_j`` lies within the depths j rendered at the 2 x 2
+   pixel centres around ``(u_j, v_j)`` (those > 0), widened by ``tolerance``:
+   ``min D (1 - tol) <= z_j <= max D (1 + tol)``.
+
+On a smooth surface the depth at ``(u_j, v_j)`` lies between the depths of the pixel
+centres around it whatever the slope or resolution, so only float and rasterisation
+error is left for ``tolerance`` (default :data:`COVIS_TOLERANCE` = 1 %); an occluder in
+front of X gives depths well below ``z_j`` at all four centres.  Within a pixel of an
+occlusion edge the four centres straddle both surfaces and the point counts as seen.
+
+Outputs per frame:
+
+- ``bits`` (N, H, W): bit j set when drone j sees pixel (i, u, v); the smallest
+  unsigned integer type with N bits (:func:`bits_dtype`: uint8 up to 8 drones,
+  uint16, uint32, uint64 up to 64); for more than 64 drones only the overlap is kept.
+- ``overlap`` (N, N) float32: ``overlap[i, j]`` = fraction of i's valid pixels that j
+  sees (the mean of bit j over them); the diagonal is 1 (a drone sees its own
+  pixels); a drone with no valid pixel has a row of 0 (and 1 on the diagonal).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+COVIS_TOLERANCE = 0.01
+
+
+def bits_dtype(n_drones: int):
+    """Smallest unsigned integer dtype with ``n_drones`` bits, or None above 64."""
+    for dt in (np.uint8, np.uint16, np.uint32, np.uint64):
+        if n_drones <= np.iinfo(dt).bits:
+            return np.dtype(dt)
+    return None
+
+
+def covisibility(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray,
+                 tolerance: float = COVIS_TOLERANCE, with_bits: bool = True):
+    """Co-visibility of one frame of the swarm.
+
+    depth             : (N, H, W) float32 planar depth, metres, 0 = nothing hit
+    world_from_camera : (N, 4, 4) float64
+    K                 : (3, 3) float64 intrinsics (shared by the drones)
+    Returns (bits (N, H, W) of :func:`bits_dtype` or None, overlap (N, N) float32).
+    """
+    depth = np.asarray(depth)
+    N, H, W = depth.shape
+    T = np.asarray(world_from_camera, np.float64)
+    K = np.asarray(K, np.float64)
+    dt = bits_dtype(N) if with_bits else None
+    bits = np.zeros((N, H, W), dt) if dt is not None else None
+    overlap = np.eye(N, dtype=np.float32)
+    cam_from_world = np.linalg.inv(T)
+    Rcw = cam_from_world[:, :3, :3].astype(np.float32)
+    tcw = cam_from_world[:, :3, 3].astype(np.float32)
+    vv, uu = np.mgrid[0:H, 0:W]
+    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1).reshape(-1, 3)
+    flat = depth.reshape(N, -1)
+    # min / max valid depth over the 2 x 2 pixel centres whose top-left is (r, c)
+    # (clamped at the last row / column), once per drone: one gather per point below
+    d = np.asarray(depth, np.float32)
+    dn = np.concatenate([d, d[:, -1:]], 1)
+    dn = np.concatenate([dn, dn[:, :, -1:]], 2)
+    quad = np.stack([dn[:, :-1, :-1], dn[:, :-1, 1:], dn[:, 1:, :-1], dn[:, 1:, 1:]])
+    lo_map = np.where(quad > 0, quad, np.inf).min(0).reshape(-1)          # (N*H*W,) inf: none valid
+    hi_map = np.where(quad > 0, quad, -np.inf).max(0).reshape(-1)
+    fx, fy, cx, cy = (np.float32(K[0, 0]), np.float32(K[1, 1]), np.float32(K[0, 2]), np.float32(K[1, 2]))
+    others = np.arange(N)
+    for i in range(N):
+        valid = np.flatnonzero(flat[i] > 0)
+        if valid.size == 0:
+            continue
+        X = rays[valid] * flat[i, valid, None].astype(np.float64)          # (P, 3) camera i
+        Xw = (X @ T[i, :3, :3].T + T[i, :3, 3]).astype(np.float32)        # (P, 3) world
+        js = others[others != i]
+        xj = np.matmul(Xw[None], Rcw[js].transpose(0, 2, 1)) + tcw[js, None]   # (N-1, P, 3) cameras j
+        z = xj[..., 2]
+        front = z > 1e-6
+        inv = 1.0 / np.where(front, z, 1.0)
+        u = xj[..., 0] * inv * fx + cx
+        v = xj[..., 1] * inv * fy + cy
+        inside = front & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
+        # the 2 x 2 pixel centres around (u, v): on a smooth surface the depth at
+        # (u, v) lies between theirs, whatever the slope and the resolution
+        c0 = np.clip(np.floor(u), 0, W - 1).astype(np.int64)
+        r0 = np.clip(np.floor(v), 0, H - 1).astype(np.int64)
+        idx = (js * (H * W))[:, None] + r0 * W + c0
+        seen = inside & (z >= lo_map[idx] * (1 - tolerance)) & (z <= hi_map[idx] * (1 + tolerance))
+        overlap[i, js] = seen.mean(axis=1)
+        if bits is not None:
+            word = np.bitwise_or.reduce(seen.astype(np.uint64) << js.astype(np.uint64)[:, None], axis=0)
+            bits[i].reshape(-1)[valid] = word.astype(dt)
+    return bits, overlap
