@@ -178,3 +178,20 @@ def test_bad_traffic_value_is_one_line_error(value, message):
     with pytest.raises(ConfigError) as e:
         from_dict(SceneConfig, {"traffic": value}, "scene.yaml")
     assert message in str(e.value) and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("t", [0.0, 37.25, 151.0])
+def test_table_box_is_the_posed_mesh_box(moving, t):
+    """position / heading / size enclose each vehicle's mesh posed at ``t`` (merged's
+    vertices), tightly: the mesh touches every face of the box."""
+    tr = moving.traffic
+    st = tr.states([t])
+    verts = moving.part_vertices(t)
+    for v, part in enumerate(tr.part_index):
+        h = st["heading"][0, v]
+        R = np.array([[np.cos(h), -np.sin(h), 0], [np.sin(h), np.cos(h), 0], [0, 0, 1]])
+        local = (verts[part] - st["position"][0, v]) @ R  # into the box frame
+        half = tr.size[v] / 2
+        assert np.all(np.abs(local) <= half + 1e-6), (v, t)
+        np.testing.assert_allclose(local.max(0), half, atol=1e-6)
+        np.testing.assert_allclose(local.min(0), -half, atol=1e-6)
