@@ -106,18 +106,21 @@ def field_type(path: str) -> Any:
         raise ConfigError(f"unknown axis {path!r}; {valid_axes_text()}")
     tp: Any = DatasetConfig
     where = []
-    for p in parts:
+    for i, p in enumerate(parts):
         if not dataclasses.is_dataclass(tp):
             raise ConfigError(f"unknown axis {path!r}: {'.'.join(where)} has no sub-keys; {valid_axes_text()}")
         hints = typing.get_type_hints(tp)
-        names = [f.name for f in dataclasses.fields(tp) if f.init]
-        if p not in names:
+        fields = {f.name: f for f in dataclasses.fields(tp) if f.init}
+        if p not in fields:
             at = ".".join(where) or "the config"
-            raise ConfigError(f"unknown axis {path!r}: {at} has no key {p!r}; valid keys there: {', '.join(names)}")
+            raise ConfigError(f"unknown axis {path!r}: {at} has no key {p!r}; valid keys there: {', '.join(fields)}")
         tp = hints[p]
         where.append(p)
-        if p != parts[-1]:  # a field such as ``TrafficConfig | str`` (a shorthand): its sub-keys are the dataclass's
-            tp = next((a for a in typing.get_args(tp) if dataclasses.is_dataclass(a)), tp)
+        if i < len(parts) - 1 and not dataclasses.is_dataclass(tp):
+            # a field that also takes a shorthand (``traffic: moving``), typed as a union or Any:
+            # its sub-keys are those of the dataclass in the union or of its default
+            tp = next((a for a in typing.get_args(tp) if dataclasses.is_dataclass(a)), None) or \
+                (fields[p].default_factory if dataclasses.is_dataclass(fields[p].default_factory) else tp)
     return tp
 
 
