@@ -19,7 +19,10 @@ condition, on the same scene re-lit (``scene.lighting.relight``) with the first
 configuration's shadows and MSAA, measured in the same rounds (the rotation covers
 configurations and conditions together); its View rate includes the atmosphere.
 ``clear_noon`` is the default, so its renderer is a second copy of the first
-configuration's: the two View rates differ by noise only.
+configuration's: the two View rates differ by noise only.  The paired column renders
+every pose with the default renderer and the condition's back to back (order
+alternating) and takes the median of the time ratios, which a loaded machine
+disturbs far less than rates taken seconds apart.
 
 Moving traffic (unless ``--no-traffic``): one more renderer, on the default scene
 with ``traffic: moving``, the first configuration's shadows and MSAA, measured in the
@@ -170,6 +173,8 @@ def main(argv=None) -> int:
     med = {key: statistics.median(v) for key, v in rates.items()}
     if not args.no_traffic:
         paired = _paired_cost(renderers[first], renderers["traffic", "moving"], pick)
+    # each condition against the default renderer, pose by pose (robust to a loaded machine)
+    paired_condition = {n: _paired_cost(renderers[first], renderers["condition", n], pick) for n in conditions}
 
     cfg = dataclasses.replace(
         base, trajectory=dataclasses.replace(base.trajectory, frames=args.frames),
@@ -229,9 +234,12 @@ def main(argv=None) -> int:
                           rep.figure(f"condition.{n}.view", med[c, "view"], ".1f"),
                           rep.figure(f"condition.{n}.cost_vs_clear_noon", med[noon, "view"] / med[c, "view"], ".3f"),
                           rep.figure(f"condition.{n}.cost_vs_first", med[first, "view"] / med[c, "view"], ".3f"),
+                          rep.figure(f"condition.{n}.paired_cost_vs_first", paired_condition[n], ".3f"),
                           " / ".join(f"{x:.1f}" for x in rates[c, "view"])])
         rep.table(["condition", "visibility m", "raw views/s", "View views/s", "View cost / clear_noon's",
-                   f"View cost / {first[0]}, msaa {first[1]}'s", "View per round"], crows)
+                   f"View cost / {first[0]}, msaa {first[1]}'s",
+                   f"paired per view: cost / {first[0]}, msaa {first[1]}'s (median of {len(pick)})",
+                   "View per round"], crows)
     if not args.no_traffic:
         rep.print()
         c = ("traffic", "moving")
