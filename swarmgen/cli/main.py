@@ -155,7 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="meteorological visibility overriding the condition's (inf = clear air, no atmosphere)")
     r.add_argument("--traffic", metavar="MODE",
                    help="in-lane vehicles: parked (default, the static scene), moving (they drive the road "
-                   "graph; parked cars stay) or none; speed range etc. in the scene spec's traffic:")
+                   "graph; parked cars stay) or none (density: the scene spec's neighborhood.cars_per_road_km)")
+    r.add_argument("--speed-range", metavar="LO,HI",
+                   help="desired speeds of driving vehicles, m/s, drawn uniformly per vehicle (default 8,14)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_render)
 
@@ -214,8 +216,17 @@ def scene_config(args) -> SceneConfig:
 def render_config(args) -> DatasetConfig:
     """The dataset config of ``swarmgen render`` arguments (YAML files, then flags)."""
     scene = scene_config(args)
-    if getattr(args, "traffic", None) is not None:  # validated by TrafficConfig (one-line error)
-        scene = dataclasses.replace(scene, traffic=dataclasses.replace(scene.traffic, mode=args.traffic))
+    traffic = {}  # validated by TrafficConfig (one-line errors)
+    if getattr(args, "traffic", None) is not None:
+        traffic["mode"] = args.traffic
+    if getattr(args, "speed_range", None) is not None:
+        try:
+            lo, hi = (float(x) for x in args.speed_range.split(","))
+        except ValueError:
+            raise SwarmgenError(f"--speed-range: expected LO,HI in m/s (e.g. 8,14), got {args.speed_range!r}") from None
+        traffic["speed_range"] = (lo, hi)
+    if traffic:
+        scene = dataclasses.replace(scene, traffic=dataclasses.replace(scene.traffic, **traffic))
     traj = load_yaml(TrajectoryConfig, args.trajectory) if args.trajectory else TrajectoryConfig()
     over = {k: getattr(args, k) for k in ("drones", "frames") if getattr(args, k) is not None}
     cam = {k: getattr(args, k) for k in ("width", "height") if getattr(args, k) is not None}

@@ -98,3 +98,24 @@ def test_bad_traffic_value_is_one_line_error(tmp_path):
     assert r.returncode == 2 and not out.exists()
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "traffic" in lines[0] and "moving, parked, none" in lines[0], r.stderr
+
+
+def test_speed_range_flag(tmp_path):
+    out = tmp_path / "d"
+    for bad, message in (("fast", "--speed-range: expected LO,HI in m/s"),
+                         ("14,8", "traffic.speed_range: need 0 < low <= high")):
+        r = subprocess.run([sys.executable, "-m", "swarmgen.cli.main", "render", "--out", str(out), "--traffic",
+                            "moving", "--speed-range", bad, "--frames", "1", "--drones", "1"],
+                           capture_output=True, text=True, cwd=ROOT)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and not out.exists() and len(lines) == 1 and message in lines[0], r.stderr
+    r = subprocess.run([sys.executable, "-m", "swarmgen.cli.main", "render", "--out", str(out), "--traffic", "moving",
+                        "--speed-range", "3,5", "--frames", "1", "--drones", "1", "--width", "16", "--height", "16",
+                        "--no-progress"], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    d = read_shard(out / shard_name(0))
+    import json
+    assert json.loads(d.attrs["config"])["scene"]["traffic"] == {"mode": "moving", "speed_range": [3.0, 5.0],
+                                                                 "time_step": 0.1}
+    assert d.vehicles["moving"].any()
+    assert np.linalg.norm(d.vehicles["velocity"][0], axis=-1).max() <= 5.0 + 1e-9
