@@ -1,4 +1,4 @@
-"""``swarmgen train``, ``swarmgen eval`` and ``swarmgen reproduce table1``."""
+"""``swarmgen train``, ``swarmgen eval`` (``--sweep``), ``swarmgen reproduce table1`` and ``reproduce robustness``."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 from ..config import ConfigError, TrainConfig, load_yaml
+from ..config.train import COMPRESSIONS, SWEEP_AXES, parse_sweep
 from .args import (
     RENDER_MODULES,
     TRAIN_MODULES,
@@ -84,6 +85,9 @@ def add_commands(sub) -> None:
     t.add_argument("--backbone-weights", type=Path, help="torchvision MobileNetV2 state dict (default: random init)")
     t.add_argument("--max-steps-per-epoch", type=positive_int, help="cap on optimiser steps per epoch")
     t.add_argument("--max-val-batches", type=positive_int, help="cap on validation batches")
+    t.add_argument("--split-by", choices=("frames", "runs"),
+                   help="frames: within-scene frame blocks; runs: test on the last run(s), unseen (scene-held-out)")
+    t.add_argument("--compression", choices=COMPRESSIONS, help="quantisation of the sent features (default none)")
     _add_device(t)
     t.set_defaults(func=cmd_train)
 
@@ -102,6 +106,13 @@ def add_commands(sub) -> None:
     e.add_argument("--max-batches", type=positive_int, help="evaluate only this many batches")
     e.add_argument("--visualize", type=seed_int, default=0, metavar="N",
                    help="write input / ground truth / prediction sheets of N test frames")
+    e.add_argument("--sweep", action="append", default=[], metavar="AXIS=V,V,...",
+                   help="evaluate under communication conditions, one axis at a time: "
+                   + "; ".join(f"{k}: {v}" for k, v in SWEEP_AXES.items())
+                   + ". Repeatable. Writes sweep.md, sweep.csv, sweep.png (into --sweep-dir)")
+    e.add_argument("--sweep-dir", type=Path, help="directory of the sweep table and plots (default: beside the "
+                   "checkpoint)")
+    e.add_argument("--compression", choices=COMPRESSIONS, help="evaluate with this message compression")
     e.add_argument("--out", "--json", dest="json", type=Path, metavar="FILE",
                    help="also write the results to this JSON file (--json is the same); --visualize sheets go "
                    "into its directory (default: beside the checkpoint)")
@@ -121,6 +132,25 @@ def add_commands(sub) -> None:
     _add_device(t1)
     t1.set_defaults(func=cmd_table1)
 
+    rb = rsub.add_parser("robustness", help="gat / ca / none under pose noise, message loss and latency, on an "
+                         "unseen scene, mean ± std over seeds, bytes per frame")
+    rb.add_argument("data", type=Path, nargs="*", metavar="DIR", help="a campaign (>= 4 runs: the last is the test "
+                    "scene) or dataset directories")
+    _add_data_option(rb)
+    rb.add_argument("--out", type=Path, required=True, help="output directory (runs, robustness.md/.csv/.png)")
+    rb.add_argument("--quick", action="store_true", help="tiny 4-scene campaign, 2 seeds, few steps: minutes")
+    rb.add_argument("--config", type=Path, help="training YAML for every run")
+    rb.add_argument("--epochs", type=positive_int)
+    rb.add_argument("--batch-size", type=positive_int)
+    rb.add_argument("--size", type=_size, help="resize inputs to HxW (multiples of 32)")
+    rb.add_argument("--max-steps-per-epoch", type=positive_int)
+    rb.add_argument("--max-val-batches", type=positive_int)
+    rb.add_argument("--seeds", type=seed_int, nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
+    rb.add_argument("--sweep", action="append", default=[], metavar="AXIS=V,V,...",
+                    help="replace the default sweeps (pose_noise=0,0.1,0.5,1 drop=0,0.25,0.5 latency=0,1,3)")
+    _add_device(rb)
+    rb.set_defaults(func=cmd_robustness)
+
 
 def train_config(args) -> TrainConfig:
     """TrainConfig of the YAML file (if any), then the flags."""
@@ -129,7 +159,10 @@ def train_config(args) -> TrainConfig:
                                 ("backbone_weights", getattr(args, "backbone_weights", None))) if v is not None}
     if "backbone_weights" in model:
         model["backbone_weights"] = str(model["backbone_weights"])
-    data = {k: getattr(args, k) for k in ("size", "depth_cap", "variants", "workers", "block", "gap") if getattr(args, k, None) is not None}
+    if getattr(args, "compression", None) is not None and getattr(args, "func", None) is not cmd_eval:
+        model["compression"] = args.compression
+    data = {k: getattr(args, k) for k in ("size", "depth_cap", "variants", "workers", "block", "gap", "split_by")
+            if getattr(args, k, None) is not None}
     if hasattr(args, "threshold"):
         data["threshold"] = args.threshold
     top = {k: getattr(args, k) for k in ("epochs", "batch_size", "lr", "weight_decay", "depth_weight", "seg_weight",
@@ -167,23 +200,41 @@ def cmd_train(args) -> int:
 
 def format_eval(result: dict) -> str:
     names = [c["name"] for c in result["classes"]]
-    lines = [f"checkpoint {result['checkpoint']} (epoch {result['epoch']}), test split",
-             "| scenario | predictor | AbsRel | SqRel | RMSE | RMSE log | d<1.25 | mIoU | pixel acc | "
+    lines = [f"checkpoint {result['checkpoint']} (epoch {result['epoch']}), test split: "
+             f"{result.get('split_protocol', '?')}; depth pooled over pixels (per image: Eigen/KITTI)",
+             "| scenario | predictor | AbsRel | AbsRel/img | SqRel | RMSE | RMSE/img | RMSE log | log10 | d<1.25 | "
+             "d<1.25² | d<1.25³ | mIoU | pixel acc | bytes/frame | "
              + " | ".join(f"IoU {n}" for n in names) + " |",
-             "|" + "---|" * (9 + len(names))]
+             "|" + "---|" * (15 + len(names))]
     rows = [(sc, "model", m) for sc, m in result["scenarios"].items()]
     if result["baseline"] is not None:  # never looks at the images: the same for every scenario
         rows.append(("any", "baseline", result["baseline"]))
     for sc, who, r in rows:
         iou = " | ".join("-" if v is None else f"{v:.3f}" for v in r["iou"])
-        lines.append(f"| {sc} | {who} | {r['abs_rel']:.3f} | {r['sq_rel']:.3f} | {r['rmse']:.3f} | "
-                     f"{r['rmse_log']:.3f} | {r['delta1']:.3f} | {r['miou']:.3f} | {r['pixel_acc']:.3f} | {iou} |")
+        pi = r.get("per_image", {})
+        bpf = f"{r['bytes_per_frame']:.0f}" if "bytes_per_frame" in r else "-"
+        lines.append(f"| {sc} | {who} | {r['abs_rel']:.3f} | {pi.get('abs_rel', float('nan')):.3f} | "
+                     f"{r['sq_rel']:.3f} | {r['rmse']:.3f} | {pi.get('rmse', float('nan')):.3f} | "
+                     f"{r['rmse_log']:.3f} | {r['log10']:.3f} | {r['delta1']:.3f} | {r['delta2']:.3f} | "
+                     f"{r['delta3']:.3f} | {r['miou']:.3f} | {r['pixel_acc']:.3f} | {bpf} | {iou} |")
     for p in result.get("figures", []):
         lines.append(f"wrote {p}")
     return "\n".join(lines)
 
 
+def sweeps_of(texts) -> dict:
+    """{axis: values} of repeated ``--sweep AXIS=V,...`` options; ConfigError (one line)."""
+    out = {}
+    for text in texts:
+        axis, values = parse_sweep(text)
+        if axis in out:
+            raise ConfigError(f"--sweep {axis} is given twice; give each axis once")
+        out[axis] = values
+    return out
+
+
 def cmd_eval(args) -> int:
+    sweeps = sweeps_of(args.sweep)
     checkpoint, data = args.checkpoint, _data_dirs(args)
     if args.checkpoint_opt is not None:  # --checkpoint given: the positional arguments are all datasets
         checkpoint, data = args.checkpoint_opt, ([checkpoint] if checkpoint is not None else []) + data
@@ -191,14 +242,22 @@ def cmd_eval(args) -> int:
         raise ConfigError("eval: give the checkpoint: swarmgen eval RUN/best.pt [DIR ...]")
     if args.json is not None and not args.json.parent.is_dir():
         raise ConfigError(f"--out {args.json}: its directory does not exist; create it or choose another path")
-    require(*TRAIN_MODULES, *(("matplotlib",) if args.visualize else ()))
+    if args.sweep_dir is not None and not args.sweep_dir.is_dir():
+        raise ConfigError(f"--sweep-dir {args.sweep_dir}: no such directory; create it or choose another")
+    require(*TRAIN_MODULES, *(("matplotlib",) if args.visualize or sweeps else ()))
     from ..store.atomic import write_text_atomic
     from ..train import evaluate
 
     result = evaluate(checkpoint, data or None, args.scenario, device=args.device, workers=args.workers or 0,
                       max_batches=args.max_batches, visualize=args.visualize,
-                      vis_dir=args.json.parent if args.json is not None else None)
+                      vis_dir=args.json.parent if args.json is not None else None, sweeps=sweeps or None,
+                      compression=args.compression, log=lambda _: None)
     print(format_eval(result))
+    if sweeps:
+        from ..train.robustness import write_sweep
+
+        for p in write_sweep(result, args.sweep_dir or Path(checkpoint).parent):
+            print(f"wrote {p}")
     if args.json:
         write_text_atomic(args.json, json.dumps(result, indent=1) + "\n")
         print(f"wrote {args.json}")
@@ -216,3 +275,15 @@ def cmd_table1(args) -> int:
     print(markdown(rows))
     return 0
 
+
+
+def cmd_robustness(args) -> int:
+    sweeps = sweeps_of(args.sweep) or None
+    require(*TRAIN_MODULES, "matplotlib", *(RENDER_MODULES if args.quick and not _data_dirs(args) else ()))
+    from ..train.robustness import reproduce_robustness
+
+    cfg = train_config(args)
+    reproduce_robustness(args.out, _data_dirs(args) or None, base=cfg, seeds=tuple(args.seeds), sweeps=sweeps,
+                         quick=args.quick)
+    print((args.out / "robustness.md").read_text())
+    return 0

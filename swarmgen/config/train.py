@@ -11,6 +11,46 @@ from dataclasses import dataclass, field
 from .base import require
 
 SCENARIOS = ("none", "partial", "full")
+COMPRESSIONS = ("none", "fp16", "int8")   # swarmgen.models.messages (restated: no torch import here)
+SPLIT_BY = ("frames", "runs")
+
+
+@dataclass(frozen=True)
+class CommConfig:
+    """The communication model of a run (``swarmgen.data.CommModel`` arguments, same units):
+    pose error (metres, degrees), latency (frames or milliseconds), message loss.  All
+    zero (the default) = no communication model: exact poses, no delay, no loss."""
+
+    xyz_std: float = 0.0               # metres, white position error per axis
+    rpy_std: float = 0.0               # degrees, attitude error per rotation-vector component
+    xyz_bias: float = 0.0              # metres, std of the slowly drifting position bias
+    bias_period: float = 20.0          # seconds
+    latency: int = 0                   # frames
+    latency_ms: float | None = None    # or milliseconds (rounded to frames); not both
+    drop: float = 0.0                  # probability a directed message is lost
+    burst: int | None = None           # frames per loss block (None: independent per frame)
+    range_loss: tuple[float, float] | None = None  # (d50 metres, width metres)
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("xyz_std", "rpy_std", "xyz_bias"):
+            require(getattr(self, name) >= 0, f"data.comm.{name}: must be >= 0, got {getattr(self, name)}")
+        require(self.bias_period > 0, f"data.comm.bias_period: must be > 0 seconds, got {self.bias_period}")
+        require(self.latency >= 0, f"data.comm.latency: must be >= 0 frames, got {self.latency}")
+        require(self.latency_ms is None or self.latency_ms >= 0,
+                f"data.comm.latency_ms: must be >= 0 or null, got {self.latency_ms}")
+        require(self.latency_ms is None or self.latency == 0, "data.comm: give latency (frames) or latency_ms, not both")
+        require(0.0 <= self.drop <= 1.0, f"data.comm.drop: must be a probability in [0, 1], got {self.drop}")
+        require(self.burst is None or self.burst >= 1, f"data.comm.burst: must be >= 1 frames or null, got {self.burst}")
+        require(self.range_loss is None or self.range_loss[1] > 0,
+                f"data.comm.range_loss: must be [d50, width > 0] metres or null, got {self.range_loss}")
+        require(self.seed >= 0, f"data.comm.seed: must be >= 0, got {self.seed}")
+
+    @property
+    def active(self) -> bool:
+        """Whether any effect is configured (else the loader runs without a CommModel)."""
+        return bool(self.xyz_std or self.rpy_std or self.xyz_bias or self.latency or self.latency_ms
+                    or self.drop or self.range_loss is not None)
 
 
 @dataclass(frozen=True)
@@ -26,6 +66,7 @@ class ModelConfig:
     depth_scale: float | None = None  # metres, depth = depth_scale * softplus(raw), so the net starts at
                                       # it; null = the mean valid depth of the training split (measured)
     backbone_weights: str | None = None  # a torchvision MobileNetV2 state dict (no download, ever)
+    compression: str = "none"    # quantisation of the sent features: none | fp16 | int8 (swarmgen.models.messages)
 
     def __post_init__(self):
         for name in ("hidden", "heads", "out_dim"):
@@ -33,6 +74,8 @@ class ModelConfig:
         require(0.0 <= self.dropout < 1.0, f"model.dropout: must be in [0, 1), got {self.dropout}")
         require(self.depth_scale is None or self.depth_scale > 0,
                 f"model.depth_scale: must be > 0 metres or null, got {self.depth_scale}")
+        require(self.compression in COMPRESSIONS,
+                f"model.compression: must be one of {', '.join(COMPRESSIONS)}, got {self.compression!r}")
 
 
 @dataclass(frozen=True)
@@ -52,6 +95,11 @@ class DataConfig:
     block: int = 50                    # frames per split block (see swarmgen.data.splits)
     gap: int = 2
     workers: int = 0                   # DataLoader worker processes
+    split_by: str = "frames"           # frames: within-scene frame blocks of every run (train/val/test);
+                                       # runs: scene-held-out (swarmgen.train.loop.build_datasets): the
+                                       # test split is whole unseen runs, train/val are frame blocks of the others
+    test_runs: int = 1                 # split_by=runs: how many runs are held out for the test split
+    comm: CommConfig = field(default_factory=CommConfig)  # pose error / latency / loss (all splits)
 
     def __post_init__(self):
         require(self.threshold is None or self.threshold > 0,
@@ -73,6 +121,8 @@ class DataConfig:
                 f"data.fractions: train/val/test fractions must be >= 0 and sum to 1, got {list(self.fractions)}")
         require(self.block >= 1 and self.gap >= 0, "data.block must be >= 1 and data.gap >= 0")
         require(self.workers >= 0, f"data.workers: must be >= 0, got {self.workers}")
+        require(self.split_by in SPLIT_BY, f"data.split_by: must be frames or runs, got {self.split_by!r}")
+        require(self.test_runs >= 1, f"data.test_runs: must be >= 1, got {self.test_runs}")
 
 
 @dataclass(frozen=True)
@@ -112,3 +162,54 @@ class TrainConfig:
         require(self.max_val_batches is None or self.max_val_batches >= 1, "max_val_batches: must be >= 1 or null")
         require(self.select in ("val_loss", "miou", "abs_rel"),
                 f"select: must be val_loss, miou or abs_rel, got {self.select!r}")
+
+
+#: ``swarmgen eval --sweep`` axes: each replaces fields of the run's data.comm (one axis at a time)
+SWEEP_AXES = {
+    "pose_noise": "metres and degrees: xyz_std = v m and rpy_std = v deg",
+    "drop": "probability a directed message is lost, in [0, 1]",
+    "latency": "frames of delay of every message, an integer >= 0",
+}
+
+
+def parse_sweep(text: str) -> tuple[str, tuple[float, ...]]:
+    """``AXIS=V,V,...`` -> (axis, values); ConfigError (one line) naming what is wrong."""
+    import math
+
+    from .base import ConfigError
+
+    axis, sep, rest = str(text).partition("=")
+    axis = axis.strip()
+    if not sep or axis not in SWEEP_AXES:
+        raise ConfigError(f"--sweep {text!r}: expected AXIS=V,V,... with AXIS one of {', '.join(SWEEP_AXES)}, "
+                          "e.g. --sweep drop=0,0.25,0.5")
+    values = []
+    for part in rest.split(","):
+        try:
+            v = float(part)
+        except ValueError:
+            raise ConfigError(f"--sweep {text!r}: {part.strip()!r} is not a number; give comma-separated "
+                              f"values ({SWEEP_AXES[axis]})") from None
+        if not math.isfinite(v) or v < 0:
+            raise ConfigError(f"--sweep {text!r}: {part.strip()} must be finite and >= 0 ({SWEEP_AXES[axis]})")
+        if axis == "drop" and v > 1:
+            raise ConfigError(f"--sweep {text!r}: {part.strip()} is not a probability in [0, 1]")
+        if axis == "latency" and v != int(v):
+            raise ConfigError(f"--sweep {text!r}: {part.strip()} is not a whole number of frames")
+        values.append(int(v) if axis == "latency" else v)
+    if len(set(values)) != len(values):
+        raise ConfigError(f"--sweep {text!r}: a value is repeated; give each once")
+    return axis, tuple(values)
+
+
+def sweep_comm(base: CommConfig, axis: str, value: float) -> CommConfig:
+    """``base`` with the sweep ``axis`` set to ``value`` (pose_noise sets xyz_std and rpy_std)."""
+    import dataclasses
+
+    if axis == "pose_noise":
+        return dataclasses.replace(base, xyz_std=float(value), rpy_std=float(value))
+    if axis == "drop":
+        return dataclasses.replace(base, drop=float(value))
+    if axis == "latency":
+        return dataclasses.replace(base, latency=int(value), latency_ms=None)
+    raise ValueError(f"unknown sweep axis {axis!r}")

@@ -5,6 +5,16 @@ Scenarios (swarmgen.data.EvalPolicy): ``none`` (clean), ``partial`` (a fixed, se
 intensities; every model sees identical inputs.  Beside the model, the trivial
 baselines on the same pixels: a constant depth (the mean valid training depth) and
 the majority training class, so "learning" has a floor to beat.
+
+Sweeps (``swarmgen eval CKPT --sweep pose_noise=0,0.1,0.5,1.0 --sweep drop=0,0.25,0.5
+--sweep latency=0,1,3``): each axis is varied alone, the others kept at the run's
+``data.comm`` (all zero unless it was trained under a communication model):
+``pose_noise`` v sets ``xyz_std = v`` metres and ``rpy_std = v`` degrees, ``drop`` the
+message-loss probability, ``latency`` the delay in frames (neighbours' messages are
+then encoded from the views they sent, ``rgb_comm``).  Every point reports the metrics
+and the bandwidth (bytes per message and per frame, ``swarmgen.models.messages``).
+The test split follows the run's ``data.split_by`` and ``result["split_protocol"]``
+says which (scene-held-out or within-scene).
 """
 
 from __future__ import annotations
@@ -15,8 +25,9 @@ from typing import Callable, Sequence
 import torch
 
 from ..config import ConfigError, TrainConfig
+from ..config.train import sweep_comm
 from . import checkpoint as ckpt
-from .loop import build_datasets, build_net, evaluate_loader
+from .loop import build_datasets, build_net, evaluate_loader, run_split
 from .metrics import Metrics
 
 SCENARIOS = ("none", "partial", "full")
@@ -59,9 +70,15 @@ def baselines(cfg: TrainConfig, roots, n_classes: int, max_batches: int | None =
 def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, scenario: str = "all", *,
              device: str | None = None, workers: int = 0, max_batches: int | None = None,
              with_baselines: bool = True, visualize: int = 0, vis_dir: str | Path | None = None,
+             sweeps: dict[str, Sequence[float]] | None = None, compression: str | None = None,
              log: Callable[[str], None] = print) -> dict:
     """{"scenarios": {name: metrics}, "baseline": metrics or None, "classes": [...],
-    "checkpoint": str, "epoch": int, "figures": [paths]} on the test split."""
+    "checkpoint": str, "epoch": int, "figures": [paths], "split_protocol": str,
+    "fusion": str, "compression": str, "sweeps": [rows]} on the test split.
+
+    ``sweeps``: {axis: values} (module docstring); each row is {"scenario", "axis",
+    "value", **metrics}.  ``compression``: evaluate with this message compression
+    instead of the run's (none, fp16, int8)."""
     from ..data import EvalPolicy, SwarmLoader
 
     state, cfg = ckpt.load(checkpoint)
@@ -81,8 +98,15 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
     net = build_net(cfg, len(classes), scale)
     net.load_state_dict(state["model"])
     net.to(dev).to(memory_format=torch.channels_last)
+    if compression is not None:
+        try:
+            net.fusion.set_compression(compression)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
     result = {"checkpoint": str(checkpoint), "epoch": state["epoch"], "classes": classes,
-              "scenarios": {}, "baseline": None, "figures": []}
+              "fusion": cfg.model.fusion, "compression": net.fusion.compression,
+              "split_protocol": run_split(cfg, roots)["protocol"],
+              "scenarios": {}, "baseline": None, "figures": [], "sweeps": []}
     for name in scenarios_of(scenario):
         policy = EvalPolicy(name, types=cfg.data.corruption_types, levels=cfg.data.corruption_levels, seed=cfg.seed)
         test = build_datasets(cfg, roots, splits=("test",), policy=policy)["test"]
@@ -100,6 +124,18 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
                                                     on_batch=grab if visualize else None)
         if visualize:
             result["figures"] += _figures(keep, visualize, classes, Path(vis_dir or Path(checkpoint).parent), name)
+        done = {cfg.data.comm: result["scenarios"][name]}
+        for axis, values in (sweeps or {}).items():
+            for value in values:
+                comm = sweep_comm(cfg.data.comm, axis, value)
+                if comm not in done:
+                    ds = build_datasets(cfg, roots, splits=("test",), policy=policy, comm=comm)["test"]
+                    done[comm] = evaluate_loader(net, SwarmLoader(ds, batch_size=cfg.batch_size, num_workers=workers),
+                                                 dev, cfg, len(classes), max_batches)
+                m = done[comm]
+                log(f"{name} {axis}={value:g}: AbsRel {m['abs_rel']:.3f} (per image {m['per_image']['abs_rel']:.3f})"
+                    f" mIoU {m['miou']:.3f}  {m['bytes_per_frame']:.0f} B/frame")
+                result["sweeps"].append({"scenario": name, "axis": axis, "value": value, **m})
     if with_baselines:
         result["baseline"] = baselines(cfg, roots, len(classes), max_batches)
     return result

@@ -40,24 +40,85 @@ from .distributed import Dist
 from .metrics import Metrics
 
 
+def comm_model(cfg: TrainConfig, comm=None):
+    """The run's ``swarmgen.data.CommModel`` (``data.comm``), ``comm`` (a CommConfig or a
+    CommModel) instead when given; None when nothing is configured (exact poses, no delay,
+    no loss: the loader then runs without one)."""
+    from ..data import CommModel
+
+    c = cfg.data.comm if comm is None else comm
+    if isinstance(c, CommModel):
+        return c
+    if not c.active:
+        return None
+    return CommModel(xyz_std=c.xyz_std, rpy_std=c.rpy_std, xyz_bias=c.xyz_bias, bias_period=c.bias_period,
+                     latency=c.latency, latency_ms=c.latency_ms, drop=c.drop, burst=c.burst,
+                     range_loss=None if c.range_loss is None else tuple(c.range_loss), seed=c.seed)
+
+
+def run_split(cfg: TrainConfig, roots: Sequence[str | Path]) -> dict:
+    """Which dataset directories serve which split, and the protocol's label.
+
+    ``data.split_by: frames`` (within-scene): every run is cut into frame blocks
+    (``data.fractions``, ``block``, ``gap``); train, val and test frames come from the same
+    flights.  ``runs`` (scene-held-out, the protocol of every reported result): the last
+    ``data.test_runs`` runs (campaign manifest order, or the order the directories were
+    given) are the test split, whole; train and val are frame blocks of the other runs
+    with the train/val fractions renormalised, so checkpoints are selected on seen scenes
+    and tested on unseen ones.  Returns {"train": [dirs], "val": [dirs], "test": [dirs],
+    "protocol": str, "train_fractions": (f_train, f_val, 0) or None}."""
+    from ..data.dataset import expand_roots
+
+    runs, _ = expand_roots(list(roots), None)
+    d = cfg.data
+    if d.split_by == "frames":
+        return {"train": runs, "val": runs, "test": runs, "train_fractions": None,
+                "protocol": f"within-scene: frame blocks of {len(runs)} run(s) (block {d.block}, gap {d.gap}, "
+                            f"fractions {tuple(d.fractions)})"}
+    if len(runs) <= d.test_runs:
+        raise ConfigError(f"data.split_by runs: {len(runs)} run(s) given, {d.test_runs} held out for test; give a "
+                          "campaign or more dataset directories, or lower data.test_runs")
+    seen, unseen = runs[:-d.test_runs], runs[-d.test_runs:]
+    f_train, f_val = d.fractions[0], d.fractions[1]
+    if f_val <= 0:
+        raise ConfigError("data.split_by runs: data.fractions gives val 0; the val split (frame blocks of the "
+                          "training runs) needs a positive share")
+    fr = (f_train / (f_train + f_val), f_val / (f_train + f_val), 0.0)
+    return {"train": seen, "val": seen, "test": unseen, "train_fractions": fr,
+            "protocol": f"scene-held-out: test on {len(unseen)} unseen run(s) "
+                        f"({', '.join(Path(r).name for r in unseen)}), train/val on frame blocks of the other "
+                        f"{len(seen)}"}
+
+
 def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train", "val"), policy=None,
-                   modalities=("rgb", "depth", "segmentation")):
+                   modalities=("rgb", "depth", "segmentation"), comm=None):
     """SwarmDatasets of ``splits`` with the run's protocol (uint8 images, normalised on
-    the device).  ``policy`` overrides the corruption policy of non-train splits; without
-    rgb in ``modalities`` no split is corrupted."""
+    the device; :func:`run_split` for which runs serve which split).  ``policy``
+    overrides the corruption policy of non-train splits; without rgb in ``modalities``
+    no split is corrupted.  ``comm`` (CommConfig or CommModel) replaces ``data.comm``."""
     from ..data import SwarmDataset, TrainPolicy
 
     d = cfg.data
-    common = dict(fractions=d.fractions, block=d.block, gap=d.gap, split_seed=cfg.seed, size=d.size,
+    plan = run_split(cfg, roots)
+    common = dict(block=d.block, gap=d.gap, split_seed=cfg.seed, size=d.size,
                   depth_cap=d.depth_cap, graph="radius",
                   threshold=math.inf if d.threshold is None else d.threshold, variants=d.variants,
-                  dtype="uint8", modalities=tuple(modalities), pose_scale=pose_scale(cfg))
+                  dtype="uint8", modalities=tuple(modalities), pose_scale=pose_scale(cfg),
+                  comm=comm_model(cfg, comm))
     out = {}
     for split in splits:
         corruption = (TrainPolicy(types=d.corruption_types, levels=d.corruption_levels,
                                   max_fraction=d.max_corrupt_fraction, seed=cfg.seed)
                       if split == "train" else policy) if "rgb" in modalities else None
-        out[split] = SwarmDataset(list(roots), split=split, corruption=corruption, **common)
+        if plan["train_fractions"] is None:
+            out[split] = SwarmDataset(list(plan[split]), split=split, corruption=corruption,
+                                      fractions=d.fractions, **common)
+        elif split == "test":
+            out[split] = SwarmDataset(list(plan[split]), split="all", corruption=corruption, **common)
+        else:
+            out[split] = SwarmDataset(list(plan[split]), split=split, corruption=corruption,
+                                      fractions=plan["train_fractions"], **common)
+        out[split].protocol = plan["protocol"]
         if len(out[split]) == 0:
             raise ConfigError(f"the {split} split of {', '.join(map(str, roots))} is empty; render more frames "
                               "or change data.fractions / data.block")
@@ -98,7 +159,8 @@ def build_net(cfg: TrainConfig, n_classes: int, depth_scale: float):
     m = cfg.model
     try:
         return build_model(m.fusion, n_classes, hidden=m.hidden, heads=m.heads, out_dim=m.out_dim,
-                           dropout=m.dropout, depth_scale=depth_scale, backbone_weights=m.backbone_weights)
+                           dropout=m.dropout, depth_scale=depth_scale, backbone_weights=m.backbone_weights,
+                           compression=m.compression)
     except ValueError as e:
         raise ConfigError(str(e)) from None
 
@@ -107,6 +169,8 @@ def forward(net, batch, device, amp: bool):
     """Model outputs and targets of a batch on ``device``.
 
     Returns (out, depth (B*N, 1, H, W), valid (B*N, 1, H, W) bool, seg (B*N, H, W) int64).
+    With ``rgb_comm`` in the batch (a CommModel with latency) the network receives the
+    views the drones sent as ``images_comm``: neighbours' messages are encoded from them.
     """
     from ..data import normalize
 
@@ -114,8 +178,9 @@ def forward(net, batch, device, amp: bool):
     edge_index = batch.edge_index.to(device, non_blocking=True)        # (2, E)
     edge_attr = batch.edge_attr.to(device, non_blocking=True)          # (E, 10)
     nodes = batch.batch.to(device, non_blocking=True)                  # (B*N,)
+    sent = normalize(batch.rgb_comm.to(device, non_blocking=True)) if "rgb_comm" in batch else None
     with autocast(device, amp):
-        out = net(x, edge_index, edge_attr, nodes)
+        out = net(x, edge_index, edge_attr, nodes) if sent is None else net(x, edge_index, edge_attr, nodes, sent)
     depth = batch.depth.to(device, non_blocking=True)                  # (B*N, 1, H, W) metres
     valid = batch.depth_valid.to(device, non_blocking=True)
     seg = batch.segmentation.to(device, non_blocking=True).long()      # (B*N, H, W)
@@ -172,14 +237,27 @@ class FusionTimer:
 @torch.no_grad()
 def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_batches: int | None = None,
                     on_batch: Callable | None = None) -> dict:
-    """Loss and dataset-level metrics of ``net`` over ``loader`` (eval mode)."""
+    """Loss, metrics (pooled and per-image) and bandwidth of ``net`` over ``loader`` (eval mode).
+
+    Bandwidth (``swarmgen.models.messages``): ``bytes_per_message`` (one directed message,
+    from the tensors the fusion sent), ``messages_per_frame`` (directed non-self edges of a
+    frame's graph, after any CommModel losses) and ``bytes_per_frame`` = their product
+    summed per frame, averaged over the frames evaluated."""
+    from ..models import message_edges
+
     net.eval()
     metrics = Metrics(n_classes, device)
     total = n = 0.0
+    sent_bytes = messages = 0
+    per_message = 0
     for i, batch in enumerate(loader):
         if max_batches is not None and i >= max_batches:
             break
         out, depth, valid, seg = forward(net, batch, device, cfg.amp)
+        per_message = net.fusion.message_bytes()
+        edges = int(message_edges(batch.edge_index, batch.batch, batch.num_graphs).sum())
+        messages += edges
+        sent_bytes += per_message * edges
         loss, _, _ = loss_terms(out, depth, valid, seg, cfg)
         pred_class = out.logits.argmax(1)
         metrics.update(out.depth.float()[:, 0], depth[:, 0], valid[:, 0], pred_class, seg)
@@ -190,7 +268,16 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
     result = metrics.compute()
     result["loss"] = total / max(n, 1)
     result["samples"] = int(n)
+    result["bytes_per_message"] = int(per_message)
+    result["messages_per_frame"] = messages / max(n, 1)
+    result["bytes_per_frame"] = sent_bytes / max(n, 1)
     return result
+
+
+def _all_runs(roots) -> list[Path]:
+    from ..data.dataset import expand_roots
+
+    return expand_roots(list(roots), None)[0]
 
 
 def _data_identity(roots) -> list[dict]:
@@ -212,7 +299,8 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
     ds = build_datasets(cfg, roots)
     classes = ds["train"].classes
     n_classes = len(classes)
-    identity = _data_identity(ds["train"].roots)  # the dataset directories used (campaign runs expanded)
+    # the dataset directories used (campaign runs expanded; held-out test runs included)
+    identity = _data_identity(_all_runs(roots))
 
     last = out / "last.pt"
     saved = saved_cfg = None

@@ -75,3 +75,68 @@ def test_out_of_range_class_ids_are_refused():
     one = torch.ones(1, 2)
     with pytest.raises(ValueError, match="outside 0..2"):
         m.update(one, one, one > 0, torch.zeros(1, 2, dtype=torch.long), torch.tensor([[0, 3]]))
+
+
+def _image_metrics(d, g):
+    """One image's metrics, written out with numpy (the Eigen et al. formulas)."""
+    d, g = np.asarray(d, np.float64), np.asarray(g, np.float64)
+    r = np.maximum(d / g, g / d)
+    return {"abs_rel": np.mean(np.abs(d - g) / g), "sq_rel": np.mean((d - g) ** 2 / g),
+            "rmse": np.sqrt(np.mean((d - g) ** 2)), "rmse_log": np.sqrt(np.mean((np.log(d) - np.log(g)) ** 2)),
+            "log10": np.mean(np.abs(np.log10(d) - np.log10(g))), "delta1": np.mean(r < 1.25),
+            "delta2": np.mean(r < 1.25 ** 2), "delta3": np.mean(r < 1.25 ** 3)}
+
+
+def test_per_image_and_pooled_depth_metrics_by_hand():
+    # image A: 3 valid pixels; image B: 1 valid pixel (3 invalid); image C: nothing valid (skipped per image)
+    gt = torch.tensor([[[10.0, 20.0], [40.0, 0.0]], [[5.0, 0.0], [0.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]]])
+    pred = torch.tensor([[[12.0, 15.0], [40.0, 99.0]], [[9.0, 1.0], [2.0, 3.0]], [[7.0, 7.0], [7.0, 7.0]]])
+    valid = gt > 0
+    m = Metrics(2)
+    z = torch.zeros(3, 2, 2, dtype=torch.long)
+    m.update(pred[:2], gt[:2], valid[:2], z[:2], z[:2])     # two batches: accumulation across updates
+    m.update(pred[2:], gt[2:], valid[2:], z[2:], z[2:])
+    r = m.compute()
+    a = _image_metrics([12, 15, 40], [10, 20, 40])
+    b = _image_metrics([9], [5])
+    pooled = _image_metrics([12, 15, 40, 9], [10, 20, 40, 5])
+    assert r["per_image"]["images"] == 2
+    for k in ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "delta1", "delta2", "delta3"):
+        assert r["per_image"][k] == pytest.approx((a[k] + b[k]) / 2), k
+        assert r[k] == pytest.approx(pooled[k]), k
+    # the two conventions differ: per image, B's single bad pixel weighs as much as A's three
+    assert r["per_image"]["abs_rel"] == pytest.approx((0.15 + 0.8) / 2)
+    assert r["abs_rel"] == pytest.approx((0.2 + 0.25 + 0 + 0.8) / 4)
+    assert r["per_image"]["rmse"] == pytest.approx((math.sqrt(29 / 3) + 4.0) / 2)
+    # 9/5 = 1.8: fails delta1 (1.25) and delta2 (1.5625), passes delta3 (1.953)
+    assert r["delta2"] == pytest.approx(3 / 4) and r["delta3"] == pytest.approx(1.0)
+    assert "pooled" in r["depth_protocol"] and "per image" in r["depth_protocol"]
+
+
+def test_depth_metrics_match_torchmetrics_where_it_has_them():
+    from torchmetrics.regression import MeanAbsoluteError, MeanSquaredError
+
+    g = torch.Generator().manual_seed(7)
+    gt = torch.rand(4, 8, 8, generator=g) * 50 + 1
+    pred = gt * (1 + 0.3 * torch.randn(4, 8, 8, generator=g)).clamp_min(0.1)
+    valid = torch.rand(4, 8, 8, generator=g) > 0.3
+    m = Metrics(2)
+    z = torch.zeros(4, 8, 8, dtype=torch.long)
+    m.update(pred, gt, valid, z, z)
+    r = m.compute()
+    rmse_img, lmae_img = [], []
+    for i in range(4):
+        v = valid[i]
+        rmse_img.append(float(MeanSquaredError(squared=False)(pred[i][v], gt[i][v])))
+        lmae_img.append(float(MeanAbsoluteError()(pred[i][v].log10(), gt[i][v].log10())))
+    assert r["rmse"] == pytest.approx(float(MeanSquaredError(squared=False)(pred[valid], gt[valid])), rel=1e-5)
+    assert r["log10"] == pytest.approx(float(MeanAbsoluteError()(pred[valid].log10(), gt[valid].log10())), rel=1e-5)
+    assert r["per_image"]["rmse"] == pytest.approx(np.mean(rmse_img), rel=1e-5)
+    assert r["per_image"]["log10"] == pytest.approx(np.mean(lmae_img), rel=1e-5)
+
+
+def test_out_of_range_predicted_class_ids_are_refused():
+    m = Metrics(3)
+    one = torch.ones(1, 2)
+    with pytest.raises(ValueError, match="predicted class ids outside 0..2"):
+        m.update(one, one, one > 0, torch.tensor([[0, 5]]), torch.zeros(1, 2, dtype=torch.long))
