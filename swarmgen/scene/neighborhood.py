@@ -212,7 +212,7 @@ def _traffic(b: _Builder, graph, cfg: SceneConfig, rng) -> Traffic:
         mv = [v for v in vs if v["sim"] is not None]
         speed = np.random.default_rng(seed).uniform(*tc.speed_range, len(mv))
         sim = TrafficSim(graph, [v["sim"][0] for v in mv], [v["sim"][1] for v in mv],
-                         [v["size"][0] for v in mv], speed, seed, tc.time_step)
+                         [v["size"][0] for v in mv], speed, seed, tc.time_step, [v["size"][1] for v in mv])
     part = np.array([v["part"] for v in vs], np.int64)
     return Traffic(part_index=part,
                    instance_id=np.array([b.parts[i].instance_id for i in part], np.uint16),

@@ -23,12 +23,17 @@ connectors, choosing its next connector at random (from its own seeded stream) w
 the route runs short.  Speeds follow the Intelligent Driver Model towards the
 vehicle's desired speed, with the nearest obstacle ahead along its own route as the
 leader: the rear of another vehicle on the same lane (or on the lane after a granted
-box), or the stop line of a box it does not hold.  A box is a mutual-exclusion zone:
-a vehicle is granted it only when no other vehicle holds it and the lane beyond has
-room for the whole vehicle, and holds it until its rear has left the box.  A step
-never moves a front closer than :data:`MIN_GAP_HARD` to the obstacle ahead (the
-obstacle only moves forward), so vehicles on one lane cannot overlap, and boxes hold
-one vehicle at a time.
+box), or the stop line of a box it does not hold.  A box admits movements (incoming
+direction -> outgoing direction) whose swept areas do not intersect
+(:func:`conflict_matrix`, for the largest vehicle plus :data:`CLEARANCE`): a vehicle
+is granted it when no holder's movement conflicts with its own (vehicles on the same
+connector may follow each other), the lane beyond has room for it behind everyone
+ahead on that connector, and no vehicle that has waited longer than
+:data:`PATIENCE` for a conflicting movement (and could go) would be passed; it holds
+the box until its rear has left it.  A step never moves a front closer than
+:data:`MIN_GAP_HARD` to the obstacle ahead (the obstacle only moves forward), so
+vehicles on one path cannot overlap, and vehicles on different paths through a box
+never share its swept area.
 
 The state is stepped on the fixed grid ``t_k = k * dt`` from t = 0 and kept; asking
 for a later time steps further.  The simulation is causal (step k depends only on
@@ -39,6 +44,7 @@ route linearly; position and heading are exact functions of arc length.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -51,6 +57,10 @@ IDM_A, IDM_B, IDM_S0, IDM_T, IDM_DELTA = 1.5, 2.0, 2.0, 1.2, 4.0
 MIN_GAP_HARD = 0.5
 #: strongest braking the model applies (m/s^2); the gap clamp backs it up
 MAX_BRAKE = 8.0
+#: margin added around every vehicle when deciding which movements of a crossing conflict (m)
+CLEARANCE = 0.3
+#: a vehicle waiting longer than this (s) at a crossing is not passed by conflicting ones
+PATIENCE = 4.0
 #: spacing of the vehicles' route keys in the flat segment table (longer than any route, m)
 ROUTE_SPAN = 1e7
 #: lateral acceleration allowed in turns (m/s^2): a turn of radius r is driven at
@@ -106,6 +116,9 @@ class Piece:
     lane : lane id for a lane piece, -1 for a connector
     node : for a lane the node at its end, for a connector the node whose box it crosses
     vmax : speed limit on the piece, m/s (sqrt(A_LAT r) on turns, inf elsewhere)
+    cid  : connector id (unique in the graph), -1 for a lane
+    move : a connector's movement, 4 * (incoming direction) + (outgoing direction), with
+           directions numbered east 0, north 1, west 2, south 3; -1 for a lane
     """
 
     segments: tuple[Segment, ...]
@@ -113,6 +126,8 @@ class Piece:
     lane: int = -1
     node: int = -1
     vmax: float = math.inf
+    cid: int = -1
+    move: int = -1
 
     def pose(self, u: np.ndarray):
         """(xy (N, 2), heading (N,), curvature (N,)) at arc lengths ``u`` (N,) in [0, length]."""
@@ -161,6 +176,11 @@ class RoadGraph:
         return None
 
 
+def _dir_index(d) -> int:
+    """0 east, 1 north, 2 west, 3 south for a unit axis vector."""
+    return int(round(np.arctan2(d[1], d[0]) / (np.pi / 2))) % 4
+
+
 def _right(d: np.ndarray) -> np.ndarray:
     return np.array([d[1], -d[0]])
 
@@ -182,7 +202,8 @@ def _connector(c: np.ndarray, h: float, o: float, d: np.ndarray, d2: np.ndarray,
         mid = c + o * _right(d)
         segs = (_line(entry, d, h), _arc(c, o, mid, 1, np.pi), _line(c - o * _right(d), -d, h))
     radius = min([sg.radius for sg in segs if sg.kind == "arc"], default=math.inf)
-    return Piece(segs, float(sum(sg.length for sg in segs)), node=node, vmax=math.sqrt(A_LAT * radius))
+    return Piece(segs, float(sum(sg.length for sg in segs)), node=node, vmax=math.sqrt(A_LAT * radius),
+                 move=4 * _dir_index(d) + _dir_index(d2))
 
 
 def build_road_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float, float, float],
@@ -234,8 +255,53 @@ def build_road_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float,
         choice = forward or [j for j in outs if np.dot(lane_dir[j], lane_dir[i]) <= -0.5]
         g.exits[i] = sorted(choice)
         for j in choice:
-            g.connectors[(i, j)] = _connector(g.node_centre[n], h, o, lane_dir[i], lane_dir[j], n)
+            c = _connector(g.node_centre[n], h, o, lane_dir[i], lane_dir[j], n)
+            g.connectors[(i, j)] = dataclasses.replace(c, cid=len(g.connectors))
     return g
+
+
+def conflict_matrix(road_width: float, length: float, width: float, step: float = 0.25) -> np.ndarray:
+    """(16, 16) bool: movements (see :attr:`Piece.move`) of one crossing whose swept
+    areas intersect, for vehicles up to ``length`` x ``width`` metres.
+
+    A movement's swept area is the union of the vehicle's footprint at every centre
+    position from the front touching the box (centre ``length / 2`` before the
+    connector) to the rear leaving it (``length / 2`` after): the time it holds the
+    box.  Footprints are sampled every ``step`` metres and compared by separating axes.
+    """
+    h, o = road_width / 2, road_width / 4
+    axes = [np.array(a, float) for a in ((1, 0), (0, 1), (-1, 0), (0, -1))]
+    boxes = {}
+    for a in range(4):
+        for b in range(4):
+            conn = _connector(np.zeros(2), h, o, axes[a], axes[b], -1)
+            u = np.arange(-length / 2, conn.length + length / 2 + step, step)
+            xy, hd, _ = conn.pose(np.clip(u, 0.0, conn.length))
+            before, after = u < 0, u > conn.length
+            xy[before] += u[before, None] * axes[a]
+            xy[after] += (u[after] - conn.length)[:, None] * axes[b]
+            c, s_ = np.cos(hd), np.sin(hd)
+            ax, ay = np.stack([c, s_], -1) * length / 2, np.stack([-s_, c], -1) * width / 2
+            boxes[4 * a + b] = np.stack([xy + ax + ay, xy + ax - ay, xy - ax - ay, xy - ax + ay], 1)
+    C = np.zeros((16, 16), bool)
+    for m1, A in boxes.items():
+        for m2, B in boxes.items():
+            if m2 >= m1:
+                C[m1, m2] = C[m2, m1] = _any_overlap(A, B)
+    return C
+
+
+def _any_overlap(A: np.ndarray, B: np.ndarray) -> bool:
+    """Whether any rectangle of A (n, 4, 2) intersects any of B (m, 4, 2) (corners in order)."""
+    sep = np.zeros((len(A), len(B)), bool)
+    for P, Q, flip in ((A, B, False), (B, A, True)):
+        e = P[:, 1:3] - P[:, 0:2]  # (p, 2 edges, 2)
+        n = np.stack([-e[..., 1], e[..., 0]], -1)  # (p, 2, 2) edge normals
+        own = np.einsum("pck,pak->pac", P, n)  # (p, 2, 4)
+        other = np.einsum("qck,pak->pqac", Q, n)  # (p, q, 2, 4)
+        s_ = ((own.max(-1)[:, None] < other.min(-1)) | (other.max(-1) < own.min(-1)[:, None])).any(-1)
+        sep |= s_.T if flip else s_
+    return not sep.all()
 
 
 # --------------------------------------------------------------------------- simulation
@@ -267,9 +333,12 @@ class TrafficSim:
     Initial vehicles must lie wholly on their lanes without overlapping.
     """
 
-    def __init__(self, graph: RoadGraph, lane, s0, length, speed, seed: int, dt: float = 0.1):
+    def __init__(self, graph: RoadGraph, lane, s0, length, speed, seed: int, dt: float = 0.1, width=None):
         self.graph, self.dt = graph, float(dt)
         self.length = [float(x) for x in length]
+        w_max = max(width) if width is not None and len(width) else 2.7
+        self._conflict = conflict_matrix(graph.road_width, max(self.length, default=5.0) + 2 * CLEARANCE,
+                                         w_max + 2 * CLEARANCE)
         self.v0 = [float(x) for x in speed]
         V = len(self.length)
         self._rngs = [np.random.default_rng(q) for q in np.random.SeedSequence(seed).spawn(V)]
@@ -280,7 +349,8 @@ class TrafficSim:
         self._kr = [0] * V
         self._held = [-1] * V        # node held by each vehicle
         self._held_end = [0.0] * V   # path offset where that box ends
-        self._holder = [-1] * len(graph.node_centre)
+        self._box = [[] for _ in graph.node_centre]  # per node: [vehicle, connector id, movement] holders
+        self._request: dict[int, tuple] = {}  # vehicle -> (node, movement, first step denied, ready)
         self._hist = np.empty((256, V))  # arc length at t_k (row k), rows < self._steps filled
         self._hist[0] = self._s
         self._steps = 1
@@ -295,7 +365,7 @@ class TrafficSim:
                 return
             j = exits[int(self._rngs[i].integers(len(exits)))] if len(exits) > 1 else exits[0]
             conn = g.connectors[(r.lane, j)]
-            for piece, key in ((conn, -1 - conn.node), (g.lanes[j], j)):
+            for piece, key in ((conn, -1 - conn.cid), (g.lanes[j], j)):
                 r.offsets.append(r.end)
                 r.pieces.append(piece)
                 r.keys.append(key)
@@ -383,7 +453,8 @@ class TrafficSim:
         self._s, self._v = new_s, new_v
         for i in range(V):  # release boxes the rear has left
             if self._held[i] >= 0 and new_s[i] - L[i] / 2 >= self._held_end[i]:
-                self._holder[self._held[i]] = -1
+                box = self._box[self._held[i]]
+                box[:] = [h for h in box if h[0] != i]
                 self._held[i] = -1
         if self._steps == len(self._hist):
             self._hist = np.concatenate([self._hist, np.empty_like(self._hist)])
@@ -391,20 +462,38 @@ class TrafficSim:
         self._steps += 1
 
     def _try_enter(self, i, node, stop, r: _Route, k, occ) -> bool:
-        """Grant box ``node`` to vehicle ``i`` (``stop`` metres before it) if possible."""
-        if self._holder[node] >= 0 or self._held[i] >= 0 or k + 2 >= len(r.pieces):
+        """Grant box ``node`` to vehicle ``i`` (``stop`` metres before it) if possible:
+        its movement must not conflict with any holder's (the same connector may be
+        shared: followers on one path keep their IDM gap), the exit lane must have
+        room for it behind everyone ahead on that path, and no vehicle that has waited
+        longer than PATIENCE seconds at this box for a conflicting movement (and could
+        go) may be passed."""
+        if self._held[i] >= 0 or k + 2 >= len(r.pieces):
             return False
         v = self._v[i]
         if stop > v * v / (2 * IDM_B) + v * IDM_T + IDM_S0 + 3.0:  # not near yet
             return False
-        need = self.length[i] + IDM_S0
-        for rear_local, j in occ.get(r.keys[k + 2], ()):
-            if j != i and rear_local < need:
-                return False
-        for _, j in occ.get(-1 - node, ()):  # someone's tail still in the box
-            if j != i:
-                return False
-        self._holder[node] = i
+        conn, C = r.pieces[k + 1], self._conflict
+        box = self._box[node]
+        now = self._steps
+        req = self._request.get(i)
+        since = req[2] if req is not None and req[0] == node else now
+        same = [h[0] for h in box if h[1] == conn.cid and h[0] != i]
+        need = self.length[i] + IDM_S0 + sum(self.length[j] + IDM_S0 for j in same)
+        ready = all(j == i or j in same or rear_local >= need for rear_local, j in occ.get(r.keys[k + 2], ()))
+        free = ready and not any(h[0] != i and h[1] != conn.cid and C[h[2], conn.move] for h in box)
+        if free:
+            patience = PATIENCE / self.dt
+            for w, (n_w, m_w, since_w, ready_w) in self._request.items():
+                if (w != i and n_w == node and ready_w and since_w < since and now - since_w >= patience
+                        and C[m_w, conn.move]):
+                    free = False
+                    break
+        if not free:
+            self._request[i] = (node, conn.move, since, ready)
+            return False
+        self._request.pop(i, None)
+        box.append((i, conn.cid, conn.move))
         self._held[i] = node
         self._held_end[i] = r.offsets[k + 2]
         return True
