@@ -6,7 +6,8 @@
 The template is Markdown with placeholders, each replaced by what the run recorded:
 
 * ``{{NAME.KEY}}``      figure KEY of benchmark NAME, exactly as the script printed it;
-* ``{{table:NAME:I}}``  the I-th (0-based) Markdown table the script printed, verbatim;
+* ``{{table:NAME:HEAD}}`` the one Markdown table the script printed whose first header
+  cell starts with HEAD, verbatim (``{{table:NAME:I}}``: the I-th, 0-based);
 * ``{{cmd:NAME}}``      the command line that ran it; ``{{seconds:NAME}}`` its wall time (s);
 * ``{{machine.FIELD}}`` (``machine.versions.mujoco``...), ``{{date}}``, ``{{mode}}``,
   ``{{minutes}}`` (the whole run), ``{{load_before}}`` / ``{{load_after}}``,
@@ -63,8 +64,14 @@ def lookup(results: dict, name: str) -> str:
                 value = value[part]
             return str(value)
         if name.startswith("table:"):
-            _, bench, index = name.split(":")
-            return tables(benches[bench]["stdout"])[int(index)]
+            _, bench, which = name.split(":")
+            found = tables(benches[bench]["stdout"])
+            if which.isdigit():
+                return found[int(which)]
+            match = [t for t in found if t.startswith(f"| {which}")]
+            if len(match) != 1:
+                raise KeyError(which)
+            return match[0]
         if name.startswith("cmd:"):
             return benches[name[4:]]["command"]
         if name.startswith("seconds:"):

@@ -7,7 +7,8 @@
   recorded stdout contains it), and every benchmark that ``bench/run_all.py`` runs
   is in the results and quoted by the doc;
 * the template itself holds no measured number: decimals outside placeholders and
-  code are only the targets and tolerances listed here, and no table is typed in;
+  code are only the targets and tolerances listed here, and no table is typed in
+  (tables are quoted by their first header cell, so a script may add tables);
 * the tooling refuses what it should (a missing figure, a figure not printed).
 """
 
@@ -102,7 +103,7 @@ def _fmt_of(fig) -> str:
 def test_quoted_tables_are_printed_tables():
     for name in _placeholders(TEMPLATE):
         if name.startswith("table:"):
-            _, bench, i = name.split(":")
+            bench = name.split(":")[1]
             table = make_doc.lookup(RESULTS, name)
             assert table in RESULTS["benchmarks"][bench]["stdout"]
             assert table.count("\n") >= 2 and table in DOC
@@ -113,7 +114,7 @@ def test_template_types_no_measurements():
     decimals = set(re.findall(r"(?<![\w.])\d+\.\d+(?![\w.])", prose))
     assert decimals <= ALLOWED_DECIMALS, f"numbers typed into bench/benchmarks.md.in: {decimals - ALLOWED_DECIMALS}"
     assert not [line for line in prose.splitlines() if line.lstrip().startswith("|")], \
-        "a table typed into the template: quote the script's table with {{table:NAME:I}}"
+        "a table typed into the template: quote the script's table with {{table:NAME:HEAD}}"
 
 
 def test_template_check_catches_a_typed_figure():
@@ -127,6 +128,9 @@ def test_missing_figure_is_an_error():
         make_doc.render("x {{render.no_such_figure}} y", RESULTS)
     with pytest.raises(make_doc.MissingFigure):
         make_doc.render("{{table:render:99}}", RESULTS)
+    with pytest.raises(make_doc.MissingFigure):
+        make_doc.render("{{table:render:no such header}}", RESULTS)
+    assert make_doc.lookup(RESULTS, "table:render:shadows") == make_doc.lookup(RESULTS, "table:render:0")
 
 
 def test_report_refuses_an_unprinted_figure(tmp_path):
