@@ -135,17 +135,20 @@ def add_commands(sub) -> None:
     rb = rsub.add_parser("robustness", help="gat / ca / none under pose noise, message loss and latency, on an "
                          "unseen scene, mean ± std over seeds, bytes per frame")
     rb.add_argument("data", type=Path, nargs="*", metavar="DIR", help="a campaign (>= 4 runs: the last is the test "
-                    "scene) or dataset directories")
+                    "scene) or dataset directories (default: render 4 scenes x 8 drones x 48 frames at 64x64 into "
+                    "OUT/data)")
     _add_data_option(rb)
     rb.add_argument("--out", type=Path, required=True, help="output directory (runs, robustness.md/.csv/.png)")
     rb.add_argument("--quick", action="store_true", help="tiny 4-scene campaign, 2 seeds, few steps: minutes")
     rb.add_argument("--config", type=Path, help="training YAML for every run")
-    rb.add_argument("--epochs", type=positive_int)
+    rb.add_argument("--epochs", type=positive_int, help="epochs per run (default 3, or the --config file's; --quick: 1)")
     rb.add_argument("--batch-size", type=positive_int)
     rb.add_argument("--size", type=_size, help="resize inputs to HxW (multiples of 32)")
     rb.add_argument("--max-steps-per-epoch", type=positive_int)
     rb.add_argument("--max-val-batches", type=positive_int)
     rb.add_argument("--seeds", type=seed_int, nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
+    rb.add_argument("--models", nargs="+", choices=FUSION_NAMES, default=["gat", "ca", "none"],
+                    help="fusions to compare (default gat ca none)")
     rb.add_argument("--sweep", action="append", default=[], metavar="AXIS=V,V,...",
                     help="replace the default sweeps (pose_noise=0,0.1,0.5,1 drop=0,0.25,0.5 latency=0,1,3)")
     _add_device(rb)
@@ -279,11 +282,13 @@ def cmd_table1(args) -> int:
 
 def cmd_robustness(args) -> int:
     sweeps = sweeps_of(args.sweep) or None
-    require(*TRAIN_MODULES, "matplotlib", *(RENDER_MODULES if args.quick and not _data_dirs(args) else ()))
+    require(*TRAIN_MODULES, "matplotlib", *(RENDER_MODULES if not _data_dirs(args) else ()))
     from ..train.robustness import reproduce_robustness
 
     cfg = train_config(args)
-    reproduce_robustness(args.out, _data_dirs(args) or None, base=cfg, seeds=tuple(args.seeds), sweeps=sweeps,
-                         quick=args.quick)
+    if args.epochs is None and args.config is None:   # the study's default length (docs/results.md)
+        cfg = dataclasses.replace(cfg, epochs=3)
+    reproduce_robustness(args.out, _data_dirs(args) or None, base=cfg, models=tuple(args.models),
+                         seeds=tuple(args.seeds), sweeps=sweeps, quick=args.quick)
     print((args.out / "robustness.md").read_text())
     return 0

@@ -70,8 +70,8 @@ def baselines(cfg: TrainConfig, roots, n_classes: int, max_batches: int | None =
 def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, scenario: str = "all", *,
              device: str | None = None, workers: int = 0, max_batches: int | None = None,
              with_baselines: bool = True, visualize: int = 0, vis_dir: str | Path | None = None,
-             sweeps: dict[str, Sequence[float]] | None = None, compression: str | None = None,
-             log: Callable[[str], None] = print) -> dict:
+             sweeps: dict[str, Sequence[float]] | None = None, sweep_scenarios: Sequence[str] | None = None,
+             compression: str | None = None, log: Callable[[str], None] = print) -> dict:
     """{"scenarios": {name: metrics}, "baseline": metrics or None, "classes": [...],
     "checkpoint": str, "epoch": int, "figures": [paths], "split_protocol": str,
     "fusion": str, "compression": str, "sweeps": [rows]} on the test split.
@@ -125,7 +125,7 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
         if visualize:
             result["figures"] += _figures(keep, visualize, classes, Path(vis_dir or Path(checkpoint).parent), name)
         done = {cfg.data.comm: result["scenarios"][name]}
-        for axis, values in (sweeps or {}).items():
+        for axis, values in (sweeps or {}).items() if sweep_scenarios is None or name in sweep_scenarios else ():
             for value in values:
                 comm = sweep_comm(cfg.data.comm, axis, value)
                 if comm not in done:

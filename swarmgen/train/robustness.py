@@ -15,9 +15,15 @@ Rerunning the command continues unfinished runs and reuses finished evaluations
 ``ddof=1``; one seed gives std 0) of every score, with bytes per frame beside it,
 go to ``OUT/robustness.md``, ``OUT/robustness.csv`` and ``OUT/robustness-*.png``.
 
+The sweeps run on clean images (corruption scenario ``none``).
+
+Without ``data`` it renders the default study campaign (4 scenes x 8 drones x 48
+frames at 64 x 64, :func:`study_campaign`) into ``OUT/data``.
+
 ``quick=True``: without ``data`` it renders a campaign of 4 scenes (scene seeds 0..3,
-6 drones x 24 frames at 64 x 64) into ``OUT/data`` and trains 2 epochs of 3 steps per
-run, 2 seeds (minutes on a CPU; a smoke test, not a result).
+4 drones x 16 frames at 32 x 32) into ``OUT/data`` and trains 1 epoch of 2 steps per
+run, 2 seeds, evaluating 2 test batches (minutes on a CPU; a smoke test of the
+pipeline, not a result).
 """
 
 from __future__ import annotations
@@ -135,8 +141,8 @@ def plot_curves(series: dict[str, list[tuple[str, float, dict]]], path: Path, ti
 
 
 # --- the study ----------------------------------------------------------------------------------
-def quick_campaign(out: Path, log: Callable[[str], None] = print, frames: int = 24, drones: int = 6,
-                   size: int = 64, scenes: int = 4) -> Path:
+def quick_campaign(out: Path, log: Callable[[str], None] = print, frames: int = 16, drones: int = 4,
+                   size: int = 32, scenes: int = 4) -> Path:
     """Render (or resume) a campaign of ``scenes`` scenes (scene seeds 0..scenes-1) into ``out``."""
     from ..campaign import campaign_from_dict, run_campaign
 
@@ -151,11 +157,19 @@ def quick_campaign(out: Path, log: Callable[[str], None] = print, frames: int = 
     return out
 
 
+def study_campaign(out: Path, log: Callable[[str], None] = print) -> Path:
+    """The default study campaign: 4 scenes x 8 drones x 48 frames at 64 x 64 (sized for
+    about an hour of training on a 2-core CPU; docs/results.md)."""
+    return quick_campaign(out, log, frames=48, drones=8, size=64, scenes=4)
+
+
 def study_config(base: TrainConfig, quick: bool) -> TrainConfig:
     data = dataclasses.replace(base.data, split_by="runs", test_runs=1)
     if quick:
-        return dataclasses.replace(base, epochs=2, max_steps_per_epoch=3, max_val_batches=2, batch_size=2,
+        return dataclasses.replace(base, epochs=1, max_steps_per_epoch=2, max_val_batches=1, batch_size=2,
                                    data=dataclasses.replace(data, block=4, gap=1))
+    if base.data.block == 50 and base.data.gap == 2:  # the defaults: too long for 48-frame flights
+        data = dataclasses.replace(data, block=8, gap=1)
     return dataclasses.replace(base, data=data)
 
 
@@ -185,11 +199,10 @@ def reproduce_robustness(out: str | Path, data: Sequence[str | Path] | None = No
         if not data:
             data = [quick_campaign(out / "data", log)]
     if not data:
-        raise ConfigError("reproduce robustness: pass the campaign directory (>= 4 scenes: train on the first, test "
-                          "on the last), or --quick")
+        data = [study_campaign(out / "data", log)]
     per_run: dict[tuple[str, int], dict] = {}
-    for model in models:
-        for seed in seeds:
+    for seed in seeds:          # seed-major: a cut-off study has every model at the first seeds
+        for model in models:
             cfg = dataclasses.replace(base, seed=seed, model=dataclasses.replace(base.model, fusion=model))
             name = f"{model}-s{seed}"
             run = out / "runs" / name
@@ -198,8 +211,8 @@ def reproduce_robustness(out: str | Path, data: Sequence[str | Path] | None = No
             ev_path = run / "eval.json"
             ev = json.loads(ev_path.read_text()) if ev_path.exists() else None
             if ev is None or ev.get("epoch") != summary["epochs"]:
-                ev = evaluate(run / "best.pt", data, "all", max_batches=cfg.max_val_batches if quick else None,
-                              with_baselines=False, sweeps=sweeps, log=log)
+                ev = evaluate(run / "best.pt", data, "all", max_batches=2 if quick else None,
+                              with_baselines=False, sweeps=sweeps, sweep_scenarios=("none",), log=log)
                 ev["train_s"] = summary["total_s"]
                 write_text_atomic(ev_path, json.dumps(ev, indent=1, allow_nan=True) + "\n")
             per_run[(model, seed)] = ev
