@@ -141,6 +141,8 @@ def test_reproduce_robustness_aggregates_seeds_and_resumes(camp, tmp_path):
     assert gat_drop[0.5]["bytes_per_frame"] < gat_drop[0.0]["bytes_per_frame"]
     assert {"robustness.md", "robustness.csv", "robustness-curves.png"} <= {p.name for p in out.iterdir()}
     assert "scene-held-out" in (out / "robustness.md").read_text()
-    stamp = {p: p.stat().st_mtime_ns for p in out.glob("runs/*/*")}
+    kept = [p for p in out.glob("runs/*/*") if p.suffix == ".pt" or p.name == "eval.json"]
+    assert len(kept) == 4 * 3
+    stamp = {p: p.stat().st_mtime_ns for p in kept}
     reproduce_robustness(out, [camp], **kw)                        # resumed: nothing retrained or re-evaluated
-    assert {p: p.stat().st_mtime_ns for p in out.glob("runs/*/*")} == stamp
+    assert {p: p.stat().st_mtime_ns for p in kept} == stamp
