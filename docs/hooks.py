@@ -125,6 +125,8 @@ def _dataclass_section(cls, key_path: str, done: set, out: list[str]) -> None:
         if not f.init:
             continue
         tp = hints[f.name]
+        if tp is typing.Any and dataclasses.is_dataclass(f.default_factory):
+            tp = f.default_factory  # a field typed Any to parse shorthands itself (scene.traffic)
         out.append(f"| `{f.name}` | {_cell(_type_name(tp))} | {_cell(_default(f))} |")
         inner = [a for a in (typing.get_args(tp) or (tp,)) if dataclasses.is_dataclass(a)]
         nested.extend((a, f"{key_path}.{f.name}" if key_path else f.name) for a in inner)

@@ -37,7 +37,7 @@ def test_ray_executor_gives_the_arrays_of_the_local_executor(ray_instance, tiny_
     s = run_campaign(tiny_spec, out, executor="ray", progress=False)
     assert (s.runs_complete, s.shards_rendered, s.views) == (4, 8, 56)
     assert ray.is_initialized()  # a Ray it did not start is left running
-    assert assert_same_campaign_arrays(tiny_local, out) == 8 * 10  # 10 arrays per shard, every one equal
+    assert assert_same_campaign_arrays(tiny_local, out) == 8 * (10 + 8)  # 8 shards x (10 + 8 vehicle-table arrays), all equal
     assert all(r.complete and verify_shards(r.path) == [] for r in load_runs(out))
 
 
@@ -84,7 +84,7 @@ def test_a_worker_killed_mid_task_is_retried_and_every_shard_is_intact(ray_insta
     for r in runs:  # every shard's sha256 matches its manifest
         assert verify_shards(r.path) == []
     assert not list(out.rglob(".*.tmp-*")) and not list(out.rglob(".*.claim"))
-    assert assert_same_campaign_arrays(tiny_local, out) == 8 * 10
+    assert assert_same_campaign_arrays(tiny_local, out) == 8 * (10 + 8)  # 8 shards x (10 + 8 vehicle-table arrays)
 
 
 def test_ctrl_c_stops_a_ray_campaign_in_one_line_and_a_rerun_finishes_it(tmp_path):

@@ -247,4 +247,4 @@ def test_importing_the_reading_side_pulls_in_neither_ray_nor_torch():
 def test_same_arrays_with_one_and_two_local_workers(tiny_local, tiny_spec, tmp_path):
     out = tmp_path / "w1"
     run_campaign(tiny_spec, out, workers=1, progress=False)
-    assert assert_same_campaign_arrays(tiny_local, out) == 8 * 10
+    assert assert_same_campaign_arrays(tiny_local, out) == 8 * (10 + 8)  # 8 shards x (10 + 8 vehicle-table arrays)
