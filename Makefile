@@ -50,6 +50,7 @@ test: install
 
 bench: install
 	$(PY) bench/run_all.py
+	$(PY) bench/make_doc.py
 
 clean-demo:
 	rm -rf $(DEMO_OUT)

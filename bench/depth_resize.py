@@ -35,6 +35,8 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchlib import Report, add_common_args  # noqa: E402
 
 from swarmgen.config import (CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig,  # noqa: E402
                              SceneConfig, TrajectoryConfig)
@@ -81,17 +83,21 @@ def main() -> None:
     ap.add_argument("--drones", type=int, default=8)
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--size", type=int, default=96)
+    add_common_args(ap)
     a = ap.parse_args()
+    if a.quick:
+        a.drones, a.frames = min(a.drones, 6), min(a.frames, 8)
+    rep = Report("depth_resize")
     n = a.size
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         native = render(Path(tmp) / "native", n, a.drones, a.frames)
         big = {f: render(Path(tmp) / f"x{f}", f * n, a.drones, a.frames) for f in (2, 3)}
     truth, tseg = native["depth"], native["seg"]
-    print(f"depth resize rules vs a native {n}x{n} render ({a.drones} drones x {a.frames} frames, "
-          f"{truth.size} pixels per rule; rendered in {time.perf_counter() - t0:.0f} s)")
-    print(f"{'from':<9} {'rule':<8} {'median rel err':>15} {'AbsRel':>8} {'> 10% off':>10} "
-          f"{'validity differs':>17} {'depth/label mismatch':>21}")
+    rep.print(f"depth resize rules vs a native {n}x{n} render ({a.drones} drones x {a.frames} frames, "
+              f"{truth.size} pixels per rule; rendered in {time.perf_counter() - t0:.0f} s)")
+    rep.print()
+    rows = []
     for f, b in big.items():
         src = f"{f * n}x{f * n}"
         idx = np.minimum(np.floor((np.arange(n) + 0.5) * f).astype(int), f * n - 1)  # nearest-exact
@@ -108,8 +114,15 @@ def main() -> None:
             same = (np.abs(fd / np.maximum(d[..., None], 1e-6) - 1) < 0.05) & (fs == seg[..., None]) & (fd > 0)
             valid = d > 0
             mismatch = valid & ~same.any(-1)
-            print(f"{src:<9} {rule:<8} {np.median(rel):>15.5f} {rel.mean():>8.4f} {100 * off[both].mean():>9.2f}% "
-                  f"{100 * ((d > 0) != (truth > 0)).mean():>16.2f}% {100 * mismatch.sum() / max(valid.sum(), 1):>20.2f}%")
+            key = f"x{f}.{rule}"
+            rows.append([src, rule, rep.figure(f"{key}.median_rel", float(np.median(rel)), ".5f"),
+                         rep.figure(f"{key}.absrel", float(rel.mean()), ".4f"),
+                         rep.figure(f"{key}.off10_pct", float(100 * off[both].mean()), ".2f") + " %",
+                         rep.figure(f"{key}.validity_pct", float(100 * ((d > 0) != (truth > 0)).mean()), ".2f") + " %",
+                         rep.figure(f"{key}.mismatch_pct", float(100 * mismatch.sum() / max(valid.sum(), 1)), ".2f") + " %"])
+    rep.table(["resized from", "rule", "median rel err", "AbsRel", "> 10 % off", "validity differs",
+               "depth/label mismatch"], rows)
+    rep.save(a.json)
 
 
 if __name__ == "__main__":

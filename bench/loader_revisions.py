@@ -22,6 +22,8 @@ import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchlib import Report, add_common_args  # noqa: E402
 
 # run inside each tree: prints {mode: seconds per batch}
 INNER = r"""
@@ -60,7 +62,11 @@ def main() -> None:
     ap.add_argument("--base", required=True, help="git revision to compare the working tree with")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--batches", type=int, default=12)
+    add_common_args(ap)
     a = ap.parse_args()
+    if a.quick:
+        a.rounds, a.batches = min(a.rounds, 5), min(a.batches, 8)
+    rep = Report("loader_revisions")
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp) / "base"
         subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(base), a.base],
@@ -73,12 +79,18 @@ def main() -> None:
                 print(f"round {r + 1}/{a.rounds} done", file=sys.stderr)
         finally:
             subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(base)], capture_output=True)
-    print(f"loader __getitems__, batches of 4 frames, {a.dataset}, {a.rounds} interleaved rounds x {a.batches} batches")
-    print(f"{'mode':<18} {'base ' + a.base[:10]:>18} {'working tree':>14} {'new / base':>11}")
+    rep.print(f"loader __getitems__, batches of 4 frames, {a.rounds} interleaved rounds x {a.batches} batches, "
+              f"base {a.base} vs the working tree")
+    rep.print()
+    rows = []
     for mode in times["base"][0]:
         b = statistics.median(t[mode] for t in times["base"])
         n = statistics.median(t[mode] for t in times["new"])
-        print(f"{mode:<18} {b * 1e3:>15.1f} ms {n * 1e3:>11.1f} ms {n / b:>11.3f}")
+        key = mode.split()[0] + ("_112" if "112" in mode else "")
+        rows.append([mode, rep.figure(f"{key}.base_ms", b * 1e3, ".1f") + " ms",
+                     rep.figure(f"{key}.new_ms", n * 1e3, ".1f") + " ms", rep.figure(f"{key}.ratio", n / b, ".3f")])
+    rep.table(["mode", f"base {a.base[:10]}", "working tree", "new / base"], rows)
+    rep.save(a.json)
 
 
 if __name__ == "__main__":

@@ -45,12 +45,17 @@ from benchlib import load_average  # noqa: E402
 BENCHMARKS = [
     ("dataset", "dataset.py", ["--quick", "--out", "{data}"], ["--out", "{data}"]),
     ("render", "render.py", ["--quick"], []),
+    ("render_revisions", "render_revisions.py", ["--base", "0ee5b1a", "--quick"], ["--base", "0ee5b1a"]),
     ("render_backends", "render_backends.py", ["--quick"], []),
     ("render_accuracy", "render_accuracy.py", ["--quick"], []),
     ("storage", "storage.py", ["{shard}", "--frames", "10"], ["{shard}", "--frames", "10"]),
     ("chunking", "chunking.py", ["{shard}"], ["{shard}"]),
     ("corrupt", "corrupt.py", ["--data", "{data}"], ["--data", "{data}"]),
     ("loader", "loader.py", ["--data", "{data}", "--quick"], ["--data", "{data}"]),
+    # the reader + transforms refactor (issue 11): its batch path against the commit before it
+    ("loader_revisions", "loader_revisions.py", ["{data}", "--base", "c6daa72", "--quick"],
+     ["{data}", "--base", "c6daa72"]),
+    ("depth_resize", "depth_resize.py", ["--quick"], []),
     ("fusion", "fusion.py", ["--quick"], []),
     ("campaign", "campaign.py", [], []),
 ]
@@ -63,6 +68,7 @@ SUMMARY = [
     ("render", "baked_msaa0.view", "View records, defaults: views/s"),
     ("render", "job1.raw_per_job", "raw / render job with 1 worker"),
     ("render", "baked_msaa4.raw_vs_first", "raw rate with msaa 4 / msaa 0"),
+    ("render_revisions", "median_ratio", "default renderer per-view time, now / before conditions + traffic"),
     ("render_backends", "ratio.raw", "pyrender / MuJoCo, raw rate"),
     ("render_accuracy", "mujoco.depth_median_err_mm", "MuJoCo depth vs ray cast, median error (mm)"),
     ("render_accuracy", "pyrender.depth_median_err_mm", "pyrender depth vs ray cast, median error (mm)"),
@@ -75,6 +81,8 @@ SUMMARY = [
     ("loader", "loader_uint8_0.samples_s", "SwarmLoader uint8, 0 workers: samples/s"),
     ("loader", "loader_uint8_0.raw_per", "raw h5py rate / SwarmLoader uint8 rate"),
     ("loader", "loader_uint8_0.decode_per", "decode floor rate / SwarmLoader uint8 rate"),
+    ("loader_revisions", "uint8.ratio", "loader batch time, reader + transforms / before (uint8)"),
+    ("depth_resize", "x3.nearest.absrel", "resized depth (nearest, from 3x) AbsRel vs a native render"),
     ("fusion", "256.ca_per_gat", "256 drones: cross-attention / graph attention time"),
     ("campaign", "ray_per_local", "campaign: Ray / local executor views/s"),
 ]

@@ -34,7 +34,7 @@ RESULTS = json.loads((BENCH / "results" / "latest.json").read_text())
 DOC = (ROOT / "docs" / "benchmarks.md").read_text()
 
 # decimals the template may state itself: targets and tolerances, not measurements
-ALLOWED_DECIMALS = {"1.3", "1.5", "0.85", "0.1"}
+ALLOWED_DECIMALS = {"1.3", "1.5", "0.85", "0.1", "1.15"}  # 1.15: moving-traffic cost target (issue 12)
 
 
 def _placeholders(text: str) -> list[str]:
