@@ -30,11 +30,13 @@ class View:
 class Renderer(Protocol):
     """A backend bound to one scene and one camera model (intrinsics, range).
 
-    ``render(world_from_camera)`` takes a (4, 4) float64 pose with OpenCV camera axes
-    (x right, y down, z forward) in the world frame and returns a :class:`View`.
+    ``render(world_from_camera, time)`` takes a (4, 4) float64 pose with OpenCV camera
+    axes (x right, y down, z forward) in the world frame and the frame's time in
+    seconds, which poses the moving vehicles (``scene.traffic``; a static scene ignores
+    it), and returns a :class:`View`.
     """
 
-    def render(self, world_from_camera: np.ndarray) -> View: ...
+    def render(self, world_from_camera: np.ndarray, time: float = 0.0) -> View: ...
 
     def close(self) -> None: ...
 
