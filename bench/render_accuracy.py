@@ -33,13 +33,16 @@ from pathlib import Path
 import numpy as np
 
 sys.path.append(str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchlib import Report, add_common_args  # noqa: E402
+
+from swarmgen.tools.raycast import TriangleCaster  # noqa: E402
 
 BACKENDS = ("mujoco", "pyrender")
 ABS_TOL, REL_TOL = 0.01, 1e-3  # metres, fraction of depth
 
 
-class GlbRayCaster:
+class GlbRayCaster(TriangleCaster):
     """Nearest hit of rays on the triangles of a glTF scene loaded by trimesh (float64)."""
 
     def __init__(self, glb: bytes, cell: float = 8.0, chunk: int = 256):
@@ -60,47 +63,10 @@ class GlbRayCaster:
         order = np.argsort(key, kind="stable")
         tri, cls, key = tri[order], cls[order], key[order]
         starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        self.first, self.count = starts, np.diff(np.r_[starts, len(key)])
-        self.lo = np.minimum.reduceat(tri.min(1), starts) - 1e-3
-        self.hi = np.maximum.reduceat(tri.max(1), starts) + 1e-3
-        self.v0, self.e1, self.e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        super().__init__(tri, starts, np.diff(np.r_[starts, len(key)]), np.minimum.reduceat(tri.min(1), starts) - 1e-3,
+                         np.maximum.reduceat(tri.max(1), starts) + 1e-3, chunk)
         self.class_id = cls
         self.n_triangles = len(tri)
-        self.chunk = chunk
-
-    def cast(self, origins: np.ndarray, directions: np.ndarray):
-        """(distance along the ray in ray units, face index) of the first hit; (inf, -1) for a miss."""
-        n = len(origins)
-        dist, face = np.full(n, np.inf), np.full(n, -1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for s in range(0, n, self.chunk):
-                o, d = origins[s:s + self.chunk], directions[s:s + self.chunk]
-                inv = 1.0 / d
-                t0 = (self.lo[None] - o[:, None]) * inv[:, None]
-                t1 = (self.hi[None] - o[:, None]) * inv[:, None]
-                tmin = np.nanmax(np.minimum(t0, t1), axis=2)
-                tmax = np.nanmin(np.maximum(t0, t1), axis=2)
-                ray, tile = np.nonzero(tmax >= np.maximum(tmin, 0.0))
-                cnt = self.count[tile]
-                ray = np.repeat(ray, cnt)
-                f = np.repeat(self.first[tile] - np.cumsum(cnt) + cnt, cnt) + np.arange(cnt.sum())
-                D, S, e1, e2 = d[ray], o[ray] - self.v0[f], self.e1[f], self.e2[f]
-                P = np.cross(D, e2)
-                det = np.einsum("ij,ij->i", e1, P)
-                ok = np.abs(det) > 1e-12
-                inv_det = 1.0 / np.where(ok, det, 1.0)
-                u = np.einsum("ij,ij->i", S, P) * inv_det
-                Q = np.cross(S, e1)
-                v = np.einsum("ij,ij->i", D, Q) * inv_det
-                t = np.einsum("ij,ij->i", e2, Q) * inv_det
-                hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-6)
-                ray, f, t = ray[hit], f[hit], t[hit]
-                order = np.lexsort((t, ray))
-                ray, f, t = ray[order], f[order], t[order]
-                first = np.ones(len(ray), bool)
-                first[1:] = ray[1:] != ray[:-1]
-                dist[s + ray[first]], face[s + ray[first]] = t[first], f[first]
-        return dist, face
 
 
 def ray_cast_truth(caster: GlbRayCaster, camera, poses) -> dict:

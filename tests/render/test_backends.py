@@ -21,6 +21,7 @@ import pytest
 
 from swarmgen.config import CameraConfig
 from swarmgen.flight import camera_rotation, intrinsics, pixel_rays, world_from_camera
+from swarmgen.tools.raycast import TriangleCaster
 
 ROOT = Path(__file__).resolve().parents[2]
 BACKENDS = ("mujoco", "pyrender")
@@ -40,55 +41,19 @@ def _tolerance(depth):
     return ABS_TOL + REL_TOL * depth
 
 
-class RayCaster:
-    """Nearest hit of rays on all scene triangles (two-sided), in float64."""
+class RayCaster(TriangleCaster):
+    """Nearest hit of rays on all scene triangles (two-sided), in float64; one
+    bounding box per scene part."""
 
     def __init__(self, scene, chunk: int = 128, time: float | None = None):
         mesh = scene.merged(time)  # moving vehicles posed at ``time`` (None: t = 0)
-        tri = np.asarray(mesh.triangles, np.float64)
-        self.v0, self.e1, self.e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
         counts = np.array([len(p.faces) for p in scene.parts])  # merged() keeps part order
-        self.first, self.count = np.cumsum(counts) - counts, counts
         verts = scene.part_vertices(time)
-        self.lo = np.array([v.min(0) for v in verts]) - 1e-3
-        self.hi = np.array([v.max(0) for v in verts]) + 1e-3
+        super().__init__(np.asarray(mesh.triangles, np.float64), np.cumsum(counts) - counts, counts,
+                         np.array([v.min(0) for v in verts]) - 1e-3, np.array([v.max(0) for v in verts]) + 1e-3,
+                         chunk)
         self.class_id = np.asarray(mesh.face_attributes["class_id"])
         self.instance_id = np.asarray(mesh.face_attributes["instance_id"])
-        self.chunk = chunk
-
-    def cast(self, origins, directions):
-        """(distance, face) of the first hit per ray; (inf, -1) for a miss."""
-        n = len(origins)
-        dist, face = np.full(n, np.inf), np.full(n, -1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for s in range(0, n, self.chunk):
-                o, d = origins[s:s + self.chunk], directions[s:s + self.chunk]
-                inv = 1.0 / d
-                t0 = (self.lo[None] - o[:, None]) * inv[:, None]
-                t1 = (self.hi[None] - o[:, None]) * inv[:, None]
-                tmin = np.nanmax(np.minimum(t0, t1), axis=2)
-                tmax = np.nanmin(np.maximum(t0, t1), axis=2)
-                ray, part = np.nonzero(tmax >= np.maximum(tmin, 0.0))  # ray meets part's box
-                cnt = self.count[part]
-                ray = np.repeat(ray, cnt)
-                f = np.repeat(self.first[part] - np.cumsum(cnt) + cnt, cnt) + np.arange(cnt.sum())
-                D, S, e1, e2 = d[ray], o[ray] - self.v0[f], self.e1[f], self.e2[f]
-                P = np.cross(D, e2)
-                det = np.einsum("ij,ij->i", e1, P)
-                ok = np.abs(det) > 1e-12
-                inv_det = 1.0 / np.where(ok, det, 1.0)
-                u = np.einsum("ij,ij->i", S, P) * inv_det
-                Q = np.cross(S, e1)
-                v = np.einsum("ij,ij->i", D, Q) * inv_det
-                t = np.einsum("ij,ij->i", e2, Q) * inv_det
-                hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-6)
-                ray, f, t = ray[hit], f[hit], t[hit]
-                order = np.lexsort((t, ray))
-                ray, f, t = ray[order], f[order], t[order]
-                nearest = np.ones(len(ray), bool)
-                nearest[1:] = ray[1:] != ray[:-1]
-                dist[s + ray[nearest]], face[s + ray[nearest]] = t[nearest], f[nearest]
-        return dist, face
 
 
 @pytest.fixture(scope="module")
