@@ -6,7 +6,14 @@ this dataset and format version (foreign: another dataset's shard, a file of a n
 swarmgen); shapes as the manifest says; then its contents, read view by view: no NaN or
 infinite values, depth >= 0, class ids in the class table, instance ids in the
 instance table, depth == 0 exactly where instance == 0, unit quaternions that agree
-with ``world_from_camera``, and the global frame numbers of the shard.  Each problem is
+with ``world_from_camera``, and the global frame numbers of the shard; then the vehicle
+table (group ``vehicles``, where the shard has one): every array of ``VEHICLE_SCHEMA``
+with its dtype and (F, V) shape, the same vehicles (V, instance_id, class_id, kind,
+moving, size) in every shard, instance ids of class ``vehicle`` in
+``instance_classes``, no moving vehicle unless ``scene.traffic.mode`` is ``moving``,
+parked vehicles at one pose with zero velocity, finite values and headings in
+[-pi, pi).  A dataset whose shards have no group ``vehicles`` (rendered before the
+table existed) passes; one where only some shards have it does not.  Each problem is
 one line naming the file, what is wrong and how to fix it.
 """
 
@@ -99,7 +106,146 @@ def _config_identity(config: dict) -> dict:
     return d
 
 
-def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = RENDER_FIX) -> None:
+def _traffic_mode(config: dict) -> str:
+    """The dataset config's scene.traffic.mode (``parked`` for configs older than traffic)."""
+    t = config.get("scene", {}).get("traffic", "parked")
+    return t if isinstance(t, str) else t.get("mode", "parked")
+
+
+VEHICLE_STATIC = ("instance_id", "class_id", "kind", "moving", "size")  # the same in every shard
+
+
+def _check_vehicles(path: Path, index: int, f, a: dict, F: int, m, p: list, state: dict, fix: str) -> None:
+    """The vehicle table of one open shard (see the module docstring).
+
+    ``state`` carries what the shards seen so far had, across calls: ``has`` (shard
+    index, whether it had a group), ``ref`` (shard index, its static arrays (V,) / (V, 3)
+    and the (V, 3) position / (V,) heading of its first frame).
+    """
+    import h5py
+
+    from ..store.shard import VEHICLE_SCHEMA
+
+    g = f.get("vehicles")
+    has = g is not None
+    if "has" not in state:
+        state["has"] = (index, has)
+    elif state["has"][1] != has:
+        j, other = state["has"]
+        p.append(f"{path}: {'has' if has else 'has no'} vehicle table (group 'vehicles') but shard {j} "
+                 f"{'has one' if other else 'has none'}: the shards come from different renders; {fix}")
+        return
+    if not has:
+        return
+    if not isinstance(g, h5py.Group):
+        p.append(f"{path}: 'vehicles' is not an HDF5 group; {fix}")
+        return
+    ids = g.get("instance_id")
+    V = ids.shape[0] if isinstance(ids, h5py.Dataset) and ids.ndim == 1 else None
+    bad = False
+    for name, (dtype, template, _) in VEHICLE_SCHEMA.items():
+        ds = g.get(name)
+        want = tuple({"F": F, "V": V}.get(d, d) for d in template)
+        if not isinstance(ds, h5py.Dataset):
+            p.append(f"{path}: vehicle table dataset 'vehicles/{name}' absent; {fix}")
+        elif ds.dtype != dtype:
+            p.append(f"{path}: vehicles/{name} has dtype {ds.dtype}, expected {dtype}; {fix}")
+        elif V is not None and ds.shape != want:
+            p.append(f"{path}: vehicles/{name} has shape {ds.shape}, expected {want} "
+                     f"(F = {F} frames, V = {V} vehicles); {fix}")
+        else:
+            continue
+        bad = True
+    if bad or V is None:
+        if not bad:
+            p.append(f"{path}: vehicles/instance_id has shape {ids.shape}, expected (V,); {fix}")
+        return
+    try:
+        v = {name: g[name][()] for name in VEHICLE_SCHEMA}
+    except OSError as e:
+        p.append(f"{path}: unreadable vehicle table ({e}); {fix}")
+        return
+    finite = True
+    for name in ("size", "position", "heading", "velocity"):
+        nf = ~np.isfinite(v[name])
+        if nf.any():
+            finite = False
+            p.append(f"{path}: {int(nf.sum())} NaN/infinite value(s) in 'vehicles/{name}'; {fix}")
+    h = v["heading"]
+    out = np.isfinite(h) & ((h < -np.pi) | (h >= np.pi))
+    if out.any():
+        fr, k = np.argwhere(out)[0]
+        p.append(f"{path}: {int(out.sum())} vehicle heading(s) outside [-pi, pi) (first: vehicle {k} at frame "
+                 f"{fr}, {h[fr, k]:.6f} rad); {fix}")
+    # the same vehicles in every shard
+    if "ref" not in state:
+        state["ref"] = (index, {n: v[n] for n in VEHICLE_STATIC}, v["position"][:1], v["heading"][:1])
+    j, static, pos0, head0 = state["ref"]
+    if static["instance_id"].shape[0] != V:
+        p.append(f"{path}: vehicle table has V = {V} vehicles, shard {j} has {static['instance_id'].shape[0]}: "
+                 f"every shard holds the same vehicles; {fix}")
+        return
+    differ = [n for n in VEHICLE_STATIC if not np.array_equal(v[n], static[n], equal_nan=True)]
+    if differ:
+        p.append(f"{path}: vehicles/{', vehicles/'.join(differ)} differ(s) from shard {j}'s: every shard holds "
+                 f"the same vehicles; {fix}")
+    # every vehicle is an instance of class 'vehicle'
+    try:
+        table = np.asarray(json.loads(a["instance_classes"]), np.int64)
+        vid = [c["id"] for c in json.loads(a["classes"]) if c["name"] == "vehicle"]
+    except (KeyError, TypeError, ValueError):
+        p.append(f"{path}: no readable instance_classes / classes attributes to check the vehicle table against; "
+                 f"{fix}")
+        return
+    if not vid:
+        p.append(f"{path}: the class table has no class 'vehicle' but the shard has a vehicle table; {fix}")
+        return
+    iid = v["instance_id"].astype(np.int64)
+    cls = np.where(iid < len(table), table[np.minimum(iid, len(table) - 1)], -1)
+    wrong = cls != vid[0]
+    if wrong.any():
+        k = int(np.argmax(wrong))
+        got = "beyond the instance table" if cls[k] < 0 else f"of class {cls[k]}"
+        p.append(f"{path}: {int(wrong.sum())} vehicle(s) whose instance id is not of class 'vehicle' (id "
+                 f"{vid[0]}) in instance_classes (first: vehicle {k}, instance id {iid[k]} {got}); {fix}")
+    wrong = v["class_id"] != vid[0]
+    if wrong.any():
+        k = int(np.argmax(wrong))
+        p.append(f"{path}: {int(wrong.sum())} vehicle(s) with class_id != {vid[0]} ('vehicle') (first: vehicle "
+                 f"{k}, class_id {v['class_id'][k]}); {fix}")
+    kinds = g.attrs.get("kinds")
+    if kinds is not None:
+        n_kinds = len(json.loads(_attr(kinds)))
+        wrong = v["kind"] >= n_kinds
+        if wrong.any():
+            p.append(f"{path}: {int(wrong.sum())} vehicle(s) with kind beyond the group's {n_kinds} kinds; {fix}")
+    # who may move
+    moving = v["moving"] != 0
+    mode = _traffic_mode(m.config)
+    if mode != "moving" and moving.any():
+        p.append(f"{path}: {int(moving.sum())} vehicle(s) with moving = 1 but the dataset's scene.traffic.mode is "
+                 f"{mode!r} (nothing drives); {fix}")
+        return
+    if not finite:
+        return
+    parked = ~moving
+    if (v["moving"] > 1).any():
+        p.append(f"{path}: vehicles/moving holds values other than 0 and 1; {fix}")
+    still = np.all(v["position"][:, parked] == pos0[:, parked], axis=-1) & (v["heading"][:, parked] == head0[:, parked])
+    if not still.all():
+        fr, k = np.argwhere(~still)[0]
+        n = int((~still).any(axis=0).sum())
+        p.append(f"{path}: {n} parked vehicle(s) (moving = 0) change position or heading (first: vehicle "
+                 f"{np.flatnonzero(parked)[k]} at frame {fr}, against frame 0 of shard {j}); {fix}")
+    fast = np.any(v["velocity"][:, parked] != 0, axis=-1)
+    if fast.any():
+        fr, k = np.argwhere(fast)[0]
+        p.append(f"{path}: {int(fast.any(axis=0).sum())} parked vehicle(s) (moving = 0) with non-zero velocity "
+                 f"(first: vehicle {np.flatnonzero(parked)[k]} at frame {fr}); {fix}")
+
+
+def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = RENDER_FIX,
+                          vehicles: dict | None = None) -> None:
     import h5py
     import hdf5plugin  # noqa: F401  (blosc filter)
 
@@ -195,6 +341,7 @@ def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = 
             p.append(f"{path}: position disagrees with world_from_camera's translation; {fix}")
         if not np.array_equal(fi, np.arange(rec["frame_start"], rec["frame_stop"])):
             p.append(f"{path}: frame_index is not {rec['frame_start']}..{rec['frame_stop'] - 1}; {fix}")
+        _check_vehicles(path, index, f, a, F, m, p, {} if vehicles is None else vehicles, fix)
 
 
 def _check_variant_contents(path: Path, key: str, v: dict, index: int, m, report: Report) -> None:
@@ -244,6 +391,7 @@ def verify_dataset(directory: str | os.PathLike, contents: bool = True) -> Repor
     if m.format_version != FORMAT_VERSION:
         report.problems.append(f"{directory}/manifest.json: format_version {m.format_version} is not "
                                f"{FORMAT_VERSION}; re-render the dataset with this swarmgen")
+    vehicles: dict = {}  # what the vehicle tables of the shards checked so far hold
     for i in range(m.n_shards):
         rec = m.shards.get(i)
         if rec is None:
@@ -252,7 +400,7 @@ def verify_dataset(directory: str | os.PathLike, contents: bool = True) -> Repor
             continue
         path = directory / rec["file"]
         if _check_file(path, rec, f"shard {i}", RENDER_FIX, report) and contents:
-            _check_shard_contents(path, i, m, report)
+            _check_shard_contents(path, i, m, report, vehicles=vehicles)
     for key, v in sorted(m.variants.items()):
         for i in range(m.n_shards):
             rec = v["shards"].get(i)
