@@ -3,7 +3,7 @@
 from .base import ConfigError, SwarmgenError, from_dict, load_yaml, require, to_dict, to_json
 from .dataset import DatasetConfig, rng_for
 from .render import RenderConfig
-from .train import DataConfig, ModelConfig, TrainConfig
+from .train import CommConfig, DataConfig, ModelConfig, TrainConfig
 from .scene import ClassSpec, NeighborhoodConfig, SceneConfig, SunConfig
 from .conditions import DEFAULT_CONDITIONS, ConditionSpec
 from .traffic import TRAFFIC_MODES, TrafficConfig
@@ -17,7 +17,7 @@ from .trajectory import (
 )
 
 __all__ = [
-    "AttitudeConfig", "ConditionSpec", "DEFAULT_CONDITIONS", "CameraConfig", "DataConfig", "ModelConfig", "TrainConfig", "DatasetConfig", "rng_for", "ClassSpec", "ConfigError", "FormationConfig",
+    "AttitudeConfig", "CommConfig", "ConditionSpec", "DEFAULT_CONDITIONS", "CameraConfig", "DataConfig", "ModelConfig", "TrainConfig", "DatasetConfig", "rng_for", "ClassSpec", "ConfigError", "FormationConfig",
     "JitterConfig", "NeighborhoodConfig", "PathConfig", "RenderConfig", "SceneConfig",
     "SunConfig", "SwarmgenError", "TrajectoryConfig", "from_dict", "load_yaml", "require",
     "to_dict", "to_json", "TRAFFIC_MODES", "TrafficConfig",

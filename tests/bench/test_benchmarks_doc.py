@@ -92,9 +92,9 @@ def test_every_quoted_figure_was_printed_by_its_script():
 def _fmt_of(fig) -> str:
     """The format spec that turns the recorded value into the recorded text."""
     value, text = fig["value"], fig["text"]
-    if isinstance(value, str):
+    if isinstance(value, (str, bool)):  # printed as is (True / False)
         return ""
-    if isinstance(value, int) and not isinstance(value, bool):
+    if isinstance(value, int):
         return "," if "," in text else ""
     decimals = len(text.split(".")[1]) if "." in text else 0
     return ("+" if text.startswith("+") else "") + f".{decimals}f"
