@@ -1,5 +1,5 @@
 """``swarmgen`` subcommands of the tools subpackage (registered by cli/main.py):
-preview, plot {trajectory,graph,corruptions,conditions}, video, inspect, verify, export."""
+preview, plot {trajectory,graph,corruptions,conditions,overlap}, video, inspect, verify, export."""
 
 from __future__ import annotations
 
@@ -41,6 +41,17 @@ def _dir(p: argparse.ArgumentParser) -> None:
 def _out(p: argparse.ArgumentParser, what: str = "PNG file") -> None:
     p.add_argument("--out", type=Path, help=f"{what} to write (default: named after the dataset, in the "
                    "current directory)")
+
+
+def _fraction(text: str) -> float:
+    """A number in [0, 1]."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text!r}")
+    return v
 
 
 def add_commands(sub) -> None:
@@ -93,6 +104,16 @@ def add_commands(sub) -> None:
     pc.add_argument("--out", type=Path, help="PNG file to write (default: named after the dataset or scene, in "
                     "the current directory)")
     pc.set_defaults(func=cmd_plot_conditions)
+    po = psub.add_parser("overlap", help="which drones see the same surface: the (N, N) overlap matrix and graph",
+                         description="The fraction of drone i's pixels whose surface point drone j sees unoccluded "
+                         "(reprojected with the stored depth and poses; docs/format.md), as a matrix and as a "
+                         "graph of the pairs that share at least --min-overlap of their views.")
+    _dir(po)
+    po.add_argument("--frame", type=seed_int, help="global frame number (default: a middle frame)")
+    po.add_argument("--min-overlap", type=_fraction, default=0.5,
+                    help="draw a pair in the graph when its mutual overlap is at least this fraction (default 0.5)")
+    _out(po)
+    po.set_defaults(func=cmd_plot_overlap)
 
     v = sub.add_parser("video", help="animated GIF or MP4 of one drone or the whole swarm",
                        description="An animated GIF (or MP4, by the --out suffix) through the flight: one "
@@ -208,6 +229,20 @@ def cmd_plot_conditions(args) -> int:
 
     views = condition_views(cfg, frame, args.drone)
     print(plot_conditions(views, out, f"{name}: frame {frame}, drone {args.drone} under every condition"))
+    return 0
+
+
+def cmd_plot_overlap(args) -> int:
+    from ..render.truth import covisibility
+    from ..tools.plots import plot_overlap
+    from ..tools.preview import default_path
+    from ..tools.views import read_frame
+
+    fv = read_frame(args.dir, args.frame)
+    _, overlap = covisibility(fv.depth, fv.world_from_camera, fv.K, with_bits=False)
+    out = args.out or default_path(args.dir, "overlap", fv.frame)
+    title = f"{args.dir.resolve().name}: view overlap, frame {fv.frame} ({fv.n_drones} drones)"
+    print(plot_overlap(overlap, fv.position, out, title, args.min_overlap))
     return 0
 
 
