@@ -57,6 +57,20 @@ def check_pyg() -> None:
 _checked = False
 
 
+def drop_batch_key(data, key: str) -> None:
+    """Remove ``key`` from a frame or a batch (its bookkeeping too, for a batch)."""
+    if key in data:
+        del data[key]
+    if isinstance(data, Batch):
+        data._slice_dict.pop(key, None)
+        data._inc_dict.pop(key, None)
+
+
+def key_slices(batch: Batch, key: str) -> torch.Tensor:
+    """(B + 1,) where each frame's part of ``key`` starts and ends in ``batch``."""
+    return batch._slice_dict[key]
+
+
 def set_batch_key(batch: Batch, key: str, value: torch.Tensor, slices: torch.Tensor, inc: torch.Tensor) -> None:
     """Attach ``value`` to ``batch`` as PyG's collation would have.
 

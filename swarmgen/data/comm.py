@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from .batching import drop_batch_key, set_batch_key
 from .transforms import BaseTransform, ReadRequest, _is_batch
 
 _MASK = np.uint64(0xFFFFFFFFFFFFFFFF)
@@ -199,8 +200,6 @@ class CommModel(BaseTransform):
         ok |= src == dst  # a drone never loses its own observation
         keep = torch.from_numpy(ok)
         if _is_batch(data):
-            from .batching import set_batch_key
-
             counts = np.bincount(graph[ok], minlength=data.num_graphs) if ok.any() else np.zeros(data.num_graphs,
                                                                                                 int)
             slices = torch.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int64))
@@ -208,7 +207,7 @@ class CommModel(BaseTransform):
         else:
             data.edge_index = data.edge_index[:, keep]
         for name in ("comm_noise", "comm_noise_sent", "comm_key", "pose_sent"):
-            _drop_key(data, name)
+            drop_batch_key(data, name)
         return data
 
     def _args(self) -> str:
@@ -219,14 +218,6 @@ class CommModel(BaseTransform):
 
     def __repr__(self) -> str:
         return f"CommModel({self._args()})"
-
-
-def _drop_key(data, name: str) -> None:
-    if name in data:
-        del data[name]
-        if _is_batch(data):
-            data._slice_dict.pop(name, None)
-            data._inc_dict.pop(name, None)
 
 
 def _apply(pose: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:

@@ -20,26 +20,31 @@ import numpy as np
 EDGE_DIM = 10
 
 
-def relative_poses(world_from_camera: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+def relative_poses(world_from_camera: np.ndarray, src: np.ndarray, dst: np.ndarray,
+                   sender_poses: np.ndarray | None = None) -> np.ndarray:
     """Pose of each source camera in its target camera's frame.
 
-    world_from_camera : (N, 4, 4) float64
+    world_from_camera : (N, 4, 4) float64, the targets' poses
     src, dst          : (E,) int drone indices
-    Returns (E, 4, 4) float64: inv(T[dst]) @ T[src].
+    sender_poses      : (N, 4, 4) the sources' poses when they differ from the targets'
+                        (what each drone communicated, swarmgen.data.CommModel); None = the same
+    Returns (E, 4, 4) float64: inv(T[dst]) @ S[src].
     """
     T = np.asarray(world_from_camera, np.float64)
-    R, t = T[:, :3, :3], T[:, :3, 3]
-    Rd = R[dst]
+    S = T if sender_poses is None else np.asarray(sender_poses, np.float64)
+    Rd, td = T[dst, :3, :3], T[dst, :3, 3]
     out = np.zeros((len(src), 4, 4))
-    out[:, :3, :3] = np.swapaxes(Rd, 1, 2) @ R[src]
-    out[:, :3, 3] = np.einsum("eji,ej->ei", Rd, t[src] - t[dst])
+    out[:, :3, :3] = np.swapaxes(Rd, 1, 2) @ S[src, :3, :3]
+    out[:, :3, 3] = np.einsum("eji,ej->ei", Rd, S[src, :3, 3] - td)
     out[:, 3, 3] = 1.0
     return out
 
 
-def edge_features(world_from_camera: np.ndarray, edge_index: np.ndarray) -> np.ndarray:
-    """(E, EDGE_DIM) float32 features of ``edge_index`` (2, E) (see module doc)."""
-    rel = relative_poses(world_from_camera, edge_index[0], edge_index[1])
+def edge_features(world_from_camera: np.ndarray, edge_index: np.ndarray,
+                  sender_poses: np.ndarray | None = None) -> np.ndarray:
+    """(E, EDGE_DIM) float32 features of ``edge_index`` (2, E) (see module doc);
+    ``sender_poses`` as in :func:`relative_poses`."""
+    rel = relative_poses(world_from_camera, edge_index[0], edge_index[1], sender_poses)
     t = rel[:, :3, 3]
     return np.concatenate([t, rel[:, :3, 0], rel[:, :3, 1], np.linalg.norm(t, axis=1, keepdims=True)],
                           axis=1).astype(np.float32)

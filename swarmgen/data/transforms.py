@@ -40,7 +40,7 @@ import numpy as np
 import torch
 from torch_geometric.data import Batch
 
-from .batching import empty, frame_slices, in_worker, set_batch_key
+from .batching import drop_batch_key, empty, frame_slices, in_worker, key_slices, set_batch_key
 from .graph import EDGE_DIM, edge_features, knn_graph, radius_graph
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -398,10 +398,7 @@ class _Graph(BaseTransform):
         ei = torch.from_numpy(np.concatenate(parts, axis=1) if parts else np.zeros((2, 0), np.int64))
         slices = torch.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int64))
         set_batch_key(data, "edge_index", ei, slices, data.ptr[:-1].clone())
-        if "edge_attr" in data:  # stale features of a previous graph
-            del data.edge_attr
-            data._slice_dict.pop("edge_attr", None)
-            data._inc_dict.pop("edge_attr", None)
+        drop_batch_key(data, "edge_attr")  # stale features of a previous graph
         return data
 
 
@@ -473,8 +470,8 @@ class PoseFeatures(BaseTransform):
             raise ConfigError("PoseFeatures needs edge_index: put a graph transform (T.RadiusGraph, T.KNNGraph, "
                               "T.CompleteGraph) before it")
         if "pose_comm" in data:  # what the drones know (CommModel): sender's message in receiver's estimate
-            feats = _comm_features(data.pose_est.double().numpy(), data.pose_comm.double().numpy(),
-                                   data.edge_index.numpy())
+            feats = edge_features(data.pose_est.double().numpy(), data.edge_index.numpy(),
+                                  data.pose_comm.double().numpy())
         else:
             feats = edge_features(data.pose.double().numpy(), data.edge_index.numpy())
         if self.scale is not None:
@@ -482,7 +479,7 @@ class PoseFeatures(BaseTransform):
             feats[:, 9] /= self.scale
         attr = torch.from_numpy(feats)
         if _is_batch(data):
-            slices = data._slice_dict["edge_index"]
+            slices = key_slices(data, "edge_index")
             set_batch_key(data, "edge_attr", attr, slices.clone(), torch.zeros(data.num_graphs, dtype=torch.int64))
         else:
             data.edge_attr = attr
@@ -490,19 +487,6 @@ class PoseFeatures(BaseTransform):
 
     def _args(self) -> str:
         return "" if self.scale is None else f"scale={self.scale:g}"
-
-
-def _comm_features(pose_est: np.ndarray, pose_comm: np.ndarray, edge_index: np.ndarray) -> np.ndarray:
-    """Edge features of ``edge_index`` from the receivers' own estimates (``pose_est``,
-    targets) and the senders' communicated poses (``pose_comm``, sources): the same
-    layout as :func:`graph.edge_features`."""
-    src, dst = edge_index
-    Ri, ti = pose_est[dst, :3, :3], pose_est[dst, :3, 3]
-    Rj, tj = pose_comm[src, :3, :3], pose_comm[src, :3, 3]
-    R = np.swapaxes(Ri, 1, 2) @ Rj
-    t = np.einsum("eji,ej->ei", Ri, tj - ti)
-    return np.concatenate([t, R[:, :, 0], R[:, :, 1], np.linalg.norm(t, axis=1, keepdims=True)],
-                          axis=1).astype(np.float32)
 
 
 __all__ = ["BaseTransform", "Compose", "CompleteGraph", "Corrupt", "DEPTH_RULES", "DepthCap", "EDGE_DIM",

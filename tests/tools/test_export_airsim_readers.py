@@ -18,7 +18,6 @@ import cv2
 import numpy as np
 import pytest
 
-from swarmgen.cli.main import main
 from swarmgen.config import SwarmgenError
 from swarmgen.store import load_manifest
 from swarmgen.tools.export import export_dataset
@@ -26,6 +25,7 @@ from swarmgen.tools.export.airsim import HALF_FLOAT_MAX, IMAGE_TYPES, image_path
 from swarmgen.tools.export.ned import airsim_pose
 from swarmgen.tools.export.pfm import pfm_bytes, read_pfm
 from swarmgen.tools.export.target import MARKER, export_identity
+from tests.cli.test_tools_cli import run
 from tests.tools._data import LEVELS, F, H, N, W
 from tests.tools.test_export_layouts import stored
 
@@ -190,13 +190,6 @@ def test_bad_options_are_refused_before_writing(dataset, tmp_path, options, need
     assert not (tmp_path / "o").exists()
 
 
-def run(capsys, *argv):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:
-        rc = e.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def test_cli_airsim_options(dataset, data, tmp_path, capsys):
