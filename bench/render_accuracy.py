@@ -36,7 +36,7 @@ sys.path.append(str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchlib import Report, add_common_args  # noqa: E402
 
-from swarmgen.tools.raycast import TriangleCaster  # noqa: E402
+from swarmgen.tools.raycast import TriangleCaster, interior_mask  # noqa: E402
 
 BACKENDS = ("mujoco", "pyrender")
 ABS_TOL, REL_TOL = 0.01, 1e-3  # metres, fraction of depth
@@ -88,13 +88,7 @@ def ray_cast_truth(caster: GlbRayCaster, camera, poses) -> dict:
         out["depth"].append(depth)
         out["hit"].append(hit)
         out["class_id"].append(np.where(hit.ravel(), caster.class_id[f], 0).reshape(H, W))
-        w = np.pad(np.where(hit, 1.0 / np.where(hit, depth, 1.0), 0.0), 1)
-        at = lambda dr, dc: w[1 + dr:1 + dr + H, 1 + dc:1 + dc + W]  # noqa: E731
-        interior = hit.copy()
-        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-            a, b = at(dr, dc), at(-dr, -dc)
-            interior &= (a > 0) & (b > 0) & (np.abs(a + b - 2 * w[1:-1, 1:-1]) <= 0.01 * w[1:-1, 1:-1])
-        out["interior"].append(interior)
+        out["interior"].append(interior_mask(depth, hit))
     return {k: np.stack(v) for k, v in out.items()}
 
 

@@ -65,3 +65,21 @@ class TriangleCaster:
                 nearest[1:] = ray[1:] != ray[:-1]
                 dist[s + ray[nearest]], face[s + ray[nearest]] = t[nearest], f[nearest]
         return dist, face
+
+
+def interior_mask(depth: np.ndarray, hit: np.ndarray, tolerance: float = 0.01) -> np.ndarray:
+    """(H, W) bool: pixels inside a planar patch.  A plane's inverse depth is affine in
+    the pixel coordinates, so a pixel is interior when its 3 x 3 neighbourhood is all
+    hits and 1/z has (almost: ``tolerance`` of 1/z) no second difference along rows,
+    columns and diagonals.  depth : (H, W) metres; hit : (H, W) bool."""
+    H, W = depth.shape
+    w = np.pad(np.where(hit, 1.0 / np.where(hit, depth, 1.0), 0.0), 1)
+
+    def at(dr, dc):
+        return w[1 + dr:1 + dr + H, 1 + dc:1 + dc + W]
+
+    interior = hit.copy()
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a, b = at(dr, dc), at(-dr, -dc)
+        interior &= (a > 0) & (b > 0) & (np.abs(a + b - 2 * w[1:-1, 1:-1]) <= tolerance * w[1:-1, 1:-1])
+    return interior

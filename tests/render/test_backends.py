@@ -21,7 +21,7 @@ import pytest
 
 from swarmgen.config import CameraConfig
 from swarmgen.flight import camera_rotation, intrinsics, pixel_rays, world_from_camera
-from swarmgen.tools.raycast import TriangleCaster
+from swarmgen.tools.raycast import TriangleCaster, interior_mask
 
 ROOT = Path(__file__).resolve().parents[2]
 BACKENDS = ("mujoco", "pyrender")
@@ -104,17 +104,7 @@ def truth(small_scene, poses):
         out["hit"].append(hit)
         out["class_id"].append(np.where(hit.ravel(), caster.class_id[f], 0).reshape(rows.shape))
         out["instance_id"].append(np.where(hit.ravel(), caster.instance_id[f], 0).reshape(rows.shape))
-        # a plane's inverse depth is affine in the pixel coordinates: a pixel is
-        # interior when its 3x3 neighbourhood is all hits and 1/z has (almost) no
-        # second difference along rows, columns and diagonals
-        w = np.pad(np.where(hit, 1.0 / np.where(hit, depth, 1.0), 0.0), 1)
-        H, W = rows.shape
-        at = lambda dr, dc: w[1 + dr:1 + dr + H, 1 + dc:1 + dc + W]  # noqa: E731
-        interior = hit.copy()
-        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-            a, b = at(dr, dc), at(-dr, -dc)
-            interior &= (a > 0) & (b > 0) & (np.abs(a + b - 2 * w[1:-1, 1:-1]) <= 0.01 * w[1:-1, 1:-1])
-        out["interior"].append(interior)
+        out["interior"].append(interior_mask(depth, hit))  # planar patches (no edge or crease)
     return {k: np.stack(v) for k, v in out.items()}
 
 
