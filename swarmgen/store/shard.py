@@ -26,6 +26,17 @@ written by ``swarmgen render`` whenever the scene has vehicles; world frame, met
     vehicles/heading      (F,V)     float64  yaw of the length axis, rad CCW from +x (east)
     vehicles/velocity     (F,V,3)   float64  velocity of the box centre, m/s
 
+Optional per-view truths (root datasets, written only when rendered with
+``swarmgen render --modalities``; :data:`EXTRA_SCHEMA` lists them, docs/format.md
+specifies each: frames, units, flags, tolerances)::
+
+    normals            (F,N,H,W,3) float16  unit surface normal, camera frame (OpenCV axes); 0 = none
+    flow_forward       (F,N,H,W,2) float32  optical flow to frame t+1, pixels (du, dv)
+    flow_backward      (F,N,H,W,2) float32  optical flow to frame t-1, pixels (du, dv)
+    flow_valid         (F,N,H,W,2) uint8    bit flags of [..., 0] forward / [..., 1] backward flow
+    covisibility       (F,N,H,W)   uint8..uint64  bit j set: drone j sees this pixel's point
+    overlap            (F,N,N)     float32  fraction of i's valid pixels that j sees
+
 Image datasets are chunked one view per chunk, ``chunks=(1,1,H,W[,3])`` (measured by
 bench/chunking.py: faster to decode even for whole frames, 5.7x for one drone), and
 compressed with ``none``, ``lzf`` (h5py built-in), ``gzip`` (level 1) or ``blosc``
@@ -84,6 +95,28 @@ SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
     "frame_index": (np.dtype(np.int64), ("F",), "global frame number"),
     "intrinsics": (np.dtype(np.float64), (3, 3), "pinhole K, pixels"),
 }
+
+
+# optional truths: name -> (allowed dtypes, shape template, description).  Templates
+# bind F, N, H, W with SCHEMA's arrays; other symbols are bound by the first array using them.
+EXTRA_SCHEMA: dict[str, tuple[tuple[np.dtype, ...], tuple, str]] = {
+    "normals": ((np.dtype(np.float16),), ("F", "N", "H", "W", 3),
+                "unit surface normal of the face hit, camera frame (OpenCV axes); 0 = nothing hit"),
+    "flow_forward": ((np.dtype(np.float32),), ("F", "N", "H", "W", 2),
+                     "optical flow to the next frame, pixels (du, dv) in image axes"),
+    "flow_backward": ((np.dtype(np.float32),), ("F", "N", "H", "W", 2),
+                      "optical flow to the previous frame, pixels (du, dv) in image axes"),
+    "flow_valid": ((np.dtype(np.uint8),), ("F", "N", "H", "W", 2),
+                   "flow bit flags, [...,0] forward [...,1] backward: 1 surface, 2 in the other image, "
+                   "4 not occluded there; 7 = valid"),
+    "covisibility": (tuple(np.dtype(t) for t in (np.uint8, np.uint16, np.uint32, np.uint64)),
+                     ("F", "N", "H", "W"), "bit j set: drone j sees this pixel's surface point"),
+    "overlap": ((np.dtype(np.float32),), ("F", "N", "N"), "fraction of drone i's valid pixels that drone j sees"),
+}
+
+
+def _is_image(template: tuple) -> bool:
+    return template[:4] == ("F", "N", "H", "W")
 
 
 # the vehicle table (group "vehicles"): name -> (dtype, shape template, description)
@@ -146,6 +179,7 @@ class ShardData:
     intrinsics: np.ndarray
     attrs: dict
     vehicles: dict | None = None  # the vehicle table (VEHICLE_SCHEMA names -> arrays) or None
+    extras: dict | None = None  # optional truths (EXTRA_SCHEMA names -> arrays) or None
 
     def __post_init__(self) -> None:
         dims: dict[str, int] = {}
@@ -178,6 +212,22 @@ class ShardData:
                     if n != expected:
                         raise ValueError(f"ShardData.vehicles[{name!r}]: expected {want} "
                                          f"(F={vdims['F']}, V={vdims.get('V')}), got shape {arr.shape}")
+        if self.extras is not None:
+            if not isinstance(self.extras, dict):
+                raise ValueError(f"ShardData.extras: expected a dict, got {type(self.extras).__name__}")
+            for name, arr in self.extras.items():
+                if name not in EXTRA_SCHEMA:
+                    raise ValueError(f"ShardData.extras: unknown array {name!r}; known: {', '.join(EXTRA_SCHEMA)}")
+                dtypes, template, _ = EXTRA_SCHEMA[name]
+                want = f"dtype {'/'.join(map(str, dtypes))} with shape ({','.join(map(str, template))})"
+                if not isinstance(arr, np.ndarray) or arr.dtype not in dtypes or arr.ndim != len(template):
+                    raise ValueError(f"ShardData.extras[{name!r}]: expected {want}, got "
+                                     f"{getattr(arr, 'dtype', type(arr).__name__)} {getattr(arr, 'shape', '')}")
+                for sym, n in zip(template, arr.shape):
+                    expected = dims.setdefault(sym, n) if isinstance(sym, str) else sym
+                    if n != expected:
+                        bound = ", ".join(f"{k}={v}" for k, v in dims.items())
+                        raise ValueError(f"ShardData.extras[{name!r}]: expected {want} ({bound}), got shape {arr.shape}")
         if self.depth is not None and not np.all((self.depth >= 0) & (self.depth < np.inf)):
             raise ValueError("ShardData.depth: values must be finite and >= 0 metres, never NaN (0.0 = invalid)")
         if not isinstance(self.attrs, dict):
@@ -222,6 +272,7 @@ class ShardData:
     def nbytes(self) -> int:
         """Uncompressed size of all arrays, bytes."""
         table = sum(a.nbytes for a in self.vehicles.values()) if self.vehicles is not None else 0
+        table += sum(a.nbytes for a in self.extras.values()) if self.extras is not None else 0
         return table + sum(getattr(self, n).nbytes for n in SCHEMA if getattr(self, n) is not None)
 
 
@@ -274,6 +325,13 @@ def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "bl
                 g.attrs["kinds"] = json.dumps(list(VEHICLE_KINDS))
                 for name, (_, _, description) in VEHICLE_SCHEMA.items():
                     g.create_dataset(name, data=data.vehicles[name]).attrs["description"] = description
+            for name, arr in (data.extras or {}).items():
+                _, template, description = EXTRA_SCHEMA[name]
+                if _is_image(template):
+                    ds = f.create_dataset(name, data=arr, chunks=(1, 1) + arr.shape[2:], **filters)
+                else:
+                    ds = f.create_dataset(name, data=arr)
+                ds.attrs["description"] = description
             for key, value in data.attrs.items():
                 f.attrs[key] = value
     return path
@@ -339,6 +397,11 @@ class ShardReader:
             self._f.close()
             raise self._error(f"unreadable shard metadata ({e})") from None
 
+    @property
+    def extras(self) -> tuple[str, ...]:
+        """Names of the optional truths (:data:`EXTRA_SCHEMA`) this shard holds."""
+        return tuple(k for k in EXTRA_SCHEMA if isinstance(self._f.get(k), h5py.Dataset))
+
     def _error(self, problem: str) -> ShardError:
         return ShardError(f"{self.path}: {problem}; delete it and rerun `swarmgen render` to re-create it")
 
@@ -347,13 +410,21 @@ class ShardReader:
 
         ``frames``: None (all), an int, a slice, or a sequence of local frame indices
         (0..F-1 within this shard, negatives from the end, any order, repeats allowed).
-        ``modalities``: image modalities to read (subset of :data:`IMAGE_MODALITIES`;
-        None = all); the others are ``None``.  Pose/time arrays are always read.
+        ``modalities``: image modalities (:data:`IMAGE_MODALITIES`) and optional truths
+        (:data:`EXTRA_SCHEMA`, in ``extras``) to read; None = everything the shard holds.
+        Image modalities not asked for are ``None``; an optional truth asked for but not
+        in the shard is an error that says how to render it.  Pose/time arrays are always read.
         """
-        mods = IMAGE_MODALITIES if modalities is None else tuple(modalities)
-        unknown = [m for m in mods if m not in IMAGE_MODALITIES]
+        have = self.extras
+        mods = IMAGE_MODALITIES + have if modalities is None else tuple(modalities)
+        unknown = [m for m in mods if m not in IMAGE_MODALITIES and m not in EXTRA_SCHEMA]
         if unknown:
-            raise ValueError(f"unknown modality {unknown[0]!r}; choose from {', '.join(IMAGE_MODALITIES)}")
+            raise ValueError(f"unknown modality {unknown[0]!r}; choose from "
+                             f"{', '.join(IMAGE_MODALITIES + tuple(EXTRA_SCHEMA))}")
+        absent = [m for m in mods if m in EXTRA_SCHEMA and m not in have]
+        if absent:
+            raise ShardError(f"{self.path}: holds no {absent[0]!r} (rendered without it); render the dataset "
+                             f"with `swarmgen render --modalities ...` naming it (see `swarmgen render --help`)")
         sel = _frame_indices(frames, self.n_frames)
         arrays: dict[str, Any] = {}
         try:
@@ -370,6 +441,16 @@ class ShardReader:
                     for k, i in enumerate(sel):  # chunk-aligned single-frame reads
                         ds.read_direct(out, np.s_[i], np.s_[k])
                     arrays[name] = out
+            extras = {}
+            for name in (m for m in mods if m in EXTRA_SCHEMA):
+                ds = self._f[name]
+                if isinstance(sel, slice):
+                    extras[name] = ds[sel]
+                else:
+                    out = np.empty((len(sel),) + ds.shape[1:], ds.dtype)
+                    for k, i in enumerate(sel):
+                        ds.read_direct(out, np.s_[i], np.s_[k])
+                    extras[name] = out
             vehicles = None
             if "vehicles" in self._f:
                 name = "vehicles"
@@ -386,7 +467,7 @@ class ShardReader:
         except (OSError, KeyError) as e:
             raise self._error(f"corrupt data in dataset {name!r} ({e})") from None
         try:
-            return ShardData(attrs=dict(self.attrs), vehicles=vehicles, **arrays)
+            return ShardData(attrs=dict(self.attrs), vehicles=vehicles, extras=extras or None, **arrays)
         except ValueError as e:
             raise self._error(f"inconsistent contents ({e})") from None
 

@@ -20,7 +20,7 @@ from swarmgen.store import (  # noqa: E402
     COMPRESSIONS, IMAGE_MODALITIES, ShardData, ShardError, ShardReader, read_shard, shard_name, write_shard,
 )
 
-ARRAYS = [f.name for f in dataclasses.fields(ShardData) if f.name not in ("attrs", "vehicles")]  # vehicles: test_vehicle_table.py
+ARRAYS = [f.name for f in dataclasses.fields(ShardData) if f.name not in ("attrs", "vehicles", "extras")]  # vehicles: test_vehicle_table.py, extras: test_extras.py
 
 
 def make_data(F=3, N=2, H=6, W=8, seed=0, frame_start=30, **attrs) -> ShardData:
@@ -143,8 +143,8 @@ def test_modalities_subset(tmp_path):
     assert_bitwise_equal(data, back, frames=[2, 0], fields=["depth", "instance", "position", "time", "intrinsics"])
     none = read_shard(path, modalities=[])
     assert none.modalities == () and none.image_size is None and none.n_frames == 3
-    with pytest.raises(ValueError, match="unknown modality 'normals'"):
-        read_shard(path, modalities=["normals"])
+    with pytest.raises(ValueError, match="unknown modality 'surface_normals'"):
+        read_shard(path, modalities=["surface_normals"])
     with pytest.raises(IndexError):
         read_shard(path, frames=[3])
     with ShardReader(path) as r:  # one open file, many reads
