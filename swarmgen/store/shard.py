@@ -77,6 +77,7 @@ from swarmgen.config.base import SwarmgenError
 from swarmgen.scene.traffic import VEHICLE_KINDS
 
 from .atomic import atomic_write
+from .label_schema import LABEL_SCHEMA
 
 IMAGE_MODALITIES = ("rgb", "depth", "segmentation", "instance")
 COMPRESSIONS = ("none", "lzf", "gzip", "blosc")
@@ -113,6 +114,7 @@ EXTRA_SCHEMA: dict[str, tuple[tuple[np.dtype, ...], tuple, str]] = {
                      ("F", "N", "H", "W"), "bit j set: drone j sees this pixel's surface point"),
     "overlap": ((np.dtype(np.float32),), ("F", "N", "N"), "fraction of drone i's valid pixels that drone j sees"),
 }
+EXTRA_SCHEMA.update(LABEL_SCHEMA)  # the detection labels (boxes, BEV, fine classes)
 
 
 def _is_image(template: tuple) -> bool:
