@@ -33,6 +33,62 @@ DEFAULT_CLASSES = (
 
 
 @dataclass(frozen=True)
+class FineClassSpec:
+    """One fine semantic class (issue 14): id (0..254), name, display colour (RGB 0..255)
+    and ``coarse``, the name of the class of :data:`DEFAULT_CLASSES` (the paper's five)
+    that it refines.  A part's faces carry fine ids (``Part.fine``); every fine id of a
+    part maps onto that part's coarse class."""
+
+    id: int
+    name: str
+    color: tuple[int, int, int]
+    coarse: str
+
+    def __post_init__(self):
+        require(0 <= self.id <= 254, f"fine classes: id {self.id} out of range; use 0..254 (255 is reserved)")
+        require(all(0 <= c <= 255 for c in self.color), f"fine classes.{self.name}: colour values must be 0..255")
+        coarse = {c.name for c in DEFAULT_CLASSES}
+        require(self.coarse in coarse, f"fine classes.{self.name}: coarse {self.coarse!r} is not one of "
+                                       f"{', '.join(sorted(coarse))}")
+
+
+#: The fine class table: what the neighbourhood's geometry tells apart.  ``none`` is a
+#: pixel (or BEV cell) that hits no surface (sky, beyond the far plane); ``kerb`` is the
+#: vertical rim (and underside) of a sidewalk slab, ``sidewalk`` its top; ``flat_roof``
+#: covers flat roofs, parapets and rooftop units of garages and large buildings;
+#: ``crown`` the foliage of deciduous trees and the cones of conifers; ``lawn`` the
+#: lawns of lots and parks and the meadows of the outskirts; ``field`` the plane beyond
+#: the map; ``bare_ground`` the map's base plane.  Coarse mapping: ``coarse``.
+FINE_CLASSES = (
+    FineClassSpec(0, "none", (0, 0, 0), "background"),
+    FineClassSpec(1, "bare_ground", (128, 118, 92), "background"),
+    FineClassSpec(2, "field", (170, 170, 90), "background"),
+    FineClassSpec(3, "road", (128, 64, 128), "road"),
+    FineClassSpec(4, "sidewalk", (244, 35, 232), "road"),
+    FineClassSpec(5, "kerb", (196, 196, 196), "road"),
+    FineClassSpec(6, "driveway", (250, 170, 160), "background"),
+    FineClassSpec(7, "parking", (250, 170, 30), "background"),
+    FineClassSpec(8, "wall", (220, 60, 50), "building"),
+    FineClassSpec(9, "roof", (150, 30, 30), "building"),
+    FineClassSpec(10, "flat_roof", (255, 120, 90), "building"),
+    FineClassSpec(11, "trunk", (120, 80, 40), "vegetation"),
+    FineClassSpec(12, "crown", (60, 180, 60), "vegetation"),
+    FineClassSpec(13, "hedge", (20, 110, 60), "vegetation"),
+    FineClassSpec(14, "lawn", (150, 230, 100), "vegetation"),
+    FineClassSpec(15, "car", (30, 90, 230), "vehicle"),
+    FineClassSpec(16, "truck", (0, 0, 140), "vehicle"),
+)
+
+
+def fine_class_id(name: str) -> int:
+    """Id of the fine class ``name`` in :data:`FINE_CLASSES` (KeyError if unknown)."""
+    for c in FINE_CLASSES:
+        if c.name == name:
+            return c.id
+    raise KeyError(name)
+
+
+@dataclass(frozen=True)
 class SunConfig:
     """Directional sun: azimuth (degrees clockwise from north = +y) and elevation.
 

@@ -29,6 +29,9 @@ class Part:
     texture  : key into :attr:`Scene.textures`
     class_id : semantic class id (see :attr:`Scene.classes`)
     instance_id : unique per part, 1..65535 (0 is reserved for "no object", e.g. sky)
+    fine     : (T,) uint8 fine class id of every face (``config.scene.FINE_CLASSES``),
+               or None when the generator does not tell the faces apart; every fine
+               id of a part maps (``coarse``) onto the part's ``class_id``
     """
 
     name: str
@@ -38,6 +41,7 @@ class Part:
     faces: np.ndarray
     uv: np.ndarray
     texture: str
+    fine: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -102,6 +106,44 @@ class Scene:
 
     def class_table(self) -> list[dict]:
         return [{"id": c.id, "name": c.name, "color": list(c.color)} for c in self.classes]
+
+    @property
+    def has_fine(self) -> bool:
+        """Whether every part carries per-face fine class ids (``Part.fine``)."""
+        return all(p.fine is not None for p in self.parts)
+
+    def fine_table(self) -> list[dict]:
+        """The fine class table (``config.scene.FINE_CLASSES``) as JSON-able records
+        ``{"id", "name", "color", "coarse"}``, ``coarse`` = the id of its class in
+        :attr:`classes` (the paper's five, whatever ids this scene gives them)."""
+        from ..config.scene import FINE_CLASSES
+
+        ids = {c.name: c.id for c in self.classes}
+        return [{"id": c.id, "name": c.name, "color": list(c.color), "coarse": ids[c.coarse]}
+                for c in FINE_CLASSES]
+
+    def fine_to_coarse(self) -> np.ndarray:
+        """(256,) uint8 lookup: coarse class id of every fine id (ids not in the table
+        map to the background class)."""
+        background = next(c.id for c in self.classes if c.name == "background")
+        lut = np.full(256, background, np.uint8)
+        for c in self.fine_table():
+            lut[c["id"]] = c["coarse"]
+        return lut
+
+    def face_offsets(self) -> np.ndarray:
+        """(P + 1,) int64: part p's faces are ``face_offsets[p]:face_offsets[p + 1]`` of
+        the scene's concatenated faces (the order of :meth:`merged`)."""
+        return np.concatenate([[0], np.cumsum([len(p.faces) for p in self.parts])]).astype(np.int64)
+
+    def face_fine(self) -> np.ndarray:
+        """(T_total,) uint8 fine id of every face of the scene, parts concatenated in
+        order (:meth:`face_offsets`); raises ValueError when a part has none."""
+        missing = [p.name for p in self.parts if p.fine is None]
+        if missing:
+            raise ValueError(f"scene part {missing[0]!r} has no fine class ids (Part.fine); "
+                             "its generator does not label faces")
+        return np.concatenate([p.fine for p in self.parts]).astype(np.uint8)
 
     def merged(self, time: float | None = None):
         """All parts as one trimesh mesh with per-face ``class_id`` / ``instance_id``

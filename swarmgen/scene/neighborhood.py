@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import SceneConfig
+from ..config.scene import fine_class_id
 from . import shapes
 from .lighting import GroundBake, sun_direction
 from .model import Part, Scene
@@ -32,6 +33,10 @@ FIELD = (112, 120, 74)
 
 GROUND_Z = {"ground": 0.0, "road": 0.03}  # heights of ground-level layers above the slab
 LAWN_DZ, DRIVE_DZ = 0.02, 0.04  # heights above the block slab (kerb)
+
+#: fine class of an object piece by its material kind (shapes.py); vehicles name theirs
+KIND_FINE = {"wall": "wall", "roof": "roof", "flatroof": "flat_roof", "trunk": "trunk",
+             "foliage": "crown", "conifer": "crown", "hedge": "hedge", "field": "field"}
 
 
 def _road_lines(lo: float, hi: float, block: float, road: float, rng) -> np.ndarray:
@@ -51,26 +56,34 @@ class _Builder:
         self.parts: list[Part] = []
         self.vehicles: list[dict] = []  # one record per vehicle part (see _add_vehicle)
 
-    def _part(self, name, cls, vertices, faces, uv, texture):
+    def _part(self, name, cls, vertices, faces, uv, texture, fine):
         self.parts.append(Part(name, self.cfg.class_id(cls), len(self.parts) + 1,
-                               vertices, faces, uv, texture))
+                               vertices, faces, uv, texture, np.asarray(fine, np.uint8)))
 
-    def add_object(self, name: str, cls: str, pieces: list[shapes.Piece]) -> None:
-        tris, swatch, normals = [], [], []
+    def add_object(self, name: str, cls: str, pieces: list[shapes.Piece], fine: str | None = None) -> None:
+        """One part from ``pieces``; face fine ids from ``fine`` (a fine class name for
+        every face) or, when None, from each piece's kind (:data:`KIND_FINE`)."""
+        tris, swatch, normals, fines = [], [], [], []
         for mesh, kind, var in pieces:
             tris.append(mesh.triangles)
             normals.append(mesh.face_normals)
             swatch.append(np.full(len(mesh.faces), self.atlas.swatch(kind, var)))
+            fines.append(np.full(len(mesh.faces), fine_class_id(fine or KIND_FINE[kind]), np.uint8))
         tri = np.concatenate(tris)
         uv = self.atlas.face_uv(tri, np.concatenate(normals), np.concatenate(swatch))
         self._part(name, cls, tri.reshape(-1, 3), np.arange(3 * len(tri), dtype=np.int32).reshape(-1, 3),
-                   uv.reshape(-1, 2), "atlas")
+                   uv.reshape(-1, 2), "atlas", np.concatenate(fines))
 
-    def add_ground(self, name: str, cls: str, mesh) -> None:
+    def add_ground(self, name: str, cls: str, mesh, fine: str, side: str | None = None) -> None:
+        """One ground-textured part; its faces are of fine class ``fine``, except, when
+        ``side`` is given, the faces not facing up (a slab's rim and underside)."""
         tri = mesh.triangles
         v = tri.reshape(-1, 3)
+        ids = np.full(len(tri), fine_class_id(fine), np.uint8)
+        if side is not None:
+            ids[mesh.face_normals[:, 2] < 0.5] = fine_class_id(side)
         self._part(name, cls, v, np.arange(len(v), dtype=np.int32).reshape(-1, 3),
-                   self.ground.uv(v[:, :2]), "ground")
+                   self.ground.uv(v[:, :2]), "ground", ids)
 
 
 @register("neighborhood")
@@ -86,7 +99,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
 
     # bare ground over the whole map, fields beyond it (below, so the map wins)
     ground.fill_rect(x_lo, y_lo, x_hi, y_hi, BARE, rng, noise=0.25)
-    b.add_ground("ground", "background", shapes.quad(x_lo, y_lo, x_hi, y_hi, 0.0))
+    b.add_ground("ground", "background", shapes.quad(x_lo, y_lo, x_hi, y_hi, 0.0), "bare_ground")
     far = 3000.0
     field = shapes.quad(-far, -far, far, far, -0.05)
     b.add_object("fields", "background", [(field, "field", 0)])
@@ -105,7 +118,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     segments = [sg for sg in segments if sg[2] > sg[0] and sg[3] > sg[1]]
     for k, (x0, y0, x1, y1, axis) in enumerate(segments):
         ground.fill_rect(x0, y0, x1, y1, ASPHALT, rng, noise=0.12)
-        b.add_ground(f"road_{k}", "road", shapes.quad(x0, y0, x1, y1, z_road))
+        b.add_ground(f"road_{k}", "road", shapes.quad(x0, y0, x1, y1, z_road), "road")
     for x0, y0, x1, y1, axis in segments:  # dashed centre lines, stopping short of crossings
         a0, a1 = (x0, x1) if axis == 0 else (y0, y1)
         c = (y0 + y1) / 2 if axis == 0 else (x0 + x1) / 2
@@ -169,7 +182,8 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 _edge_zone(b, name, nb, rng, bx0, by0, bx1, by1)
                 continue
             ground.fill_rect(bx0, by0, bx1, by1, SIDEWALK, rng, noise=0.06)
-            b.add_ground(f"{name}_sidewalk", "road", shapes.slab(bx0, by0, bx1, by1, 0.0, kerb))
+            b.add_ground(f"{name}_sidewalk", "road", shapes.slab(bx0, by0, bx1, by1, 0.0, kerb), "sidewalk",
+                         side="kerb")
             ix0, iy0, ix1, iy1 = bx0 + sw, by0 + sw, bx1 - sw, by1 - sw
             u = rng.uniform()
             if u < nb.park_fraction:
@@ -260,7 +274,7 @@ def _vehicle_pieces(nb, rng) -> tuple[list, str]:
 def _add_vehicle(b: _Builder, name, pieces, kind, x, y, heading, z, sim=None) -> None:
     """Add a vehicle part at (x, y, z, heading); ``sim`` = (lane, arc) if it drives."""
     size, centre = _local_box(pieces)
-    b.add_object(name, "vehicle", shapes.place(pieces, x, y, heading, z))
+    b.add_object(name, "vehicle", shapes.place(pieces, x, y, heading, z), fine=kind)
     b.vehicles.append({"part": len(b.parts) - 1, "kind": kind, "size": size, "centre": centre,
                        "origin": (float(x), float(y), float(z), float(heading)), "sim": sim})
 
@@ -282,7 +296,7 @@ def _tree(b: _Builder, name, rng, x, y, z, scale=1.0) -> None:
 
 def _lawn(b: _Builder, name, rng, x0, y0, x1, y1, z) -> None:
     b.ground.fill_rect(x0, y0, x1, y1, GRASS[int(rng.integers(len(GRASS)))], rng, noise=0.18)
-    b.add_ground(name, "vegetation", shapes.quad(x0, y0, x1, y1, z))
+    b.add_ground(name, "vegetation", shapes.quad(x0, y0, x1, y1, z), "lawn")
 
 
 def _edge_zone(b: _Builder, name, nb, rng, x0, y0, x1, y1) -> None:
@@ -325,7 +339,7 @@ def _park(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
 
 def _commercial(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
     b.ground.fill_rect(x0, y0, x1, y1, PARKING, rng, noise=0.1)
-    b.add_ground(f"{name}_parking", "background", shapes.quad(x0, y0, x1, y1, kerb + LAWN_DZ))
+    b.add_ground(f"{name}_parking", "background", shapes.quad(x0, y0, x1, y1, kerb + LAWN_DZ), "parking")
     w, h = x1 - x0, y1 - y0
     n = 1 if min(w, h) < 50 else 2
     along_x = w >= h
@@ -404,7 +418,8 @@ def _residential(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
                 p, q = world(da, 0), world(da + 3.0, dlen)
                 rx0, ry0, rx1, ry1 = min(p[0], q[0]), min(p[1], q[1]), max(p[0], q[0]), max(p[1], q[1])
                 b.ground.fill_rect(rx0, ry0, rx1, ry1, DRIVEWAY, rng, noise=0.08)
-                b.add_ground(f"{lname}_driveway", "background", shapes.quad(rx0, ry0, rx1, ry1, kerb + DRIVE_DZ))
+                b.add_ground(f"{lname}_driveway", "background", shapes.quad(rx0, ry0, rx1, ry1, kerb + DRIVE_DZ),
+                             "driveway")
                 if rng.uniform() < nb.parked_car_probability:
                     c = world(da + 1.5, 3.2)
                     hd_car = np.arctan2(bd[1], bd[0]) + (np.pi if rng.uniform() < 0.5 else 0)
