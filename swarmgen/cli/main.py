@@ -25,7 +25,7 @@ from ..config import (
     TrajectoryConfig,
     load_yaml,
 )
-from ..config.render import BACKENDS, GL_PLATFORMS, SHADOW_MODES
+from ..config.render import BACKENDS, BASE_MODALITIES, GL_PLATFORMS, SHADOW_MODES, TRUTH_MODALITIES
 from .args import RENDER_MODULES, Parser, positive_int, require, seed_int
 
 # modules that add more subcommands: ``add_commands(subparsers)``; each imports its
@@ -147,6 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=RenderConfig.msaa,
                    help="multisample anti-aliasing of RGB (samples per pixel; 0 = off, fastest). Depth and "
                    "ids are always single-sample")
+    r.add_argument("--modalities", metavar="LIST",
+                   help="what to store besides rgb, depth, segmentation and instance (always stored): a comma "
+                   "list of " + ", ".join(TRUTH_MODALITIES) + ", or all (default: none of them; see docs/format.md)")
     r.add_argument("--condition", metavar="NAME",
                    help="time of day, sky and atmosphere from the scene's condition table (default: the scene "
                    "spec's, clear_noon); built in: " + ", ".join(c.name for c in DEFAULT_CONDITIONS)
@@ -235,8 +238,17 @@ def render_config(args) -> DatasetConfig:
     traj = dataclasses.replace(traj, **over)
     render = RenderConfig(backend=args.backend, gl=args.gl, shadows=args.shadows,
                           frames_per_shard=args.frames_per_shard, compression=args.compression,
-                          msaa=args.msaa)
+                          msaa=args.msaa, modalities=_modalities(args.modalities))
     return DatasetConfig(seed=args.seed, scene=scene, trajectory=traj, render=render)
+
+
+def _modalities(text: str | None) -> tuple[str, ...]:
+    if text is None:
+        return BASE_MODALITIES
+    names = tuple(m.strip() for m in text.split(",") if m.strip())
+    if not names:
+        raise SwarmgenError("--modalities: give a comma list, e.g. normals,flow, or all")
+    return names  # RenderConfig checks the names (one line listing the valid ones)
 
 
 def cmd_render(args) -> int:

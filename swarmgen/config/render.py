@@ -9,12 +9,19 @@ from .base import require
 BACKENDS = ("mujoco", "pyrender")
 GL_PLATFORMS = ("auto", "egl", "osmesa")
 SHADOW_MODES = ("baked", "map", "off")
+BASE_MODALITIES = ("rgb", "depth", "segmentation", "instance")  # always rendered and stored
+# optional truths (swarmgen.pipeline.truths registers one function per name)
+TRUTH_MODALITIES = ("normals", "flow", "covisibility")
 
 
 @dataclass(frozen=True)
 class RenderConfig:
     """How views are produced and stored.  Nothing here changes the geometry; only
-    ``backend`` and ``shadows`` change RGB pixels (recorded in every shard)."""
+    ``backend`` and ``shadows`` change RGB pixels (recorded in every shard).
+
+    ``modalities``: what each shard stores; rgb, depth, segmentation and instance are
+    always rendered, the optional truths (:data:`TRUTH_MODALITIES`: normals, flow,
+    covisibility; ``all`` = every one) are computed beside them (docs/format.md)."""
 
     backend: str = "mujoco"
     gl: str = "auto"
@@ -22,8 +29,17 @@ class RenderConfig:
     frames_per_shard: int = 50
     compression: str = "blosc"
     msaa: int = 0
+    modalities: tuple[str, ...] = BASE_MODALITIES
 
     def __post_init__(self):
+        mods = tuple(self.modalities)
+        if "all" in mods:
+            mods = BASE_MODALITIES + TRUTH_MODALITIES
+        valid = BASE_MODALITIES + TRUTH_MODALITIES
+        bad = [m for m in mods if m not in valid]
+        require(not bad, f"modalities: unknown {bad[0] if bad else ''!r}; valid: {', '.join(valid)} or all")
+        # canonical order, base modalities always included: equal choices give equal configs
+        object.__setattr__(self, "modalities", tuple(m for m in valid if m in mods or m in BASE_MODALITIES))
         require(self.backend in BACKENDS, f"backend: unknown {self.backend!r}; valid: {', '.join(BACKENDS)}")
         require(self.gl in GL_PLATFORMS, f"gl: unknown {self.gl!r}; valid: {', '.join(GL_PLATFORMS)}")
         require(self.shadows in SHADOW_MODES, f"shadows: unknown {self.shadows!r}; valid: {', '.join(SHADOW_MODES)}")

@@ -23,6 +23,7 @@ import numpy as np
 
 from .. import FORMAT_VERSION, __version__
 from ..config import DatasetConfig, rng_for, to_dict, to_json
+from ..config.render import BASE_MODALITIES, TRUTH_MODALITIES
 from .pool import run_tasks
 from .progress import progress_bar
 from ..store import (
@@ -141,12 +142,34 @@ def render_shard_data(cfg: DatasetConfig, index: int, progress=None) -> ShardDat
             rgb[f, d], depth[f, d], seg[f, d], inst[f, d] = v.rgb, v.depth, v.segmentation, v.instance
         if progress is not None:
             progress(N)
+    vehicles = vehicle_table(_scene(cfg), plan.times)
+    extras = None
+    truths = [m for m in cfg.render.modalities if m in TRUTH_MODALITIES]
+    if truths:
+        from .truths import TruthContext, compute_truths
+
+        ctx = TruthContext(cfg, _scene(cfg), start, stop, plan.times, plan.world_from_camera, plan.K,
+                           depth, seg, inst, vehicles, render_frame=lambda g: render_frame(cfg, g))
+        extras = compute_truths(truths, ctx)
     return ShardData(rgb=rgb, depth=depth, segmentation=seg, instance=inst,
                      position=plan.positions, quaternion=plan.quaternions,
                      world_from_camera=plan.world_from_camera, time=plan.times,
                      frame_index=plan.frame_index.astype(np.int64), intrinsics=plan.K,
-                     attrs=shard_attrs(cfg, index, start, stop),
-                     vehicles=vehicle_table(_scene(cfg), plan.times))
+                     attrs=shard_attrs(cfg, index, start, stop), vehicles=vehicles, extras=extras)
+
+
+def render_frame(cfg: DatasetConfig, g: int):
+    """(world_from_camera (N, 4, 4), time s, depth (N, H, W), instance (N, H, W)) of the
+    dataset's global frame ``g``, rendered here: what a truth needs of a frame outside
+    its shard (flow at the shard's edges), computed rather than borrowed so shards stay
+    pure tasks (the same pixels the neighbouring shard stores)."""
+    from ..flight import plan_flight
+
+    plan = plan_flight(cfg.trajectory, rng_for(cfg.seed, "flight"), frames=slice(g, g + 1))
+    renderer = _renderer(cfg)
+    views = [renderer.render(T, time=float(plan.times[0])) for T in plan.world_from_camera[0]]
+    return (plan.world_from_camera[0], float(plan.times[0]), np.stack([v.depth for v in views]),
+            np.stack([v.instance for v in views]))
 
 
 def vehicle_table(scene, times: np.ndarray) -> dict | None:
@@ -253,10 +276,14 @@ def identity(cfg: DatasetConfig) -> dict:
     """The part of the config that decides the arrays (what a rerun must match).
 
     The GL platform is left out: EGL and OSMesa give bit-identical output, so a
-    dataset may be resumed on another machine with the other platform.
+    dataset may be resumed on another machine with the other platform.  The default
+    modalities are left out too, so a default dataset keeps the identity (and config
+    hash) it had before optional truths existed.
     """
     d = to_dict(cfg)
     d["render"].pop("gl")
+    if tuple(d["render"]["modalities"]) == BASE_MODALITIES:
+        d["render"].pop("modalities")  # the default: the identity of datasets made before truths existed
     return d
 
 
@@ -265,7 +292,11 @@ def check_memory(cfg: DatasetConfig, workers: int) -> None:
     from ..config import SwarmgenError
 
     t = cfg.trajectory
-    per_view = t.camera.width * t.camera.height * 10  # rgb 3 + depth 4 + seg 1 + instance 2 bytes
+    from .truths import TRUTHS
+
+    per_pixel = 10 + sum(TRUTHS[m].cost_bytes + 4 * (m == "normals")  # + the cached face index
+                         for m in cfg.render.modalities if m in TRUTHS)
+    per_view = t.camera.width * t.camera.height * per_pixel  # rgb 3 + depth 4 + seg 1 + instance 2 bytes + truths
     need = 2.2 * per_view * t.drones * min(cfg.render.frames_per_shard, t.frames) * max(1, workers)
     have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
     if need > 0.8 * have:

@@ -43,6 +43,33 @@ def bits_dtype(n_drones: int):
     return None
 
 
+def depth_brackets(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Min / max valid depth over the 2 x 2 pixel centres whose top-left is (r, c).
+
+    depth : (N, H, W) metres, 0 = nothing hit (the last row / column is clamped).
+    Returns (lo, hi), each (N * H * W,) float32 flattened over (n, r, c); +inf / -inf
+    where none of the four is valid, so no depth lies inside.
+    """
+    d = np.asarray(depth, np.float32)
+    dn = np.concatenate([d, d[:, -1:]], 1)
+    dn = np.concatenate([dn, dn[:, :, -1:]], 2)
+    quad = np.stack([dn[:, :-1, :-1], dn[:, :-1, 1:], dn[:, 1:, :-1], dn[:, 1:, 1:]])
+    lo = np.where(quad > 0, quad, np.inf).min(0).reshape(-1)
+    hi = np.where(quad > 0, quad, -np.inf).max(0).reshape(-1)
+    return lo, hi
+
+
+def unoccluded(z, u, v, lo, hi, W: int, H: int, view=0, tolerance: float = COVIS_TOLERANCE) -> np.ndarray:
+    """Condition 3 of the module doc: depth ``z`` at image point ``(u, v)`` of ``view``
+    lies within the depths there (``lo``/``hi`` from :func:`depth_brackets`, widened by
+    ``tolerance``).  ``z``, ``u``, ``v`` broadcast together; ``view`` is the index of the
+    view (scalar or broadcastable) in the maps."""
+    c0 = np.clip(np.floor(u), 0, W - 1).astype(np.int64)
+    r0 = np.clip(np.floor(v), 0, H - 1).astype(np.int64)
+    idx = np.asarray(view) * (H * W) + r0 * W + c0
+    return (z >= lo[idx] * (1 - tolerance)) & (z <= hi[idx] * (1 + tolerance))
+
+
 def covisibility(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray,
                  tolerance: float = COVIS_TOLERANCE, with_bits: bool = True):
     """Co-visibility of one frame of the swarm.
@@ -65,14 +92,7 @@ def covisibility(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray
     vv, uu = np.mgrid[0:H, 0:W]
     rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1).reshape(-1, 3)
     flat = depth.reshape(N, -1)
-    # min / max valid depth over the 2 x 2 pixel centres whose top-left is (r, c)
-    # (clamped at the last row / column), once per drone: one gather per point below
-    d = np.asarray(depth, np.float32)
-    dn = np.concatenate([d, d[:, -1:]], 1)
-    dn = np.concatenate([dn, dn[:, :, -1:]], 2)
-    quad = np.stack([dn[:, :-1, :-1], dn[:, :-1, 1:], dn[:, 1:, :-1], dn[:, 1:, 1:]])
-    lo_map = np.where(quad > 0, quad, np.inf).min(0).reshape(-1)          # (N*H*W,) inf: none valid
-    hi_map = np.where(quad > 0, quad, -np.inf).max(0).reshape(-1)
+    lo_map, hi_map = depth_brackets(depth)                                  # (N*H*W,) each
     fx, fy, cx, cy = (np.float32(K[0, 0]), np.float32(K[1, 1]), np.float32(K[0, 2]), np.float32(K[1, 2]))
     others = np.arange(N)
     for i in range(N):
@@ -91,10 +111,7 @@ def covisibility(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray
         inside = front & (u >= -0.5) & (u < W - 0.5) & (v >= -0.5) & (v < H - 0.5)
         # the 2 x 2 pixel centres around (u, v): on a smooth surface the depth at
         # (u, v) lies between theirs, whatever the slope and the resolution
-        c0 = np.clip(np.floor(u), 0, W - 1).astype(np.int64)
-        r0 = np.clip(np.floor(v), 0, H - 1).astype(np.int64)
-        idx = (js * (H * W))[:, None] + r0 * W + c0
-        seen = inside & (z >= lo_map[idx] * (1 - tolerance)) & (z <= hi_map[idx] * (1 + tolerance))
+        seen = inside & unoccluded(z, u, v, lo_map, hi_map, W, H, js[:, None], tolerance)
         overlap[i, js] = seen.mean(axis=1)
         if bits is not None:
             word = np.bitwise_or.reduce(seen.astype(np.uint64) << js.astype(np.uint64)[:, None], axis=0)

@@ -1,0 +1,194 @@
+"""Which face of the scene each pixel hit, and its surface normal (pure NumPy).
+
+The renderers report per pixel the part hit (``instance`` = part index + 1) and its
+planar depth, not the triangle.  The triangle is recovered from the geometry: the
+pixel's 3-D point ``X = T (d K^-1 [u, v, 1])`` (world, metres) lies on the plane of the
+face that was rasterised there, so among the planes of its part the face hit is the
+one ``X`` is nearest to (``|n . X - c|``, in metres).  A part's coplanar faces that
+share a normal and a fine class form one plane group (they give the same normal
+whichever of them was hit); the group's first face stands for it.
+
+Rasterised depth puts ``X`` on the true plane up to float error (~1e-6 of the depth),
+so the choice is exact except within that distance of an edge between two faces,
+where either is the visible surface at the pixel's centre to within a rounding
+error.  Where a part has coplanar faces with different fine classes (or a far-off
+face whose plane happens to pass within ``tie`` of ``X``), the candidates within
+``tie`` are told apart by which triangle contains ``X``.
+
+Normals are the faces' geometric normals (from the winding: counter-clockwise seen
+from outside), turned to face the camera (``n . (X - C) < 0``) so a two-sided
+surface seen from behind still reports the side that was seen; camera frame, OpenCV
+axes (x right, y down, z forward), unit length; the zero vector where nothing was hit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TIE = 1e-3  # metres: plane distances closer than this are resolved by a containment test
+
+
+class PlaneTable:
+    """The plane groups of every part of a scene, padded to a rectangle.
+
+    normal : (n_parts, P, 3) float64 unit normals, world (posed at t = 0)
+    offset : (n_parts, P) float64 plane offsets c (n . X = c), metres; +inf pads
+    face   : (n_parts, P) int64 representative face of each group (-1 pads)
+    count  : (n_parts,) int number of groups of each part
+    fine   : (n_parts,) or None per-face fine-class arrays are not needed here: the
+             groups are split by ``Part.fine`` when a part has one
+    """
+
+    def __init__(self, scene):
+        groups = [_plane_groups(p) for p in scene.parts]
+        self.group_of_face = [g[3] for g in groups]
+        self.split = np.array([g[4] for g in groups])
+        P = max(len(g[0]) for g in groups)
+        n = len(groups)
+        self.normal = np.zeros((n, P, 3))
+        self.offset = np.full((n, P), np.inf)
+        self.face = np.full((n, P), -1, np.int64)
+        self.count = np.array([len(g[0]) for g in groups])
+        for i, (nrm, off, face, _, _) in enumerate(groups):
+            k = len(nrm)
+            self.normal[i, :k], self.offset[i, :k], self.face[i, :k] = nrm, off, face
+        self._scene = scene
+        self._moving = np.asarray(scene.moving_parts, np.int64)
+
+    def at(self, time: float) -> tuple[np.ndarray, np.ndarray]:
+        """(normal, offset) with the moving vehicles' planes posed at ``time`` s."""
+        if len(self._moving) == 0:
+            return self.normal, self.offset
+        D = self._scene.traffic.deltas([time])[0]  # (M, 4, 4) world motion since t = 0
+        normal, offset = self.normal.copy(), self.offset.copy()
+        R, t = D[:, :3, :3], D[:, :3, 3]
+        n = np.einsum("mij,mpj->mpi", R, self.normal[self._moving])
+        normal[self._moving] = n
+        offset[self._moving] = self.offset[self._moving] + np.einsum("mpi,mi->mp", n, t)
+        return normal, offset
+
+
+def _plane_groups(part):
+    """Unique (normal, offset[, fine]) of a part's non-degenerate faces: (normals (G, 3),
+    offsets (G,), a face of each (G,), the group of every face (T,), -1 degenerate, and
+    whether two groups share a plane (coplanar faces of different fine classes))."""
+    tri = part.vertices[part.faces]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(n, axis=1)
+    ok = length > 1e-12
+    n = n / np.where(ok, length, 1.0)[:, None]
+    c = np.einsum("ij,ij->i", n, tri[:, 0])
+    key = np.c_[np.round(n, 6), np.round(c, 4)]
+    fine = getattr(part, "fine", None)
+    if fine is not None:
+        key = np.c_[key, np.asarray(fine, np.float64)]
+    faces = np.flatnonzero(ok)
+    group = np.full(len(tri), -1, np.int64)
+    if len(faces) == 0:  # a part of only degenerate faces: one dummy plane (never nearest)
+        return np.zeros((1, 3)), np.full(1, np.inf), np.zeros(1, np.int64), group, False
+    _, first, inverse = np.unique(key[faces], axis=0, return_index=True, return_inverse=True)
+    rank = np.argsort(np.argsort(first))  # groups in order of their first face
+    group[faces] = rank[inverse.ravel()]
+    first = faces[np.sort(first)]
+    split = fine is not None and len(np.unique(key[first][:, :4], axis=0)) < len(first)
+    return n[first], c[first], first, group, bool(split)
+
+
+def surface_points(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(N, H, W, 3) float64 world points of every pixel (meaningless where depth == 0).
+
+    depth : (N, H, W) planar depth, metres; world_from_camera : (N, 4, 4); K : (3, 3)
+    """
+    N, H, W = depth.shape
+    vv, uu = np.mgrid[0:H, 0:W]
+    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1)
+    Xc = (rays[None] * np.asarray(depth, np.float64)[..., None]).reshape(N, H * W, 3)
+    T = np.asarray(world_from_camera, np.float64)
+    return (np.matmul(Xc, T[:, :3, :3].transpose(0, 2, 1)) + T[:, None, :3, 3]).reshape(N, H, W, 3)
+
+
+def hit_faces(scene, time: float, depth: np.ndarray, instance: np.ndarray, world_from_camera: np.ndarray,
+              K: np.ndarray, planes: PlaneTable | None = None, tie: float = TIE):
+    """The face hit by every pixel of N views of one frame.
+
+    scene : the Scene rendered; time : the frame's time, s (poses moving vehicles)
+    depth : (N, H, W) float32 metres, 0 = nothing hit; instance : (N, H, W) uint16
+    world_from_camera : (N, 4, 4) float64; K : (3, 3) float64
+    planes : the scene's :class:`PlaneTable` (built here if None; cache it per scene)
+    Returns (face (N, H, W) int64 index into the part's faces, -1 where nothing was
+    hit; normal (N, H, W, 3) float64 unit world normal of that face facing the camera,
+    0 where nothing was hit).
+    """
+    planes = PlaneTable(scene) if planes is None else planes
+    normal_tab, offset_tab = planes.at(time)
+    depth = np.asarray(depth)
+    N, H, W = depth.shape
+    face = np.full((N, H, W), -1, np.int64)
+    normal = np.zeros((N, H, W, 3))
+    hit = (depth > 0) & (instance > 0)
+    if not hit.any():
+        return face, normal
+    X = surface_points(depth, world_from_camera, K)[hit]           # (M, 3)
+    part = instance[hit].astype(np.int64) - 1
+    cam = np.broadcast_to(np.asarray(world_from_camera)[:, None, None, :3, 3], (N, H, W, 3))[hit]
+    best = np.zeros(len(part), np.int64)
+    # pixels grouped by part; parts of one plane need no search
+    order = np.argsort(part, kind="stable")
+    parts, first, size = np.unique(part[order], return_index=True, return_counts=True)
+    for p, a, m in zip(parts, first, size):
+        k = planes.count[p]
+        if k == 1:
+            continue
+        sel = order[a:a + m]
+        dist = np.abs(X[sel] @ normal_tab[p, :k].T - offset_tab[p, :k])   # (m, k) metres
+        b = np.argmin(dist, axis=1)
+        if planes.split[p]:  # coplanar groups of different fine classes: which face holds X
+            d0 = dist[np.arange(m), b]
+            tied = np.flatnonzero((np.sort(dist, axis=1)[:, 1] - d0) < tie)
+            if len(tied):
+                b[tied] = _containing(scene, time, planes, p, X[sel[tied]], dist[tied], tie)
+        best[sel] = b
+    face[hit] = planes.face[part, best]
+    n = normal_tab[part, best]
+    flip = ((X - cam) * n).sum(1) > 0
+    n[flip] *= -1
+    normal[hit] = n
+    return face, normal
+
+
+def _containing(scene, time, planes, p, X, dist, tie) -> np.ndarray:
+    """For points of part ``p`` whose nearest plane groups tie, the group one of whose
+    faces contains the point (the nearest group when none does)."""
+    out = np.argmin(dist, axis=1)
+    part = scene.parts[p]
+    tri = scene.part_vertices(time)[p][part.faces]                   # (T, 3, 3)
+    group = planes.group_of_face[p]                                  # (T,) group of each face
+    for k in range(len(X)):
+        cand = np.flatnonzero(dist[k] < dist[k].min() + tie)
+        for g in cand[np.argsort(dist[k, cand])]:
+            if any(_inside(tri[f], X[k]) for f in np.flatnonzero(group == g)):
+                out[k] = g
+                break
+    return out
+
+
+def _inside(t: np.ndarray, x: np.ndarray, eps: float = 1e-6) -> bool:
+    """Is ``x`` (on the triangle's plane) inside triangle ``t`` (3, 3)?  Barycentric test."""
+    e1, e2, w = t[1] - t[0], t[2] - t[0], x - t[0]
+    d11, d12, d22 = e1 @ e1, e1 @ e2, e2 @ e2
+    det = d11 * d22 - d12 * d12
+    if det <= 0:
+        return False
+    b1 = (d22 * (w @ e1) - d12 * (w @ e2)) / det
+    b2 = (d11 * (w @ e2) - d12 * (w @ e1)) / det
+    return b1 >= -eps and b2 >= -eps and b1 + b2 <= 1 + eps
+
+
+def surface_normals(scene, time: float, depth: np.ndarray, instance: np.ndarray,
+                    world_from_camera: np.ndarray, K: np.ndarray, planes: PlaneTable | None = None) -> np.ndarray:
+    """(N, H, W, 3) float32 unit normals in each camera's frame (OpenCV axes) of the
+    faces hit (see the module doc), 0 where nothing was hit.  Arguments as :func:`hit_faces`."""
+    _, n = hit_faces(scene, time, depth, instance, world_from_camera, K, planes)
+    R = np.asarray(world_from_camera, np.float64)[:, :3, :3]
+    N, H, W, _ = n.shape
+    return np.matmul(n.reshape(N, H * W, 3), R).reshape(N, H, W, 3).astype(np.float32)  # R^T n per view
