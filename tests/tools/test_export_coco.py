@@ -216,3 +216,15 @@ def test_cli_bad_format_lists_the_valid_ones(dataset, tmp_path, capsys):
     assert rc == 2 and len(err.strip().splitlines()) == 1
     assert all(f"'{f}'" in err for f in ("airsim", "png", "coco", "opencood")) and "--format" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_fine_table_categories_take_the_coarse_name_as_supercategory():
+    from swarmgen.config.scene import DEFAULT_CLASSES, FINE_CLASSES
+    from swarmgen.tools.export.coco import categories
+
+    coarse = [{"id": c.id, "name": c.name, "color": list(c.color)} for c in DEFAULT_CLASSES]
+    ids = {c.name: c.id for c in DEFAULT_CLASSES}
+    fine = [{"id": c.id, "name": c.name, "color": list(c.color), "coarse": ids[c.coarse]} for c in FINE_CLASSES]
+    cats = categories(fine, coarse)
+    assert [(c["id"], c["name"], c["supercategory"]) for c in cats] == [(c.id, c.name, c.coarse) for c in FINE_CLASSES]
+    assert {c["name"] for c in cats if c["isthing"]} == {c.name for c in FINE_CLASSES if c.coarse in THINGS}

@@ -21,9 +21,9 @@ instance id; vehicles also carry ``box3d`` from the vehicle table (world frame: 
 m, ``size`` = length, width, height m, ``heading`` rad CCW from east, ``velocity`` m/s).
 
 ``categories`` is the dataset's class table: ``id`` = class id (the ids of
-``segmentation``), ``name``, ``supercategory`` = the coarse class's name (a class without a
-``coarse`` entry is its own coarse class, as the 5 classes of today's datasets are),
-``isthing`` (1 = annotated here), ``color``.
+``segmentation``), ``name``, ``supercategory`` = the coarse class's name (the 5 coarse
+classes of today's shards are their own coarse classes; :func:`categories` also takes a fine
+table with a ``coarse`` column), ``isthing`` (1 = annotated here), ``color``.
 """
 
 from __future__ import annotations
@@ -65,12 +65,15 @@ def image_id(frame: int, drone: int, n_drones: int) -> int:
     return int(frame) * n_drones + drone + 1
 
 
-def categories(classes: list[dict]) -> list[dict]:
-    """COCO categories of a class table (list of ``{"id", "name", "color"[, "coarse"]}``)."""
-    by_id = {int(c["id"]): c for c in classes}
+def categories(classes: list[dict], coarse_classes: list[dict] | None = None) -> list[dict]:
+    """COCO categories of a class table (list of ``{"id", "name", "color"[, "coarse"]}``).
+    ``supercategory`` is the name of entry ``coarse`` of ``coarse_classes`` (a fine table such
+    as ``Scene.fine_table()`` over the coarse ``classes`` attribute), or the class's own name
+    (the coarse table itself, ``coarse_classes=None``)."""
+    by_id = {int(c["id"]): c for c in (coarse_classes or classes)}
     out = []
     for c in classes:
-        coarse = by_id.get(int(c.get("coarse", c["id"])), c)["name"]
+        coarse = by_id[int(c["coarse"])]["name"] if coarse_classes else c["name"]
         out.append({"id": int(c["id"]), "name": c["name"], "supercategory": coarse,
                     "isthing": int(coarse in THING_CLASSES), "color": list(c.get("color", []))})
     return out
