@@ -9,8 +9,9 @@ Importing this subpackage imports torch (``import swarmgen`` alone does not).
 from . import transforms
 from .batching import SwarmLoader, collate
 from .comm import CommModel
-from .dataset import SwarmDataset, attention_mask, default_transform, normalize
-from .graph import EDGE_DIM, dense_mask, edge_features, knn_graph, radius_graph, relative_poses
+from .dataset import SwarmDataset, attention_mask, default_transform, normalize, overlap_matrices
+from .graph import (EDGE_DIM, dense_mask, edge_features, knn_graph, overlap_graph, overlap_weights, radius_graph,
+                    relative_poses)
 from .policy import SCENARIOS, EvalPolicy, TrainPolicy
 from .sample import SwarmData
 from .splits import block_splits
@@ -18,4 +19,5 @@ from .transforms import IMAGENET_MEAN, IMAGENET_STD
 
 __all__ = ["CommModel", "EDGE_DIM", "IMAGENET_MEAN", "IMAGENET_STD", "SCENARIOS", "EvalPolicy", "SwarmData", "SwarmDataset",
            "SwarmLoader", "TrainPolicy", "attention_mask", "block_splits", "collate", "default_transform",
-           "dense_mask", "edge_features", "knn_graph", "normalize", "radius_graph", "relative_poses", "transforms"]
+           "dense_mask", "edge_features", "knn_graph", "normalize", "overlap_graph", "overlap_matrices",
+           "overlap_weights", "radius_graph", "relative_poses", "transforms"]

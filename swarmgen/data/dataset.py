@@ -58,9 +58,15 @@ from .splits import SPLITS, block_splits
 from . import transforms as T
 from .transforms import IMAGENET_MEAN, IMAGENET_STD, ReadRequest
 
-MODALITIES = ("rgb", "depth", "segmentation", "instance")
+MODALITIES = ("rgb", "depth", "segmentation", "instance", "normals", "flow", "covisibility", "overlap")
+# the optional truths (swarmgen render --modalities): loader modality -> (shard arrays, render modality)
+TRUTHS = {"normals": (("normals",), "normals"),
+          "flow": (("flow_forward", "flow_backward", "flow_valid"), "flow"),
+          "covisibility": (("covisibility",), "covisibility"),
+          "overlap": (("overlap",), "covisibility")}
+COVIS_MAX_DRONES = 64  # larger swarms store only the overlap (bits do not fit an integer)
 VARIANTS = ("auto", "stored", "on_the_fly")
-GRAPHS = ("radius", "knn", "complete")
+GRAPHS = ("radius", "knn", "complete", "overlap")
 # the keywords that build the default transform chain (default_transform)
 CONVENIENCE = ("size", "depth_cap", "graph", "threshold", "k", "self_loops", "corruption", "dtype", "mean", "std",
                "pose_scale", "comm")
@@ -79,6 +85,15 @@ def attention_mask(batch) -> torch.Tensor:
 
     adj = to_dense_adj(batch.edge_index, batch.batch)  # adj[b, src, dst]
     return adj.transpose(1, 2).bool()
+
+
+def overlap_matrices(data) -> torch.Tensor:
+    """(B, N, N) float32 per-frame overlap of a batch (B = 1 for one frame):
+    ``[b, i, j]`` = fraction of drone i's valid pixels that drone j sees, from the
+    ``overlap`` key's (B*N, N) node rows; ``[b] * attention_mask(batch)[b]`` weighs
+    attention by it."""
+    ov = data.overlap
+    return ov.reshape(-1, ov.shape[1], ov.shape[1])
 
 
 def _matches(params: dict, where: dict) -> bool:
@@ -130,18 +145,25 @@ def expand_roots(roots, where: dict | None) -> tuple[list[Path], list[dict]]:
 
 
 
-def default_transform(size=None, depth_cap=None, graph="radius", threshold=25.0, k=4, self_loops=False,
+def default_transform(size=None, depth_cap=None, graph="radius", threshold=None, k=4, self_loops=False,
                       corruption=None, dtype="float", mean=IMAGENET_MEAN, std=IMAGENET_STD,
                       pose_scale=None, comm=None) -> T.Compose:
     """The chain that SwarmDataset's convenience keywords stand for:
-    ``[Corrupt] [DepthCap] [Resize] [Normalize, LongLabels] graph [CommModel] PoseFeatures``.
+    ``[Corrupt] [DepthCap] [Resize] [Normalize, LongLabels] graph [CommModel [OverlapWeight]] PoseFeatures``.
 
-    graph : "radius" (``threshold`` metres, inf = complete), "knn" (``k``) or "complete"
+    graph : "radius" (``threshold`` metres, default 25, inf = complete), "knn" (``k``),
+            "complete", or "overlap" (``threshold`` a fraction of a view in [0, 1], no
+            default: edges j -> i where j sees at least that share of i's view, with
+            ``edge_weight``; re-weighted after a ``comm`` model removes edges)
     dtype : "float" (normalised images, int64 labels) or "uint8" (stored bytes; normalise
             on the device with :func:`normalize`)
     """
     if graph not in GRAPHS:
         raise ConfigError(f"graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
+    if graph == "overlap" and threshold is None:
+        raise ConfigError("graph='overlap' needs threshold= (the fraction of a drone's view a neighbour must see, "
+                          "in [0, 1], e.g. 0.1)")
+    threshold = 25.0 if threshold is None else threshold
     if dtype not in ("float", "uint8"):
         raise ConfigError(f"dtype must be 'float' or 'uint8', got {dtype!r}")
     if corruption is not None and not isinstance(corruption, (TrainPolicy, EvalPolicy)):
@@ -152,15 +174,43 @@ def default_transform(size=None, depth_cap=None, graph="radius", threshold=25.0,
     if dtype == "float":
         steps += [T.Normalize(mean, std), T.LongLabels()]
     steps.append({"radius": lambda: T.RadiusGraph(threshold, self_loops), "knn": lambda: T.KNNGraph(k, self_loops),
-                  "complete": lambda: T.CompleteGraph(self_loops)}[graph]())
+                  "complete": lambda: T.CompleteGraph(self_loops),
+                  "overlap": lambda: T.OverlapGraph(threshold, self_loops)}[graph]())
     if comm is not None:
         from .comm import CommModel
 
         if not isinstance(comm, CommModel):
             raise ConfigError(f"comm must be a swarmgen.data.CommModel, got {type(comm).__name__}")
         steps.append(comm)
+        if graph == "overlap":  # the weights of the edges that survived the link
+            steps.append(T.OverlapWeight())
     steps.append(T.PoseFeatures(pose_scale))
     return T.Compose(steps)
+
+
+def _modality_of(array: str) -> str | None:
+    return next((t for t, (names, _) in TRUTHS.items() if array in names), None)
+
+
+def flight_bits_to_sample(raw: np.ndarray, drones: np.ndarray | None, out: np.ndarray) -> None:
+    """Stored covisibility words -> int64 words of the sample's drones.
+
+    raw    : (n, H, W) uint8/16/32/64, bit j = drone j of the flight sees the pixel
+    drones : (n,) the sample's flight indices, or None for the whole flight in order
+    out    : (n, H, W) int64; bit k = the sample's k-th drone (``drones[k]``) sees it.
+             Without a subset the word is the stored one (a uint64 word with bit 63 set
+             reads as a negative int64 with the same 64 bits: test bits with
+             ``(x >> k) & 1``, which is exact for k = 63 too)
+    """
+    if drones is None:
+        np.copyto(out, raw.view(np.int64) if raw.dtype == np.uint64 else raw, casting="unsafe")
+        return
+    word = raw.astype(np.uint64, copy=False)
+    acc = np.zeros(raw.shape, np.uint64)
+    one = np.uint64(1)
+    for k, j in enumerate(np.asarray(drones, np.uint64)):
+        acc |= ((word >> j) & one) << np.uint64(k)
+    np.copyto(out, acc.view(np.int64))
 
 
 def _flatten(transform) -> list:
@@ -181,7 +231,10 @@ class SwarmDataset(torch.utils.data.Dataset):
     fractions, block, gap, split_seed : the block split (swarmgen/data/splits.py)
     frames : explicit frame indices (instead of a split)
     stride : every k-th frame of the split
-    modalities : of "rgb", "depth", "segmentation", "instance" (default the first three)
+    modalities : of "rgb", "depth", "segmentation", "instance" (default the first three) and
+        the optional truths "normals", "flow", "covisibility", "overlap" (rendered with
+        ``swarmgen render --modalities``; keys in swarmgen/data/sample.py); those a
+        transform needs (``T.OverlapGraph``: "overlap") are added
     drones : a subset of the flight's drone indices (graphs among them only)
     variants : "auto" (stored ``swarmgen corrupt`` variant if present, else computed with
         the same function: equal pixels), "stored" (missing = error) or "on_the_fly"
@@ -190,7 +243,8 @@ class SwarmDataset(torch.utils.data.Dataset):
         chain of the convenience keywords below
 
     Convenience keywords (build :func:`default_transform`; not with ``transform``):
-    size, depth_cap, graph ("radius"), threshold (25.0), k (4), self_loops (False),
+    size, depth_cap, graph ("radius"; or "knn", "complete", "overlap"), threshold (25.0
+    metres; for "overlap" a required fraction), k (4), self_loops (False),
     corruption (a TrainPolicy / EvalPolicy), dtype ("float"), mean, std (ImageNet),
     pose_scale (None: edge translations in metres).
     """
@@ -246,8 +300,10 @@ class SwarmDataset(torch.utils.data.Dataset):
                 raise ShardError(f"{r / shard_name(missing[0])}: shard not rendered; finish the dataset by rerunning "
                                  f"`swarmgen render --out {r}` with the options that made it (recorded in "
                                  f"{r / 'manifest.json'})")
-        self.modalities = tuple(modalities)
+        needed = [m for m in getattr(self.transform, "requires", ()) if m not in modalities]
+        self.modalities = tuple(modalities) + tuple(needed)
         self.variants = variants
+        self.truths = self._check_truths()
         n_drones = self.manifests[0].n_drones
         self._subset = drones is not None
         self.drones = np.arange(n_drones) if drones is None else np.asarray(drones, np.int64)
@@ -264,6 +320,34 @@ class SwarmDataset(torch.utils.data.Dataset):
         self._readers: dict[tuple[str, str], ViewReader] = {}
         self._meta: dict[str, dict] = {}
         self._pid = None
+
+    def _check_truths(self) -> tuple[str, ...]:
+        """The optional truths every dataset holds (its first shard's arrays); asking for
+        one that some dataset lacks is an error naming the render option."""
+        held = set(TRUTHS)
+        for r, m in zip(self.roots, self.manifests):
+            path = r / m.shards[min(m.shards)]["file"]
+            try:
+                with h5py.File(path, "r") as f:
+                    arrays = {k for k in f.keys() if isinstance(f.get(k), h5py.Dataset)}
+            except OSError:
+                raise ShardError(f"{path}: missing or not a readable HDF5 file; delete it and rerun "
+                                 f"`swarmgen render --out {r}` with the options that made it") from None
+            have = {t for t, (names, _) in TRUTHS.items() if set(names) <= arrays}
+            for t in self.modalities:
+                if t in TRUTHS and t not in have:
+                    raise ConfigError(self._lacks(r, m, t))
+            held &= have
+        return tuple(t for t in TRUTHS if t in held)
+
+    @staticmethod
+    def _lacks(root, m, modality: str) -> str:
+        names, option = TRUTHS[modality]
+        if modality == "covisibility" and m.n_drones > COVIS_MAX_DRONES:
+            return (f"{root}: has {m.n_drones} drones, and covisibility bits are stored only up to "
+                    f"{COVIS_MAX_DRONES}; use modalities 'overlap' (stored for any swarm) instead")
+        return (f"{root}: rendered without {modality!r} (its shards hold no {names[0]!r}); render it with "
+                f"`swarmgen render --modalities {option}` (or 'all'), or drop {modality!r} from modalities=")
 
     def _frames(self, split, frames, stride, fractions, block, gap, split_seed, split_by) -> list[tuple[int, int]]:
         index = []
@@ -325,6 +409,7 @@ class SwarmDataset(torch.utils.data.Dataset):
                  f"drones: {drones}",
                  f"stored size: {', '.join(f'{h}x{w}' for h, w in sizes)}",
                  f"modalities: {', '.join(self.modalities)}",
+                 f"stored truths: {', '.join(self.truths) or 'none'} (of {', '.join(TRUTHS)})",
                  f"classes: {self.num_classes} ({', '.join(self.class_names)})",
                  f"variants: {self.variants}",
                  "transform: " + repr(self.transform).replace("\n", "\n  ")]
@@ -397,6 +482,8 @@ class SwarmDataset(torch.utils.data.Dataset):
         if not indices:
             raise ValueError("no indices: a batch needs at least one frame")
         requests = [self._request(i) for i in indices]
+        if "overlap" in self.modalities:
+            self._check_counts([len(r.drones) for r in requests])
         sizes = {self._stored_size(r.source) for r in requests}
         if self._batched and len(sizes) == 1:
             small, nodes = self._read(requests)
@@ -414,10 +501,16 @@ class SwarmDataset(torch.utils.data.Dataset):
         self._check_sizes(items)
         return Prebatched(Batch.from_data_list(items))
 
+    @staticmethod
+    def _check_counts(counts: list[int]) -> None:
+        if len(set(counts)) > 1:
+            raise ConfigError(f"frames of {' and '.join(map(str, sorted(set(counts))))} drones in one batch cannot "
+                              "stack their (N, N) 'overlap' rows; batch runs of one drone count (campaign where=) "
+                              "or drop 'overlap'")
+
     def _check_sizes(self, data) -> None:
         frames = data if isinstance(data, list) else [data]
-        sizes = {tuple(d[k].shape[-2:]) for d in frames for k in ("rgb", "depth", "segmentation", "instance")
-                 if k in d}
+        sizes = {tuple(d[k].shape[-2:]) for d in frames for k in T.Resize.SIZE_KEYS if k in d}
         if len(sizes) > 1:
             raise ConfigError(f"frames of different resolutions {sorted(sizes)} in one batch; "
                               "resize them (SwarmDataset(size=(H, W)) or T.Resize((H, W)))")
@@ -459,6 +552,17 @@ class SwarmDataset(torch.utils.data.Dataset):
             buf["segmentation"] = empty((rows, h, w), torch.uint8, shared)
         if "instance" in want:
             buf["instance"] = np.empty((rows, h, w), np.uint16)
+        if "normals" in want:
+            buf["normals"] = empty((rows, h, w, 3), torch.float16, shared)
+        if "flow" in want:
+            for k in ("flow_forward", "flow_backward"):
+                buf[k] = empty((rows, h, w, 2), torch.float32, shared)
+            buf["flow_valid"] = empty((rows, h, w, 2), torch.uint8, shared)
+        if "covisibility" in want:  # int64 whatever the stored width (torch lacks uint16/32/64 arithmetic)
+            buf["covisibility"] = empty((rows, h, w), torch.int64, shared)
+        if "overlap" in want:
+            self._check_counts(counts)
+            buf["overlap"] = empty((rows, counts[0]), torch.float32, shared)
         comm_images = "rgb" in want and any(r.comm_images for r in requests)
         if comm_images and not all(r.comm_images for r in requests):
             raise ConfigError("a batch mixes frames with and without communicated images; use one CommModel")
@@ -488,6 +592,12 @@ class SwarmDataset(torch.utils.data.Dataset):
             inst = empty((rows, h, w), torch.int64, shared)
             np.copyto(inst.numpy(), arrays["instance"], casting="unsafe")
             nodes["instance"] = inst
+        for key in ("normals", "flow_forward", "flow_backward", "flow_valid"):  # channels-last views
+            if key in buf:
+                nodes[key] = buf[key].permute(0, 3, 1, 2)
+        for key in ("covisibility", "overlap"):
+            if key in buf:
+                nodes[key] = buf[key]
         return small, nodes
 
     def _fill(self, req: ReadRequest, slots: dict[str, np.ndarray]) -> SwarmData:
@@ -502,7 +612,21 @@ class SwarmDataset(torch.utils.data.Dataset):
         pick = None if len(d) == m.n_drones and bool(np.all(d == np.arange(m.n_drones))) else d
         try:
             for k, a in slots.items():
-                self._reader(path, k).read(local, pick, a)
+                t = _modality_of(k)  # an optional truth: absent from a later shard = the render hint
+                if t is not None and (str(path), k) not in self._readers and k not in self._file(path):
+                    raise ConfigError(self._lacks(path, m, t))
+                if k == "covisibility":
+                    reader = self._reader(path, k)
+                    raw = np.empty((len(d),) + reader.view_shape, reader.dset.dtype)
+                    reader.read(local, pick, raw)
+                    flight_bits_to_sample(raw, pick, a)
+                elif k == "overlap":
+                    ov = self._overlap(path, root, m)[local]
+                    a[...] = ov if pick is None else ov[np.ix_(d, d)]
+                else:
+                    self._reader(path, k).read(local, pick, a)
+        except ConfigError:
+            raise
         except (OSError, KeyError, ValueError) as e:
             raise ShardError(f"{path}: unreadable ({e}); delete it and rerun `swarmgen render --out {root}` "
                              "with the options that made it") from None
@@ -565,6 +689,16 @@ class SwarmDataset(torch.utils.data.Dataset):
                 raise KeyError(f"no {name!r} array")
             self._readers[key] = ViewReader(f[name])
         return self._readers[key]
+
+    def _overlap(self, path: Path, root, m) -> np.ndarray:
+        """The shard's (F, N, N) overlap matrices, read once per process."""
+        meta = self._meta[str(path)]
+        if "overlap" not in meta:
+            f = self._file(path)
+            if "overlap" not in f:
+                raise ConfigError(self._lacks(path, m, "overlap"))
+            meta["overlap"] = f["overlap"][()]
+        return meta["overlap"]
 
     def _variant(self, root, m, shard, local, frame, drone, rgb, i, name, level) -> None:
         """Replace view ``rgb[i]`` (drone ``drone``, clean) by its corrupted version."""

@@ -11,6 +11,12 @@ where r1, r2 are the first two columns of R_ij (the continuous 6D rotation
 representation of Zhou et al., CVPR 2019; R_ij = [r1, r2, r1 x r2]).  Unlike world-frame
 differences or Euler-angle differences this is invariant to where the swarm is and
 how it is turned, and has no angle wrap-around.
+
+The view-overlap graph (:func:`overlap_graph`) uses the same convention: the stored
+``overlap[i, j]`` is the fraction of drone i's valid pixels whose surface point drone j
+sees, i.e. how much of i's view j can tell i about, so it is indexed [target, source]
+like :func:`dense_mask`, and edge j -> i exists when ``overlap[i, j] >= threshold``
+with weight ``overlap[i, j]`` (:func:`overlap_weights`).
 """
 
 from __future__ import annotations
@@ -81,6 +87,27 @@ def knn_graph(positions: np.ndarray, k: int, self_loops: bool = False) -> np.nda
         i, j = np.concatenate([i, np.arange(n)]), np.concatenate([j, np.arange(n)])
     order = np.lexsort((j, i))
     return np.stack([j[order], i[order]]).astype(np.int64)
+
+
+def overlap_graph(overlap: np.ndarray, threshold: float, self_loops: bool = False) -> np.ndarray:
+    """Directed edges j -> i where drone j sees at least ``threshold`` of drone i's view.
+
+    overlap   : (N, N) fractions in [0, 1], ``overlap[i, j]`` = share of i's valid
+                pixels that j sees (the shard's ``overlap`` of one frame; diagonal 1)
+    threshold : fraction in [0, 1]; an edge needs ``overlap[i, j] >= threshold``
+    Returns edge_index (2, E) int64, sorted by target then source (as :func:`radius_graph`).
+    """
+    adj = np.asarray(overlap, np.float64) >= threshold
+    np.fill_diagonal(adj, bool(self_loops))
+    i, j = np.nonzero(adj)
+    return np.stack([j, i]).astype(np.int64)
+
+
+def overlap_weights(overlap: np.ndarray, edge_index: np.ndarray) -> np.ndarray:
+    """(E,) float32 weight of each edge j -> i of ``edge_index`` (2, E): ``overlap[i, j]``,
+    the fraction of the target's valid pixels that the source sees."""
+    ei = np.asarray(edge_index, np.int64)
+    return np.asarray(overlap, np.float32)[ei[1], ei[0]]
 
 
 def dense_mask(edge_index: np.ndarray, n: int) -> np.ndarray:

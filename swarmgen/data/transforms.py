@@ -9,6 +9,8 @@
         T.RadiusGraph(25.0),             # edges j -> i within 25 m
         T.PoseFeatures(scale=25.0),      # edge_attr: pose of j in i's frame, metres / 25
     ]))
+    # or edges where views share content (needs the stored "overlap", read automatically):
+    #   T.OverlapGraph(0.2)              # j -> i where j sees >= 20 % of i's view, edge_weight = that share
 
 A transform is a callable ``t(data) -> data`` on one frame (a :class:`SwarmData`, keys
 in swarmgen/data/sample.py).  Every transform in this module also accepts a ``Batch``
@@ -41,7 +43,7 @@ import torch
 from torch_geometric.data import Batch
 
 from .batching import drop_batch_key, empty, frame_slices, in_worker, key_slices, set_batch_key
-from .graph import EDGE_DIM, edge_features, knn_graph, radius_graph
+from .graph import EDGE_DIM, edge_features, knn_graph, overlap_graph, overlap_weights, radius_graph
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -85,9 +87,13 @@ class ReadRequest:
 
 
 class BaseTransform:
-    """Base class: implement ``forward`` (for a frame and for a Batch), optionally ``plan``."""
+    """Base class: implement ``forward`` (for a frame and for a Batch), optionally ``plan``.
+
+    ``requires``: modalities the transform reads (SwarmDataset reads them even when
+    ``modalities=`` does not name them, e.g. ``"overlap"`` for :class:`OverlapGraph`)."""
 
     batched = True  # forward() accepts a Batch of frames
+    requires: tuple[str, ...] = ()
 
     def __call__(self, data):
         return self.forward(data)
@@ -119,6 +125,13 @@ class Compose(BaseTransform):
     @property
     def batched(self) -> bool:
         return all(getattr(t, "batched", False) and isinstance(t, BaseTransform) for t in self.transforms)
+
+    @property
+    def requires(self) -> tuple[str, ...]:
+        out: list[str] = []
+        for t in self.transforms:
+            out += [m for m in getattr(t, "requires", ()) if m not in out]
+        return tuple(out)
 
     def forward(self, data):
         for t in self.transforms:
@@ -249,11 +262,21 @@ class Resize(BaseTransform):
       footprint (conservative for obstacles; disagrees with the labels at edges).
       ``bench/depth_resize.py`` measures both against a native render at the output
       size (docs/benchmarks.md).
+    - the optional truths follow the labels' rule (the same source pixel, so they describe
+      the same surface point as depth, class and instance): ``normals`` (stay unit
+      vectors), ``flow_valid`` and ``covisibility`` (bit flags are never mixed) sampled
+      as they are; ``flow_forward`` / ``flow_backward`` sampled and their vectors scaled
+      to the new pixel size per axis, ``du * w / W``, ``dv * h / H`` (a displacement in
+      output pixels; exact under the ``intrinsics`` rule below).  ``overlap`` is a
+      property of the stored views (fractions of their pixels) and stays as it is.
     - ``intrinsics``: pixel centres at integer coordinates, u' + 0.5 = (u + 0.5) * w / W.
     """
 
     IMAGE_KEYS = ("rgb", "rgb_comm")
-    LABEL_KEYS = ("segmentation", "instance")
+    LABEL_KEYS = ("segmentation", "instance", "covisibility")
+    # (R, C, H, W) truths sampled like the labels; the flows' (du, dv) are also rescaled
+    VECTOR_KEYS = ("normals", "flow_valid", "flow_forward", "flow_backward")
+    FLOW_KEYS = ("flow_forward", "flow_backward")
 
     def __init__(self, size: tuple[int, int], depth: str = "nearest"):
         from ..config import ConfigError
@@ -277,6 +300,9 @@ class Resize(BaseTransform):
         for key in self.LABEL_KEYS:
             if key in data:
                 data[key] = self._label(data[key], h, w)
+        for key in self.VECTOR_KEYS:
+            if key in data:
+                data[key] = self._vector(data[key], h, w, (w / W, h / H) if key in self.FLOW_KEYS else None)
         if "depth" in data:
             dep = data.depth[:, 0].numpy()
             if self.depth == "nearest":
@@ -300,9 +326,12 @@ class Resize(BaseTransform):
             data.intrinsics = K
         return data
 
-    @staticmethod
-    def _source_size(data):
-        for key in ("rgb", "depth", "segmentation", "instance"):
+    SIZE_KEYS = ("rgb", "depth", "segmentation", "instance", "normals", "flow_forward", "flow_backward",
+                 "flow_valid", "covisibility")
+
+    @classmethod
+    def _source_size(cls, data):
+        for key in cls.SIZE_KEYS:
             if key in data:
                 return tuple(data[key].shape[-2:])
         return None
@@ -325,6 +354,21 @@ class Resize(BaseTransform):
         out = _alloc(a.shape, x.dtype)
         np.copyto(out.numpy(), a)
         return out
+
+    @staticmethod
+    def _vector(x: torch.Tensor, h: int, w: int, scale: tuple[float, float] | None) -> torch.Tensor:
+        """(R, C, H, W) (any memory layout) -> (R, C, h, w) channels-last: the source
+        pixel under each output pixel's centre; ``scale`` = (sx, sy) multiplies channels
+        0 and 1 (flow vectors, in the tensor's dtype)."""
+        H, W = x.shape[-2:]
+        hwc = x.permute(0, 2, 3, 1).numpy()
+        out = _alloc((len(hwc), h, w, hwc.shape[3]), x.dtype)
+        o = out.numpy()
+        np.copyto(o, hwc[:, _nearest_index(H, h)[:, None], _nearest_index(W, w)[None, :]])
+        if scale is not None:
+            o[..., 0] *= o.dtype.type(scale[0])
+            o[..., 1] *= o.dtype.type(scale[1])
+        return out.permute(0, 3, 1, 2)
 
     def _args(self) -> str:
         return f"size={self.size}" + (f", depth={self.depth!r}" if self.depth != "nearest" else "")
@@ -380,25 +424,32 @@ class LongLabels(BaseTransform):
 # --- graphs ---------------------------------------------------------------------------------
 
 class _Graph(BaseTransform):
-    """Builds ``edge_index`` per frame from ``position`` (flow j -> i, see graph.py)."""
+    """Builds ``edge_index`` per frame from a node-level input, ``position`` by default
+    (flow j -> i, see graph.py); removes the features of a previous graph."""
 
-    def edges(self, position: np.ndarray) -> np.ndarray:
+    def node_input(self, data) -> np.ndarray:
+        """(rows, ...) per-node input of :meth:`edges` (all frames' rows of a batch)."""
+        return data.position.double().numpy()
+
+    def edges(self, x: np.ndarray) -> np.ndarray:
+        """edge_index (2, E) of one frame from its rows of :meth:`node_input`."""
         raise NotImplementedError
 
     def forward(self, data):
-        pos = data.position.double().numpy()
+        x = self.node_input(data)
+        for key in ("edge_attr", "edge_weight"):  # stale features of a previous graph
+            drop_batch_key(data, key)
         if not _is_batch(data):
-            data.edge_index = torch.from_numpy(self.edges(pos))
+            data.edge_index = torch.from_numpy(self.edges(x))
             return data
         parts, counts = [], []
         for a, b in frame_slices(data):
-            ei = self.edges(pos[a:b]) + a
+            ei = self.edges(x[a:b]) + a
             parts.append(ei)
             counts.append(ei.shape[1])
         ei = torch.from_numpy(np.concatenate(parts, axis=1) if parts else np.zeros((2, 0), np.int64))
         slices = torch.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int64))
         set_batch_key(data, "edge_index", ei, slices, data.ptr[:-1].clone())
-        drop_batch_key(data, "edge_attr")  # stale features of a previous graph
         return data
 
 
@@ -447,6 +498,79 @@ class KNNGraph(_Graph):
         return f"k={self.k}" + (", loop=True" if self.loop else "")
 
 
+def _need_overlap(data, who: str) -> np.ndarray:
+    if "overlap" not in data:
+        from ..config import ConfigError
+
+        raise ConfigError(f"{who} needs the 'overlap' key: read it with SwarmDataset(modalities=(..., 'overlap')) "
+                          "from a dataset rendered with `swarmgen render --modalities covisibility`")
+    return data.overlap.numpy()
+
+
+def _set_overlap_weights(data) -> None:
+    """``edge_weight`` (E,) float32 = overlap[i, j] of each edge j -> i.  ``overlap`` has
+    one row per node (global in a batch) and its frame's drones as columns, so a batch's
+    source index is taken relative to its frame's first node."""
+    ov = _need_overlap(data, "an overlap edge weight")
+    src, dst = data.edge_index.numpy()
+    if _is_batch(data):
+        start = data.ptr.numpy()[data.batch.numpy()[dst]]
+        w = torch.from_numpy(overlap_weights(ov, np.stack([src - start, dst])))
+        set_batch_key(data, "edge_weight", w, key_slices(data, "edge_index").clone(),
+                      torch.zeros(data.num_graphs, dtype=torch.int64))
+    else:
+        data.edge_weight = torch.from_numpy(overlap_weights(ov, np.stack([src, dst])))
+
+
+class OverlapGraph(_Graph):
+    """Edges where views share content: j -> i when drone j sees at least ``threshold``
+    (a fraction in [0, 1]) of drone i's valid pixels, ``overlap[i, j] >= threshold`` (the
+    stored per-frame matrix, see graph.overlap_graph), so a message goes to the drone it
+    can tell something about.  ``edge_weight`` (E,) float32 = ``overlap[i, j]``; ``loop``
+    adds i -> i (weight 1).  Needs the ``overlap`` modality (read automatically)."""
+
+    requires = ("overlap",)
+
+    def __init__(self, threshold: float, loop: bool = False):
+        if not 0.0 <= threshold <= 1.0:
+            from ..config import ConfigError
+
+            raise ConfigError(f"overlap graph threshold is a fraction of a view in [0, 1], got {threshold}")
+        self.threshold, self.loop = float(threshold), bool(loop)
+
+    def node_input(self, data) -> np.ndarray:
+        return _need_overlap(data, "OverlapGraph")
+
+    def edges(self, overlap):
+        return overlap_graph(overlap, self.threshold, self.loop)
+
+    def forward(self, data):
+        data = super().forward(data)
+        _set_overlap_weights(data)
+        return data
+
+    def _args(self) -> str:
+        return f"threshold={self.threshold:g}" + (", loop=True" if self.loop else "")
+
+
+class OverlapWeight(BaseTransform):
+    """``edge_weight`` (E,) float32 of any graph: ``overlap[i, j]`` for edge j -> i, the
+    fraction of i's valid pixels that j sees (1 on self loops; for ``GCNConv(...,
+    edge_weight)`` and the like).  Put it after a transform that removes edges
+    (``CommModel``).  Needs the ``overlap`` modality (read automatically)."""
+
+    requires = ("overlap",)
+
+    def forward(self, data):
+        if "edge_index" not in data:
+            from ..config import ConfigError
+
+            raise ConfigError("OverlapWeight weighs edges: put a graph transform (T.RadiusGraph, T.KNNGraph, "
+                              "T.CompleteGraph, T.OverlapGraph) before it")
+        _set_overlap_weights(data)
+        return data
+
+
 class PoseFeatures(BaseTransform):
     """``edge_attr`` (E, 10): the pose of source j in target i's camera frame,
     ``[t / scale (3), r1 (3), r2 (3), |t| / scale (1)]`` (see graph.py).
@@ -490,4 +614,5 @@ class PoseFeatures(BaseTransform):
 
 
 __all__ = ["BaseTransform", "Compose", "CompleteGraph", "Corrupt", "DEPTH_RULES", "DepthCap", "EDGE_DIM",
-           "KNNGraph", "LongLabels", "Normalize", "PoseFeatures", "RadiusGraph", "ReadRequest", "Resize"]
+           "KNNGraph", "LongLabels", "Normalize", "OverlapGraph", "OverlapWeight", "PoseFeatures", "RadiusGraph",
+           "ReadRequest", "Resize"]
