@@ -1,0 +1,152 @@
+"""The fine class table (issue 14): table sanity, per-face fine ids on every part, the
+default scene unchanged by them, and per-pixel fine ids whose coarse class is the class
+of the part an independent ray cast (tools.raycast.TriangleCaster, face -> part ->
+class) hits at the pixel centre."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from swarmgen.config import CameraConfig, NeighborhoodConfig, SceneConfig, rng_for
+from swarmgen.config.scene import DEFAULT_CLASSES, FINE_CLASSES, fine_class_id
+from swarmgen.flight import camera_rotation, intrinsics, pixel_rays, world_from_camera
+from swarmgen.render.truth.faces import hit_faces
+from swarmgen.render.truth.fine import FineLookup
+from swarmgen.scene import build_scene
+from swarmgen.tools.raycast import TriangleCaster
+
+CAM = CameraConfig(width=96, height=80)
+
+# sha256 of the default scene (seed 0, "scene" stream) computed before the fine ids
+# existed (commit b78d581): names, ids, vertices, faces, uv, textures (albedo and
+# shadowed), bounds and the vehicles' states at 0 and 7.3 s
+DIGESTS = {"default": "12765e33d5c2768c9fbf760023a8f311aa789ed6d85c8ac7bec6fd28350b4ad0"}
+
+
+def scene_digest(s) -> str:
+    h = hashlib.sha256()
+    for p in s.parts:
+        h.update(p.name.encode())
+        h.update(np.int64([p.class_id, p.instance_id]).tobytes())
+        for a in (p.vertices, p.faces, p.uv):
+            h.update(np.ascontiguousarray(a).tobytes())
+        h.update(p.texture.encode())
+    for k in sorted(s.textures):
+        h.update(s.textures[k].tobytes())
+    for k in sorted(s.shadowed_textures):
+        h.update(s.shadowed_textures[k].tobytes())
+    h.update(s.bounds.tobytes())
+    if s.traffic is not None:
+        st = s.traffic.states([0.0, 7.3])
+        for k in sorted(st):
+            h.update(st[k].tobytes())
+    return h.hexdigest()
+
+
+@pytest.fixture(scope="module")
+def scene():
+    cfg = SceneConfig(neighborhood=NeighborhoodConfig(size=(240.0, 240.0)), traffic="moving")
+    return build_scene(cfg, rng_for(2, "scene"))
+
+
+def test_table():
+    ids = [c.id for c in FINE_CLASSES]
+    names = [c.name for c in FINE_CLASSES]
+    assert len(FINE_CLASSES) >= 12
+    assert len(set(ids)) == len(ids) and len(set(names)) == len(names)
+    assert FINE_CLASSES[0].name == "none" and FINE_CLASSES[0].id == 0
+    assert {c.coarse for c in FINE_CLASSES} == {c.name for c in DEFAULT_CLASSES}
+    assert fine_class_id("roof") == 9
+    with pytest.raises(KeyError):
+        fine_class_id("sky")
+
+
+def test_every_face_has_a_fine_id_of_its_parts_class(scene):
+    assert scene.has_fine
+    lut = scene.fine_to_coarse()
+    names = {c.id: c.name for c in FINE_CLASSES}
+    for p in scene.parts:
+        assert p.fine.shape == (len(p.faces),) and p.fine.dtype == np.uint8
+        assert np.all(lut[p.fine] == p.class_id), p.name
+    used = {names[i] for i in np.unique(scene.face_fine())}
+    # what the geometry tells apart in this scene: all but "none" (parking and flat
+    # roofs need a commercial block, which this small map lacks)
+    assert used >= set(names.values()) - {"none", "parking", "flat_roof"}, sorted(set(names.values()) - used)
+    # the generator's kinds land where they belong
+    house = next(p for p in scene.parts if p.name.endswith("_house"))
+    tri = house.vertices[house.faces]
+    top = tri[:, :, 2].min(1) >= tri[:, :, 2].min() + 1.0  # faces off the ground: wall tops or roof
+    assert set(np.unique(house.fine[~top])) == {fine_class_id("wall")}
+    assert fine_class_id("roof") in house.fine[top]
+    slab = next(p for p in scene.parts if p.name.endswith("_sidewalk"))
+    n = np.cross(*(slab.vertices[slab.faces][:, 1:] - slab.vertices[slab.faces][:, :1]).transpose(1, 0, 2))
+    up = n[:, 2] > 0.5 * np.linalg.norm(n, axis=1)
+    assert np.all(slab.fine[up] == fine_class_id("sidewalk")) and np.all(slab.fine[~up] == fine_class_id("kerb"))
+    kinds = scene.traffic.kind
+    for v, part in enumerate(scene.traffic.part_index):
+        want = fine_class_id(("car", "truck")[kinds[v]])
+        assert np.all(scene.parts[part].fine == want)
+    table = scene.fine_table()
+    assert [t["coarse"] for t in table] == [scene.classes[[c.name for c in scene.classes].index(c.coarse)].id
+                                           for c in FINE_CLASSES]
+
+
+def test_default_scene_unchanged():
+    s = build_scene(SceneConfig(), rng_for(0, "scene"))
+    assert scene_digest(s) == DIGESTS["default"]
+
+
+def test_pixel_fine_ids_against_a_ray_cast(scene):
+    """Fine ids from the rendered-like inputs (ray-cast depth and instance, as the
+    renderer gives them) through hit_faces and FineLookup; the reference is the ray
+    cast's own face: its part's class (coarse) and its fine id."""
+    times = (0.0, 6.0)
+    lookup = FineLookup(scene)
+    K = intrinsics(CAM.width, CAM.height, CAM.fov)
+    rows, cols = np.mgrid[0:CAM.height, 0:CAM.width]
+    tr = scene.traffic
+    checked = coarse_ok = fine_ok = mixed = 0
+    for t in times:
+        verts = scene.part_vertices(t)
+        counts = np.array([len(p.faces) for p in scene.parts])
+        tri = np.concatenate([v[p.faces] for v, p in zip(verts, scene.parts)])
+        caster = TriangleCaster(tri, np.cumsum(counts) - counts, counts, np.array([v.min(0) for v in verts]) - 1e-3,
+                                np.array([v.max(0) for v in verts]) + 1e-3)
+        part_of_face = np.repeat(np.arange(len(scene.parts)), counts)
+        face_class = np.repeat([p.class_id for p in scene.parts], counts)
+        # oblique views onto houses, trees and a moving vehicle
+        pos = tr.states([t])["position"][0][tr.moving][0]
+        poses = [world_from_camera([pos[0] - 12, pos[1] - 12, 14.0], camera_rotation(45.0, -40.0, 0.0)),
+                 world_from_camera([20.0, -30.0, 35.0], camera_rotation(10.0, -55.0, 0.0)),
+                 world_from_camera([-40.0, 25.0, 25.0], camera_rotation(200.0, -35.0, 0.0))]
+        T = np.stack(poses)
+        depth = np.zeros((len(T), CAM.height, CAM.width), np.float32)
+        inst = np.zeros((len(T), CAM.height, CAM.width), np.uint16)
+        faces = []
+        for n, Tn in enumerate(T):
+            o, d, per_metre = pixel_rays(K, Tn, rows.ravel(), cols.ravel())
+            dist, face = caster.cast(o, d)
+            hit = np.isfinite(dist)
+            depth[n].ravel()[hit] = (dist * per_metre)[hit]
+            inst[n].ravel()[hit] = np.array([p.instance_id for p in scene.parts])[part_of_face[face[hit]]]
+            faces.append(face)
+        face_px, _ = hit_faces(scene, t, depth, inst, T, K)
+        fine = lookup.fine(inst, face_px)
+        for n in range(len(T)):
+            face = faces[n]
+            hit = face >= 0
+            got = fine[n].ravel()[hit]
+            want_cls = face_class[face[hit]]
+            want_fine = scene.face_fine()[face[hit]]
+            coarse_ok += int((scene.fine_to_coarse()[got] == want_cls).sum())
+            fine_ok += int((got == want_fine).sum())
+            checked += int(hit.sum())
+            mixed += int(lookup.needs_faces(inst[n]).sum())
+            assert np.all(fine[n].ravel()[~hit] == 0)
+    assert checked > 10000 and mixed > 1000, (checked, mixed)
+    assert coarse_ok == checked  # the coarse class never disagrees
+    print(f"fine ids equal the ray cast's on {fine_ok} of {checked} pixels")
+    assert fine_ok >= 0.999 * checked
