@@ -148,10 +148,14 @@ def add_commands(sub) -> None:
 
     from ..tools.export import FORMATS
 
-    e = sub.add_parser("export", help="write the dataset in another layout (AirSim recording, plain PNG/NPY)",
+    e = sub.add_parser("export", help="write the dataset in another layout (AirSim, PNG/NPY, COCO, OpenCOOD)",
                        description="Export into OUT: `airsim` = the AirSim recording layout (Drone{i}/"
                        "airsim_rec.txt, images, corrupt_* folders; NED poses), `png` = plain per-view PNG/NPY "
-                       "files. --out must be empty or a previous export of the same dataset (then it resumes).")
+                       "files, `coco` = images + annotations/instances.json (RLE instance masks, boxes, "
+                       "per-view poses; pycocotools reads it), `opencood` = the OpenCOOD / OPV2V layout "
+                       "(scenario/agent/timestamp YAML with CARLA-frame poses, camera and vehicle boxes, plus "
+                       "camera0 PNGs). --out must be empty or a previous export of the same dataset (then it "
+                       "resumes). See docs/export.md.")
     _dir(e)
     e.add_argument("--out", type=Path, dest="out_dir", metavar="OUT",
                    help="output directory (required; the older `export DIR OUT` form still works)")
