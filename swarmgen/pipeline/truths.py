@@ -119,8 +119,8 @@ def _planes(scene):
 def frame_faces(ctx: TruthContext, f: int, with_normals: bool = False):
     """The face hit by every pixel of the shard's frame ``f``: (N, H, W) int32 index
     into its part's faces, -1 where nothing was hit (see :mod:`..render.truth.faces`);
-    with ``with_normals`` also the (N, H, W, 3) float64 unit world normals (facing the
-    camera).  Face indices are cached for the shard (4 bytes per pixel), so the truths
+    with ``with_normals`` also the (N, H, W, 3) float32 unit normals in each camera's
+    frame (facing the camera).  Face indices are cached for the shard (4 bytes per pixel), so the truths
     that need the face hit (normals, fine classes) find it once."""
     from ..render.truth.faces import hit_faces
 
@@ -139,9 +139,7 @@ def _normals(ctx: TruthContext) -> dict[str, np.ndarray]:
     F, N, H, W = ctx.depth.shape
     out = np.zeros((F, N, H, W, 3), np.float16)
     for f in range(F):
-        _, n = frame_faces(ctx, f, with_normals=True)
-        R = ctx.world_from_camera[f, :, :3, :3]
-        out[f] = np.matmul(n.reshape(N, H * W, 3), R).reshape(N, H, W, 3)  # R^T n per view
+        out[f] = frame_faces(ctx, f, with_normals=True)[1]
     return {"normals": out}
 
 

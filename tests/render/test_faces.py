@@ -32,7 +32,8 @@ def test_normal_faces_the_camera_from_either_side():
         depth = np.full((1, 32, 32), 10.0, np.float32)
         face, n = hit_faces(sc, 0.0, depth, np.ones((1, 32, 32), np.uint16), T[None], K)
         assert np.all(face >= 0)
-        np.testing.assert_allclose(n.reshape(-1, 3), np.broadcast_to(want, (32 * 32, 3)), atol=1e-12)
+        world = n.reshape(-1, 3) @ T[:3, :3].T  # camera -> world
+        np.testing.assert_allclose(world, np.broadcast_to(want, (32 * 32, 3)), atol=1e-6)
 
 
 def test_coplanar_faces_of_different_fine_classes():

@@ -109,51 +109,68 @@ def surface_points(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarr
 
 def hit_faces(scene, time: float, depth: np.ndarray, instance: np.ndarray, world_from_camera: np.ndarray,
               K: np.ndarray, planes: PlaneTable | None = None, tie: float = TIE):
-    """The face hit by every pixel of N views of one frame.
+    """The face hit by every pixel of N views of one frame, and its normal.
 
     scene : the Scene rendered; time : the frame's time, s (poses moving vehicles)
     depth : (N, H, W) float32 metres, 0 = nothing hit; instance : (N, H, W) uint16
     world_from_camera : (N, 4, 4) float64; K : (3, 3) float64
     planes : the scene's :class:`PlaneTable` (built here if None; cache it per scene)
     Returns (face (N, H, W) int64 index into the part's faces, -1 where nothing was
-    hit; normal (N, H, W, 3) float64 unit world normal of that face facing the camera,
-    0 where nothing was hit).
+    hit; normal (N, H, W, 3) float32 unit normal of that face in each camera's frame
+    (OpenCV axes), facing the camera, 0 where nothing was hit).
     """
     planes = PlaneTable(scene) if planes is None else planes
     normal_tab, offset_tab = planes.at(time)
     depth = np.asarray(depth)
     N, H, W = depth.shape
-    face = np.full((N, H, W), -1, np.int64)
-    normal = np.zeros((N, H, W, 3))
-    hit = (depth > 0) & (instance > 0)
-    if not hit.any():
-        return face, normal
-    X = surface_points(depth, world_from_camera, K)[hit]           # (M, 3)
-    part = instance[hit].astype(np.int64) - 1
-    cam = np.broadcast_to(np.asarray(world_from_camera)[:, None, None, :3, 3], (N, H, W, 3))[hit]
-    best = np.zeros(len(part), np.int64)
-    # pixels grouped by part; parts of one plane need no search
-    order = np.argsort(part, kind="stable")
-    parts, first, size = np.unique(part[order], return_index=True, return_counts=True)
-    for p, a, m in zip(parts, first, size):
-        k = planes.count[p]
-        if k == 1:
-            continue
-        sel = order[a:a + m]
-        dist = np.abs(X[sel] @ normal_tab[p, :k].T - offset_tab[p, :k])   # (m, k) metres
-        b = np.argmin(dist, axis=1)
-        if planes.split[p]:  # coplanar groups of different fine classes: which face holds X
-            d0 = dist[np.arange(m), b]
-            tied = np.flatnonzero((np.sort(dist, axis=1)[:, 1] - d0) < tie)
-            if len(tied):
-                b[tied] = _containing(scene, time, planes, p, X[sel[tied]], dist[tied], tie)
-        best[sel] = b
-    face[hit] = planes.face[part, best]
-    n = normal_tab[part, best]
-    flip = ((X - cam) * n).sum(1) > 0
-    n[flip] *= -1
-    normal[hit] = n
-    return face, normal
+    T = np.asarray(world_from_camera, np.float64)
+    face = np.full(N * H * W, -1, np.int64)
+    normal = np.zeros((N * H * W, 3), np.float32)
+    flat = np.flatnonzero((depth > 0).reshape(-1) & (np.asarray(instance).reshape(-1) > 0))
+    if flat.size == 0:
+        return face.reshape(N, H, W), normal.reshape(N, H, W, 3)
+    vv, uu = np.mgrid[0:H, 0:W]
+    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1).reshape(-1, 3)
+    part = np.asarray(instance).reshape(-1)[flat].astype(np.int64) - 1
+    view_start = np.searchsorted(flat, np.arange(N + 1) * (H * W))   # flat is sorted: views are runs
+    best = np.zeros(len(flat), np.int64)
+    # parts of one plane need no search; the pixels of the others get their world point
+    multi = np.flatnonzero(planes.count[part] > 1)
+    if multi.size:
+        X = np.empty((multi.size, 3))
+        m_start = np.searchsorted(multi, view_start)
+        dflat = depth.reshape(-1)
+        for k in range(N):
+            seg = multi[m_start[k]:m_start[k + 1]]
+            pix = flat[seg]
+            Xc = rays[pix - k * H * W] * dflat[pix, None]
+            X[m_start[k]:m_start[k + 1]] = Xc @ T[k, :3, :3].T + T[k, :3, 3]
+        pm = part[multi]
+        order = np.argsort(pm, kind="stable")
+        parts, first, size = np.unique(pm[order], return_index=True, return_counts=True)
+        bm = np.zeros(multi.size, np.int64)
+        for p, a, m in zip(parts, first, size):
+            k = planes.count[p]
+            sel = order[a:a + m]
+            Xs = X[sel]
+            dist = np.abs(Xs @ normal_tab[p, :k].T - offset_tab[p, :k])   # (m, k) metres
+            b = np.argmin(dist, axis=1)
+            if planes.split[p]:  # coplanar groups of different fine classes: which face holds X
+                d0 = dist[np.arange(m), b]
+                tied = np.flatnonzero((np.sort(dist, axis=1)[:, 1] - d0) < tie)
+                if len(tied):
+                    b[tied] = _containing(scene, time, planes, p, Xs[tied], dist[tied], tie)
+            bm[sel] = b
+        best[multi] = bm
+    face[flat] = planes.face[part, best]
+    nw = normal_tab[part, best]                                             # (P, 3) world
+    for k in range(N):  # to each camera's frame, turned towards the camera
+        a, b = view_start[k], view_start[k + 1]
+        nc = nw[a:b] @ T[k, :3, :3]                                          # R^T n
+        away = (nc * rays[flat[a:b] - k * H * W]).sum(1) > 0
+        nc[away] *= -1
+        normal[flat[a:b]] = nc
+    return face.reshape(N, H, W), normal.reshape(N, H, W, 3)
 
 
 def _containing(scene, time, planes, p, X, dist, tie) -> np.ndarray:
@@ -188,7 +205,4 @@ def surface_normals(scene, time: float, depth: np.ndarray, instance: np.ndarray,
                     world_from_camera: np.ndarray, K: np.ndarray, planes: PlaneTable | None = None) -> np.ndarray:
     """(N, H, W, 3) float32 unit normals in each camera's frame (OpenCV axes) of the
     faces hit (see the module doc), 0 where nothing was hit.  Arguments as :func:`hit_faces`."""
-    _, n = hit_faces(scene, time, depth, instance, world_from_camera, K, planes)
-    R = np.asarray(world_from_camera, np.float64)[:, :3, :3]
-    N, H, W, _ = n.shape
-    return np.matmul(n.reshape(N, H * W, 3), R).reshape(N, H, W, 3).astype(np.float32)  # R^T n per view
+    return hit_faces(scene, time, depth, instance, world_from_camera, K, planes)[1]
