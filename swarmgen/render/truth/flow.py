@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .visibility import COVIS_TOLERANCE, depth_brackets, unoccluded
+from .visibility import COVIS_TOLERANCE, depth_brackets
 
 SURFACE, IN_VIEW, VISIBLE = 1, 2, 4
 VALID = SURFACE | IN_VIEW | VISIBLE
@@ -68,35 +68,57 @@ def optical_flow(depth: np.ndarray, instance: np.ndarray, T_from: np.ndarray, T_
     flags = np.where(depth > 0, SURFACE, 0).astype(np.uint8)
     if depth_to is None:
         return flow, flags
+    import cv2
+
     vv, uu = np.mgrid[0:H, 0:W].astype(np.float64)
     rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1).reshape(-1, 3)
     T_from = np.asarray(T_from, np.float64)
-    to_from_world = np.linalg.inv(np.asarray(T_to, np.float64))
+    T_to = np.asarray(T_to, np.float64)
+    to_from_world = np.linalg.inv(T_to)
     lo, hi = depth_brackets(depth_to)
+    with np.errstate(divide="ignore"):  # inverse-depth brackets, as in visibility.covisibility
+        ibr = np.stack([1.0 / (hi * (1 + tolerance)), 1.0 / (lo * (1 - tolerance))], -1)
+    ibr = ibr.astype(np.float32).reshape(N, H, W, 2)
+    lower = np.array([-1.0, -1.0, 1e-30])
+    upper = np.array([np.nextafter(W - 1.0, -np.inf), np.nextafter(H - 1.0, -np.inf), 1e6])
+    cols = 1024  # OpenCV point arrays as rows of 1024 (maps must be under 32767 wide)
     for i in range(N):
         valid = np.flatnonzero(depth[i].ravel() > 0)
-        if valid.size == 0:
+        P = valid.size
+        if P == 0:
             continue
-        Xc = rays[valid] * depth[i].ravel()[valid, None].astype(np.float64)
-        X = Xc @ T_from[i, :3, :3].T + T_from[i, :3, 3]                  # (P, 3) world at t
-        if motion is not None:
+        rows = -(-P // cols)
+        Xc = np.zeros((rows * cols, 3))
+        Xc[:P] = rays[valid] * depth[i].ravel()[valid, None].astype(np.float64)   # camera i at t
+        rel = to_from_world[i] @ T_from[i]                                   # camera at t' <- camera at t
+        if motion is not None:  # moving vehicles: through the world, moved with their vehicle
             index, M = motion
             k = index[instance[i].ravel()[valid]]
             movers = np.flatnonzero(k)
             if movers.size:
+                X = Xc[movers] @ T_from[i, :3, :3].T + T_from[i, :3, 3]
                 Mk = M[k[movers]]
-                X[movers] = np.einsum("pij,pj->pi", Mk[:, :3, :3], X[movers]) + Mk[:, :3, 3]
-        x = X @ to_from_world[i, :3, :3].T + to_from_world[i, :3, 3]      # (P, 3) other camera
-        z = x[:, 2]
-        front = z > 1e-6
-        inv = 1.0 / np.where(front, z, 1.0)
-        u2 = x[:, 0] * inv * K[0, 0] + K[0, 2]
-        v2 = x[:, 1] * inv * K[1, 1] + K[1, 2]
-        inside = front & (u2 >= -0.5) & (u2 < W - 0.5) & (v2 >= -0.5) & (v2 < H - 0.5)
-        seen = inside & unoccluded(z, u2, v2, lo, hi, W, H, i, tolerance)
+                X = np.einsum("pij,pj->pi", Mk[:, :3, :3], X) + Mk[:, :3, 3]
+                # back into camera-i-at-t coordinates, so one transform below serves every point
+                inv = np.linalg.inv(T_from[i])
+                Xc[movers] = X @ inv[:3, :3].T + inv[:3, 3]
+        # (u - 0.5, v - 0.5, 1/z) in the other frame, bounds, depth brackets (as covisibility)
+        KP = K @ rel[:3]
+        M4 = np.zeros((4, 4))
+        M4[:2], M4[2, 3], M4[3] = KP[:2] - 0.5 * KP[2], 1.0, KP[2]
+        out = cv2.perspectiveTransform(Xc.astype(np.float32).reshape(rows, cols, 3), M4)
+        inside = cv2.inRange(out, lower, upper).reshape(-1)[:P] != 0
+        b = cv2.remap(ibr[i], out[..., 0], out[..., 1], cv2.INTER_NEAREST,
+                      borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)[:P]
+        iz = out[..., 2].reshape(-1)[:P]
+        seen = inside & (iz >= b[:, 0]) & (iz <= b[:, 1])
+        # flow from the same float32 projection (u, v < 2^13: steps below 1e-3 px);
+        # behind the other camera (1/z <= 0) it is left 0
+        front = iz > 0
+        uv = out.reshape(-1, 3)[:P, :2] + np.float32(0.5)
         fl = flow[i].reshape(-1, 2)
-        fl[valid, 0] = np.where(front, u2 - uu.ravel()[valid], 0.0)
-        fl[valid, 1] = np.where(front, v2 - vv.ravel()[valid], 0.0)
+        fl[valid, 0] = np.where(front, uv[:, 0] - uu.ravel()[valid], 0.0)
+        fl[valid, 1] = np.where(front, uv[:, 1] - vv.ravel()[valid], 0.0)
         fg = flags[i].reshape(-1)
         fg[valid] |= (inside * IN_VIEW | seen * VISIBLE).astype(np.uint8)
     return flow, flags
