@@ -75,7 +75,7 @@ def _to_camera(points: np.ndarray, world_from_camera: np.ndarray) -> np.ndarray:
     T = np.asarray(world_from_camera, np.float64)
     R, C = T[:, :3, :3], T[:, :3, 3]
     flat = points.reshape(-1, 3)
-    out = np.einsum("nji,npj->npi", R, flat[None] - C[:, None])          # R^T (X - C)
+    out = np.matmul(flat[None] - C[:, None], R)                          # rows: R^T (X - C)
     return out.reshape((len(T),) + points.shape)
 
 
@@ -150,10 +150,12 @@ class VehicleMeshes:
         self._traffic = tr
         if tr is None:
             self.triangles, self.vehicle = np.zeros((0, 3, 3)), np.zeros(0, np.int64)
+            self.normals = np.zeros((0, 3))
             return
         tris = [scene.parts[p].vertices[scene.parts[p].faces] for p in tr.part_index]
         self.triangles = np.concatenate(tris).astype(np.float64)
         self.vehicle = np.repeat(np.arange(len(tris)), [len(t) for t in tris])
+        self.normals = _normals(self.triangles)
 
     def motion(self, time: float) -> np.ndarray:
         """(V, 4, 4) rigid motion of every vehicle from t = 0 to ``time`` s (identity
@@ -171,6 +173,13 @@ class VehicleMeshes:
         return _rigid(D[:, :3, :3], D[:, :3, 3], self.triangles)
 
 
+def _normals(tri: np.ndarray) -> np.ndarray:
+    """(T, 3) unnormalised normals (counter-clockwise winding) of triangles (T, 3, 3)."""
+    a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
 def _rigid(R: np.ndarray, t: np.ndarray, X: np.ndarray) -> np.ndarray:
     """(Q, K, 3) points ``R_q X_qk + t_q`` for rotations R (Q, 3, 3), offsets t (Q, 3)
     and points X (Q, K, 3) (component-wise: faster than einsum for small K)."""
@@ -183,13 +192,15 @@ def _rigid(R: np.ndarray, t: np.ndarray, X: np.ndarray) -> np.ndarray:
 
 def silhouettes(triangles: np.ndarray, vehicle: np.ndarray, pairs_view: np.ndarray, pairs_vehicle: np.ndarray,
                 world_from_camera: np.ndarray, K: np.ndarray, shape: tuple[int, int], near: float,
-                window: int = WINDOW, motion: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                window: int = WINDOW, motion: np.ndarray | None = None,
+                normals: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Silhouette pixel counts of (view, vehicle) pairs.
 
     triangles : (T, 3, 3) world triangles of all vehicles; vehicle : (T,) their vehicle
     index; pairs_view, pairs_vehicle : (P,) the pairs to count; world_from_camera :
     (N, 4, 4); K : (3, 3); shape : (H, W) of the image; motion : (V, 4, 4) rigid
-    motions applied to each vehicle's triangles first (None: none).  Returns (inside
+    motions applied to each vehicle's triangles first (None: none); normals : (T, 3)
+    the triangles' (unnormalised) normals, computed when None.  Returns (inside
     (P,) pixels of the image covered, total (P,) pixel centres covered within the window).
     """
     H, W = shape
@@ -207,11 +218,15 @@ def silhouettes(triangles: np.ndarray, vehicle: np.ndarray, pairs_view: np.ndarr
     M = np.linalg.inv(np.asarray(world_from_camera, np.float64))[pairs_view]   # (P, 4, 4) camera_from_world
     if motion is not None:
         M = M @ motion[pairs_vehicle]
-    X = _rigid(M[pair, :3, :3], M[pair, :3, 3], triangles[tidx])          # (Q, 3, 3) camera frame
-    # facing the camera (outward normal towards the camera centre, the origin here)
-    nrm = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
-    keep = np.einsum("ij,ij->i", nrm, X[:, 0]) < 0
-    X, pair = X[keep], pair[keep]
+    # keep the triangles facing the camera (outward normal towards its centre), tested
+    # in the triangles' own frame (the camera centre mapped there) before transforming
+    centre = -np.einsum("pji,pj->pi", M[:, :3, :3], M[:, :3, 3])          # (P, 3) inv(M) applied to 0
+    tri = triangles[tidx]
+    nrm = _normals(triangles)[tidx] if normals is None else normals[tidx]
+    d = centre[pair] - tri[:, 0]
+    keep = nrm[:, 0] * d[:, 0] + nrm[:, 1] * d[:, 1] + nrm[:, 2] * d[:, 2] > 0
+    pair = pair[keep]
+    X = _rigid(M[pair, :3, :3], M[pair, :3, 3], tri[keep])                # (Q, 3, 3) camera frame
     X, pair = _clip_near(X, pair, near)
     if len(X) == 0:
         return inside, total
@@ -315,7 +330,7 @@ def vehicle_boxes(instance: np.ndarray, world_from_camera: np.ndarray, K: np.nda
     reach = np.isfinite(proj[..., 0]) & np.all(proj[..., 2:] >= lo, -1) & np.all(proj[..., :2] <= hi, -1)
     pv, pveh = np.nonzero(reach)
     inside, total = silhouettes(meshes.triangles, meshes.vehicle, pv, pveh, world_from_camera, K, (H, W), near,
-                                window, meshes.motion(time))
+                                window, meshes.motion(time), meshes.normals)
     sil = np.zeros(proj.shape[:2], np.int64)
     tot = np.zeros(proj.shape[:2], np.int64)
     sil[pv, pveh], tot[pv, pveh] = inside, total
