@@ -14,7 +14,7 @@ nav:
   - Seeing and trusting a dataset: tools.md
   - Dataset format: format.md
   - Conditions (time of day, sky, atmosphere): conditions.md
-  - Export (AirSim, PNG): export.md
+  - Export (AirSim, PNG, COCO, OpenCOOD): export.md
   - Loading for training: loader.md
   - Campaigns (many runs, Ray): campaigns.md
   - Training and evaluation: training.md

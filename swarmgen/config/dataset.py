@@ -39,6 +39,27 @@ class DatasetConfig:
         return -(-self.trajectory.frames // self.render.frames_per_shard)
 
 
+def identity_dict(config: dict) -> dict:
+    """The part of a dataset config (plain dict, as saved) that decides its arrays: what
+    a rerun must match and what the config hash covers.
+
+    The GL platform is left out (EGL and OSMesa give bit-identical output, so a dataset
+    may be resumed on another machine with the other platform), and so are the default
+    modalities, so a default dataset keeps the identity (and config hash) it had before
+    optional truths existed.  Returns a new dict.
+    """
+    import json
+
+    from .render import BASE_MODALITIES
+
+    d = json.loads(json.dumps(config))
+    render = d.get("render", {})
+    render.pop("gl", None)
+    if tuple(render.get("modalities", BASE_MODALITIES)) == BASE_MODALITIES:
+        render.pop("modalities", None)
+    return d
+
+
 def rng_for(seed: int, stream: str) -> np.random.Generator:
     """The generator of one named random stream (``"scene"``, ``"flight"``, ...).
 

@@ -23,7 +23,8 @@ import numpy as np
 
 from .. import FORMAT_VERSION, __version__
 from ..config import DatasetConfig, rng_for, to_dict, to_json
-from ..config.render import BASE_MODALITIES, TRUTH_MODALITIES
+from ..config.dataset import identity_dict
+from ..config.render import TRUTH_MODALITIES
 from .pool import run_tasks
 from .progress import progress_bar
 from ..store import (
@@ -273,18 +274,10 @@ def remove_claims(out: str | os.PathLike) -> None:
 
 
 def identity(cfg: DatasetConfig) -> dict:
-    """The part of the config that decides the arrays (what a rerun must match).
-
-    The GL platform is left out: EGL and OSMesa give bit-identical output, so a
-    dataset may be resumed on another machine with the other platform.  The default
-    modalities are left out too, so a default dataset keeps the identity (and config
-    hash) it had before optional truths existed.
-    """
-    d = to_dict(cfg)
-    d["render"].pop("gl")
-    if tuple(d["render"]["modalities"]) == BASE_MODALITIES:
-        d["render"].pop("modalities")  # the default: the identity of datasets made before truths existed
-    return d
+    """The part of the config that decides the arrays (what a rerun must match):
+    :func:`swarmgen.config.dataset.identity_dict` of it (no GL platform; no modalities
+    when they are the default)."""
+    return identity_dict(to_dict(cfg))
 
 
 def check_memory(cfg: DatasetConfig, workers: int) -> None:

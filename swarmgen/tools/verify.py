@@ -100,10 +100,10 @@ def _first(mask: np.ndarray) -> str:
 
 
 def _config_identity(config: dict) -> dict:
-    """The manifest's form of a shard's config (the GL platform is not part of a dataset)."""
-    d = json.loads(json.dumps(config))
-    d.get("render", {}).pop("gl", None)
-    return d
+    """The manifest's form of a shard's config (no GL platform, no default modalities)."""
+    from ..config.dataset import identity_dict
+
+    return identity_dict(config)
 
 
 def _traffic_mode(config: dict) -> str:

@@ -13,9 +13,11 @@ from pathlib import Path
 
 from ...config import SwarmgenError
 from .airsim import export_airsim
+from .coco import export_coco
+from .opencood import export_opencood
 from .png import export_png
 
-FORMATS = {"airsim": export_airsim, "png": export_png}
+FORMATS = {"airsim": export_airsim, "png": export_png, "coco": export_coco, "opencood": export_opencood}
 
 
 @dataclass(frozen=True)
