@@ -12,6 +12,13 @@ SHADOW_MODES = ("baked", "map", "off")
 BASE_MODALITIES = ("rgb", "depth", "segmentation", "instance")  # always rendered and stored
 # optional truths (swarmgen.pipeline.truths registers one function per name)
 TRUTH_MODALITIES = ("normals", "flow", "covisibility")
+# the shard datasets each optional truth writes (swarmgen.store.EXTRA_SCHEMA names);
+# covisibility's per-pixel bits are left out for swarms of more than 64 drones
+TRUTH_DATASETS = {
+    "normals": ("normals",),
+    "flow": ("flow_forward", "flow_backward", "flow_valid"),
+    "covisibility": ("covisibility", "overlap"),
+}
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import FORMAT_VERSION
-from ..store import DatasetError, load_manifest, sha256_file
+from ..store import EXTRA_SCHEMA, DatasetError, load_manifest, sha256_file
 
 QUAT_TOL = 1e-6
 RENDER_FIX = "delete it and rerun `swarmgen render` with the same --out"
@@ -104,6 +104,48 @@ def _config_identity(config: dict) -> dict:
     from ..config.dataset import identity_dict
 
     return identity_dict(config)
+
+
+def _truth_datasets(config: dict, n_drones: int) -> tuple[str, ...]:
+    """The optional truth datasets every shard of a dataset with ``config`` holds."""
+    from ..config.render import TRUTH_DATASETS
+
+    names = []
+    for m in config.get("render", {}).get("modalities", ()):
+        names += [d for d in TRUTH_DATASETS.get(m, ()) if not (d == "covisibility" and n_drones > 64)]
+    return tuple(names)
+
+
+NORMAL_TOL = 2e-3  # |n| of a stored float16 unit normal is within 1 +- 2e-3
+
+
+def _check_truths(f, truths, k: int, depth: np.ndarray, N: int, flag) -> None:
+    """Frame ``k``'s optional truths: unit normals (zero where nothing was hit), finite
+    flow with flags 0..7 whose surface bit is depth > 0, co-visibility bits of drones
+    0..N-1 other than the pixel's own, none where nothing was hit, overlap in [0, 1]
+    with a unit diagonal.  ``depth`` is (N, H, W); ``flag(kind, mask (1, N, ...), k)``."""
+    hit = depth > 0
+    if "normals" in truths:
+        length = np.linalg.norm(f["normals"][k].astype(np.float32), axis=-1)
+        flag("normal not of unit length", (np.abs(length - 1) > NORMAL_TOL)[None] & hit[None], k)
+        flag("normal where nothing was hit", (length > 0)[None] & ~hit[None], k)
+    if "flow_valid" in truths:
+        valid = f["flow_valid"][k]                                      # (N, H, W, 2)
+        flag("flow flags beyond 7", (valid > 7).any(-1)[None], k)
+        flag("flow surface flag differs from depth > 0", ((valid & 1) != hit[..., None]).any(-1)[None], k)
+        for name in ("flow_forward", "flow_backward"):
+            flag(f"{name} not finite", ~np.isfinite(f[name][k]).all(-1)[None], k)
+    if "covisibility" in truths:
+        bits = f["covisibility"][k].astype(np.uint64)                    # (N, H, W)
+        flag("co-visibility bit of a drone beyond the swarm", (bits >> np.uint64(N) != 0)[None]
+             if N < 64 else np.zeros((1,) + bits.shape, bool), k)
+        own = (bits >> np.arange(N, dtype=np.uint64)[:, None, None]) & np.uint64(1)
+        flag("co-visibility bit of the pixel's own drone", (own == 1)[None], k)
+        flag("co-visibility where nothing was hit", ((bits != 0) & ~hit)[None], k)
+    if "overlap" in truths:
+        o = f["overlap"][k]                                              # (N, N)
+        flag("overlap outside [0, 1]", (~((o >= 0) & (o <= 1)))[None], k)
+        flag("overlap diagonal not 1", (np.diag(o) != 1)[None, :, None], k)
 
 
 def _traffic_mode(config: dict) -> str:
@@ -290,6 +332,16 @@ def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = 
                 got = "absent" if not isinstance(ds, h5py.Dataset) else f"shape {ds.shape}"
                 p.append(f"{path}: dataset {name!r} {got}, expected shape {shape}; {fix}")
                 return
+        truths = _truth_datasets(m.config, N)
+        for name in truths:
+            ds = f.get(name)
+            dtypes, template, _ = EXTRA_SCHEMA[name]
+            shape = tuple({"F": F, "N": N, "H": H, "W": W}.get(d, d) for d in template)
+            if not isinstance(ds, h5py.Dataset) or ds.shape != shape or ds.dtype not in dtypes:
+                got = "absent" if not isinstance(ds, h5py.Dataset) else f"{ds.dtype} {ds.shape}"
+                p.append(f"{path}: dataset {name!r} {got}, expected {'/'.join(map(str, dtypes))} {shape} "
+                         f"(the dataset was rendered with it); {fix}")
+                return
         class_ids = np.array(sorted(c["id"] for c in json.loads(a["classes"])))
         n_instances = len(json.loads(a["instance_classes"])) if "instance_classes" in a else None
         try:
@@ -315,6 +367,7 @@ def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = 
                     flag("instance id beyond the instance table", inst >= n_instances, k)
                 flag("depth == 0 differs from instance == 0", (depth == 0) != (inst == 0), k)
                 del rgb
+                _check_truths(f, truths, k, depth[0], N, flag)
         except OSError as e:
             p.append(f"{path}: unreadable data ({e}); {fix}")
             return

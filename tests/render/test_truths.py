@@ -212,10 +212,10 @@ def test_default_render_stores_no_truths_and_keeps_its_identity():
 
 
 def test_truth_names_match_the_config():
-    from swarmgen.config.render import TRUTH_MODALITIES
+    from swarmgen.config.render import TRUTH_DATASETS, TRUTH_MODALITIES
     from swarmgen.pipeline.truths import TRUTHS
     from swarmgen.store import EXTRA_SCHEMA
 
-    assert tuple(TRUTHS) == TRUTH_MODALITIES
+    assert tuple(TRUTHS) == TRUTH_MODALITIES == tuple(TRUTH_DATASETS)
     for t in TRUTHS.values():
-        assert set(t.datasets) <= set(EXTRA_SCHEMA)
+        assert set(t.datasets) <= set(EXTRA_SCHEMA) and t.datasets == TRUTH_DATASETS[t.name]
