@@ -3,7 +3,10 @@
 Layout (like the paper's Fig. 6): drones in columns (at most :data:`MAX_COLS` per band),
 each band three rows -- RGB (or a stored corrupted variant), depth through a colour map
 with a shared scale bar (invalid pixels white), classes in their palette colours with a
-legend.
+legend -- and one more row per optional truth the dataset holds: surface normals as
+RGB ((n + 1) / 2), forward flow on the Middlebury colour wheel (one scale for the
+sheet, invalid flow white), and how many other drones see each pixel (co-visibility
+count, 0..N-1 through viridis).
 """
 
 from __future__ import annotations
@@ -12,7 +15,10 @@ import math
 import os
 from pathlib import Path
 
-from .palette import DEPTH_CMAP, colorize_depth, colorize_segmentation, depth_range
+import numpy as np
+
+from .palette import (DEPTH_CMAP, colorize_count, colorize_depth, colorize_flow, colorize_normals,
+                      colorize_segmentation, depth_range)
 from .sheet import TileSheet, tile_size
 from .views import FrameViews, read_frame
 
@@ -26,24 +32,47 @@ def sheet_grid(n_drones: int, max_cols: int = MAX_COLS) -> tuple[int, int]:
     return math.ceil(n_drones / cols), cols
 
 
+def truth_rows(views: FrameViews) -> list[tuple[str, np.ndarray]]:
+    """The extra rows of the optional truths ``views`` holds: (label, (N, H, W, 3) uint8)."""
+    rows = []
+    t = views.truths
+    if "normals" in t:
+        rows.append(("normals", colorize_normals(t["normals"])))
+    if "flow_forward" in t:
+        valid = t["flow_valid"][..., 0] == 7 if "flow_valid" in t else views.depth > 0
+        flow = np.where(valid[..., None], t["flow_forward"], 0)
+        top = float(np.linalg.norm(flow, axis=-1).max()) if flow.size else 0.0
+        rows.append((f"flow to t+1 (wheel: {top:.1f} px)", colorize_flow(flow, top, invalid=~valid)))
+    if "covisibility" in t:
+        n = views.n_drones
+        bits = t["covisibility"].astype(np.uint64)
+        count = sum((bits >> np.uint64(j)) & np.uint64(1) for j in range(n))  # popcount (numpy < 2 too)
+        rows.append((f"seen by (0..{n - 1} others)", colorize_count(count, n - 1, invalid=views.depth <= 0)))
+    return rows
+
+
 def contact_sheet(views: FrameViews, title: str = "", max_cols: int = MAX_COLS) -> TileSheet:
-    """The contact sheet of ``views``; drone d's RGB is tile (3 * (d // cols), d % cols),
-    its depth the tile below, its classes the one below that."""
+    """The contact sheet of ``views``; with R rows per band (3, plus one per optional
+    truth), drone d's RGB is tile (R * (d // cols), d % cols), its depth the tile below,
+    its classes the one below that, then its truths (:func:`truth_rows`)."""
     n, h, w = views.rgb.shape[:3]
     bands, cols = sheet_grid(n, max_cols)
-    sheet = TileSheet(3 * bands, cols, tile_size(h, w), title=title)
+    extra = truth_rows(views)
+    R = 3 + len(extra)
+    sheet = TileSheet(R * bands, cols, tile_size(h, w), title=title)
     vmin, vmax = depth_range(views.depth)
     depth_rgb = colorize_depth(views.depth, vmin, vmax)
     seg_rgb = colorize_segmentation(views.segmentation, views.classes)
     rgb_label = "RGB" if views.variant is None else f"RGB {views.variant}"
+    images = [views.rgb, depth_rgb, seg_rgb] + [img for _, img in extra]
+    labels = [rgb_label, "depth", "classes"] + [label for label, _ in extra]
     for d in range(n):
         b, c = divmod(d, cols)
-        sheet.put(3 * b, c, views.rgb[d], f"drone {d}")
-        sheet.put(3 * b + 1, c, depth_rgb[d], f"drone {d}")
-        sheet.put(3 * b + 2, c, seg_rgb[d], f"drone {d}")
+        for k, img in enumerate(images):
+            sheet.put(R * b + k, c, img[d], f"drone {d}")
     for b in range(bands):
-        for k, label in enumerate((rgb_label, "depth", "classes")):
-            sheet.row_label(3 * b + k, label)
+        for k, label in enumerate(labels):
+            sheet.row_label(R * b + k, label)
     sheet.depth_bar(vmin, vmax, DEPTH_CMAP)
     sheet.class_legend(views.classes)
     return sheet

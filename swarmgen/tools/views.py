@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,9 @@ class FrameViews:
     segmentation : (N, H, W) uint8 class ids
     position : (N, 3) float64 world metres; world_from_camera : (N, 4, 4)
     K : (3, 3) intrinsics; time : seconds; classes : [{"id", "name", "color"}]
+    truths : the optional truths the shard holds, of this frame (``normals`` (N, H, W, 3),
+             ``flow_forward`` (N, H, W, 2), ``flow_valid`` (N, H, W, 2), ``covisibility``
+             (N, H, W), ``overlap`` (N, N)); empty for a dataset rendered without them
     """
 
     frame: int
@@ -35,10 +38,14 @@ class FrameViews:
     K: np.ndarray
     time: float
     classes: list[dict]
+    truths: dict = field(default_factory=dict)
 
     @property
     def n_drones(self) -> int:
         return int(self.rgb.shape[0])
+
+
+PREVIEW_TRUTHS = ("normals", "flow_forward", "flow_valid", "covisibility", "overlap")  # read when stored
 
 
 def parse_variant(key: str) -> tuple[str, int]:
@@ -91,7 +98,8 @@ def read_frame(directory: str | os.PathLike, frame: int | None = None, variant: 
     if variant is not None:
         check_variant(m, variant, directory)
     with ShardReader(m.shard_path(directory, index)) as r:
-        d = r.read(frames=[local], modalities=("rgb", "depth", "segmentation"))
+        shown = [t for t in PREVIEW_TRUTHS if t in r.extras]
+        d = r.read(frames=[local], modalities=("rgb", "depth", "segmentation", *shown))
         classes = json.loads(r.attrs["classes"])
     rgb = d.rgb[0]
     if variant is not None:
@@ -102,7 +110,8 @@ def read_frame(directory: str | os.PathLike, frame: int | None = None, variant: 
         rgb = read_variant(directory / rec["file"], frames=[local]).rgb[0]
     return FrameViews(frame=int(frame), variant=variant, rgb=rgb, depth=d.depth[0], segmentation=d.segmentation[0],
                       position=d.position[0], world_from_camera=d.world_from_camera[0], K=d.intrinsics,
-                      time=float(d.time[0]), classes=classes)
+                      time=float(d.time[0]), classes=classes,
+                      truths={k: a[0] for k, a in (d.extras or {}).items()})
 
 
 def read_poses(directory: str | os.PathLike) -> dict[str, np.ndarray]:

@@ -23,7 +23,8 @@ def truths_dataset(tmp_path_factory):
     from swarmgen.pipeline.render import render_dataset
 
     cfg = small_config()
-    cfg = dataclasses.replace(cfg, trajectory=dataclasses.replace(cfg.trajectory, drones=DRONES, frames=FRAMES),
+    cfg = dataclasses.replace(cfg, trajectory=dataclasses.replace(cfg.trajectory, drones=DRONES, frames=FRAMES,
+                                                                  duration=FRAMES * 0.1),
                               render=RenderConfig(frames_per_shard=FPS, modalities=("all",)))
     out = tmp_path_factory.mktemp("truths") / "all"
     render_dataset(cfg, out, progress=False)
