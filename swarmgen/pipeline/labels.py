@@ -30,7 +30,9 @@ def scene_tables(scene, kind: str, make):
 
 
 def fine_segmentation(ctx: TruthContext) -> dict[str, np.ndarray]:
-    """segmentation_fine (F, N, H, W) uint8: the fine class of the face each pixel hit."""
+    """segmentation_fine (F, N, H, W) uint8: the fine class of the face each pixel hit
+    (:mod:`swarmgen.render.truth.fine`: per-part region tests, the face hit only for
+    parts without one)."""
     from ..render.truth.faces import hit_faces
     from ..render.truth.fine import FineLookup
     from .truths import _planes
@@ -39,16 +41,15 @@ def fine_segmentation(ctx: TruthContext) -> dict[str, np.ndarray]:
     out = np.zeros(ctx.instance.shape, np.uint8)
     for f in range(ctx.instance.shape[0]):
         inst = ctx.instance[f]
-        need = lookup.needs_faces(inst)
-        face = None
-        if need.any():
+        out[f], rest = lookup.classify(inst, ctx.depth[f], ctx.world_from_camera[f], ctx.K)
+        if rest.any():
             key = ("faces", f)
             if key in ctx.cache:  # found already for another truth (normals)
                 face = ctx.cache[key]
-            else:  # only the pixels of parts with several fine classes
-                face, _ = hit_faces(ctx.scene, float(ctx.times[f]), ctx.depth[f], np.where(need, inst, 0),
+            else:  # only the pixels of the parts without a region test
+                face, _ = hit_faces(ctx.scene, float(ctx.times[f]), ctx.depth[f], np.where(rest, inst, 0),
                                     ctx.world_from_camera[f], ctx.K, _planes(ctx.scene))
-        out[f] = lookup.fine(inst, face)
+            out[f][rest] = lookup.fine(inst, face)[rest]
     return {"segmentation_fine": out}
 
 

@@ -101,14 +101,15 @@ def test_default_scene_unchanged():
 
 def test_pixel_fine_ids_against_a_ray_cast(scene):
     """Fine ids from the rendered-like inputs (ray-cast depth and instance, as the
-    renderer gives them) through hit_faces and FineLookup; the reference is the ray
-    cast's own face: its part's class (coarse) and its fine id."""
+    renderer gives them) through FineLookup's region tests (and, for comparison, through
+    hit_faces); the reference is the ray cast's own face: its part's class (coarse) and
+    its fine id."""
     times = (0.0, 6.0)
     lookup = FineLookup(scene)
     K = intrinsics(CAM.width, CAM.height, CAM.fov)
     rows, cols = np.mgrid[0:CAM.height, 0:CAM.width]
     tr = scene.traffic
-    checked = coarse_ok = fine_ok = mixed = 0
+    checked = coarse_ok = fine_ok = mixed = face_ok = pixels = 0
     for t in times:
         verts = scene.part_vertices(t)
         counts = np.array([len(p.faces) for p in scene.parts])
@@ -133,8 +134,12 @@ def test_pixel_fine_ids_against_a_ray_cast(scene):
             depth[n].ravel()[hit] = (dist * per_metre)[hit]
             inst[n].ravel()[hit] = np.array([p.instance_id for p in scene.parts])[part_of_face[face[hit]]]
             faces.append(face)
+        fine, rest = lookup.classify(inst, depth, T, K)  # region tests (the render job's path)
+        assert not rest.any()  # every two-class part of the neighbourhood has one
         face_px, _ = hit_faces(scene, t, depth, inst, T, K)
-        fine = lookup.fine(inst, face_px)
+        by_face = lookup.fine(inst, face_px)  # through the face hit instead
+        face_ok += int((by_face == fine).sum())
+        pixels += fine.size
         for n in range(len(T)):
             face = faces[n]
             hit = face >= 0
@@ -148,5 +153,7 @@ def test_pixel_fine_ids_against_a_ray_cast(scene):
             assert np.all(fine[n].ravel()[~hit] == 0)
     assert checked > 10000 and mixed > 1000, (checked, mixed)
     assert coarse_ok == checked  # the coarse class never disagrees
-    print(f"fine ids equal the ray cast's on {fine_ok} of {checked} pixels")
+    print(f"fine ids equal the ray cast's on {fine_ok} of {checked} pixels; the face-hit path agrees on "
+          f"{face_ok} of {pixels}")
     assert fine_ok >= 0.999 * checked
+    assert face_ok >= 0.999 * pixels
