@@ -204,8 +204,13 @@ class CommModel(BaseTransform):
                                                                                                 int)
             slices = torch.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int64))
             set_batch_key(data, "edge_index", data.edge_index[:, keep], slices, data.ptr[:-1].clone())
+            if "edge_weight" in data:  # e.g. OverlapGraph's weights: one per kept edge
+                set_batch_key(data, "edge_weight", data.edge_weight[keep], slices.clone(),
+                              torch.zeros(data.num_graphs, dtype=torch.int64))
         else:
             data.edge_index = data.edge_index[:, keep]
+            if "edge_weight" in data:
+                data.edge_weight = data.edge_weight[keep]
         for name in ("comm_noise", "comm_noise_sent", "comm_key", "pose_sent"):
             drop_batch_key(data, name)
         return data

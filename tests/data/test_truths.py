@@ -258,6 +258,8 @@ CHAINS = {
                         T.RadiusGraph(math.inf), T.OverlapWeight()],
     "min depth+loops": [T.Resize((13, 16), depth="min"), T.OverlapGraph(0.8, loop=True), T.OverlapWeight()],
     "comm": default_transform(graph="overlap", threshold=0.5, comm=CommModel(drop=0.3, seed=2)).transforms,
+    # the comm model drops links after the overlap graph: the weights must follow the kept edges
+    "overlap graph then comm": [T.OverlapGraph(0.5), CommModel(drop=0.3, seed=2), T.PoseFeatures()],
 }
 
 
