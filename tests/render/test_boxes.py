@@ -154,13 +154,19 @@ def test_projected_box_corners(scene, frames, labels):
     np.testing.assert_allclose(got, want, rtol=0.02, atol=2.0)
 
 
-def test_silhouettes_against_a_ray_cast(scene, frames, labels):
+@pytest.mark.parametrize("method", ["pieces", "triangles"])
+def test_silhouettes_against_a_ray_cast(scene, frames, labels, method):
     """Silhouette pixels (in the image and in the window around it) equal a ray cast of
     the vehicle's own triangles, posed at the frame's time, through every pixel centre;
-    the visible pixels lie inside it (the renderer may take a silhouette-edge tie)."""
+    the visible pixels lie inside it (the renderer may take a silhouette-edge tie).
+    Both methods: convex pieces (the neighbourhood's vehicles) and triangles (any mesh)."""
     K, veh, out = labels
-    H, W = CAM.height, CAM.width
     meshes = VehicleMeshes(scene)
+    assert meshes.pieces  # every vehicle of the neighbourhood is a union of convex pieces
+    if method == "triangles":
+        meshes.pieces = False
+        out = [vehicle_boxes(inst, T, K, veh, f, meshes, TIMES[f], NEAR) for f, (T, inst) in enumerate(frames)]
+    H, W = CAM.height, CAM.width
     rows, cols = np.mgrid[-H:2 * H, -W:2 * W]  # the image and one image size around it
     inside = ((rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)).ravel()
     pairs = truncated = outside_px = visible_px = 0

@@ -22,10 +22,13 @@ Per view n and vehicle v (``N`` views of one frame, ``V`` vehicles):
   bounds stay finite; not clipped to the image; NaN where the box lies wholly behind.
 - ``visible_pixels`` (N, V): number of visible pixels.
 - ``silhouette_pixels`` (N, V): pixels of the image whose centre the vehicle's own
-  triangles cover when nothing else is drawn (its unoccluded silhouette), counted by
-  an exact point-in-triangle test at the pixel centres — the rule the rasterisers
-  follow — on the triangles facing the camera (each vehicle piece is a closed convex
-  mesh, so they cover its silhouette), clipped at z = ``near``.
+  mesh covers when nothing else is drawn (its unoccluded silhouette), beyond the
+  plane z = ``near``, decided exactly at the pixel centres — the rule the rasterisers
+  follow.  The vehicles of the neighbourhood are unions of closed convex pieces (body,
+  cabin, wheels; cab, cargo box, ...): a centre is covered when its ray meets a piece,
+  a slab test against the piece's facet planes (:func:`piece_silhouettes`).  A
+  vehicle mesh that is not such a union uses an edge test on its triangles facing the
+  camera, clipped at z = ``near`` (:func:`silhouettes`); both agree with a ray cast.
 - ``visible_fraction`` (N, V) = visible / silhouette pixels (occlusion by other
   objects; 1 = unoccluded), 0 where the silhouette has no pixel in the image; capped
   at 1 (a pixel-centre tie on a silhouette edge may go the renderer's way).
@@ -151,11 +154,54 @@ class VehicleMeshes:
         if tr is None:
             self.triangles, self.vehicle = np.zeros((0, 3, 3)), np.zeros(0, np.int64)
             self.normals = np.zeros((0, 3))
+            self.pieces = False
             return
         tris = [scene.parts[p].vertices[scene.parts[p].faces] for p in tr.part_index]
         self.triangles = np.concatenate(tris).astype(np.float64)
         self.vehicle = np.repeat(np.arange(len(tris)), [len(t) for t in tris])
         self.normals = _normals(self.triangles)
+        self._pieces(tris)
+
+    def _pieces(self, tris) -> None:
+        """The vehicles' closed convex pieces (connected components of their
+        triangles that bound their own convex hull), for :func:`piece_silhouettes`;
+        ``pieces`` is False when some vehicle is not made of such pieces.
+
+        piece_first, piece_count (V,): vehicle v's pieces; piece_vertices (Pc, Vmax, 3)
+        world at t = 0 (padded with the first vertex); piece_normal (Pc, Pl, 3),
+        piece_offset (Pc, Pl): facet planes n . X <= d (padded: 0, +1e30)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        from .fine import _closed_convex
+
+        verts, planes, first, count = [], [], [], []
+        self.pieces = True
+        for tri in tris:
+            key = np.round(tri.reshape(-1, 3), 6)
+            _, vid = np.unique(key, axis=0, return_inverse=True)
+            vid = vid.ravel()
+            T = len(tri)
+            g = coo_matrix((np.ones(3 * T), (np.repeat(np.arange(T), 3), T + vid)), shape=(T + vid.max() + 1,) * 2)
+            _, comp = connected_components(g, directed=False)
+            comp = comp[:T]
+            first.append(len(verts))
+            for c in np.unique(comp):
+                piece = tri[comp == c]
+                hull = _closed_convex(piece)
+                if hull is None:
+                    self.pieces = False
+                    return
+                verts.append(np.unique(np.round(piece.reshape(-1, 3), 9), axis=0))
+                planes.append(hull)
+            count.append(len(verts) - first[-1])
+        Vm, Pm = max(len(v) for v in verts), max(len(p[0]) for p in planes)
+        self.piece_first, self.piece_count = np.array(first), np.array(count)
+        self.piece_vertices = np.stack([np.concatenate([v, np.repeat(v[:1], Vm - len(v), 0)]) for v in verts])
+        self.piece_normal = np.zeros((len(planes), Pm, 3))
+        self.piece_offset = np.full((len(planes), Pm), 1e30)
+        for i, (n, d) in enumerate(planes):
+            self.piece_normal[i, :len(n)], self.piece_offset[i, :len(n)] = n, d
 
     def motion(self, time: float) -> np.ndarray:
         """(V, 4, 4) rigid motion of every vehicle from t = 0 to ``time`` s (identity
@@ -241,20 +287,6 @@ def silhouettes(triangles: np.ndarray, vehicle: np.ndarray, pairs_view: np.ndarr
     nc, nr = np.maximum(c1 - c0 + 1, 0), np.maximum(r1 - r0 + 1, 0)
     ok = (nc > 0) & (nr > 0) & (np.abs(area2) > 1e-12)
     u, v, c0, r0, nc, nr, area2, pair = u[ok], v[ok], c0[ok], r0[ok], nc[ok], nr[ok], area2[ok], pair[ok]
-    # per pair, a canvas over the union of its triangles' pixel boxes
-    pc0 = np.full(P, np.iinfo(np.int64).max)
-    pr0 = np.full(P, np.iinfo(np.int64).max)
-    pc1 = np.full(P, np.iinfo(np.int64).min)
-    pr1 = np.full(P, np.iinfo(np.int64).min)
-    np.minimum.at(pc0, pair, c0)
-    np.minimum.at(pr0, pair, r0)
-    np.maximum.at(pc1, pair, c0 + nc - 1)
-    np.maximum.at(pr1, pair, r0 + nr - 1)
-    has = pc1 >= pc0
-    pw = np.where(has, pc1 - pc0 + 1, 0)
-    size = np.where(has, pw * (pr1 - pr0 + 1), 0)
-    offset = np.cumsum(size) - size
-    canvas = np.zeros(int(size.sum()), bool)
     # every pixel centre in every triangle's box, tested against the triangle's edges
     n = nc * nr
     tri = np.repeat(np.arange(len(n)), n)
@@ -267,8 +299,27 @@ def silhouettes(triangles: np.ndarray, vehicle: np.ndarray, pairs_view: np.ndarr
         ua, va, ub, vb = u[tri, a], v[tri, a], u[tri, b], v[tri, b]
         e = (ub - ua) * (rr - va) - (vb - va) * (cc - ua)
         hit &= e * sign >= 0
-    p = pair[tri[hit]]
-    canvas[offset[p] + (rr[hit] - pr0[p]) * pw[p] + (cc[hit] - pc0[p])] = True
+    return _union_counts(P, pair, c0, r0, nc, nr, pair[tri[hit]], rr[hit], cc[hit], H, W)
+
+
+def _union_counts(P, item_pair, c0, r0, nc, nr, hit_pair, rr, cc, H, W):
+    """(inside (P,), total (P,)) distinct pixel centres hit per pair: the hits (pair,
+    row, col) of items (triangles or pieces) whose pixel boxes are (c0, r0, nc, nr),
+    marked on one canvas per pair spanning its items' boxes."""
+    big, small = np.iinfo(np.int64).max, np.iinfo(np.int64).min
+    pc0, pr0 = np.full(P, big), np.full(P, big)
+    pc1, pr1 = np.full(P, small), np.full(P, small)
+    np.minimum.at(pc0, item_pair, c0)
+    np.minimum.at(pr0, item_pair, r0)
+    np.maximum.at(pc1, item_pair, c0 + nc - 1)
+    np.maximum.at(pr1, item_pair, r0 + nr - 1)
+    has = pc1 >= pc0
+    pw = np.where(has, pc1 - pc0 + 1, 0)
+    size = np.where(has, pw * (pr1 - pr0 + 1), 0)
+    offset = np.cumsum(size) - size
+    canvas = np.zeros(int(size.sum()), bool)
+    p = hit_pair
+    canvas[offset[p] + (rr - pr0[p]) * pw[p] + (cc - pc0[p])] = True
     cells = np.flatnonzero(canvas)
     p = np.searchsorted(offset, cells, side="right") - 1  # the last canvas starting at or before
     local = cells - offset[p]
@@ -276,6 +327,67 @@ def silhouettes(triangles: np.ndarray, vehicle: np.ndarray, pairs_view: np.ndarr
     total = np.bincount(p, minlength=P)
     inside = np.bincount(p, weights=((rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)), minlength=P).astype(np.int64)
     return inside, total
+
+
+def piece_silhouettes(meshes: "VehicleMeshes", pairs_view: np.ndarray, pairs_vehicle: np.ndarray,
+                      world_from_camera: np.ndarray, K: np.ndarray, shape: tuple[int, int], near: float,
+                      window: int = WINDOW, motion: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`silhouettes` from the vehicles' closed convex pieces (``meshes.pieces``):
+    a pixel centre is covered when its ray meets a piece beyond z = ``near``, decided
+    per piece by the slab test against its facet planes (inclusive, as the
+    triangles' edge test), among the centres of the piece's projected box."""
+    H, W = shape
+    P = len(pairs_view)
+    inside, total = np.zeros(P, np.int64), np.zeros(P, np.int64)
+    if P == 0:
+        return inside, total
+    pc = meshes.piece_count[pairs_vehicle]
+    pair = np.repeat(np.arange(P), pc)
+    piece = np.repeat(meshes.piece_first[pairs_vehicle] - np.cumsum(pc) + pc, pc) + np.arange(pc.sum())
+    M = np.linalg.inv(np.asarray(world_from_camera, np.float64))[pairs_view]   # (P, 4, 4) camera_from_world
+    if motion is not None:
+        M = M @ motion[pairs_vehicle]
+    R, t = M[pair, :3, :3], M[pair, :3, 3]                                  # (Q, 3, 3), (Q, 3)
+    X = _rigid(R, t, meshes.piece_vertices[piece])                          # (Q, Vmax, 3) camera frame
+    z = X[..., 2]
+    front_all, front_any = z.min(1) > near, z.max(1) > near
+    lo_c, hi_c, lo_r, hi_r = -window * W, (window + 1) * W - 1, -window * H, (window + 1) * H - 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = (K[0, 0] * X[..., 0] + K[0, 1] * X[..., 1]) / z + K[0, 2]
+        v = K[1, 1] * X[..., 1] / z + K[1, 2]
+    # pixel boxes: of the projected vertices when wholly in front, else the whole window
+    c0 = np.where(front_all, np.ceil(np.where(front_all[:, None], u, 0).min(1)), lo_c)
+    c1 = np.where(front_all, np.floor(np.where(front_all[:, None], u, 0).max(1)), hi_c)
+    r0 = np.where(front_all, np.ceil(np.where(front_all[:, None], v, 0).min(1)), lo_r)
+    r1 = np.where(front_all, np.floor(np.where(front_all[:, None], v, 0).max(1)), hi_r)
+    c0, c1 = np.clip(c0, lo_c, hi_c + 1).astype(np.int64), np.clip(c1, lo_c - 1, hi_c).astype(np.int64)
+    r0, r1 = np.clip(r0, lo_r, hi_r + 1).astype(np.int64), np.clip(r1, lo_r - 1, hi_r).astype(np.int64)
+    nc, nr = np.maximum(c1 - c0 + 1, 0), np.maximum(r1 - r0 + 1, 0)
+    ok = front_any & (nc > 0) & (nr > 0)
+    items = np.flatnonzero(ok)
+    if len(items) == 0:
+        return inside, total
+    pair, piece, R, t = pair[items], piece[items], R[items], t[items]
+    c0, r0, nc, nr = c0[items], r0[items], nc[items], nr[items]
+    # facet planes in the camera frame: n_c . X <= d_c
+    n_c = np.einsum("qij,qpj->qpi", R, meshes.piece_normal[piece])          # (Q, Pl, 3)
+    d_c = meshes.piece_offset[piece] + np.einsum("qpi,qi->qp", n_c, t)      # (Q, Pl)
+    n = nc * nr
+    it = np.repeat(np.arange(len(n)), n)
+    k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+    cc = c0[it] + k % nc[it]
+    rr = r0[it] + k // nc[it]
+    ry = (rr - K[1, 2]) / K[1, 1]
+    rx = (cc - K[0, 2] - K[0, 1] * ry) / K[0, 0]
+    nn = n_c[it]                                                             # (m, Pl, 3)
+    a = nn[..., 0] * rx[:, None] + nn[..., 1] * ry[:, None] + nn[..., 2]    # n . ray (ray z = 1)
+    b = d_c[it]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = b / a
+    t_lo = np.maximum(np.where(a < 0, ratio, -np.inf).max(1), near)
+    t_hi = np.where(a > 0, ratio, np.inf).min(1)
+    hit = (t_lo <= t_hi) & np.all((a != 0) | (b >= 0), axis=1)
+    return _union_counts(P, pair, c0, r0, nc, nr, pair[it[hit]], rr[hit], cc[hit], H, W)
 
 
 def _clip_near(X: np.ndarray, pair: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray]:
@@ -329,8 +441,12 @@ def vehicle_boxes(instance: np.ndarray, world_from_camera: np.ndarray, K: np.nda
     lo, hi = np.array([-0.5, -0.5]), np.array([W - 0.5, H - 0.5])
     reach = np.isfinite(proj[..., 0]) & np.all(proj[..., 2:] >= lo, -1) & np.all(proj[..., :2] <= hi, -1)
     pv, pveh = np.nonzero(reach)
-    inside, total = silhouettes(meshes.triangles, meshes.vehicle, pv, pveh, world_from_camera, K, (H, W), near,
-                                window, meshes.motion(time), meshes.normals)
+    if meshes.pieces:
+        inside, total = piece_silhouettes(meshes, pv, pveh, world_from_camera, K, (H, W), near, window,
+                                          meshes.motion(time))
+    else:
+        inside, total = silhouettes(meshes.triangles, meshes.vehicle, pv, pveh, world_from_camera, K, (H, W),
+                                    near, window, meshes.motion(time), meshes.normals)
     sil = np.zeros(proj.shape[:2], np.int64)
     tot = np.zeros(proj.shape[:2], np.int64)
     sil[pv, pveh], tot[pv, pveh] = inside, total

@@ -66,6 +66,7 @@ class FineLookup:
         self.rule_offset = np.full((len(mixed), P), 1e30)  # padding planes never violated
         self.rule_in = np.zeros(len(mixed), np.uint8)
         self.rule_out = np.zeros(len(mixed), np.uint8)
+        self.rule_planes = np.array([0 if r is None else len(r[0]) for r in rules], np.int64)
         self.rule_lo = np.full((len(mixed), 3), np.inf)   # the region's box (no rule: empty)
         self.rule_hi = np.full((len(mixed), 3), -np.inf)
         for k, (i, r) in enumerate(zip(mixed, rules)):
@@ -76,14 +77,32 @@ class FineLookup:
             self.rule_normal[k, :len(n)], self.rule_offset[k, :len(n)] = n, d
             self.rule_in[k], self.rule_out[k] = c_in, c_out
             self.rule_lo[k], self.rule_hi[k] = lo, hi
+        # regions that are their own axis-aligned box (a wall box along the axes, a
+        # horizontal band): the box test is the region test
+        self.rule_is_box = np.zeros(len(mixed), bool)
+        for k, r in enumerate(rules):
+            if r is None:
+                continue
+            n, d, _, _, lo, hi = r
+            axis = np.argmax(np.abs(n), axis=1)
+            unit = np.abs(np.abs(n[np.arange(len(n)), axis]) - 1) < 1e-9
+            bound = np.where(n[np.arange(len(n)), axis] > 0, hi[axis], -lo[axis])
+            band = len(n) == 2 and np.all(axis == 2)  # |z - c| <= tol: inside its face's box
+            self.rule_is_box[k] = bool(np.all(unit) and np.allclose(d, bound, atol=1e-9)
+                                       and (len(n) == 6 and len(set(axis.tolist())) == 3 or band))
         # per instance id (one gather per pixel): fine id (uniform or most frequent),
         # rule (-1 none), needs a region test or the face (mixed)
-        known = self.part >= 0
-        p = np.where(known, self.part, 0)
+        # (tables over every uint16 id, so rendered ids index them directly)
+        part = np.full(65536, -1, np.int64)
+        part[:len(self.part)] = self.part
+        known = part >= 0
+        p = np.where(known, part, 0)
         self.inst_fine = np.where(known, np.where(self.uniform[p] >= 0, self.uniform[p], self.majority[p]),
                                   0).astype(np.uint8)
         self.inst_rule = np.where(known & (self.uniform[p] < 0), self.rule[p], -1).astype(np.int32)
-        self.inst_mixed = known & (self.uniform[p] < 0)
+        self.inst_ruled = self.inst_rule >= 0
+        self.inst_rest = known & (self.uniform[p] < 0) & (self.inst_rule < 0)
+        self.any_rest = bool(self.inst_rest.any())
 
     def needs_faces(self, instance: np.ndarray) -> np.ndarray:
         """(...) bool: pixels whose part has more than one fine class."""
@@ -115,11 +134,9 @@ class FineLookup:
         pixels (N, H, W) bool whose part has no region test: their fine id here is the
         part's most frequent one, :meth:`fine` with their faces corrects it).
         """
-        inst = np.minimum(np.asarray(instance), len(self.part) - 1)  # ids beyond the table: none
-        inst = np.where(np.asarray(instance) < len(self.part), inst, 0)
+        inst = np.asarray(instance, np.uint16)
         out = self.inst_fine[inst]
-        rule_px = self.inst_rule[inst]
-        rest = self.inst_mixed[inst] & (rule_px < 0)
+        rest = self.inst_rest[inst] if self.any_rest else np.zeros(inst.shape, bool)
         N, H, W = out.shape
         T = np.asarray(world_from_camera, np.float64)
         fx, fy, cx, cy, skew = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
@@ -128,10 +145,10 @@ class FineLookup:
         rx = (uu.ravel() - cx) / fx - skew * ry / fx
         top = self.rule_hi[:, 2]
         for n in range(N):
-            flat = np.flatnonzero(rule_px[n] >= 0)
+            flat = np.flatnonzero(self.inst_ruled[inst[n].ravel()])
             if len(flat) == 0:
                 continue
-            rule = rule_px[n].ravel()[flat]
+            rule = self.inst_rule[inst[n].ravel()[flat]]
             out[n].ravel()[flat] = self.rule_out[rule]
             z = depth[n].ravel()[flat].astype(np.float64)
             R, t = T[n, :3, :3], T[n, :3, 3]
@@ -145,11 +162,18 @@ class FineLookup:
             X = np.stack([rx[flat] * z, ry[flat] * z, z], 1) @ R.T + t          # (M, 3) world
             lo, hi = self.rule_lo[rule], self.rule_hi[rule]
             near = np.flatnonzero(np.all((X >= lo - tol[:, None]) & (X <= hi + tol[:, None]), axis=1))
-            if len(near):
-                q = rule[near]
-                gap = np.einsum("mpi,mi->mp", self.rule_normal[q], X[near]) - self.rule_offset[q]
-                inside = gap.max(1) <= tol[near]
-                out[n].ravel()[flat[near]] = np.where(inside, self.rule_in[q], self.rule_out[q])
+            q = rule[near]
+            box = self.rule_is_box[q]  # the region is its own box: inside already
+            out[n].ravel()[flat[near[box]]] = self.rule_in[q[box]]
+            near, q = near[~box], q[~box]
+            for k in np.unique(self.rule_planes[q]):  # rules of k planes at once
+                sel = near[self.rule_planes[q] == k]
+                qs = rule[sel]
+                Xs = X[sel]
+                nrm, off = self.rule_normal[qs, :k], self.rule_offset[qs, :k]
+                gap = nrm[..., 0] * Xs[:, None, 0] + nrm[..., 1] * Xs[:, None, 1] + nrm[..., 2] * Xs[:, None, 2] - off
+                inside = gap.max(1) <= tol[sel]
+                out[n].ravel()[flat[sel]] = np.where(inside, self.rule_in[qs], self.rule_out[qs])
         return out, rest
 
 
