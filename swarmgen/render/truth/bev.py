@@ -113,6 +113,11 @@ class BevRasteriser:
         self._mof = np.repeat(np.arange(len(mt)), [len(t) for t in mt]).astype(np.int64)
         self._mfine = np.concatenate([scene.parts[p].fine for p in self._mparts]) if mt else np.zeros(0, np.uint8)
         self._minst = inst[self._mparts]
+        # each moving vehicle's centre (x, y, z at t = 0) and x-y reach around it, to
+        # rasterise only those that reach the window
+        self._mcentre = np.array([t.reshape(-1, 3).mean(0) for t in mt]).reshape(-1, 3)
+        self._mreach = np.array([np.linalg.norm(t.reshape(-1, 3)[:, :2] - c[:2], axis=1).max()
+                                 for t, c in zip(mt, self._mcentre)]).reshape(-1)
         self._traffic = tr
         self._tiles: OrderedDict = OrderedDict()
 
@@ -169,14 +174,19 @@ class BevRasteriser:
         if len(self._mparts):
             D = np.broadcast_to(np.eye(4), (len(self._mparts), 4, 4)) if time is None else \
                 self._traffic.deltas([time])[0]
-            Dm = D[self._mof]
-            tri = np.einsum("tij,tkj->tki", Dm[:, :3, :3], self._mtri) + Dm[:, None, :3, 3]
             x0, y0 = (J0 + 0.5) * c, (I0 + 0.5) * c
             x1, y1 = (J0 + X - 0.5) * c, (I0 + Y - 0.5) * c
+            cx = np.einsum("mij,mj->mi", D[:, :2, :3], self._mcentre) + D[:, :2, 3]   # centres at time
+            r = self._mreach
+            near = (cx[:, 0] + r >= x0) & (cx[:, 0] - r <= x1) & (cx[:, 1] + r >= y0) & (cx[:, 1] - r <= y1)
+            idx = np.flatnonzero(near[self._mof])
+            Dm = D[self._mof[idx]]
+            tri = np.einsum("tij,tkj->tki", Dm[:, :3, :3], self._mtri[idx]) + Dm[:, None, :3, 3]
             lo, hi = tri[..., :2].min(1), tri[..., :2].max(1)
-            sel = np.flatnonzero((hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1))
+            keep = np.flatnonzero((hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1))
+            tri, sel = tri[keep], idx[keep]
             if len(sel):
-                cell, h, t = rasterise_top(tri[sel, :, :2], tri[sel, :, 2], I0, J0, Y, X, c)
+                cell, h, t = rasterise_top(tri[..., :2], tri[..., 2], I0, J0, Y, X, c)
                 mtop, win = _resolve(Y * X, cell, h, t)
                 up = (mtop > top.ravel()).reshape(Y, X)
                 w = sel[np.where(win >= 0, win, 0)].reshape(Y, X)
