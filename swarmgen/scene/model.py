@@ -138,11 +138,13 @@ class Scene:
 
     def face_fine(self) -> np.ndarray:
         """(T_total,) uint8 fine id of every face of the scene, parts concatenated in
-        order (:meth:`face_offsets`); raises ValueError when a part has none."""
+        order (:meth:`face_offsets`); raises SwarmgenError when a part has none."""
         missing = [p.name for p in self.parts if p.fine is None]
         if missing:
-            raise ValueError(f"scene part {missing[0]!r} has no fine class ids (Part.fine); "
-                             "its generator does not label faces")
+            from ..config import SwarmgenError
+
+            raise SwarmgenError(f"scene part {missing[0]!r} has no fine class ids (its generator does not label "
+                                "faces); render this scene without segmentation_fine and bev")
         return np.concatenate([p.fine for p in self.parts]).astype(np.uint8)
 
     def merged(self, time: float | None = None):

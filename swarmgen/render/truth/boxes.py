@@ -202,6 +202,7 @@ class VehicleMeshes:
         self.piece_offset = np.full((len(planes), Pm), 1e30)
         for i, (n, d) in enumerate(planes):
             self.piece_normal[i, :len(n)], self.piece_offset[i, :len(n)] = n, d
+        self.piece_planes = np.array([len(p[0]) for p in planes], np.int64)
 
     def motion(self, time: float) -> np.ndarray:
         """(V, 4, 4) rigid motion of every vehicle from t = 0 to ``time`` s (identity
@@ -372,22 +373,29 @@ def piece_silhouettes(meshes: "VehicleMeshes", pairs_view: np.ndarray, pairs_veh
     # facet planes in the camera frame: n_c . X <= d_c
     n_c = np.einsum("qij,qpj->qpi", R, meshes.piece_normal[piece])          # (Q, Pl, 3)
     d_c = meshes.piece_offset[piece] + np.einsum("qpi,qi->qp", n_c, t)      # (Q, Pl)
-    n = nc * nr
-    it = np.repeat(np.arange(len(n)), n)
-    k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-    cc = c0[it] + k % nc[it]
-    rr = r0[it] + k // nc[it]
-    ry = (rr - K[1, 2]) / K[1, 1]
-    rx = (cc - K[0, 2] - K[0, 1] * ry) / K[0, 0]
-    nn = n_c[it]                                                             # (m, Pl, 3)
-    a = nn[..., 0] * rx[:, None] + nn[..., 1] * ry[:, None] + nn[..., 2]    # n . ray (ray z = 1)
-    b = d_c[it]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = b / a
-    t_lo = np.maximum(np.where(a < 0, ratio, -np.inf).max(1), near)
-    t_hi = np.where(a > 0, ratio, np.inf).min(1)
-    hit = (t_lo <= t_hi) & np.all((a != 0) | (b >= 0), axis=1)
-    return _union_counts(P, pair, c0, r0, nc, nr, pair[it[hit]], rr[hit], cc[hit], H, W)
+    hp, hr, hc = [], [], []
+    planes = meshes.piece_planes[piece]
+    for pl in np.unique(planes):  # pieces of pl facet planes at once
+        grp = np.flatnonzero(planes == pl)
+        n = nc[grp] * nr[grp]
+        it = np.repeat(grp, n)
+        k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        cc = c0[it] + k % nc[it]
+        rr = r0[it] + k // nc[it]
+        ry = (rr - K[1, 2]) / K[1, 1]
+        rx = (cc - K[0, 2] - K[0, 1] * ry) / K[0, 0]
+        nn = n_c[it, :pl]                                                    # (m, pl, 3)
+        a = nn[..., 0] * rx[:, None] + nn[..., 1] * ry[:, None] + nn[..., 2]  # n . ray (ray z = 1)
+        b = d_c[it, :pl]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = b / a
+        t_lo = np.maximum(np.where(a < 0, ratio, -np.inf).max(1), near)
+        t_hi = np.where(a > 0, ratio, np.inf).min(1)
+        hit = (t_lo <= t_hi) & np.all((a != 0) | (b >= 0), axis=1)
+        hp.append(pair[it[hit]])
+        hr.append(rr[hit])
+        hc.append(cc[hit])
+    return _union_counts(P, pair, c0, r0, nc, nr, np.concatenate(hp), np.concatenate(hr), np.concatenate(hc), H, W)
 
 
 def _clip_near(X: np.ndarray, pair: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray]:
