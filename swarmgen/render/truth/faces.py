@@ -147,27 +147,35 @@ def hit_faces(scene, time: float, depth: np.ndarray, instance: np.ndarray, world
             X[m_start[k]:m_start[k + 1]] = Xc @ T[k, :3, :3].T + T[k, :3, 3]
         pm = part[multi]
         order = np.argsort(pm, kind="stable")
-        parts, first, size = np.unique(pm[order], return_index=True, return_counts=True)
-        bm = np.zeros(multi.size, np.int64)
-        for p, a, m in zip(parts, first, size):
+        ps = pm[order]
+        Xs = X[order]                                                        # contiguous per part
+        cut = np.flatnonzero(np.diff(ps)) + 1
+        first = np.concatenate([[0], cut])
+        last = np.concatenate([cut, [len(ps)]])
+        bs = np.zeros(multi.size, np.int64)
+        for a, e in zip(first, last):
+            p = ps[a]
             k = planes.count[p]
-            sel = order[a:a + m]
-            Xs = X[sel]
-            dist = np.abs(Xs @ normal_tab[p, :k].T - offset_tab[p, :k])   # (m, k) metres
+            dist = np.abs(Xs[a:e] @ normal_tab[p, :k].T - offset_tab[p, :k])   # (m, k) metres
             b = np.argmin(dist, axis=1)
             if planes.split[p]:  # coplanar groups of different fine classes: which face holds X
-                d0 = dist[np.arange(m), b]
+                d0 = dist[np.arange(e - a), b]
                 tied = np.flatnonzero((np.sort(dist, axis=1)[:, 1] - d0) < tie)
                 if len(tied):
-                    b[tied] = _containing(scene, time, planes, p, Xs[tied], dist[tied], tie)
-            bm[sel] = b
-        best[multi] = bm
-    face[flat] = planes.face[part, best]
-    nw = normal_tab[part, best]                                             # (P, 3) world
-    for k in range(N):  # to each camera's frame, turned towards the camera
+                    b[tied] = _containing(scene, time, planes, p, Xs[a:e][tied], dist[tied], tie)
+            bs[a:e] = b
+        best[multi[order]] = bs
+    P = normal_tab.shape[1]
+    key = part * P + best                                                    # (part, group) flattened
+    face[flat] = np.take(planes.face.reshape(-1), key)
+    nw = np.take(normal_tab.reshape(-1, 3), key, axis=0)                     # (P, 3) world
+    pix = flat % (H * W)
+    rx, ry = rays[:, 0], rays[:, 1]
+    for k in range(N):  # to each camera's frame, turned towards the camera (ray = (rx, ry, 1))
         a, b = view_start[k], view_start[k + 1]
         nc = nw[a:b] @ T[k, :3, :3]                                          # R^T n
-        away = (nc * rays[flat[a:b] - k * H * W]).sum(1) > 0
+        q = pix[a:b]
+        away = nc[:, 0] * rx[q] + nc[:, 1] * ry[q] + nc[:, 2] > 0
         nc[away] *= -1
         normal[flat[a:b]] = nc
     return face.reshape(N, H, W), normal.reshape(N, H, W, 3)
