@@ -143,22 +143,24 @@ class FineLookup:
         vv, uu = np.mgrid[0:H, 0:W]
         ry = (vv.ravel() - cy) / fy
         rx = (uu.ravel() - cx) / fx - skew * ry / fx
-        top = self.rule_hi[:, 2]
+        top = (self.rule_hi[:, 2] + 0.05).astype(np.float32)  # region top + a margin over any tol
         for n in range(N):
             flat = np.flatnonzero(self.inst_ruled[inst[n].ravel()])
             if len(flat) == 0:
                 continue
             rule = self.inst_rule[inst[n].ravel()[flat]]
             out[n].ravel()[flat] = self.rule_out[rule]
-            z = depth[n].ravel()[flat].astype(np.float64)
             R, t = T[n, :3, :3], T[n, :3, 3]
-            # world height first (one row of R): most points lie above the region's box
-            zw = z * (R[2, 0] * rx[flat] + R[2, 1] * ry[flat] + R[2, 2]) + t[2]
-            tol = TOL_ABS + TOL_REL * z
-            low = np.flatnonzero(zw <= top[rule] + tol)
+            # world height first, per pixel (one row of R, float32 is plenty for a
+            # pre-filter with a 5 cm margin): most points lie above the region's box
+            zmap = (R[2, 0] * rx + R[2, 1] * ry + R[2, 2]).astype(np.float32)
+            z32 = depth[n].ravel()[flat]
+            low = np.flatnonzero(z32 * zmap[flat] + np.float32(t[2]) <= top[rule] + np.float32(TOL_REL) * z32)
             if len(low) == 0:
                 continue
-            flat, rule, z, tol = flat[low], rule[low], z[low], tol[low]
+            flat, rule = flat[low], rule[low]
+            z = z32[low].astype(np.float64)
+            tol = TOL_ABS + TOL_REL * z
             X = np.stack([rx[flat] * z, ry[flat] * z, z], 1) @ R.T + t          # (M, 3) world
             lo, hi = self.rule_lo[rule], self.rule_hi[rule]
             near = np.flatnonzero(np.all((X >= lo - tol[:, None]) & (X <= hi + tol[:, None]), axis=1))
