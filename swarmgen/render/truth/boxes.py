@@ -93,20 +93,29 @@ def projected_bounds(corners: np.ndarray, world_from_camera: np.ndarray, K: np.n
     of the clipped box, whose projection is the convex hull of theirs).
     """
     Xc = _to_camera(corners, world_from_camera)                           # (N, V, 8, 3)
-    a, b = Xc[..., _EDGES[:, 0], :], Xc[..., _EDGES[:, 1], :]             # (N, V, 12, 3)
-    da, db = a[..., 2] - near, b[..., 2] - near
-    cross = (da > 0) != (db > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(cross, da / (da - db), 0.0)
-    P = np.concatenate([Xc, a + (b - a) * t[..., None]], axis=-2)         # (N, V, 20, 3)
-    ok = np.concatenate([Xc[..., 2] > near, cross], axis=-1)
-    z = np.where(ok, P[..., 2], 1.0)
-    u = (K[0, 0] * P[..., 0] + K[0, 1] * P[..., 1]) / z + K[0, 2]
-    v = K[1, 1] * P[..., 1] / z + K[1, 2]
-    inf = np.inf
-    out = np.stack([np.where(ok, u, inf).min(-1), np.where(ok, v, inf).min(-1),
-                    np.where(ok, u, -inf).max(-1), np.where(ok, v, -inf).max(-1)], axis=-1)
-    out[~ok.any(-1)] = np.nan
+    front = Xc[..., 2] > near
+    out = np.full(Xc.shape[:2] + (4,), np.nan)
+    whole = front.all(-1)  # most boxes: wholly in front, the corners bound the projection
+    P = Xc[whole]
+    u = (K[0, 0] * P[..., 0] + K[0, 1] * P[..., 1]) / P[..., 2] + K[0, 2]
+    v = K[1, 1] * P[..., 1] / P[..., 2] + K[1, 2]
+    out[whole] = np.stack([u.min(-1), v.min(-1), u.max(-1), v.max(-1)], -1)
+    part = front.any(-1) & ~whole  # straddling the plane: add where the edges cross it
+    if part.any():
+        X = Xc[part]
+        a, b = X[:, _EDGES[:, 0]], X[:, _EDGES[:, 1]]                     # (S, 12, 3)
+        da, db = a[..., 2] - near, b[..., 2] - near
+        cross = (da > 0) != (db > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(cross, da / (da - db), 0.0)
+        P = np.concatenate([X, a + (b - a) * t[..., None]], axis=-2)      # (S, 20, 3)
+        ok = np.concatenate([X[..., 2] > near, cross], axis=-1)
+        z = np.where(ok, P[..., 2], 1.0)
+        u = (K[0, 0] * P[..., 0] + K[0, 1] * P[..., 1]) / z + K[0, 2]
+        v = K[1, 1] * P[..., 1] / z + K[1, 2]
+        inf = np.inf
+        out[part] = np.stack([np.where(ok, u, inf).min(-1), np.where(ok, v, inf).min(-1),
+                              np.where(ok, u, -inf).max(-1), np.where(ok, v, -inf).max(-1)], axis=-1)
     return out
 
 
