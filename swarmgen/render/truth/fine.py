@@ -92,6 +92,9 @@ class FineLookup:
                                        and (len(n) == 6 and len(set(axis.tolist())) == 3 or band))
         # per instance id (one gather per pixel): fine id (uniform or most frequent),
         # rule (-1 none), needs a region test or the face (mixed)
+        self._lo32, self._hi32 = self.rule_lo.astype(np.float32), self.rule_hi.astype(np.float32)
+        self._normal32 = self.rule_normal.astype(np.float32)
+        self._offset32 = np.minimum(self.rule_offset, 3e38).astype(np.float32)
         # (tables over every uint16 id, so rendered ids index them directly)
         part = np.full(65536, -1, np.int64)
         part[:len(self.part)] = self.part
@@ -100,7 +103,12 @@ class FineLookup:
         self.inst_fine = np.where(known, np.where(self.uniform[p] >= 0, self.uniform[p], self.majority[p]),
                                   0).astype(np.uint8)
         self.inst_rule = np.where(known & (self.uniform[p] < 0), self.rule[p], -1).astype(np.int32)
-        self.inst_ruled = self.inst_rule >= 0
+        ruled = self.inst_rule >= 0
+        # a ruled part's pixels start as the class outside its region
+        self.inst_fine[ruled] = self.rule_out[self.inst_rule[ruled]]
+        # the region's top (+ a margin over any tol) per id; -inf: no region test
+        self.inst_top = np.full(65536, -np.inf, np.float32)
+        self.inst_top[ruled] = self.rule_hi[self.inst_rule[ruled], 2] + 0.05
         self.inst_rest = known & (self.uniform[p] < 0) & (self.inst_rule < 0)
         self.any_rest = bool(self.inst_rest.any())
 
@@ -143,26 +151,24 @@ class FineLookup:
         vv, uu = np.mgrid[0:H, 0:W]
         ry = (vv.ravel() - cy) / fy
         rx = (uu.ravel() - cx) / fx - skew * ry / fx
-        top = (self.rule_hi[:, 2] + 0.05).astype(np.float32)  # region top + a margin over any tol
+        rx32, ry32 = rx.astype(np.float32), ry.astype(np.float32)
+        rel = np.float32(TOL_REL)
         for n in range(N):
-            flat = np.flatnonzero(self.inst_ruled[inst[n].ravel()])
+            R, t = T[n, :3, :3], T[n, :3, 3]
+            idn, dn = inst[n].ravel(), np.asarray(depth[n], np.float32).ravel()
+            # world height of every pixel (float32 is plenty for a pre-filter with a 5 cm
+            # margin): only the points at or below their region's top can be inside it
+            zw = dn * (np.float32(R[2, 0]) * rx32 + np.float32(R[2, 1]) * ry32 + np.float32(R[2, 2])) \
+                + np.float32(t[2])
+            flat = np.flatnonzero(zw <= self.inst_top[idn] + rel * dn)
             if len(flat) == 0:
                 continue
-            rule = self.inst_rule[inst[n].ravel()[flat]]
-            out[n].ravel()[flat] = self.rule_out[rule]
-            R, t = T[n, :3, :3], T[n, :3, 3]
-            # world height first, per pixel (one row of R, float32 is plenty for a
-            # pre-filter with a 5 cm margin): most points lie above the region's box
-            zmap = (R[2, 0] * rx + R[2, 1] * ry + R[2, 2]).astype(np.float32)
-            z32 = depth[n].ravel()[flat]
-            low = np.flatnonzero(z32 * zmap[flat] + np.float32(t[2]) <= top[rule] + np.float32(TOL_REL) * z32)
-            if len(low) == 0:
-                continue
-            flat, rule = flat[low], rule[low]
-            z = z32[low].astype(np.float64)
-            tol = TOL_ABS + TOL_REL * z
-            X = np.stack([rx[flat] * z, ry[flat] * z, z], 1) @ R.T + t          # (M, 3) world
-            lo, hi = self.rule_lo[rule], self.rule_hi[rule]
+            rule = self.inst_rule[idn[flat]]
+            z = dn[flat]
+            tol = np.float32(TOL_ABS) + rel * z
+            # world points in float32: 1e-7 of ~1 km, far below tol
+            X = np.stack([rx32[flat] * z, ry32[flat] * z, z], 1) @ R.T.astype(np.float32) + t.astype(np.float32)
+            lo, hi = self._lo32[rule], self._hi32[rule]
             near = np.flatnonzero(np.all((X >= lo - tol[:, None]) & (X <= hi + tol[:, None]), axis=1))
             q = rule[near]
             box = self.rule_is_box[q]  # the region is its own box: inside already
@@ -172,7 +178,7 @@ class FineLookup:
                 sel = near[self.rule_planes[q] == k]
                 qs = rule[sel]
                 Xs = X[sel]
-                nrm, off = self.rule_normal[qs, :k], self.rule_offset[qs, :k]
+                nrm, off = self._normal32[qs, :k], self._offset32[qs, :k]
                 gap = nrm[..., 0] * Xs[:, None, 0] + nrm[..., 1] * Xs[:, None, 1] + nrm[..., 2] * Xs[:, None, 2] - off
                 inside = gap.max(1) <= tol[sel]
                 out[n].ravel()[flat[sel]] = np.where(inside, self.rule_in[qs], self.rule_out[qs])
