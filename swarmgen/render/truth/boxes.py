@@ -195,7 +195,9 @@ class VehicleMeshes:
             _, comp = connected_components(g, directed=False)
             comp = comp[:T]
             first.append(len(verts))
-            for c in np.unique(comp):
+            comps = np.unique(comp)
+            area = [np.linalg.norm(_normals(tri[comp == c]), axis=1).sum() for c in comps]
+            for c in comps[np.argsort(area)[::-1]]:  # the largest piece first
                 piece = tri[comp == c]
                 hull = _closed_convex(piece)
                 if hull is None:
@@ -212,6 +214,7 @@ class VehicleMeshes:
         for i, (n, d) in enumerate(planes):
             self.piece_normal[i, :len(n)], self.piece_offset[i, :len(n)] = n, d
         self.piece_planes = np.array([len(p[0]) for p in planes], np.int64)
+        self.piece_vehicle = np.repeat(np.arange(len(count)), count)
 
     def motion(self, time: float) -> np.ndarray:
         """(V, 4, 4) rigid motion of every vehicle from t = 0 to ``time`` s (identity
@@ -312,31 +315,47 @@ def silhouettes(triangles: np.ndarray, vehicle: np.ndarray, pairs_view: np.ndarr
     return _union_counts(P, pair, c0, r0, nc, nr, pair[tri[hit]], rr[hit], cc[hit], H, W)
 
 
+class _Canvas:
+    """One boolean canvas per pair spanning its items' pixel boxes (items: triangles
+    or pieces, boxes (c0, r0, nc, nr)): marks covered pixel centres once however many
+    items cover them, and counts them per pair."""
+
+    def __init__(self, P, item_pair, c0, r0, nc, nr):
+        big, small = np.iinfo(np.int64).max, np.iinfo(np.int64).min
+        pc0, pr0 = np.full(P, big), np.full(P, big)
+        pc1, pr1 = np.full(P, small), np.full(P, small)
+        np.minimum.at(pc0, item_pair, c0)
+        np.minimum.at(pr0, item_pair, r0)
+        np.maximum.at(pc1, item_pair, c0 + nc - 1)
+        np.maximum.at(pr1, item_pair, r0 + nr - 1)
+        has = pc1 >= pc0
+        self.pw = np.where(has, pc1 - pc0 + 1, 0)
+        self.size = np.where(has, self.pw * (pr1 - pr0 + 1), 0)
+        self.offset = np.cumsum(self.size) - self.size
+        self.pc0, self.pr0, self.P = pc0, pr0, P
+        self.cells = np.zeros(int(self.size.sum()), bool)
+
+    def index(self, pair, rr, cc) -> np.ndarray:
+        return self.offset[pair] + (rr - self.pr0[pair]) * self.pw[pair] + (cc - self.pc0[pair])
+
+    def counts(self, H, W) -> tuple[np.ndarray, np.ndarray]:
+        """(inside (P,) marked pixels in the H x W image, total (P,) marked)."""
+        cells = np.flatnonzero(self.cells)
+        p = np.searchsorted(self.offset, cells, side="right") - 1  # the last canvas starting at or before
+        local = cells - self.offset[p]
+        rr, cc = self.pr0[p] + local // self.pw[p], self.pc0[p] + local % self.pw[p]
+        total = np.bincount(p, minlength=self.P)
+        inside = np.bincount(p, weights=((rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)),
+                             minlength=self.P).astype(np.int64)
+        return inside, total
+
+
 def _union_counts(P, item_pair, c0, r0, nc, nr, hit_pair, rr, cc, H, W):
-    """(inside (P,), total (P,)) distinct pixel centres hit per pair: the hits (pair,
-    row, col) of items (triangles or pieces) whose pixel boxes are (c0, r0, nc, nr),
-    marked on one canvas per pair spanning its items' boxes."""
-    big, small = np.iinfo(np.int64).max, np.iinfo(np.int64).min
-    pc0, pr0 = np.full(P, big), np.full(P, big)
-    pc1, pr1 = np.full(P, small), np.full(P, small)
-    np.minimum.at(pc0, item_pair, c0)
-    np.minimum.at(pr0, item_pair, r0)
-    np.maximum.at(pc1, item_pair, c0 + nc - 1)
-    np.maximum.at(pr1, item_pair, r0 + nr - 1)
-    has = pc1 >= pc0
-    pw = np.where(has, pc1 - pc0 + 1, 0)
-    size = np.where(has, pw * (pr1 - pr0 + 1), 0)
-    offset = np.cumsum(size) - size
-    canvas = np.zeros(int(size.sum()), bool)
-    p = hit_pair
-    canvas[offset[p] + (rr - pr0[p]) * pw[p] + (cc - pc0[p])] = True
-    cells = np.flatnonzero(canvas)
-    p = np.searchsorted(offset, cells, side="right") - 1  # the last canvas starting at or before
-    local = cells - offset[p]
-    rr, cc = pr0[p] + local // pw[p], pc0[p] + local % pw[p]
-    total = np.bincount(p, minlength=P)
-    inside = np.bincount(p, weights=((rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)), minlength=P).astype(np.int64)
-    return inside, total
+    """(inside (P,), total (P,)) distinct pixel centres hit per pair (hits: pair, row,
+    col) of items with pixel boxes (c0, r0, nc, nr)."""
+    canvas = _Canvas(P, item_pair, c0, r0, nc, nr)
+    canvas.cells[canvas.index(hit_pair, rr, cc)] = True
+    return canvas.counts(H, W)
 
 
 def piece_silhouettes(meshes: "VehicleMeshes", pairs_view: np.ndarray, pairs_vehicle: np.ndarray,
@@ -382,15 +401,21 @@ def piece_silhouettes(meshes: "VehicleMeshes", pairs_view: np.ndarray, pairs_veh
     # facet planes in the camera frame: n_c . X <= d_c
     n_c = np.einsum("qij,qpj->qpi", R, meshes.piece_normal[piece])          # (Q, Pl, 3)
     d_c = meshes.piece_offset[piece] + np.einsum("qpi,qi->qp", n_c, t)      # (Q, Pl)
-    hp, hr, hc = [], [], []
-    planes = meshes.piece_planes[piece]
-    for pl in np.unique(planes):  # pieces of pl facet planes at once
-        grp = np.flatnonzero(planes == pl)
+    canvas = _Canvas(P, pair, c0, r0, nc, nr)
+    # the vehicles' pieces in rounds by their rank within the vehicle (largest first:
+    # a body before the wheels under it), each round skipping centres already covered
+    rank = piece - meshes.piece_first[meshes.piece_vehicle[piece]]
+    for rk in range(int(rank.max()) + 1):
+        grp = np.flatnonzero(rank == rk)
+        pl = int(meshes.piece_planes[piece[grp]].max())
         n = nc[grp] * nr[grp]
         it = np.repeat(grp, n)
         k = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
         cc = c0[it] + k % nc[it]
         rr = r0[it] + k // nc[it]
+        idx = canvas.index(pair[it], rr, cc)
+        todo = np.flatnonzero(~canvas.cells[idx])  # centres no piece covered yet
+        it, cc, rr, idx = it[todo], cc[todo], rr[todo], idx[todo]
         ry = (rr - K[1, 2]) / K[1, 1]
         rx = (cc - K[0, 2] - K[0, 1] * ry) / K[0, 0]
         nn = n_c[it, :pl]                                                    # (m, pl, 3)
@@ -401,10 +426,8 @@ def piece_silhouettes(meshes: "VehicleMeshes", pairs_view: np.ndarray, pairs_veh
         t_lo = np.maximum(np.where(a < 0, ratio, -np.inf).max(1), near)
         t_hi = np.where(a > 0, ratio, np.inf).min(1)
         hit = (t_lo <= t_hi) & np.all((a != 0) | (b >= 0), axis=1)
-        hp.append(pair[it[hit]])
-        hr.append(rr[hit])
-        hc.append(cc[hit])
-    return _union_counts(P, pair, c0, r0, nc, nr, np.concatenate(hp), np.concatenate(hr), np.concatenate(hc), H, W)
+        canvas.cells[idx[hit]] = True
+    return canvas.counts(H, W)
 
 
 def _clip_near(X: np.ndarray, pair: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray]:
