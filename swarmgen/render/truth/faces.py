@@ -29,42 +29,48 @@ TIE = 1e-3  # metres: plane distances closer than this are resolved by a contain
 
 
 class PlaneTable:
-    """The plane groups of every part of a scene, padded to a rectangle.
+    """The plane groups of every part of a scene, concatenated (G groups in all).
 
-    normal : (n_parts, P, 3) float64 unit normals, world (posed at t = 0)
-    offset : (n_parts, P) float64 plane offsets c (n . X = c), metres; +inf pads
-    face   : (n_parts, P) int64 representative face of each group (-1 pads)
-    count  : (n_parts,) int number of groups of each part
-    fine   : (n_parts,) or None per-face fine-class arrays are not needed here: the
-             groups are split by ``Part.fine`` when a part has one
+    normal : (G, 3) float64 unit normals, world (posed at t = 0)
+    offset : (G,) float64 plane offsets c (n . X = c), metres
+    face   : (G,) int64 representative face of each group (index into its part's faces)
+    start  : (n_parts + 1,) int64: part p's groups are ``start[p]:start[p + 1]``
+    count  : (n_parts,) int64 number of groups of each part
+    split  : (n_parts,) bool: the part has coplanar groups (faces of one plane with
+             different ``Part.fine`` classes), resolved by containment
+    group_of_face : per part, (T,) int64 group (within the part) of each face, -1 degenerate
+
+    Ragged rather than padded, so one part with many faces (a terrain tile) costs its
+    own rows only.
     """
 
     def __init__(self, scene):
         groups = [_plane_groups(p) for p in scene.parts]
         self.group_of_face = [g[3] for g in groups]
         self.split = np.array([g[4] for g in groups])
-        P = max(len(g[0]) for g in groups)
-        n = len(groups)
-        self.normal = np.zeros((n, P, 3))
-        self.offset = np.full((n, P), np.inf)
-        self.face = np.full((n, P), -1, np.int64)
-        self.count = np.array([len(g[0]) for g in groups])
-        for i, (nrm, off, face, _, _) in enumerate(groups):
-            k = len(nrm)
-            self.normal[i, :k], self.offset[i, :k], self.face[i, :k] = nrm, off, face
+        self.count = np.array([len(g[0]) for g in groups], np.int64)
+        self.start = np.concatenate([[0], np.cumsum(self.count)]).astype(np.int64)
+        self.normal = np.concatenate([g[0] for g in groups])
+        self.offset = np.concatenate([g[1] for g in groups])
+        self.face = np.concatenate([g[2] for g in groups]).astype(np.int64)
         self._scene = scene
-        self._moving = np.asarray(scene.moving_parts, np.int64)
+        moving = np.asarray(scene.moving_parts, np.int64)
+        self._moving = moving
+        # rows of the moving parts' groups, and which moving part each row belongs to
+        self._rows = np.concatenate([np.arange(self.start[p], self.start[p + 1]) for p in moving]) \
+            if len(moving) else np.zeros(0, np.int64)
+        self._row_part = np.repeat(np.arange(len(moving)), self.count[moving]) if len(moving) else self._rows
 
     def at(self, time: float) -> tuple[np.ndarray, np.ndarray]:
-        """(normal, offset) with the moving vehicles' planes posed at ``time`` s."""
+        """(normal (G, 3), offset (G,)) with the moving vehicles' planes posed at ``time`` s."""
         if len(self._moving) == 0:
             return self.normal, self.offset
         D = self._scene.traffic.deltas([time])[0]  # (M, 4, 4) world motion since t = 0
         normal, offset = self.normal.copy(), self.offset.copy()
-        R, t = D[:, :3, :3], D[:, :3, 3]
-        n = np.einsum("mij,mpj->mpi", R, self.normal[self._moving])
-        normal[self._moving] = n
-        offset[self._moving] = self.offset[self._moving] + np.einsum("mpi,mi->mp", n, t)
+        R, t = D[self._row_part, :3, :3], D[self._row_part, :3, 3]
+        n = np.einsum("rij,rj->ri", R, self.normal[self._rows])
+        normal[self._rows] = n
+        offset[self._rows] = self.offset[self._rows] + np.einsum("ri,ri->r", n, t)
         return normal, offset
 
 
@@ -155,8 +161,8 @@ def hit_faces(scene, time: float, depth: np.ndarray, instance: np.ndarray, world
         bs = np.zeros(multi.size, np.int64)
         for a, e in zip(first, last):
             p = ps[a]
-            k = planes.count[p]
-            dist = np.abs(Xs[a:e] @ normal_tab[p, :k].T - offset_tab[p, :k])   # (m, k) metres
+            g0, g1 = planes.start[p], planes.start[p + 1]
+            dist = np.abs(Xs[a:e] @ normal_tab[g0:g1].T - offset_tab[g0:g1])  # (m, groups) metres
             b = np.argmin(dist, axis=1)
             if planes.split[p]:  # coplanar groups of different fine classes: which face holds X
                 d0 = dist[np.arange(e - a), b]
@@ -165,10 +171,9 @@ def hit_faces(scene, time: float, depth: np.ndarray, instance: np.ndarray, world
                     b[tied] = _containing(scene, time, planes, p, Xs[a:e][tied], dist[tied], tie)
             bs[a:e] = b
         best[multi[order]] = bs
-    P = normal_tab.shape[1]
-    key = part * P + best                                                    # (part, group) flattened
-    face[flat] = np.take(planes.face.reshape(-1), key)
-    nw = np.take(normal_tab.reshape(-1, 3), key, axis=0)                     # (P, 3) world
+    key = planes.start[part] + best                                          # row of the group hit
+    face[flat] = np.take(planes.face, key)
+    nw = np.take(normal_tab, key, axis=0)                                    # (P, 3) world
     pix = flat % (H * W)
     rx, ry = rays[:, 0], rays[:, 1]
     for k in range(N):  # to each camera's frame, turned towards the camera (ray = (rx, ry, 1))
