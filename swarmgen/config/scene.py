@@ -141,6 +141,109 @@ class NeighborhoodConfig:
 
 
 @dataclass(frozen=True)
+class DowntownConfig:
+    """Parameters of the ``downtown`` generator (lengths in metres, docs/districts.md).
+
+    A grid of wide streets (``lanes_per_direction`` driving lanes of ``lane_width``
+    each way, so the carriageway is ``2 * lanes_per_direction * lane_width`` wide)
+    around raised blocks with a sidewalk rim; each block is a plaza or holds several
+    buildings (boxes, L shapes and stepped towers of ``building_height``) with flat
+    roofs and rooftop units, and ground-level parking lots.
+    """
+
+    size: tuple[float, float] = (440.0, 440.0)
+    block: tuple[float, float] = (80.0, 64.0)
+    lane_width: float = 3.5
+    lanes_per_direction: int = 2
+    sidewalk_width: float = 4.0
+    kerb_height: float = 0.15
+    building_width: tuple[float, float] = (14.0, 30.0)
+    building_height: tuple[float, float] = (12.0, 90.0)
+    stepped_fraction: float = 0.3
+    l_shape_fraction: float = 0.25
+    plaza_fraction: float = 0.15
+    parking_lot_fraction: float = 0.1
+    street_tree_spacing: float = 10.0
+    cars_per_lane_km: float = 45.0
+    truck_fraction: float = 0.1
+
+    def __post_init__(self):
+        require(min(self.size) >= 150, "downtown.size: must be at least 150 m per side (two streets each way)")
+        require(min(self.block) >= 30, "downtown.block: blocks must be at least 30 m per side")
+        require(2.8 <= self.lane_width <= 5.0, f"downtown.lane_width: must be in [2.8, 5] m, got {self.lane_width}")
+        require(1 <= self.lanes_per_direction <= 3,
+                f"downtown.lanes_per_direction: must be 1, 2 or 3, got {self.lanes_per_direction}")
+        require(0 <= self.sidewalk_width <= 8, "downtown.sidewalk_width: must be in [0, 8] m")
+        require(0 <= self.kerb_height <= 0.3, "downtown.kerb_height: must be in [0, 0.3] m")
+        for name in ("building_width", "building_height"):
+            lo, hi = getattr(self, name)
+            require(4 <= lo <= hi, f"downtown.{name}: need 4 <= low <= high, got {lo}, {hi}")
+        require(self.building_width[1] <= min(self.block) - 2 * self.sidewalk_width,
+                "downtown.building_width: the high end must fit in a block (block - 2 sidewalk_width)")
+        require(self.building_height[1] <= 300, "downtown.building_height: at most 300 m")
+        for name in ("stepped_fraction", "l_shape_fraction", "plaza_fraction", "parking_lot_fraction",
+                     "truck_fraction"):
+            v = getattr(self, name)
+            require(0 <= v <= 1, f"downtown.{name}: must be in [0, 1], got {v}")
+        require(self.stepped_fraction + self.l_shape_fraction <= 1,
+                "downtown: stepped_fraction + l_shape_fraction must be at most 1")
+        require(self.plaza_fraction + self.parking_lot_fraction <= 1,
+                "downtown: plaza_fraction + parking_lot_fraction must be at most 1")
+        require(self.street_tree_spacing >= 4, "downtown.street_tree_spacing: must be at least 4 m")
+        require(0 <= self.cars_per_lane_km <= 150, "downtown.cars_per_lane_km: must be in [0, 150]")
+
+    @property
+    def road_width(self) -> float:
+        """Carriageway width, metres."""
+        return 2 * self.lanes_per_direction * self.lane_width
+
+
+@dataclass(frozen=True)
+class RuralConfig:
+    """Parameters of the ``rural`` generator (lengths in metres, docs/districts.md).
+
+    A loop road with rounded corners and bends, joined by a straight cross road at two
+    T-junctions; the land between is cut into fields of crops (rows of varied spacing,
+    direction and colour), with farmsteads (house, barns, sheds, yard), tree lines
+    along field edges and woods.
+    """
+
+    size: tuple[float, float] = (480.0, 480.0)
+    road_width: float = 7.0
+    loop_inset: float = 60.0
+    corner_radius: tuple[float, float] = (35.0, 70.0)
+    bend_radius: tuple[float, float] = (60.0, 120.0)
+    field_size: tuple[float, float] = (40.0, 110.0)
+    farmsteads: tuple[int, int] = (3, 5)
+    woods: tuple[int, int] = (2, 4)
+    wood_radius: tuple[float, float] = (20.0, 45.0)
+    tree_line_probability: float = 0.35
+    cars_per_road_km: float = 10.0
+    truck_fraction: float = 0.3
+
+    def __post_init__(self):
+        require(min(self.size) >= 250, "rural.size: must be at least 250 m per side")
+        require(5.0 <= self.road_width <= 10.0, f"rural.road_width: must be in [5, 10] m, got {self.road_width}")
+        require(20 <= self.loop_inset <= min(self.size) / 4,
+                "rural.loop_inset: the loop road's distance from the map edge must be in [20, size/4] m")
+        for name in ("corner_radius", "bend_radius", "field_size", "wood_radius"):
+            lo, hi = getattr(self, name)
+            require(0 < lo <= hi, f"rural.{name}: need 0 < low <= high, got {lo}, {hi}")
+        require(self.corner_radius[0] >= 2 * self.road_width,
+                "rural.corner_radius: must be at least twice road_width (lanes stay on the road)")
+        require(self.bend_radius[0] >= 2 * self.road_width,
+                "rural.bend_radius: must be at least twice road_width (lanes stay on the road)")
+        require(self.field_size[0] >= 15, "rural.field_size: fields must be at least 15 m")
+        for name in ("farmsteads", "woods"):
+            lo, hi = getattr(self, name)
+            require(0 <= lo <= hi <= 20, f"rural.{name}: need 0 <= low <= high <= 20, got {lo}, {hi}")
+        for name in ("tree_line_probability", "truck_fraction"):
+            v = getattr(self, name)
+            require(0 <= v <= 1, f"rural.{name}: must be in [0, 1], got {v}")
+        require(0 <= self.cars_per_road_km <= 100, "rural.cars_per_road_km: must be in [0, 100]")
+
+
+@dataclass(frozen=True)
 class SceneConfig:
     """A scene spec: which generator, its seed (null = the dataset seed), parameters,
     the class table and lighting."""
@@ -148,6 +251,9 @@ class SceneConfig:
     generator: str = "neighborhood"
     seed: int | None = None
     neighborhood: NeighborhoodConfig = field(default_factory=NeighborhoodConfig)
+    #: parameters of the ``downtown`` and ``rural`` generators (docs/districts.md)
+    downtown: DowntownConfig = field(default_factory=DowntownConfig)
+    rural: RuralConfig = field(default_factory=RuralConfig)
     classes: tuple[ClassSpec, ...] = DEFAULT_CLASSES
     sun: SunConfig = field(default_factory=SunConfig)
     ground_texture_resolution: float = 0.25

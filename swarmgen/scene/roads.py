@@ -1,0 +1,449 @@
+"""Road networks for the ``downtown`` and ``rural`` districts, on the traffic machinery
+of :mod:`.traffic` (lanes and connectors as :class:`~.traffic.Piece`, driven by
+:class:`~.traffic.TrafficSim`).
+
+Conventions as in :mod:`.traffic`: world x east, y north, metres, headings radians
+counter-clockwise from +x; traffic drives on the right.
+
+Two builders:
+
+* :func:`multilane_grid_graph`: a grid of streets with ``n`` driving lanes per
+  direction (lane ``k`` = 0 next to the centre line, ``n - 1`` next to the kerb, centre
+  line offset ``(k + 1/2) * lane_width``).  A lane keeps its index through crossings:
+  every lane goes straight, the kerb lane also turns right and the centre lane also
+  turns left (one lane: both); where none of those exits exists (map corners) any
+  non-reverse exit of the same index, else a U-turn.  A crossing's movements then
+  differ by lane as well as direction, so :class:`LaneSim` uses the conflict matrix
+  of :func:`multilane_conflict_matrix` (movement id ``16 k + 4 in + out``).
+* :func:`path_graph`: roads given as centre-line paths of line and arc segments
+  (:class:`Path`) between nodes where they meet axis-aligned: curved two-lane roads
+  whose lanes are the exact offset arcs (no polyline approximation), with the
+  two-lane crossing geometry of ``traffic._connector``.
+
+Both grow every crossing's box by :data:`SETBACK` along its streets (lanes stop that
+far back): the simulation moves a vehicle as a rigid box centred on its path, so in a
+tight turn (a right turn's radius is a quarter of a 7 m road) a truck's ends swing a
+metre or two off its path, into the next lane or the oncoming one, where other
+vehicles wait at the stop line of a plain box; with the setback the swing stays
+inside the box, whose conflict matrix (:func:`multilane_conflict_matrix`, over the
+extended connectors) then keeps everyone else out.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .traffic import (CLEARANCE, A_LAT, Piece, RoadGraph, Segment, TrafficSim, _arc, _connector,
+                      _line, _right, segment_pose)
+
+AXES = tuple(np.array(a, float) for a in ((1, 0), (0, 1), (-1, 0), (0, -1)))
+
+
+# --------------------------------------------------------------------------- multi-lane grid
+
+
+def _turn_kind(d: np.ndarray, d2: np.ndarray) -> str:
+    if np.dot(d, d2) > 0.5:
+        return "straight"
+    if np.dot(d, d2) < -0.5:
+        return "uturn"
+    return "right" if d[0] * d2[1] - d[1] * d2[0] < 0 else "left"
+
+
+#: how far a crossing's box reaches beyond the crossing square on every street (m):
+#: lanes stop (and connectors start) this far back, so that a vehicle turning inside
+#: the box (its rigid body swinging off its path, trucks up to ~10 m) never reaches a
+#: lane where others wait or queue.  More than half the longest vehicle.
+SETBACK = 5.5
+
+
+def crossing_connector(c: np.ndarray, h: float, o: float, d: np.ndarray, d2: np.ndarray, node: int,
+                       setback: float = SETBACK) -> Piece:
+    """The connector of a multi-lane crossing centred at ``c`` (street half width ``h``,
+    lane offset ``o``) from direction ``d`` into ``d2``: ``setback`` metres straight, the
+    two-lane connector geometry of :mod:`.traffic` (``_connector``, a straight, a right
+    turn of radius h - o, a left turn of radius h + o, or a U-turn), ``setback`` metres
+    straight."""
+    conn = _connector(c, h, o, d, d2, node)
+    (end,), _, _ = conn.pose(np.array([conn.length]))
+    entry = c - h * d + o * _right(d)
+    segs = (_line(entry - setback * d, d, setback),) + conn.segments + (_line(end, d2, setback),)
+    return dataclasses.replace(conn, segments=segs, length=conn.length + 2 * setback)
+
+
+def multilane_grid_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float, float, float],
+                         lane_width: float, lanes: int, setback: float = SETBACK) -> RoadGraph:
+    """Road graph of east-west streets at ``ys`` and north-south streets at ``xs``
+    (centre lines, metres; both sorted) on the map ``bounds`` = (x_lo, y_lo, x_hi, y_hi),
+    each street ``2 * lanes * lane_width`` wide with ``lanes`` lanes per direction.
+
+    As :func:`~.traffic.build_road_graph`, the stubs beyond the last crossing are not
+    driven.  A crossing's box is its square grown by ``setback`` on every street
+    (:func:`crossing_connector`).  ``RoadGraph.road_width`` is the carriageway width;
+    each lane piece's ``move`` holds its lane index (connectors: ``16 k + 4 in + out``)."""
+    rw = 2 * lanes * lane_width
+    h = rw / 2
+    hb = h + setback  # half length of a box along its streets
+    offsets = [(k + 0.5) * lane_width for k in range(lanes)]
+    xs, ys = np.sort(np.asarray(xs, float)), np.sort(np.asarray(ys, float))
+    centres = [(float(x), float(y)) for y in ys for x in xs]  # node ix + iy * len(xs)
+
+    def node(ix, iy):
+        return ix + iy * len(xs)
+
+    pieces: list[Piece] = []
+    lane_from, lane_dir, lane_k = [], [], []
+    roads = [(0, iy, float(y), xs) for iy, y in enumerate(ys)] + [(1, ix, float(x), ys) for ix, x in enumerate(xs)]
+    for axis, fixed, c, cuts in roads:
+        along = AXES[0] if axis == 0 else AXES[1]
+        for i in range(len(cuts) - 1):
+            a0, a1 = float(cuts[i]), float(cuts[i + 1])
+            length = a1 - a0 - 2 * hb
+            if length <= 0:
+                continue
+            n0 = node(i, fixed) if axis == 0 else node(fixed, i)
+            n1 = node(i + 1, fixed) if axis == 0 else node(fixed, i + 1)
+            for d, start_a, nf, nt in ((along, a0 + hb, n0, n1), (-along, a1 - hb, n1, n0)):
+                base = np.array([start_a, c]) if axis == 0 else np.array([c, start_a])
+                for k, o in enumerate(offsets):
+                    start = base + o * _right(d)
+                    pieces.append(Piece((_line(start, d, length),), float(length), lane=len(pieces), node=nt,
+                                        move=k))
+                    lane_from.append(nf)
+                    lane_dir.append(d)
+                    lane_k.append(k)
+    g = RoadGraph(rw, np.array(centres, np.float64).reshape(-1, 2), pieces, np.array(lane_from, np.int64))
+    out_of: dict[tuple[int, int], list[int]] = {}
+    for j in range(len(pieces)):
+        out_of.setdefault((int(lane_from[j]), lane_k[j]), []).append(j)
+    for i, lane in enumerate(pieces):
+        k, n = lane_k[i], lane.node
+        outs = out_of.get((n, k), [])
+        kinds = {j: _turn_kind(lane_dir[i], lane_dir[j]) for j in outs}
+        allowed = {"straight"} | ({"right"} if k == lanes - 1 else set()) | ({"left"} if k == 0 else set())
+        choice = ([j for j in outs if kinds[j] in allowed] or [j for j in outs if kinds[j] != "uturn"]
+                  or [j for j in outs if kinds[j] == "uturn"])
+        g.exits[i] = sorted(choice)
+        for j in g.exits[i]:
+            c = crossing_connector(g.node_centre[n], h, offsets[k], lane_dir[i], lane_dir[j], n, setback)
+            g.connectors[(i, j)] = dataclasses.replace(c, cid=len(g.connectors), move=16 * k + c.move)
+    return g
+
+
+def swept_rectangles(lane_width: float, lanes: int, length: float, width: float, moves=None,
+                     step: float = 0.25, setback: float = SETBACK) -> dict[int, np.ndarray]:
+    """Movement id ``16 k + 4 in + out`` -> (n, 4, 2) corners of the footprints (``length``
+    x ``width`` metres) of a vehicle making it through a crossing of
+    :func:`multilane_grid_graph` centred at the origin, every ``step`` metres from the
+    front touching the box to the rear leaving it (as :func:`~.traffic.conflict_matrix`).
+    ``moves`` limits them to the ids given."""
+    h = lanes * lane_width
+    boxes = {}
+    for k in range(lanes):
+        o = (k + 0.5) * lane_width
+        for a in range(4):
+            for b in range(4):
+                if moves is not None and 16 * k + 4 * a + b not in moves:
+                    continue
+                conn = crossing_connector(np.zeros(2), h, o, AXES[a], AXES[b], -1, setback)
+                u = np.arange(-length / 2, conn.length + length / 2 + step, step)
+                xy, hd, _ = conn.pose(np.clip(u, 0.0, conn.length))
+                before, after = u < 0, u > conn.length
+                xy[before] += u[before, None] * AXES[a]
+                xy[after] += (u[after] - conn.length)[:, None] * AXES[b]
+                c, s_ = np.cos(hd), np.sin(hd)
+                ax, ay = np.stack([c, s_], -1) * length / 2, np.stack([-s_, c], -1) * width / 2
+                boxes[16 * k + 4 * a + b] = np.stack([xy + ax + ay, xy + ax - ay, xy - ax - ay, xy - ax + ay], 1)
+    return boxes
+
+
+def multilane_conflict_matrix(lane_width: float, lanes: int, length: float, width: float,
+                              moves=None, step: float = 0.25, res: float = 0.05,
+                              setback: float = SETBACK) -> np.ndarray:
+    """(16 lanes, 16 lanes) bool: connector movements ``16 k + 4 in + out`` of one crossing
+    of :func:`multilane_grid_graph` whose swept areas (:func:`swept_rectangles`) may
+    intersect, for vehicles up to ``length`` x ``width`` metres; ``moves`` (ids) limits
+    the work to the movements that occur (the others' rows stay False).
+
+    Conservative by construction: each swept area is rasterised (OpenCV, every pixel a
+    rectangle touches, ``res`` metres per pixel) and grown by one pixel, and two
+    movements conflict when their masks share a pixel, so every pair whose rectangles
+    intersect (the separating-axes test of :func:`~.traffic.conflict_matrix`) is marked,
+    plus pairs closer than ~2 ``res``.  (Rasters are ~10x faster than pairwise
+    separating axes for the ~30 movements of a two-lane-per-direction crossing.)"""
+    import cv2
+
+    boxes = swept_rectangles(lane_width, lanes, length, width, moves, step, setback)
+    n = 16 * lanes
+    C = np.zeros((n, n), bool)
+    if not boxes:
+        return C
+    ids = sorted(boxes)
+    lo = np.min([boxes[m].reshape(-1, 2).min(0) for m in ids], axis=0) - 4 * res
+    hi = np.max([boxes[m].reshape(-1, 2).max(0) for m in ids], axis=0) + 4 * res
+    shape = tuple(int(v) for v in np.ceil((hi - lo) / res)[::-1])  # rows (y), cols (x)
+    kernel = np.ones((3, 3), np.uint8)
+    masks = []
+    for m in ids:
+        img = np.zeros(shape, np.uint8)
+        px = np.round((boxes[m] - lo) / res * 16).astype(np.int32)
+        for rect in px:
+            cv2.fillConvexPoly(img, rect, 1, lineType=cv2.LINE_8, shift=4)
+        masks.append(np.packbits(cv2.dilate(img, kernel).astype(bool)))
+    M = np.stack(masks)  # (n_moves, bytes)
+    for i, m1 in enumerate(ids):
+        hit = np.any(M[i:] & M[i], axis=1)
+        for j in np.flatnonzero(hit):
+            C[m1, ids[i + j]] = C[ids[i + j], m1] = True
+    return C
+
+
+class LaneSim(TrafficSim):
+    """:class:`~.traffic.TrafficSim` on a :func:`multilane_grid_graph`: the same model,
+    with the crossings' conflict matrix over lane-indexed movements
+    (:func:`multilane_conflict_matrix`) in place of the two-lane one."""
+
+    def __init__(self, graph: RoadGraph, lane_width: float, lanes: int, lane, s0, length, speed, seed: int,
+                 dt: float = 0.1, width=None):
+        super().__init__(graph, lane, s0, length, speed, seed, dt, width)
+        w_max = max(width) if width is not None and len(width) else 2.7
+        moves = frozenset(c.move for c in graph.connectors.values())
+        self._conflict = _cached_conflicts(lane_width, lanes, max(self.length, default=5.0) + 2 * CLEARANCE,
+                                           w_max + 2 * CLEARANCE, moves)
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_conflicts(lane_width, lanes, length, width, moves) -> np.ndarray:
+    C = multilane_conflict_matrix(lane_width, lanes, length, width, moves)
+    C.setflags(write=False)
+    return C
+
+
+# --------------------------------------------------------------------------- curved roads
+
+
+def offset_segment(seg: Segment, o: float) -> Segment:
+    """``seg`` moved ``o`` metres to the right of its direction of travel (an arc's
+    radius grows by ``o`` on a left (counter-clockwise) turn, shrinks on a right one)."""
+    if seg.kind == "line":
+        d = np.array(seg.direction)
+        p = np.array(seg.start) + o * _right(d)
+        return dataclasses.replace(seg, start=(float(p[0]), float(p[1])))
+    r = seg.radius + seg.turn * o
+    return dataclasses.replace(seg, radius=float(r), length=float(seg.length / seg.radius * r))
+
+
+def reverse_segment(seg: Segment) -> Segment:
+    """``seg`` driven the other way."""
+    if seg.kind == "line":
+        d = np.array(seg.direction)
+        p = np.array(seg.start) + seg.length * d
+        return dataclasses.replace(seg, start=(float(p[0]), float(p[1])), direction=(float(-d[0]), float(-d[1])))
+    a1 = seg.angle0 + seg.turn * seg.length / seg.radius
+    return dataclasses.replace(seg, angle0=float(a1), turn=-seg.turn)
+
+
+@dataclass
+class Path:
+    """A road's centre line: tangent-continuous line and arc segments from ``start``
+    heading ``heading`` (radians), built turtle-wise by :meth:`straight` and :meth:`turn`."""
+
+    start: tuple[float, float]
+    heading: float
+    segments: list[Segment] = dataclasses.field(default_factory=list)
+
+    def end(self) -> tuple[np.ndarray, float]:
+        """(position (2,), heading) at the path's end."""
+        if not self.segments:
+            return np.array(self.start, float), self.heading
+        seg = self.segments[-1]
+        xy, hd, _ = segment_pose(seg, np.array([seg.length]))
+        return xy[0], float(hd[0])
+
+    def straight(self, length: float) -> "Path":
+        p, hd = self.end()
+        if length > 1e-9:
+            self.segments.append(_line(p, (math.cos(hd), math.sin(hd)), length))
+        return self
+
+    def turn(self, radius: float, angle: float) -> "Path":
+        """An arc of ``radius`` turning by ``angle`` radians (> 0 left, < 0 right)."""
+        if abs(angle) < 1e-12:
+            return self
+        p, hd = self.end()
+        t = 1 if angle > 0 else -1
+        left = np.array([-math.sin(hd), math.cos(hd)])
+        centre = p + t * radius * left
+        self.segments.append(_arc(centre, radius, p, t, abs(angle)))
+        return self
+
+    @property
+    def length(self) -> float:
+        return float(sum(s.length for s in self.segments))
+
+    def sample(self, spacing: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """(points (N, 2), headings (N,)) along the centre line, at most ``spacing`` metres
+        apart on lines and arcs alike, both ends included."""
+        pts, hds = [], []
+        for seg in self.segments:
+            n = max(1, int(math.ceil(seg.length / spacing)))
+            xy, hd, _ = segment_pose(seg, np.linspace(0.0, seg.length, n + 1))
+            pts.append(xy if not pts else xy[1:])
+            hds.append(hd if not hds else hd[1:])
+        return np.concatenate(pts), np.concatenate(hds)
+
+
+def _trim(segments: list[Segment], front: float, back: float) -> list[Segment]:
+    """Segments with ``front`` metres cut from the start and ``back`` from the end (both
+    must fall on a line segment)."""
+    segs = list(segments)
+    first, last = segs[0], segs[-1]
+    if front > 0:
+        if first.kind != "line" or first.length <= front:
+            raise ValueError("a road must leave its start node on a straight longer than the crossing box")
+        d = np.array(first.direction)
+        p = np.array(first.start) + front * d
+        segs[0] = dataclasses.replace(first, start=(float(p[0]), float(p[1])), length=first.length - front)
+    if back > 0:
+        last = segs[-1]
+        if last.kind != "line" or last.length <= back:
+            raise ValueError("a road must reach its end node on a straight longer than the crossing box")
+        segs[-1] = dataclasses.replace(last, length=last.length - back)
+    return segs
+
+
+def path_graph(nodes: np.ndarray, roads: list[tuple[int, int, Path]], road_width: float,
+               setback: float = SETBACK) -> RoadGraph:
+    """Two-lane road graph of ``roads`` = [(from node, to node, centre line)], each path
+    running from the centre of one node to the centre of the other and meeting both
+    along a world axis on a straight longer than ``road_width / 2 + setback``.  Lanes
+    are the centre lines offset ``road_width / 4`` to the right (exact offset arcs),
+    cut at the nodes' boxes (the crossing square grown by ``setback`` along every road,
+    :func:`crossing_connector`); exits as in :func:`~.traffic.build_road_graph` (every
+    exit but the reverse, which is taken only where nothing else leads on).  Drive it
+    with :class:`LaneSim` (one lane of ``road_width / 2``), whose conflict matrix knows
+    the setback."""
+    h, o = road_width / 2, road_width / 4
+    lanes: list[Piece] = []
+    lane_from, d_in, d_out = [], [], []  # start node, unit direction at the lane's end / start
+    for n0, n1, path in roads:
+        fwd = _trim(path.segments, h + setback, h + setback)
+        rev = [reverse_segment(s) for s in reversed(fwd)]
+        for segs, nf, nt in ((fwd, n0, n1), (rev, n1, n0)):
+            segs = tuple(offset_segment(s, o) for s in segs)
+            vmax = min([math.sqrt(A_LAT * s.radius) for s in segs if s.kind == "arc"], default=math.inf)
+            lanes.append(Piece(segs, float(sum(s.length for s in segs)), lane=len(lanes), node=nt, vmax=vmax))
+            lane_from.append(nf)
+            d_out.append(np.round(segs[0].direction, 9))
+            d_in.append(np.round(segs[-1].direction, 9))
+    for d in d_in + d_out:
+        if abs(abs(d[0]) + abs(d[1]) - 1.0) > 1e-6:
+            raise ValueError("path_graph: roads must meet their nodes along a world axis")
+    g = RoadGraph(road_width, np.asarray(nodes, np.float64).reshape(-1, 2), lanes, np.array(lane_from, np.int64))
+    out_of: dict[int, list[int]] = {}
+    for j in range(len(lanes)):
+        out_of.setdefault(int(lane_from[j]), []).append(j)
+    for i, lane in enumerate(lanes):
+        outs = out_of.get(lane.node, [])
+        forward = [j for j in outs if np.dot(d_out[j], d_in[i]) > -0.5]
+        g.exits[i] = sorted(forward or outs)
+        for j in g.exits[i]:
+            c = crossing_connector(g.node_centre[lane.node], h, o, d_in[i], d_out[j], lane.node, setback)
+            g.connectors[(i, j)] = dataclasses.replace(c, cid=len(g.connectors))
+    return g
+
+
+# --------------------------------------------------------------------------- vehicles
+
+
+def lane_traffic(b, graph: RoadGraph, lanes, per_km: float, rng: np.random.Generator, mode: str, z: float,
+                 vehicle_pieces, name: str = "traffic") -> None:
+    """Vehicles in the lanes ``lanes`` (ids into ``graph.lanes``) of builder ``b``
+    (a ``neighborhood._Builder``): a Poisson number per lane (``per_km`` per km of lane),
+    each wholly on its lane and clear of the one ahead by the IDM jam gap, posed on the
+    lane (position and heading exact at its arc length).  Every traffic mode makes the
+    same draws, so the rest of the scene is the same; ``none`` adds nothing, ``parked``
+    adds them standing, ``moving`` marks them for the simulation (``sim`` = (lane, arc)).
+    ``vehicle_pieces(rng)`` -> (pieces, kind) draws one vehicle."""
+    from .neighborhood import _add_vehicle, _local_box
+    from .traffic import IDM_S0
+
+    for lane in lanes:
+        piece = graph.lanes[lane]
+        n = rng.poisson(piece.length * per_km / 1000.0)
+        arcs = np.sort(rng.uniform(0.0, piece.length, n))
+        drawn = [vehicle_pieces(rng) for _ in range(n)]
+        last_front = -math.inf
+        for s, (pieces, kind) in zip(arcs, drawn):
+            length = float(_local_box(pieces)[0][0])
+            s = max(s, length / 2 + 0.5)
+            if s - length / 2 < last_front + IDM_S0 or s + length / 2 > piece.length - 0.5:
+                continue
+            last_front = s + length / 2
+            if mode == "none":
+                continue
+            (xy,), (hd,), _ = piece.pose(np.array([s]))
+            _add_vehicle(b, f"{name}_{lane}_{int(s)}", pieces, kind, xy[0], xy[1], hd, z,
+                         (lane, float(s)) if mode == "moving" else None)
+
+
+def traffic_record(b, make_sim, cfg, rng: np.random.Generator):
+    """The :class:`~.traffic.Traffic` of builder ``b``'s vehicles (None without any), the
+    moving ones driven by ``make_sim(lanes, arcs, lengths, speeds, seed, dt, widths)``.
+    As the neighbourhood's: the simulation seed is drawn from ``rng`` last, and only
+    when something moves."""
+    from .traffic import VEHICLE_KINDS, Traffic
+
+    vs = b.vehicles
+    if not vs:
+        return None
+    moving = np.array([v["sim"] is not None for v in vs])
+    sim_index = np.cumsum(moving) - 1
+    sim = None
+    if moving.any():
+        seed = int(rng.integers(2**63))
+        tc = cfg.traffic
+        mv = [v for v in vs if v["sim"] is not None]
+        speed = np.random.default_rng(seed).uniform(*tc.speed_range, len(mv))
+        sim = make_sim([v["sim"][0] for v in mv], [v["sim"][1] for v in mv], [v["size"][0] for v in mv],
+                       speed, seed, tc.time_step, [v["size"][1] for v in mv])
+    part = np.array([v["part"] for v in vs], np.int64)
+    return Traffic(part_index=part,
+                   instance_id=np.array([b.parts[i].instance_id for i in part], np.uint16),
+                   class_id=np.array([b.parts[i].class_id for i in part], np.uint8),
+                   kind=np.array([VEHICLE_KINDS.index(v["kind"]) for v in vs], np.uint8),
+                   size=np.array([v["size"] for v in vs], np.float64).reshape(-1, 3),
+                   centre_local=np.array([v["centre"] for v in vs], np.float64).reshape(-1, 3),
+                   origin=np.array([v["origin"] for v in vs], np.float64).reshape(-1, 4),
+                   moving=moving, sim_index=np.where(moving, sim_index, -1), sim=sim)
+
+
+def finish_scene(b, cfg, atlas, ground, rng, make_traffic):
+    """The :class:`~.model.Scene` of builder ``b``: sun shadows of every object part
+    (moving vehicles and the far ``fields`` plane excepted) baked into the ground map
+    under the scene's condition, as the neighbourhood does; ``make_traffic()`` is called
+    after the textures are painted (so the traffic mode changes no texture draw)."""
+    from .lighting import GroundBake, sun_direction
+    from .model import Scene
+
+    condition = cfg.condition_spec()
+    sun = sun_direction(condition.sun_azimuth, condition.sun_elevation)
+    moving = {v["part"] for v in b.vehicles if v["sim"] is not None}
+    casters = [p.vertices[p.faces] for i, p in enumerate(b.parts)
+               if p.texture == "atlas" and p.name != "fields" and i not in moving]
+    bake = GroundBake(ground, np.concatenate(casters))
+    textures = {"atlas": atlas.image(rng), "ground": ground.image()}
+    shadowed = {"ground": bake.shadowed(condition)}
+    allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])
+    bounds = np.array([allv.min(0), allv.max(0)])
+    return Scene(tuple(b.parts), textures, cfg.classes, condition, sun, bounds, shadowed, bake=bake,
+                 traffic=make_traffic())
+
+
+__all__ = ["LaneSim", "Path", "finish_scene", "lane_traffic", "multilane_conflict_matrix", "multilane_grid_graph",
+           "offset_segment", "path_graph", "reverse_segment", "traffic_record"]
