@@ -18,7 +18,8 @@ Two builders:
 * :func:`path_graph`: roads given as centre-line paths of line and arc segments
   (:class:`Path`) between nodes where they meet axis-aligned: curved two-lane roads
   whose lanes are the exact offset arcs (no polyline approximation), with the
-  two-lane crossing geometry of ``traffic._connector``.
+  two-lane crossing geometry of ``traffic._connector``; driven by :class:`LaneSim`
+  with one lane of half the road width per direction.
 
 Both grow every crossing's box by :data:`SETBACK` along its streets (lanes stop that
 far back): the simulation moves a vehicle as a rigid box centred on its path, so in a
@@ -445,5 +446,6 @@ def finish_scene(b, cfg, atlas, ground, rng, make_traffic):
                  traffic=make_traffic())
 
 
-__all__ = ["LaneSim", "Path", "finish_scene", "lane_traffic", "multilane_conflict_matrix", "multilane_grid_graph",
-           "offset_segment", "path_graph", "reverse_segment", "traffic_record"]
+__all__ = ["SETBACK", "LaneSim", "Path", "crossing_connector", "finish_scene", "lane_traffic",
+           "multilane_conflict_matrix", "multilane_grid_graph", "offset_segment", "path_graph", "reverse_segment",
+           "swept_rectangles", "traffic_record"]

@@ -145,3 +145,27 @@ def test_bad_config_is_a_one_line_error(bad, message):
     with pytest.raises(ConfigError) as e:
         from_dict(SceneConfig, {"generator": "rural", "rural": bad}, "scene")
     assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_lanes_are_the_centre_lines_offset_by_a_quarter_width():
+    """Every lane point lies road_width / 4 from its road's centre line (densely sampled,
+    nearest point), on its right-hand side, and lanes are continuous (no jump between
+    consecutive segments)."""
+    from swarmgen.scene.roads import path_graph
+    from swarmgen.scene.rural import road_network
+
+    rc = CFG.rural
+    nodes, roads = road_network(rc, np.random.default_rng(11))
+    g = path_graph(nodes, roads, rc.road_width)
+    for k, (_, _, path) in enumerate(roads):
+        centre, hd = path.sample(0.02)
+        for lane in g.lanes[2 * k:2 * k + 2]:
+            u = np.linspace(0.0, lane.length, 400)
+            pts, lhd, _ = lane.pose(u)
+            d2 = ((pts[:, None] - centre[None]) ** 2).sum(-1)
+            j = d2.argmin(1)
+            np.testing.assert_allclose(np.sqrt(d2[np.arange(len(u)), j]), rc.road_width / 4, atol=2e-3)
+            t = np.stack([np.cos(lhd), np.sin(lhd)], 1)
+            rel = pts - centre[j]
+            assert np.all(t[:, 0] * rel[:, 1] - t[:, 1] * rel[:, 0] < 0)  # right of the direction of travel
+            assert np.max(np.linalg.norm(np.diff(pts, axis=0), axis=1)) < lane.length / 399 + 1e-6
