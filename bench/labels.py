@@ -1,8 +1,9 @@
 """Cost of the detection labels (issue 14) against the render of the same frames.
 
-    .venv/bin/python bench/labels.py [--frames 20] [--start 100] [--traffic moving] [--quick] [--json PATH]
+    .venv/bin/python bench/labels.py [--frames 20] [--start 100] [--traffic moving] [--generator NAME]
+        [--quick] [--json PATH]
 
-Default scene (seed 0) with ``--traffic`` (default ``moving``: every frame also poses
+Default scene (seed 0; ``--generator`` another district) with ``--traffic`` (default ``moving``: every frame also poses
 the driving vehicles), default flight (16 drones, 224 x 224), MuJoCo backend.  For
 ``--frames`` consecutive frames from ``--start`` (a shard's stretch of flight), each
 frame is first rendered (16 ``Renderer.render`` View records, timed), then its labels
@@ -48,6 +49,7 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=20, help="consecutive frames measured")
     ap.add_argument("--start", type=int, default=100, help="first frame of the stretch")
     ap.add_argument("--traffic", default="moving", help="traffic mode of the default scene")
+    ap.add_argument("--generator", default=None, help="scene generator (default: the default scene's)")
     ap.add_argument("--gl", default="auto")
     add_common_args(ap)
     args = ap.parse_args(argv)
@@ -56,7 +58,10 @@ def main(argv=None) -> int:
     rep = Report("labels", argv)
     configure(args.gl)
     base = DatasetConfig()
-    cfg = dataclasses.replace(base, scene=dataclasses.replace(base.scene, traffic=args.traffic))
+    scene_cfg = dataclasses.replace(base.scene, traffic=args.traffic)
+    if args.generator:
+        scene_cfg = dataclasses.replace(scene_cfg, generator=args.generator)
+    cfg = dataclasses.replace(base, scene=scene_cfg)
     traj = cfg.trajectory
     scene = build_scene(cfg.scene, rng_for(cfg.scene_seed, "scene"))
     frames = slice(args.start, args.start + args.frames)
@@ -104,7 +109,7 @@ def main(argv=None) -> int:
     render_s = np.array(render_s)
     total = sum(np.array(c) for c in cost.values())
     V = 0 if veh is None else len(veh["instance_id"])
-    rep.print(f"default scene (seed 0, traffic {args.traffic}, {V} vehicles), {N} drones at {W}x{H}, frames "
+    rep.print(f"{cfg.scene.generator} scene (seed 0, traffic {args.traffic}, {V} vehicles), {N} drones at {W}x{H}, frames "
               f"{args.start}..{args.start + args.frames - 1}, BEV {lc.bev_extent[0]:g} x {lc.bev_extent[1]:g} m at "
               f"{lc.bev_cell:g} m; load average {load_average()}")
     rep.print(f"per-scene tables (once per process): {rep.figure('setup_s', setup, '.2f')} s")

@@ -99,11 +99,26 @@ def test_default_scene_unchanged():
     assert scene_digest(s) == DIGESTS["default"]
 
 
-def test_pixel_fine_ids_against_a_ray_cast(scene):
+@pytest.fixture(scope="module", params=["neighborhood", "downtown", "rural"])
+def district(request, scene):
+    """The module's neighbourhood, and small maps of the other districts (their parts
+    carry fine ids through the same builder)."""
+    if request.param == "neighborhood":
+        return scene
+    from swarmgen.config.scene import DowntownConfig, RuralConfig
+
+    sub = {"downtown": {"downtown": DowntownConfig(size=(200.0, 200.0))},
+           "rural": {"rural": RuralConfig(size=(250.0, 250.0))}}[request.param]
+    cfg = SceneConfig(generator=request.param, traffic="moving", **sub)
+    return build_scene(cfg, rng_for(2, "scene"))
+
+
+def test_pixel_fine_ids_against_a_ray_cast(district):
     """Fine ids from the rendered-like inputs (ray-cast depth and instance, as the
     renderer gives them) through FineLookup's region tests (and, for comparison, through
     hit_faces); the reference is the ray cast's own face: its part's class (coarse) and
     its fine id."""
+    scene = district
     times = (0.0, 6.0)
     lookup = FineLookup(scene)
     K = intrinsics(CAM.width, CAM.height, CAM.fov)
@@ -151,9 +166,9 @@ def test_pixel_fine_ids_against_a_ray_cast(scene):
             checked += int(hit.sum())
             mixed += int(lookup.needs_faces(inst[n]).sum())
             assert np.all(fine[n].ravel()[~hit] == 0)
-    assert checked > 10000 and mixed > 1000, (checked, mixed)
+    assert checked > 10000 and mixed > 500, (checked, mixed)
     assert coarse_ok == checked  # the coarse class never disagrees
-    print(f"fine ids equal the ray cast's on {fine_ok} of {checked} pixels; the face-hit path agrees on "
+    print(f"{len(scene.parts)} parts, {mixed} pixels of two-class parts; fine ids equal the ray cast's on {fine_ok} of {checked} pixels; the face-hit path agrees on "
           f"{face_ok} of {pixels}")
     assert fine_ok >= 0.999 * checked
     assert face_ok >= 0.999 * pixels

@@ -8,10 +8,12 @@ sidewalk slab: top and kerb) are told apart at the pixel's surface point
 ``X = T (d K^-1 [u, v, 1])`` (world, metres) by one region test per part, built once
 per scene from the part's faces (:class:`FineLookup`):
 
-- *closed convex class*: the faces of class c are exactly the boundary of their convex
-  hull (a trunk cylinder, a wall box).  A visible point lies inside that hull only on
-  its boundary (a point strictly inside would sit behind the hull's own faces), so X
-  is of class c iff ``max_i (n_i . X - d_i) <= tol`` over the hull's facet planes.
+- *class of closed convex pieces*: the faces of class c split into connected pieces,
+  each exactly the boundary of its convex hull (a trunk cylinder, a wall box, the
+  roof slabs and rooftop units of a tower).  A visible point lies inside such a hull
+  only on its boundary (a point strictly inside would sit behind the hull's own
+  faces), so X is of class c iff ``max_i (n_i . X - d_i) <= tol`` over the facet
+  planes of one of the hulls.
 - *coplanar class of a convex part*: the faces of class c share one plane and no other
   face lies in it, and the part is convex (a slab's top): the part's surface meets that
   plane only in those faces, so X is of class c iff ``|n . X - d| <= tol``.
@@ -57,45 +59,49 @@ class FineLookup:
         mixed = np.flatnonzero(self.uniform < 0)
         self.mixed_instance = np.zeros(len(self.part), bool)
         self.mixed_instance[[scene.parts[i].instance_id for i in mixed]] = True
-        # one region test per mixed part (-1: the faces are needed)
+        # one region test per mixed part (-1: the faces are needed): a union of convex
+        # components, rows first..first+count of the component tables
         moving = set(np.asarray(scene.moving_parts).tolist())
         rules = [None if i in moving else _region_rule(scene.parts[i]) for i in mixed]
-        P = max([len(r[0]) for r in rules if r is not None], default=1)
+        comps = [c for r in rules if r is not None for c in r[2]]
+        C = max(len(comps), 1)
+        P = max([len(c[0]) for c in comps], default=1)
         self.rule = np.full(len(scene.parts), -1, np.int64)
-        self.rule_normal = np.zeros((len(mixed), P, 3))
-        self.rule_offset = np.full((len(mixed), P), 1e30)  # padding planes never violated
+        self.rule_first = np.zeros(len(mixed), np.int64)
+        self.rule_count = np.zeros(len(mixed), np.int64)
         self.rule_in = np.zeros(len(mixed), np.uint8)
         self.rule_out = np.zeros(len(mixed), np.uint8)
-        self.rule_planes = np.array([0 if r is None else len(r[0]) for r in rules], np.int64)
         self.rule_lo = np.full((len(mixed), 3), np.inf)   # the region's box (no rule: empty)
         self.rule_hi = np.full((len(mixed), 3), -np.inf)
+        self.comp_normal = np.zeros((C, P, 3))
+        self.comp_offset = np.full((C, P), 1e30)           # padding planes never violated
+        self.comp_planes = np.zeros(C, np.int64)
+        self.comp_lo = np.full((C, 3), np.inf)
+        self.comp_hi = np.full((C, 3), -np.inf)
+        self.comp_is_box = np.zeros(C, bool)
+        row = 0
         for k, (i, r) in enumerate(zip(mixed, rules)):
             if r is None:
                 continue
-            n, d, c_in, c_out, lo, hi = r
+            c_in, c_out, parts = r
             self.rule[i] = k
-            self.rule_normal[k, :len(n)], self.rule_offset[k, :len(n)] = n, d
             self.rule_in[k], self.rule_out[k] = c_in, c_out
-            self.rule_lo[k], self.rule_hi[k] = lo, hi
-        # regions that are their own axis-aligned box (a wall box along the axes, a
-        # horizontal band): the box test is the region test
-        self.rule_is_box = np.zeros(len(mixed), bool)
-        for k, r in enumerate(rules):
-            if r is None:
-                continue
-            n, d, _, _, lo, hi = r
-            axis = np.argmax(np.abs(n), axis=1)
-            unit = np.abs(np.abs(n[np.arange(len(n)), axis]) - 1) < 1e-9
-            bound = np.where(n[np.arange(len(n)), axis] > 0, hi[axis], -lo[axis])
-            band = len(n) == 2 and np.all(axis == 2)  # |z - c| <= tol: inside its face's box
-            self.rule_is_box[k] = bool(np.all(unit) and np.allclose(d, bound, atol=1e-9)
-                                       and (len(n) == 6 and len(set(axis.tolist())) == 3 or band))
-        # per instance id (one gather per pixel): fine id (uniform or most frequent),
-        # rule (-1 none), needs a region test or the face (mixed)
+            self.rule_first[k], self.rule_count[k] = row, len(parts)
+            for n, d, lo, hi in parts:
+                self.comp_normal[row, :len(n)], self.comp_offset[row, :len(n)] = n, d
+                self.comp_planes[row], self.comp_lo[row], self.comp_hi[row] = len(n), lo, hi
+                self.comp_is_box[row] = _is_box(n, d, lo, hi)
+                row += 1
+            self.rule_lo[k] = np.min([c[2] for c in parts], axis=0)
+            self.rule_hi[k] = np.max([c[3] for c in parts], axis=0)
+        self.max_count = int(self.rule_count.max(initial=0))
         self._lo32, self._hi32 = self.rule_lo.astype(np.float32), self.rule_hi.astype(np.float32)
-        self._normal32 = self.rule_normal.astype(np.float32)
-        self._offset32 = np.minimum(self.rule_offset, 3e38).astype(np.float32)
-        # (tables over every uint16 id, so rendered ids index them directly)
+        self._clo32, self._chi32 = self.comp_lo.astype(np.float32), self.comp_hi.astype(np.float32)
+        self._normal32 = self.comp_normal.astype(np.float32)
+        self._offset32 = np.minimum(self.comp_offset, 3e38).astype(np.float32)
+        # per instance id (one gather per pixel; tables over every uint16 id, so rendered
+        # ids index them directly): fine id (uniform, the class outside the region for a
+        # ruled part, else the most frequent), rule (-1 none), region top
         part = np.full(65536, -1, np.int64)
         part[:len(self.part)] = self.part
         known = part >= 0
@@ -104,11 +110,12 @@ class FineLookup:
                                   0).astype(np.uint8)
         self.inst_rule = np.where(known & (self.uniform[p] < 0), self.rule[p], -1).astype(np.int32)
         ruled = self.inst_rule >= 0
-        # a ruled part's pixels start as the class outside its region
         self.inst_fine[ruled] = self.rule_out[self.inst_rule[ruled]]
         # the region's top (+ a margin over any tol) per id; -inf: no region test
         self.inst_top = np.full(65536, -np.inf, np.float32)
         self.inst_top[ruled] = self.rule_hi[self.inst_rule[ruled], 2] + 0.05
+        self.inst_bottom = np.full(65536, np.inf, np.float32)
+        self.inst_bottom[ruled] = self.rule_lo[self.inst_rule[ruled], 2] - 0.05
         self.inst_rest = known & (self.uniform[p] < 0) & (self.inst_rule < 0)
         self.any_rest = bool(self.inst_rest.any())
 
@@ -157,10 +164,11 @@ class FineLookup:
             R, t = T[n, :3, :3], T[n, :3, 3]
             idn, dn = inst[n].ravel(), np.asarray(depth[n], np.float32).ravel()
             # world height of every pixel (float32 is plenty for a pre-filter with a 5 cm
-            # margin): only the points at or below their region's top can be inside it
+            # margin): only the points between their region's bottom and top can be inside it
             zw = dn * (np.float32(R[2, 0]) * rx32 + np.float32(R[2, 1]) * ry32 + np.float32(R[2, 2])) \
                 + np.float32(t[2])
-            flat = np.flatnonzero(zw <= self.inst_top[idn] + rel * dn)
+            margin = rel * dn
+            flat = np.flatnonzero((zw <= self.inst_top[idn] + margin) & (zw >= self.inst_bottom[idn] - margin))
             if len(flat) == 0:
                 continue
             rule = self.inst_rule[idn[flat]]
@@ -170,25 +178,42 @@ class FineLookup:
             X = np.stack([rx32[flat] * z, ry32[flat] * z, z], 1) @ R.T.astype(np.float32) + t.astype(np.float32)
             lo, hi = self._lo32[rule], self._hi32[rule]
             near = np.flatnonzero(np.all((X >= lo - tol[:, None]) & (X <= hi + tol[:, None]), axis=1))
-            q = rule[near]
-            box = self.rule_is_box[q]  # the region is its own box: inside already
-            out[n].ravel()[flat[near[box]]] = self.rule_in[q[box]]
-            near, q = near[~box], q[~box]
-            for k in np.unique(self.rule_planes[q]):  # rules of k planes at once
-                sel = near[self.rule_planes[q] == k]
-                qs = rule[sel]
-                Xs = X[sel]
-                nrm, off = self._normal32[qs, :k], self._offset32[qs, :k]
-                gap = nrm[..., 0] * Xs[:, None, 0] + nrm[..., 1] * Xs[:, None, 1] + nrm[..., 2] * Xs[:, None, 2] - off
-                inside = gap.max(1) <= tol[sel]
-                out[n].ravel()[flat[sel]] = np.where(inside, self.rule_in[qs], self.rule_out[qs])
+            if len(near) == 0:
+                continue
+            q, Xn, tn = rule[near], X[near], tol[near]
+            inside = np.zeros(len(near), bool)
+            count = self.rule_count[q] if self.max_count > 1 else None
+            sel = np.arange(len(near))
+            for k in range(1 if count is None else int(count.max())):  # each part's k-th component
+                if k:  # the points not inside yet whose part has a k-th component
+                    sel = sel[(count[sel] > k) & ~inside[sel]]
+                    if len(sel) == 0:
+                        break
+                comp = self.rule_first[q[sel]] + k
+                Xs, ts = Xn[sel], tn[sel]
+                inb = np.ones(len(sel), bool)  # a single component's box is the region's: passed
+                multi = np.zeros(0, np.int64) if count is None else np.flatnonzero(count[sel] > 1)
+                if len(multi):
+                    cm, Xm, tm = comp[multi], Xs[multi], ts[multi][:, None]
+                    inb[multi] = np.all((Xm >= self._clo32[cm] - tm) & (Xm <= self._chi32[cm] + tm), axis=1)
+                box = inb & self.comp_is_box[comp]  # a component that is its own box: inside already
+                inside[sel[box]] = True
+                test = np.flatnonzero(inb & ~self.comp_is_box[comp])
+                for pl in np.unique(self.comp_planes[comp[test]]):  # components of pl planes at once
+                    t = test[self.comp_planes[comp[test]] == pl]
+                    cs, Xt = comp[t], Xs[t]
+                    nrm, off = self._normal32[cs, :pl], self._offset32[cs, :pl]
+                    gap = (nrm[..., 0] * Xt[:, None, 0] + nrm[..., 1] * Xt[:, None, 1]
+                           + nrm[..., 2] * Xt[:, None, 2] - off)
+                    inside[sel[t]] = gap.max(1) <= ts[t]
+            out[n].ravel()[flat[near]] = np.where(inside, self.rule_in[q], self.rule_out[q])
         return out, rest
 
 
 def _region_rule(part):
-    """(normals (P, 3), offsets (P,), class inside, class outside, box lo (3,), box
-    hi (3,)) of a two-class part's region test (see the module doc; the box bounds the
-    region), or None where none applies."""
+    """(class inside, class outside, components [(normals (P, 3), offsets (P,), box lo
+    (3,), box hi (3,)), ...]) of a two-class part's region test (see the module doc),
+    or None where none applies."""
     classes = np.unique(part.fine)
     if len(classes) != 2:
         return None
@@ -199,17 +224,48 @@ def _region_rule(part):
         order.reverse()
     for c, other in order:  # the class of fewer face planes first (fewer planes to test)
         sel = part.fine == c
-        rule = _closed_convex(tri[sel])
-        if rule is not None:
-            return rule[0], rule[1], int(c), int(other), tri[sel].reshape(-1, 3).min(0), tri[sel].reshape(-1, 3).max(0)
+        comps = []
+        for piece in _components(tri[sel]):
+            rule = _closed_convex(piece)
+            if rule is None:
+                break
+            comps.append((rule[0], rule[1], piece.reshape(-1, 3).min(0), piece.reshape(-1, 3).max(0)))
+        else:
+            return int(c), int(other), comps
     if _closed_convex(tri) is not None:  # a convex part: a class in one plane of it
         for c, other in order:
             sel = part.fine == c
             rule = _coplanar(tri, sel)
             if rule is not None:
-                return (rule[0], rule[1], int(c), int(other), tri[sel].reshape(-1, 3).min(0),
-                        tri[sel].reshape(-1, 3).max(0))
+                return int(c), int(other), [(rule[0], rule[1], tri[sel].reshape(-1, 3).min(0),
+                                             tri[sel].reshape(-1, 3).max(0))]
     return None
+
+
+def _components(tri: np.ndarray) -> list[np.ndarray]:
+    """Triangles (T, 3, 3) split into connected pieces (sharing vertex positions)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    _, vid = np.unique(np.round(tri.reshape(-1, 3), 6), axis=0, return_inverse=True)
+    vid = vid.ravel()
+    T = len(tri)
+    g = coo_matrix((np.ones(3 * T), (np.repeat(np.arange(T), 3), T + vid)), shape=(T + vid.max() + 1,) * 2)
+    _, comp = connected_components(g, directed=False)
+    comp = comp[:T]
+    return [tri[comp == c] for c in np.unique(comp)]
+
+
+def _is_box(n, d, lo, hi) -> bool:
+    """Whether planes (n, d) bound exactly the axis-aligned box lo..hi (6 axis planes),
+    or are a horizontal band (two opposite z planes) whose faces fill lo..hi: then the
+    box test is the region test."""
+    axis = np.argmax(np.abs(n), axis=1)
+    unit = np.abs(np.abs(n[np.arange(len(n)), axis]) - 1) < 1e-9
+    bound = np.where(n[np.arange(len(n)), axis] > 0, hi[axis], -lo[axis])
+    band = len(n) == 2 and bool(np.all(axis == 2))
+    return bool(np.all(unit) and np.allclose(d, bound, atol=1e-9)
+                and (len(n) == 6 and len(set(axis.tolist())) == 3 or band))
 
 
 def _planes_of(tri):
