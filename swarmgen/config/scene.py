@@ -126,6 +126,21 @@ class NeighborhoodConfig:
     cars_per_road_km: float = 25.0
     truck_fraction: float = 0.15
     park_fraction: float = 0.12
+    #: building variety (docs/terrain.md); the defaults are the paper's suburb.  Roof
+    #: styles drawn uniformly per house from ``roof_styles`` (any of ROOF_STYLES); the
+    #: default ("gable", "hip") keeps the original draw (60 % gable)
+    roof_styles: tuple[str, ...] = ("gable", "hip")
+    garage_probability: float = 0.0
+    porch_probability: float = 0.0
+    #: True: every building draws its own wall, roof and window pattern swatch from the
+    #: varied atlas (textures.VARIED) instead of the ten wall and six roof colours
+    varied_materials: bool = False
+
+    @property
+    def default_variety(self) -> bool:
+        """Whether the building-variety fields are all at their defaults."""
+        return (tuple(self.roof_styles) == ("gable", "hip") and self.garage_probability == 0
+                and self.porch_probability == 0 and not self.varied_materials)
 
     def __post_init__(self):
         require(min(self.size) >= 50, "neighborhood.size: must be at least 50 m per side")
@@ -138,6 +153,37 @@ class NeighborhoodConfig:
                      "truck_fraction", "park_fraction"):
             v = getattr(self, name)
             require(0 <= v <= 1, f"neighborhood.{name}: must be in [0, 1], got {v}")
+        object.__setattr__(self, "roof_styles", tuple(self.roof_styles))
+        require(len(self.roof_styles) > 0, f"neighborhood.roof_styles: give at least one of {', '.join(ROOF_STYLES)}")
+        for r in self.roof_styles:
+            require(r in ROOF_STYLES, f"neighborhood.roof_styles: unknown roof {r!r}; valid: {', '.join(ROOF_STYLES)}")
+        for name in ("garage_probability", "porch_probability"):
+            v = getattr(self, name)
+            require(0 <= v <= 1, f"neighborhood.{name}: must be in [0, 1], got {v}")
+
+
+#: roof styles of the neighbourhood's houses (NeighborhoodConfig.roof_styles)
+ROOF_STYLES = ("gable", "hip", "flat", "shed", "mansard")
+
+#: generators that lay their map on the ``terrain:`` field (the others are flat)
+TERRAIN_GENERATORS = ("neighborhood",)
+
+
+@dataclass(frozen=True)
+class TerrainConfig:
+    """The ``terrain:`` block: a seeded smooth height field under the map
+    (scene/terrain.py, docs/terrain.md).  ``relief``: range of the ground height over
+    the map, metres (0 = the flat map of the paper); ``scale``: radius of the hills,
+    metres; ``cell``: spacing of the ground mesh's vertices, metres."""
+
+    relief: float = 0.0
+    scale: float = 120.0
+    cell: float = 4.0
+
+    def __post_init__(self):
+        require(0 <= self.relief <= 200, f"terrain.relief: must be in [0, 200] m, got {self.relief}")
+        require(20 <= self.scale <= 5000, f"terrain.scale: must be in [20, 5000] m, got {self.scale}")
+        require(1 <= self.cell <= 10, f"terrain.cell: must be in [1, 10] m, got {self.cell}")
 
 
 @dataclass(frozen=True)
@@ -163,7 +209,7 @@ class DowntownConfig:
     l_shape_fraction: float = 0.25
     plaza_fraction: float = 0.15
     parking_lot_fraction: float = 0.1
-    street_tree_spacing: float = 10.0
+    street_tree_spacing: float = 12.0
     cars_per_lane_km: float = 45.0
     truck_fraction: float = 0.1
 
@@ -254,6 +300,8 @@ class SceneConfig:
     #: parameters of the ``downtown`` and ``rural`` generators (docs/districts.md)
     downtown: DowntownConfig = field(default_factory=DowntownConfig)
     rural: RuralConfig = field(default_factory=RuralConfig)
+    #: ground relief under the map (docs/terrain.md); default flat
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
     classes: tuple[ClassSpec, ...] = DEFAULT_CLASSES
     sun: SunConfig = field(default_factory=SunConfig)
     ground_texture_resolution: float = 0.25
@@ -274,6 +322,9 @@ class SceneConfig:
         object.__setattr__(self, "traffic", _traffic_config(self.traffic))
         require(self.seed is None or 0 <= self.seed < 2**63, f"seed: must be null or an integer >= 0, got {self.seed}")
         require(self.generator.isidentifier(), f"generator: {self.generator!r} is not a generator name")
+        require(self.terrain.relief == 0 or self.generator in TERRAIN_GENERATORS,
+                f"terrain.relief: the {self.generator!r} generator is flat; set relief 0 or use "
+                f"{', '.join(TERRAIN_GENERATORS)}")
         ids = [c.id for c in self.classes]
         names = [c.name for c in self.classes]
         require(len(set(ids)) == len(ids), "classes: ids must be unique")

@@ -31,14 +31,24 @@ def sun_direction(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
 
 
 def ground_shadow_mask(triangles: np.ndarray, sun_dir: np.ndarray, ground: GroundMap,
-                       plane_z: float = 0.1) -> np.ndarray:
+                       plane_z: float = 0.1, terrain=None) -> np.ndarray:
     """Fraction of sun blocked at each ground texel.
 
     triangles : (T, 3, 3) float64 world corners of every shadow-casting triangle
     sun_dir   : (3,) unit vector towards the sun (z > 0)
+    terrain   : None (the ground is the plane z = plane_z) or a
+                :class:`~swarmgen.scene.terrain.Terrain`: corners are then projected
+                onto the surface z = h(x, y) + plane_z (fixed-point iteration on the
+                distance along -sun, exact where slope * cot(sun elevation) < 1)
     Returns (H, W) float32 in [0, 1] (1 = full shadow), slightly blurred (penumbra).
     """
     t = (triangles[..., 2] - plane_z) / sun_dir[2]  # distance along -sun to the plane
+    if terrain is not None:
+        z = triangles[..., 2]
+        t = (z - plane_z - terrain.height(triangles[..., :2])) / sun_dir[2]
+        for _ in range(4):
+            xy = triangles[..., :2] - t[..., None] * sun_dir[:2]
+            t = np.maximum((z - plane_z - terrain.height(xy)) / sun_dir[2], 0.0)
     xy = triangles[..., :2] - t[..., None] * sun_dir[:2]
     px = np.round(ground.to_px(xy) * 16).astype(np.int32)  # 4 fractional bits
     mask = np.zeros(ground.shape, np.uint8)
@@ -56,10 +66,12 @@ class GroundBake:
 
     ground  : the painted ground map (unlit, float RGB 0..255; never modified here)
     casters : (T, 3, 3) float64 world corners of every triangle that casts a baked shadow
+    terrain : the ground's height field (scene.terrain.Terrain) or None when flat
     """
 
     ground: GroundMap
     casters: np.ndarray
+    terrain: object = None
 
     def shadowed(self, condition) -> np.ndarray:
         """(H, W, 3) uint8 ground texture with the shadows of ``condition``'s sun.
@@ -72,7 +84,7 @@ class GroundBake:
         if not condition.sun_shadows or condition.sun_intensity == 0:
             return np.clip(img, 0, 255).astype(np.uint8)
         sun = sun_direction(condition.sun_azimuth, condition.sun_elevation)
-        shadow = ground_shadow_mask(self.casters, sun, self.ground)
+        shadow = ground_shadow_mask(self.casters, sun, self.ground, terrain=self.terrain)
         lit = condition.sun_intensity * np.asarray(condition.sun_color, float) * sun[2]
         ambient = condition.ambient * np.asarray(condition.ambient_color, float)
         ratio = lit / (lit + ambient)

@@ -22,7 +22,8 @@ from . import shapes
 from .lighting import GroundBake, sun_direction
 from .model import Part, Scene
 from .registry import register
-from .textures import Atlas, GroundMap
+from .terrain import Terrain, draped_grid, draped_slab, scene_terrain, terrain_tiles
+from .textures import VARIED, Atlas, GroundMap
 from .traffic import IDM_S0, VEHICLE_KINDS, Traffic, TrafficSim, build_road_graph
 
 # ground paint (RGB)
@@ -36,7 +37,12 @@ LAWN_DZ, DRIVE_DZ = 0.02, 0.04  # heights above the block slab (kerb)
 
 #: fine class of an object piece by its material kind (shapes.py); vehicles name theirs
 KIND_FINE = {"wall": "wall", "roof": "roof", "flatroof": "flat_roof", "trunk": "trunk",
-             "foliage": "crown", "conifer": "crown", "hedge": "hedge", "field": "field"}
+             "foliage": "crown", "conifer": "crown", "hedge": "hedge", "field": "field",
+             # building variety and terrain (docs/terrain.md)
+             "wall_v": "wall", "roof_v": "roof", "flatroof_v": "flat_roof", "plinth": "wall", "post": "wall"}
+
+#: how far a building's foundation reaches below the lowest ground under it, metres
+FOUNDATION_DEPTH = 0.3
 
 
 def _road_lines(lo: float, hi: float, block: float, road: float, rng) -> np.ndarray:
@@ -51,10 +57,64 @@ def _road_lines(lo: float, hi: float, block: float, road: float, rng) -> np.ndar
 class _Builder:
     """Collects parts with instance ids and texture coordinates."""
 
-    def __init__(self, cfg: SceneConfig, atlas: Atlas, ground: GroundMap):
+    def __init__(self, cfg: SceneConfig, atlas: Atlas, ground: GroundMap, terrain: Terrain | None = None,
+                 variety: np.random.Generator | None = None):
         self.cfg, self.atlas, self.ground = cfg, atlas, ground
         self.parts: list[Part] = []
         self.vehicles: list[dict] = []  # one record per vehicle part (see _add_vehicle)
+        #: the height field (None: the flat map) and the building-variety generator
+        #: (None: the paper's buildings); see docs/terrain.md
+        self.terrain, self.variety = terrain, variety
+        self.cell = cfg.terrain.cell
+
+    # --- ground-level geometry: on the flat map exactly the original shapes, on
+    # terrain the same rectangles draped over the field (heights relative to it)
+    def quad(self, x0, y0, x1, y1, z):
+        """Upward rectangle at height ``z`` above the ground (shapes.quad when flat)."""
+        if self.terrain is None:
+            return shapes.quad(x0, y0, x1, y1, z)
+        return draped_grid(self.terrain, x0, y0, x1, y1, z, self.cell)
+
+    def slab(self, x0, y0, x1, y1, z0, z1):
+        """Raised slab from ``z0`` to ``z1`` above the ground (shapes.slab when flat)."""
+        if self.terrain is None:
+            return shapes.slab(x0, y0, x1, y1, z0, z1)
+        return draped_slab(self.terrain, x0, y0, x1, y1, z0 - 0.3, z1, self.cell)
+
+    def z(self, x, y, dz) -> float:
+        """Height ``dz`` above the ground at (x, y), world metres."""
+        if self.terrain is None:
+            return dz
+        return float(self.terrain.height(np.array([x, y], float)) + dz)
+
+    def follow(self, pieces):
+        """Pieces placed at a height above the flat ground, bent onto the terrain
+        (every vertex raised by the field at its x, y): vegetation."""
+        if self.terrain is None:
+            return pieces
+        out = []
+        for mesh, kind, var in pieces:
+            m = mesh.copy()
+            m.vertices = self.terrain.follow(mesh.vertices)
+            out.append((m, kind, var))
+        return out
+
+    def pad(self, pieces, x, y, heading, z):
+        """A building's pieces placed at (x, y, heading) on a level pad ``z`` above the
+        highest ground under its footprint, with a foundation (kind ``plinth``) down to
+        FOUNDATION_DEPTH below the lowest (shapes.place when flat)."""
+        if self.terrain is None:
+            return shapes.place(pieces, x, y, heading, z)
+        v = np.concatenate([m.vertices for m, kind, _ in pieces if m.vertices[:, 2].min() < 0.5])
+        lo, hi = v[:, :2].min(0), v[:, :2].max(0)
+        g = np.stack(np.meshgrid(np.linspace(lo[0], hi[0], 5), np.linspace(lo[1], hi[1], 5)), -1).reshape(-1, 2)
+        c, s = np.cos(heading), np.sin(heading)
+        world = g @ np.array([[c, s], [-s, c]]) + (x, y)
+        h = self.terrain.height(world)
+        top, bottom = float(h.max()), float(h.min())
+        depth = top - bottom + FOUNDATION_DEPTH + z
+        plinth = shapes.slab(lo[0] + 0.05, lo[1] + 0.05, hi[0] - 0.05, hi[1] - 0.05, -depth, 0.0)
+        return shapes.place(list(pieces) + [(plinth, "plinth", 0)], x, y, heading, top + z)
 
     def _part(self, name, cls, vertices, faces, uv, texture, fine):
         self.parts.append(Part(name, self.cfg.class_id(cls), len(self.parts) + 1,
@@ -95,11 +155,19 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     rw, sw, kerb = nb.road_width, nb.sidewalk_width, nb.kerb_height
     atlas = Atlas()
     ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
-    b = _Builder(cfg, atlas, ground)
+    # terrain and building variety draw from jumped copies of rng: rng's own stream,
+    # hence the layout, is that of the flat, default-building scene of the same seed
+    terrain = scene_terrain(cfg.terrain, (x_lo, y_lo, x_hi, y_hi), rng)
+    variety = None if nb.default_variety else np.random.Generator(rng.bit_generator.jumped(2))
+    b = _Builder(cfg, atlas, ground, terrain, variety)
 
     # bare ground over the whole map, fields beyond it (below, so the map wins)
     ground.fill_rect(x_lo, y_lo, x_hi, y_hi, BARE, rng, noise=0.25)
-    b.add_ground("ground", "background", shapes.quad(x_lo, y_lo, x_hi, y_hi, 0.0), "bare_ground")
+    if terrain is None:
+        b.add_ground("ground", "background", shapes.quad(x_lo, y_lo, x_hi, y_hi, 0.0), "bare_ground")
+    else:  # tiles of at most 2 * 10 * 10 triangles (the truths test faces per part)
+        for (c, r), tile in terrain_tiles(terrain, x_lo, y_lo, x_hi, y_hi, 0.0, cfg.terrain.cell, 10):
+            b.add_ground(f"ground_{c}_{r}", "background", tile, "bare_ground")
     far = 3000.0
     field = shapes.quad(-far, -far, far, far, -0.05)
     b.add_object("fields", "background", [(field, "field", 0)])
@@ -118,7 +186,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     segments = [sg for sg in segments if sg[2] > sg[0] and sg[3] > sg[1]]
     for k, (x0, y0, x1, y1, axis) in enumerate(segments):
         ground.fill_rect(x0, y0, x1, y1, ASPHALT, rng, noise=0.12)
-        b.add_ground(f"road_{k}", "road", shapes.quad(x0, y0, x1, y1, z_road), "road")
+        b.add_ground(f"road_{k}", "road", b.quad(x0, y0, x1, y1, z_road), "road")
     for x0, y0, x1, y1, axis in segments:  # dashed centre lines, stopping short of crossings
         a0, a1 = (x0, x1) if axis == 0 else (y0, y1)
         c = (y0 + y1) / 2 if axis == 0 else (x0 + x1) / 2
@@ -182,7 +250,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 _edge_zone(b, name, nb, rng, bx0, by0, bx1, by1)
                 continue
             ground.fill_rect(bx0, by0, bx1, by1, SIDEWALK, rng, noise=0.06)
-            b.add_ground(f"{name}_sidewalk", "road", shapes.slab(bx0, by0, bx1, by1, 0.0, kerb), "sidewalk",
+            b.add_ground(f"{name}_sidewalk", "road", b.slab(bx0, by0, bx1, by1, 0.0, kerb), "sidewalk",
                          side="kerb")
             ix0, iy0, ix1, iy1 = bx0 + sw, by0 + sw, bx1 - sw, by1 - sw
             u = rng.uniform()
@@ -202,7 +270,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     moving = {v["part"] for v in b.vehicles if v["sim"] is not None}
     casters = [p.vertices[p.faces] for i, p in enumerate(b.parts)
                if p.texture == "atlas" and p.name != "fields" and i not in moving]
-    bake = GroundBake(ground, np.concatenate(casters))
+    bake = GroundBake(ground, np.concatenate(casters), terrain)
     textures = {"atlas": atlas.image(rng), "ground": albedo}
     shadowed = {"ground": bake.shadowed(condition)}
     allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])
@@ -235,7 +303,8 @@ def _traffic(b: _Builder, graph, cfg: SceneConfig, rng) -> Traffic:
                    size=np.array([v["size"] for v in vs], np.float64).reshape(-1, 3),
                    centre_local=np.array([v["centre"] for v in vs], np.float64).reshape(-1, 3),
                    origin=np.array([v["origin"] for v in vs], np.float64).reshape(-1, 4),
-                   moving=moving, sim_index=np.where(moving, sim_index, -1), sim=sim)
+                   moving=moving, sim_index=np.where(moving, sim_index, -1), sim=sim,
+                   ground=b.terrain)
 
 
 def _local_box(pieces) -> tuple[np.ndarray, np.ndarray]:
@@ -272,8 +341,10 @@ def _vehicle_pieces(nb, rng) -> tuple[list, str]:
 
 
 def _add_vehicle(b: _Builder, name, pieces, kind, x, y, heading, z, sim=None) -> None:
-    """Add a vehicle part at (x, y, z, heading); ``sim`` = (lane, arc) if it drives."""
+    """Add a vehicle part at (x, y, heading), ``z`` above the ground at (x, y) (level:
+    on terrain its frame is not tilted to the slope); ``sim`` = (lane, arc) if it drives."""
     size, centre = _local_box(pieces)
+    z = b.z(x, y, z)
     b.add_object(name, "vehicle", shapes.place(pieces, x, y, heading, z), fine=kind)
     b.vehicles.append({"part": len(b.parts) - 1, "kind": kind, "size": size, "centre": centre,
                        "origin": (float(x), float(y), float(z), float(heading)), "sim": sim})
@@ -291,12 +362,12 @@ def _tree(b: _Builder, name, rng, x, y, z, scale=1.0) -> None:
     else:
         pieces = shapes.deciduous_tree(rng.uniform(5, 12) * scale, rng.uniform(2.0, 4.5) * scale, rng,
                                        int(rng.integers(5)))
-    b.add_object(name, "vegetation", shapes.place(pieces, x, y, rng.uniform(0, 2 * np.pi), z))
+    b.add_object(name, "vegetation", b.follow(shapes.place(pieces, x, y, rng.uniform(0, 2 * np.pi), z)))
 
 
 def _lawn(b: _Builder, name, rng, x0, y0, x1, y1, z) -> None:
     b.ground.fill_rect(x0, y0, x1, y1, GRASS[int(rng.integers(len(GRASS)))], rng, noise=0.18)
-    b.add_ground(name, "vegetation", shapes.quad(x0, y0, x1, y1, z), "lawn")
+    b.add_ground(name, "vegetation", b.quad(x0, y0, x1, y1, z), "lawn")
 
 
 def _edge_zone(b: _Builder, name, nb, rng, x0, y0, x1, y1) -> None:
@@ -339,7 +410,7 @@ def _park(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
 
 def _commercial(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
     b.ground.fill_rect(x0, y0, x1, y1, PARKING, rng, noise=0.1)
-    b.add_ground(f"{name}_parking", "background", shapes.quad(x0, y0, x1, y1, kerb + LAWN_DZ), "parking")
+    b.add_ground(f"{name}_parking", "background", b.quad(x0, y0, x1, y1, kerb + LAWN_DZ), "parking")
     w, h = x1 - x0, y1 - y0
     n = 1 if min(w, h) < 50 else 2
     along_x = w >= h
@@ -352,8 +423,10 @@ def _commercial(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
             cy0, cy1 = y0 + k * h / n + 3, y0 + (k + 1) * h / n - 3
         L, D = (cx1 - cx0) * rng.uniform(0.7, 0.95), (cy1 - cy0) * rng.uniform(0.7, 0.95)
         pieces = shapes.large_building(L, D, rng.uniform(8, 22), int(rng.integers(10)), int(rng.integers(2)), rng)
+        if b.variety is not None and nb.varied_materials:
+            pieces = _vary(pieces, b.variety)
         b.add_object(f"{name}_building_{k}", "building",
-                     shapes.place(pieces, (cx0 + cx1) / 2, (cy0 + cy1) / 2, 0.0, kerb))
+                     b.pad(pieces, (cx0 + cx1) / 2, (cy0 + cy1) / 2, 0.0, kerb))
     # parking stalls in the front strip, cars in some of them
     if along_x:
         stalls = [(x, y0 + 4.0, np.pi / 2) for x in np.arange(x0 + 4, x1 - 4, 3.0)]
@@ -408,9 +481,15 @@ def _residential(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
             hc = world(ha + hl / 2, setback + hd / 2)
             wall_h = rng.uniform(*nb.house_height)
             roof = "gable" if rng.uniform() < 0.6 else "hip"
+            if tuple(nb.roof_styles) != ("gable", "hip"):
+                roof = nb.roof_styles[int(b.variety.integers(len(nb.roof_styles)))]
             pieces = shapes.house(hl, hd, wall_h, rng.uniform(1.5, 3.5), roof,
                                   int(rng.integers(10)), int(rng.integers(6)))
-            b.add_object(f"{lname}_house", "building", shapes.place(pieces, hc[0], hc[1], heading, kerb))
+            if b.variety is not None:
+                # +1 when the street is on the house frame's +y side, -1 on its -y side
+                front = -float(np.dot((-ad[1], ad[0]), bd))
+                pieces = _house_extras(b, nb, pieces, hl, hd, setback, front)
+            b.add_object(f"{lname}_house", "building", b.pad(pieces, hc[0], hc[1], heading, kerb))
             # driveway beside the house towards the street
             da = ha + hl + 0.5
             if da + 3.2 <= a1 - 0.3:
@@ -418,8 +497,9 @@ def _residential(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
                 p, q = world(da, 0), world(da + 3.0, dlen)
                 rx0, ry0, rx1, ry1 = min(p[0], q[0]), min(p[1], q[1]), max(p[0], q[0]), max(p[1], q[1])
                 b.ground.fill_rect(rx0, ry0, rx1, ry1, DRIVEWAY, rng, noise=0.08)
-                b.add_ground(f"{lname}_driveway", "background", shapes.quad(rx0, ry0, rx1, ry1, kerb + DRIVE_DZ),
+                b.add_ground(f"{lname}_driveway", "background", b.quad(rx0, ry0, rx1, ry1, kerb + DRIVE_DZ),
                              "driveway")
+                _garage(b, nb, f"{lname}_garage", world, heading, da, setback, hd, kerb)
                 if rng.uniform() < nb.parked_car_probability:
                     c = world(da + 1.5, 3.2)
                     hd_car = np.arctan2(bd[1], bd[0]) + (np.pi if rng.uniform() < 0.5 else 0)
@@ -442,4 +522,53 @@ def _residential(b: _Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
                 c = world(a1 - 0.5, depth - hlen / 2 - 0.5)
                 hedge = shapes.shrub_row(hlen, 0.9, rng.uniform(1.0, 1.8), int(rng.integers(2)))
                 b.add_object(f"{lname}_hedge", "vegetation",
-                             shapes.place(hedge, c[0], c[1], np.arctan2(bd[1], bd[0]), kerb + LAWN_DZ))
+                             b.follow(shapes.place(hedge, c[0], c[1], np.arctan2(bd[1], bd[0]), kerb + LAWN_DZ)))
+
+
+# --------------------------------------------------------------------------- variety
+def _vary(pieces, vr: np.random.Generator):
+    """Pieces with their wall, roof and flat-roof swatches swapped for varied ones
+    (textures.VARIED): one draw per material kind for the whole building."""
+    pick = {}
+    out = []
+    for mesh, kind, var in pieces:
+        vk = kind + "_v"
+        if vk in VARIED:
+            if kind not in pick:
+                pick[kind] = int(vr.integers(VARIED[vk][1]))
+            out.append((mesh, vk, pick[kind] + (var if kind == "flatroof" else 0)))
+        else:
+            out.append((mesh, kind, var))
+    return out
+
+
+def _house_extras(b: _Builder, nb, pieces, hl, hd, setback, front):
+    """A house's porch (on its street side, the house frame's ``front`` * y) and varied
+    materials, drawn from the variety generator (the layout's draws are untouched)."""
+    vr = b.variety
+    if nb.porch_probability > 0 and vr.uniform() < nb.porch_probability:
+        pl = min(hl * vr.uniform(0.35, 0.6), 6.0)
+        pd = min(vr.uniform(1.6, 2.4), setback - 1.0)
+        px = vr.uniform(-hl / 2 + pl / 2, hl / 2 - pl / 2)
+        pieces = list(pieces) + shapes.porch(pl, pd, vr.uniform(2.4, 2.9), px, front * hd / 2, front,
+                                             pieces[0][2], pieces[1][2])
+    if nb.varied_materials:
+        pieces = _vary(pieces, vr)
+    return pieces
+
+
+def _garage(b: _Builder, nb, name, world, heading, da, setback, hd, kerb) -> None:
+    """A detached garage at the house end of the driveway (lot frame a along the street,
+    b into the lot; the driveway is a in [da, da + 3]), clear of the parked car."""
+    if b.variety is None or nb.garage_probability == 0 or b.variety.uniform() >= nb.garage_probability:
+        return
+    vr = b.variety
+    b0 = max(setback + 0.5, 6.2)
+    depth = min(vr.uniform(5.5, 6.5), setback + hd - b0)
+    if depth < 4.5:
+        return
+    pieces = shapes.garage(3.4, depth, vr.uniform(2.4, 2.9), int(vr.integers(10)))
+    if nb.varied_materials:
+        pieces = _vary(pieces, vr)
+    c = world(da + 1.5, b0 + depth / 2)
+    b.add_object(name, "building", b.pad(pieces, c[0], c[1], heading, kerb))

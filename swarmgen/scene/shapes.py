@@ -23,10 +23,26 @@ def _hull(points) -> trimesh.Trimesh:
 
 def house(length, width, wall_height, roof_height, roof: str, wall_var: int, roof_var: int,
           overhang: float = 0.4) -> list[Piece]:
-    """Walls (box) and a pitched roof: ``gable`` (ridge along x) or ``hip``."""
+    """Walls (box) and a roof: pitched ``gable`` (ridge along x) or ``hip``; ``flat``
+    (a slab with a parapet, kind flatroof), ``shed`` (one slope, high along +y) or
+    ``mansard`` (steep lower slopes on all four sides, a shallow hipped top)."""
     walls = _box((length, width, wall_height), (0, 0, wall_height / 2))
     L, W = length / 2 + overhang, width / 2 + overhang
     h0, h1 = wall_height, wall_height + roof_height
+    if roof == "flat":
+        rl, rw = length + 0.3, width + 0.3
+        return [(walls, "wall", wall_var), (_box((rl, rw, 0.35), (0, 0, h0 + 0.175)), "flatroof", roof_var)]
+    if roof == "shed":
+        low = [(sx * L, -W, h0) for sx in (-1, 1)] + [(sx * L, -W, h0 - 0.15) for sx in (-1, 1)]
+        high = [(sx * L, W, h0 + roof_height * 0.6) for sx in (-1, 1)] + [(sx * L, W, h0 - 0.15) for sx in (-1, 1)]
+        return [(walls, "wall", wall_var), (_hull(low + high), "roof", roof_var)]
+    if roof == "mansard":
+        eave = [(sx * L, sy * W, h0) for sx in (-1, 1) for sy in (-1, 1)]
+        bx, by = L - min(1.2, 0.3 * W), W - min(1.2, 0.3 * W)
+        brk = [(sx * bx, sy * by, h0 + roof_height * 0.75) for sx in (-1, 1) for sy in (-1, 1)]
+        top = [(sx * max(bx - by * 0.6, 0.3), sy * by * 0.4, h1) for sx in (-1, 1) for sy in (-1, 1)]
+        under = [(x, y, h0 - 0.15) for x, y, _ in eave]
+        return [(walls, "wall", wall_var), (_hull(eave + brk + top + under), "roof", roof_var)]
     ridge = L if roof == "gable" else max(L - W, 0.5)
     eave = [(sx * L, sy * W, h0) for sx in (-1, 1) for sy in (-1, 1)]
     top = [(-ridge, 0, h1), (ridge, 0, h1)]
@@ -34,6 +50,24 @@ def house(length, width, wall_height, roof_height, roof: str, wall_var: int, roo
     under = [(x, y, h0 - 0.15) for x, y, _ in eave]
     roof_mesh = _hull(eave + top + under)
     return [(walls, "wall", wall_var), (roof_mesh, "roof", roof_var)]
+
+
+def porch(length, depth, height, x, y_wall, side: int, wall_var: int, roof_var: int) -> list[Piece]:
+    """A porch against a wall at y = ``y_wall`` (house frame), reaching ``depth`` metres
+    out on the ``side`` (+1 / -1) of y, centred at x: a floor (kind plinth), two posts
+    (kind post) and a lean-to roof sloping away from the wall (kind roof)."""
+    yc = y_wall + side * depth / 2
+    floor = _box((length, depth, 0.25), (x, yc, 0.125))
+    pieces = [(floor, "plinth", 0)]
+    for sx in (-1, 1):
+        pieces.append((_box((0.18, 0.18, height), (x + sx * (length / 2 - 0.15), y_wall + side * (depth - 0.15),
+                                                   height / 2)), "post", 0))
+    yo = y_wall + side * (depth + 0.2)
+    roof = _hull([(x + sx * (length / 2 + 0.2), y_wall, height + 0.45) for sx in (-1, 1)]
+                 + [(x + sx * (length / 2 + 0.2), yo, height) for sx in (-1, 1)]
+                 + [(x + sx * (length / 2 + 0.2), y, height - 0.12) for sx in (-1, 1) for y in (y_wall, yo)])
+    pieces.append((roof, "roof", roof_var))
+    return pieces
 
 
 def garage(length, width, height, wall_var: int) -> list[Piece]:

@@ -32,7 +32,15 @@ PALETTE = {
     "tyre": [(20, 20, 20)],
     "cargo": [(240, 240, 240), (230, 120, 30), (200, 200, 190), (60, 90, 160)],
     "field": [(112, 120, 74)],
+    # foundations, porch floors and posts (terrain and building variety, docs/terrain.md)
+    "plinth": [(150, 146, 138)],
+    "post": [(225, 222, 214)],
 }
+
+#: varied material kinds (NeighborhoodConfig.varied_materials): kind -> (palette it
+#: jitters, number of variants).  Variant v's colour and pattern come from a generator
+#: seeded by (kind, v) alone, so a swatch looks the same whichever scene allocates it.
+VARIED = {"wall_v": ("wall", 64), "roof_v": ("roof", 48), "flatroof_v": ("flatroof", 16)}
 
 
 def value_noise(shape: tuple[int, int], rng: np.random.Generator, octaves=(4, 16, 64),
@@ -47,6 +55,53 @@ def value_noise(shape: tuple[int, int], rng: np.random.Generator, octaves=(4, 16
         grid = rng.uniform(-1, 1, (ch, cw)).astype(np.float32)
         out += wgt * cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC)
     return np.clip(out / sum(weights), -1, 1)
+
+
+def _varied_swatch(kind: str, variant: int, rng: np.random.Generator) -> np.ndarray:
+    """(SWATCH, SWATCH, 3) float32 RGB of varied swatch ``variant`` of ``kind``
+    (:data:`VARIED`): a palette colour jittered in brightness and tint, and a pattern
+    with per-variant parameters (walls: window grid spacing, size, rows, sills and
+    siding; roofs: shingle course height, stagger, streaks; flat roofs: membrane seams
+    and gravel).  Shape and colour come from the (kind, variant) generator, the fine
+    noise from ``rng``."""
+    base_kind, _ = VARIED[kind]
+    g = np.random.default_rng([sum(map(ord, kind)), variant])
+    pal = PALETTE[base_kind]
+    base = np.array(pal[variant % len(pal)], np.float32)
+    base = base * g.uniform(0.8, 1.15) + g.normal(0, 10, 3)
+    s = SWATCH
+    n = value_noise((s, s), rng, octaves=(4, 16, 64))
+    y = np.arange(s)[:, None] * np.ones((1, s))
+    x = np.ones((s, 1)) * np.arange(s)[None, :]
+    if base_kind == "wall":
+        siding = int(g.integers(5, 12))
+        pat = 1 + 0.05 * n - g.uniform(0.0, 0.1) * ((y % siding) < 1)
+        px, py = int(g.integers(24, 64)), int(g.integers(40, 72))  # window pitch, texels
+        ww, wh = int(px * g.uniform(0.25, 0.6)), int(py * g.uniform(0.3, 0.6))
+        x0, y0 = int(g.integers(2, max(3, px - ww))), int(g.integers(4, max(5, py - wh)))
+        win = ((x % px) >= x0) & ((x % px) < x0 + ww) & ((y % py) >= y0) & ((y % py) < y0 + wh)
+        glass = np.array([40, 55, 70], np.float32) * g.uniform(0.7, 1.4)
+        sill = ((x % px) >= x0 - 1) & ((x % px) < x0 + ww + 1) & ((y % py) == y0 + wh)
+        img = pat[..., None] * base
+        img[sill] = np.minimum(base * 1.25 + 20, 255)
+        if g.uniform() < 0.5:  # mullions
+            mull = win & (((x % px) - x0) == ww // 2)
+            img[mull] = base * 1.1
+            win &= ~mull
+        img[win] = glass * (1 + 0.1 * n[win, None])
+        return img
+    if base_kind == "roof":
+        course = int(g.integers(5, 11))
+        stagger = int(g.integers(6, 22))
+        row = (y // course).astype(int)
+        joint = ((x + (stagger // 2) * (row % 2)) % stagger) < 1
+        streak = value_noise((s, s), g, octaves=(2, 6), weights=(0.6, 0.4))
+        pat = 1 + 0.12 * n - g.uniform(0.1, 0.25) * ((y % course) < 1) - 0.1 * joint + 0.12 * streak
+        return pat[..., None] * base
+    seam = int(g.integers(16, 48))  # flat roofs: membrane strips and gravel
+    gravel = value_noise((s, s), rng, octaves=(48, 128), weights=(0.5, 0.5))
+    pat = 1 + 0.08 * n + g.uniform(0.05, 0.2) * gravel - 0.12 * ((x % seam) < 1)
+    return pat[..., None] * base
 
 
 def _pattern(kind: str, rng: np.random.Generator) -> np.ndarray:
@@ -87,7 +142,7 @@ class Atlas:
 
     def swatch(self, kind: str, variant: int = 0) -> int:
         """Index of the swatch of material ``kind`` and colour ``variant``."""
-        key = (kind, variant % len(PALETTE[kind]))
+        key = (kind, variant % (VARIED[kind][1] if kind in VARIED else len(PALETTE[kind])))
         if key not in self._index:
             self._index[key] = len(self.keys)
             self.keys.append(key)
@@ -125,8 +180,11 @@ class Atlas:
         h, w = self.shape
         img = np.zeros((h, w, 3), np.float32)
         for i, (kind, variant) in enumerate(self.keys):
-            base = np.array(PALETTE[kind][variant], np.float32)
             r, c = divmod(i, self.columns)
+            if kind in VARIED:
+                img[r * SWATCH:(r + 1) * SWATCH, c * SWATCH:(c + 1) * SWATCH] = _varied_swatch(kind, variant, rng)
+                continue
+            base = np.array(PALETTE[kind][variant], np.float32)
             img[r * SWATCH:(r + 1) * SWATCH, c * SWATCH:(c + 1) * SWATCH] = (
                 _pattern(kind, rng)[..., None] * base)
         return np.clip(img, 0, 255).astype(np.uint8)

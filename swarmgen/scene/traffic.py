@@ -579,6 +579,12 @@ class Traffic:
                    the pose the part's vertices were placed at
     moving       : (V,) bool, driven by ``sim`` (vehicle ``sim_index[v]`` there)
     sim          : :class:`TrafficSim` or None when nothing moves
+    ground       : the scene's height field (``scene.terrain.Terrain``, anything with
+                   ``height(xy (..., 2)) -> (...)`` metres) or None on a flat map.  On
+                   terrain a moving vehicle keeps its height above the ground at its
+                   reference point: z(t) = origin z + h(xy(t)) - h(origin xy); its frame
+                   stays level (no pitch or roll on slopes; the ends of a vehicle of
+                   length L sit about slope * L / 2 above or below the road there)
     """
 
     part_index: np.ndarray
@@ -591,6 +597,14 @@ class Traffic:
     moving: np.ndarray
     sim_index: np.ndarray
     sim: TrafficSim | None = None
+    ground: object = None
+
+    def _lift(self, xy: np.ndarray) -> np.ndarray:
+        """(F, V) height change h(xy) - h(origin xy) of the reference points ``xy``
+        (F, V, 2) (zeros on a flat map)."""
+        if self.ground is None:
+            return np.zeros(xy.shape[:-1])
+        return self.ground.height(xy) - self.ground.height(self.origin[:, :2])[None]
 
     @property
     def moving_parts(self) -> np.ndarray:
@@ -626,6 +640,8 @@ class Traffic:
         position = np.empty((F, V, 3))
         position[..., :2] = xy + off
         position[..., 2] = self.origin[:, 2] + self.centre_local[:, 2]
+        if self.ground is not None:
+            position[..., 2] += self._lift(xy)
         velocity = np.zeros((F, V, 3))
         velocity[..., 0] = speed * c - yaw * off[..., 1]
         velocity[..., 1] = speed * s + yaw * off[..., 0]
@@ -648,4 +664,6 @@ class Traffic:
         out[..., 2, 2] = out[..., 3, 3] = 1.0
         out[..., 0, 3] = xy[..., 0] - (c * x0 - s * y0)
         out[..., 1, 3] = xy[..., 1] - (s * x0 + c * y0)
+        if self.ground is not None:
+            out[..., 2, 3] = self.ground.height(xy) - self.ground.height(self.origin[m, :2])[None]
         return out
