@@ -15,7 +15,7 @@ downtown:
   l_shape_fraction: 0.25       # share of L-shaped buildings (a bar and a lower wing)
   plaza_fraction: 0.15         # share of blocks that are plazas (paving, lawn beds, tree rows)
   parking_lot_fraction: 0.1    # share of lots that are surface parking with parked cars
-  street_tree_spacing: 10.0    # spacing of street-tree slots along the sidewalks (80 % filled)
+  street_tree_spacing: 12.0    # spacing of street-tree slots along the sidewalks (80 % filled)
   cars_per_lane_km: 45.0       # in-lane vehicles per km of each lane
   truck_fraction: 0.1          # share of in-lane vehicles that are trucks
 classes:                       # semantic class table, written into every shard

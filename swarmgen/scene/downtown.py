@@ -26,7 +26,7 @@ import trimesh
 from ..config import SceneConfig
 from . import shapes
 from .model import Scene
-from .neighborhood import _add_vehicle, _Builder, _tree, _vehicle_pieces
+from .neighborhood import _add_vehicle, _Builder, _tree
 from .registry import register
 from .roads import SETBACK, LaneSim, finish_scene, lane_traffic, multilane_grid_graph, traffic_record
 from .textures import Atlas, GroundMap
@@ -167,7 +167,7 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     # --- traffic in every lane of the grid (same draws whatever the traffic mode)
     graph = multilane_grid_graph(xs, ys, (x_lo, y_lo, x_hi, y_hi), lw, n_lanes)
     lane_traffic(b, graph, range(len(graph.lanes)), dc.cars_per_lane_km, rng, cfg.traffic.mode, Z_ROAD,
-                 lambda r: _vehicle_pieces(dc, r))
+                 dc.truck_fraction)
 
     # --- blocks
     xb = np.concatenate([[x_lo], xs, [x_hi]])
@@ -335,7 +335,7 @@ def _lots(b: _Builder, name, dc, rng, x0, y0, x1, y1, kerb, centrality: float) -
 
 
 def _parking(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
-    """A surface parking lot: asphalt, two rows of stalls facing a middle aisle, cars in ~70 %."""
+    """A surface parking lot: asphalt, two rows of stalls facing a middle aisle, cars in ~55 %."""
     g = b.ground
     g.fill_rect(x0, y0, x1, y1, PARKING, rng, noise=0.1)
     b.add_ground(f"{name}_parking", "background", shapes.quad(x0, y0, x1, y1, kerb + BED_DZ), "parking")
@@ -353,7 +353,7 @@ def _parking(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
                 g.fill_rect(s - 0.05, c - 2.6, s + 0.05, c + 2.6, WHITE)
             else:
                 g.fill_rect(c - 2.6, s - 0.05, c + 2.6, s + 0.05, WHITE)
-            if rng.uniform() < 0.7:
+            if rng.uniform() < 0.55:
                 pieces = shapes.car(rng.uniform(3.9, 5.0), rng.uniform(1.7, 2.0), rng.uniform(1.4, 1.8),
                                     int(rng.integers(9)))
                 hd = (np.pi / 2 if along_x else 0.0) + (np.pi if rng.uniform() < 0.5 else 0.0) + rng.normal(0, 0.03)

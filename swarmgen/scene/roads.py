@@ -362,26 +362,42 @@ def path_graph(nodes: np.ndarray, roads: list[tuple[int, int, Path]], road_width
 # --------------------------------------------------------------------------- vehicles
 
 
+def draw_vehicle(truck_fraction: float, rng: np.random.Generator) -> tuple[str, tuple]:
+    """(kind, parameters of ``shapes.truck`` / ``shapes.car``) of a random vehicle: the
+    draws of ``neighborhood._vehicle_pieces``, in its order, without building the mesh
+    (:func:`build_vehicle` does, for the vehicles that find room)."""
+    if rng.uniform() < truck_fraction:
+        return "truck", (rng.uniform(6.5, 9.5), rng.uniform(2.3, 2.6), rng.uniform(3.0, 3.8),
+                         int(rng.integers(9)), int(rng.integers(4)))
+    return "car", (rng.uniform(3.9, 5.0), rng.uniform(1.7, 2.0), rng.uniform(1.4, 1.8), int(rng.integers(9)))
+
+
+def build_vehicle(kind: str, params: tuple) -> list:
+    from . import shapes
+
+    return shapes.truck(*params) if kind == "truck" else shapes.car(*params)
+
+
 def lane_traffic(b, graph: RoadGraph, lanes, per_km: float, rng: np.random.Generator, mode: str, z: float,
-                 vehicle_pieces, name: str = "traffic") -> None:
+                 truck_fraction: float, name: str = "traffic") -> None:
     """Vehicles in the lanes ``lanes`` (ids into ``graph.lanes``) of builder ``b``
     (a ``neighborhood._Builder``): a Poisson number per lane (``per_km`` per km of lane),
     each wholly on its lane and clear of the one ahead by the IDM jam gap, posed on the
     lane (position and heading exact at its arc length).  Every traffic mode makes the
     same draws, so the rest of the scene is the same; ``none`` adds nothing, ``parked``
     adds them standing, ``moving`` marks them for the simulation (``sim`` = (lane, arc)).
-    ``vehicle_pieces(rng)`` -> (pieces, kind) draws one vehicle."""
-    from .neighborhood import _add_vehicle, _local_box
+    Vehicles are drawn by :func:`draw_vehicle` (``truck_fraction`` trucks)."""
+    from .neighborhood import _add_vehicle
     from .traffic import IDM_S0
 
     for lane in lanes:
         piece = graph.lanes[lane]
         n = rng.poisson(piece.length * per_km / 1000.0)
         arcs = np.sort(rng.uniform(0.0, piece.length, n))
-        drawn = [vehicle_pieces(rng) for _ in range(n)]
+        drawn = [draw_vehicle(truck_fraction, rng) for _ in range(n)]
         last_front = -math.inf
-        for s, (pieces, kind) in zip(arcs, drawn):
-            length = float(_local_box(pieces)[0][0])
+        for s, (kind, params) in zip(arcs, drawn):
+            length = params[0] + 0.2  # the mesh's box is at most 0.07 m longer than the nominal length
             s = max(s, length / 2 + 0.5)
             if s - length / 2 < last_front + IDM_S0 or s + length / 2 > piece.length - 0.5:
                 continue
@@ -389,7 +405,7 @@ def lane_traffic(b, graph: RoadGraph, lanes, per_km: float, rng: np.random.Gener
             if mode == "none":
                 continue
             (xy,), (hd,), _ = piece.pose(np.array([s]))
-            _add_vehicle(b, f"{name}_{lane}_{int(s)}", pieces, kind, xy[0], xy[1], hd, z,
+            _add_vehicle(b, f"{name}_{lane}_{int(s)}", build_vehicle(kind, params), kind, xy[0], xy[1], hd, z,
                          (lane, float(s)) if mode == "moving" else None)
 
 
@@ -446,6 +462,7 @@ def finish_scene(b, cfg, atlas, ground, rng, make_traffic):
                  traffic=make_traffic())
 
 
-__all__ = ["SETBACK", "LaneSim", "Path", "crossing_connector", "finish_scene", "lane_traffic",
+__all__ = ["SETBACK", "LaneSim", "Path", "build_vehicle", "crossing_connector", "draw_vehicle", "finish_scene",
+           "lane_traffic",
            "multilane_conflict_matrix", "multilane_grid_graph", "offset_segment", "path_graph", "reverse_segment",
            "swept_rectangles", "traffic_record"]

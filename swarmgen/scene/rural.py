@@ -249,7 +249,7 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     # --- traffic on both lanes of every road (same draws in every traffic mode)
     graph = path_graph(nodes, roads, rw)
     lane_traffic(b, graph, range(len(graph.lanes)), rc.cars_per_road_km / 2, rng, cfg.traffic.mode, Z_ROAD,
-                 lambda r: _vehicle_pieces(rc, r))
+                 rc.truck_fraction)
     return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
         b, lambda *a: LaneSim(graph, rw / 2, 1, *a), cfg, rng))
 

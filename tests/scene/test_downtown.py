@@ -23,7 +23,9 @@ from swarmgen.scene import build_scene
 from swarmgen.tools.raycast import TriangleCaster, interior_mask
 
 ROOT = Path(__file__).resolve().parents[2]
-SMALL = SceneConfig(generator="downtown", downtown=DowntownConfig(size=(260.0, 260.0)), traffic="moving")
+# a small map with more plazas and parking lots than the default, so that one seed shows every kind
+SMALL = SceneConfig(generator="downtown", traffic="moving",
+                    downtown=DowntownConfig(size=(260.0, 260.0), plaza_fraction=0.3, parking_lot_fraction=0.2))
 CAM = CameraConfig(width=96, height=96)
 TIMES = np.arange(0.0, 120.0, 0.5)
 
@@ -348,7 +350,8 @@ def test_gltf_round_trip(scene):
 def test_shadows_are_baked_on_the_ground(scene):
     alb, sh = scene.textures["ground"].astype(float), scene.shadowed_textures["ground"].astype(float)
     dark = sh.sum(-1) < 0.8 * alb.sum(-1)
-    assert 0.05 < dark.mean() < 0.7 and np.all(sh <= alb + 1e-9)
+    # towers cast long shadows (clear_noon's sun is 50 degrees up: 34 m behind a 40 m tower)
+    assert 0.05 < dark.mean() < 0.95 and np.all(sh <= alb + 1e-9)
 
 
 def test_scene_file_is_the_default():
