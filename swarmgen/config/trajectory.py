@@ -7,6 +7,10 @@ from dataclasses import dataclass, field
 from .base import require
 
 
+#: what the path's altitude is measured from (PathConfig.altitude_reference)
+ALTITUDE_REFERENCES = ("datum", "terrain")
+
+
 @dataclass(frozen=True)
 class PathConfig:
     """Formation-centre path: a Lissajous curve with altitude oscillation.
@@ -16,6 +20,11 @@ class PathConfig:
     z(t) = altitude + altitude_amplitude * sin(2*pi*t/altitude_period)
     Angles in radians, lengths in metres, times in seconds.  The default 1:2 ratio
     gives the paper's figure-8; ``period`` is the time of one full figure-8.
+
+    ``altitude_reference``: ``datum`` (default, the paper's: z is above z = 0 whatever
+    the ground) or ``terrain``: every drone's z is above the scene's ground under it,
+    z_d = h(x_d, y_d) + z (docs/terrain.md; the planner then needs the scene's height
+    field, ``plan_flight(..., ground=terrain)``).
     """
 
     kind: str = "lissajous"
@@ -26,8 +35,11 @@ class PathConfig:
     altitude: float = 50.0
     altitude_amplitude: float = 10.0
     altitude_period: float = 30.0
+    altitude_reference: str = "datum"
 
     def __post_init__(self):
+        require(self.altitude_reference in ALTITUDE_REFERENCES,
+                f"path.altitude_reference: unknown {self.altitude_reference!r}; valid: {', '.join(ALTITUDE_REFERENCES)}")
         require(self.kind == "lissajous", f"path.kind: unknown path {self.kind!r}; valid: lissajous")
         require(all(f > 0 for f in self.freq), "path.freq: frequencies must be positive integers")
         require(self.period > 0, "path.period: must be > 0 seconds")
@@ -119,12 +131,163 @@ class CameraConfig:
         require(0 < self.near < self.far, "camera: need 0 < near < far (metres)")
 
 
+DYNAMICS = ("kinematic", "quadrotor")
+TURBULENCE = {"none": 0.0, "light": 15.0, "moderate": 30.0, "severe": 45.0}  # W20, knots (MIL-F-8785C)
+CAMERA_MOUNTS = ("gimbal", "fixed")
+
+
+@dataclass(frozen=True)
+class WindConfig:
+    """Mean wind plus Dryden turbulence (MIL-F-8785C, low altitude), world frame.
+
+    ``mean`` (m/s, world x east, y north, z up) is the velocity of the air mass.
+    ``turbulence`` names the MIL-F-8785C low-altitude intensity, given there as the
+    wind speed at 20 ft, W20: light 15 kt, moderate 30 kt, severe 45 kt ("none": calm).
+    With h the mean flight altitude in feet (clamped to 10..1000 ft):
+    sigma_w = 0.1 W20, sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)^0.4,
+    L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2 (lengths converted to metres).
+    The turbulence is a frozen field advected by the mean wind (Taylor's hypothesis),
+    so it needs a mean wind of at least 0.5 m/s; see :mod:`swarmgen.flight.wind`.
+    """
+
+    mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    turbulence: str = "none"
+
+    def __post_init__(self):
+        require(self.turbulence in TURBULENCE,
+                f"wind.turbulence: unknown intensity {self.turbulence!r}; valid: {', '.join(TURBULENCE)}")
+        speed = sum(v * v for v in self.mean) ** 0.5
+        require(self.turbulence == "none" or speed >= 0.5,
+                "wind.turbulence: a frozen turbulence field is advected by the mean wind; "
+                "set wind.mean to at least 0.5 m/s or turbulence to none")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """IMU and GNSS-like position noise (consumer-grade defaults).
+
+    IMU (gyro rad/s, accelerometer m/s^2, body axes) sampled every ``imu_every``
+    physics steps; white noise of density ``*_noise`` (per sqrt(Hz)) plus a bias
+    doing a random walk of density ``*_bias_walk`` (per s per sqrt(Hz)).
+    Defaults: noise densities of the InvenSense MPU-9250 datasheet (gyro
+    0.01 deg/s/sqrt(Hz) = 1.75e-4 rad/s/sqrt(Hz); accelerometer 300 ug/sqrt(Hz) =
+    2.94e-3 m/s^2/sqrt(Hz)); bias random walks of the order used for such parts in
+    visual-inertial tool chains (Kalibr's IMU noise model; gyro 2e-5 rad/s^2/sqrt(Hz),
+    accelerometer 3e-3 m/s^3/sqrt(Hz)).  GNSS: position at ``gnss_rate`` Hz with white
+    Gaussian error of standard deviation ``gnss_sigma`` (m; east, north, up): a
+    u-blox M8-class receiver's 2.5 m CEP horizontal is sigma = 2.5 / 1.1774 = 2.1 m.
+    """
+
+    imu_every: int = 1
+    gyro_noise: float = 1.75e-4
+    gyro_bias_walk: float = 2.0e-5
+    accel_noise: float = 2.94e-3
+    accel_bias_walk: float = 3.0e-3
+    gnss_rate: float = 10.0
+    gnss_sigma: tuple[float, float, float] = (2.1, 2.1, 3.5)
+
+    def __post_init__(self):
+        require(self.imu_every >= 1, "sensors.imu_every: must be >= 1 physics step")
+        require(min(self.gyro_noise, self.gyro_bias_walk, self.accel_noise, self.accel_bias_walk) >= 0,
+                "sensors: noise densities must be >= 0")
+        require(0 < self.gnss_rate <= 50, "sensors.gnss_rate: must be in (0, 50] Hz")
+        require(min(self.gnss_sigma) >= 0, "sensors.gnss_sigma: must be >= 0 metres")
+
+
+@dataclass(frozen=True)
+class QuadrotorConfig:
+    """Physical flight of an X2-class quadrotor (``trajectory.dynamics: quadrotor``).
+
+    BODY axes x forward, y left, z up (thrust along +z), origin at the centre of mass.
+    Sources of the defaults:
+
+    * ``mass`` 1.325 kg, ``thrust_max`` 13 N per rotor, ``yaw_coefficient`` 0.0201 m
+      (reaction torque / thrust), rotor positions (+-0.14, +-0.18) m (arm length
+      0.228 m): MuJoCo Menagerie ``skydio_x2/x2.xml`` (four rotor geoms of 0.25 kg and a
+      0.325 kg core; motor ctrlrange 0..13 N; actuator gear 0 0 1 0 0 +-0.0201; hover
+      keyframe 3.2496 N per rotor = m g / 4).  Thrust-to-weight 52 / 13.0 = 4.0.
+    * ``inertia`` (0.0366, 0.0254, 0.0605) kg m^2: the diagonal of the inertia tensor
+      MuJoCo computes from those same geoms (ellipsoids .13 x .13 x .01 m at the rotor
+      sites, .16 x .04 x .02 m core) about their centre of mass (off-diagonal Ixz =
+      -0.0021 neglected).
+    * ``motor_time_constant`` 0.005 s: RotorPy's Hummingbird ``tau_m`` (first-order
+      motor response; no X2 figure is published).
+    * ``drag_linear`` (0.22, 0.22, 0.44) N/(m/s): RotorPy's Hummingbird rotor drag
+      ``k_d`` = 1.19e-4 and inflow ``k_z`` = 2.32e-4 kg/rad times the sum of the four
+      hover rotor speeds (4 x 469 rad/s); ``drag_quadratic`` (0.005, 0.005, 0.01)
+      N/(m/s)^2: RotorPy's Hummingbird parasitic ``c_Dx, c_Dy, c_Dz``.  Both in body
+      axes, on the velocity relative to the air.
+    * ``tilt_limit`` 35 deg: the controller's cap on the commanded thrust tilt (a
+      common multirotor flight-controller setting; PX4's MPC_TILTMAX_AIR default is 45).
+
+    ``time_scale`` s: the quadrotor flies the kinematic (paper) flight slowed by s:
+    the reference at time t is the kinematic formula at t / s, frame k is at
+    t_k = s k duration / frames (the whole flight lasts s * duration).  The paper's
+    figure-8 (s = 1) peaks near 47 m/s and ~1.8 g of lateral acceleration, beyond an
+    X2 (top speed ~16 m/s); the default s = 3 peaks near 16 m/s and 0.2 g, which the
+    default model follows within the tilt limit (see docs of swarmgen.flight.control).
+
+    ``rate`` Hz: physics and control rate (MuJoCo RK4 integrator, timestep 1 / rate).
+    Controller gains (Lee, Leok, McClamroch 2010, mass- and inertia-normalised):
+    ``position_gain`` 1/s^2, ``velocity_gain`` 1/s, ``attitude_gain`` 1/s^2,
+    ``rate_gain`` 1/s.  ``camera``: ``gimbal`` (ideal pitch gimbal: the optical axis
+    elevation equals the commanded pitch when the body is level in roll) or ``fixed``
+    (body-fixed mount pitched ``mount_pitch`` degrees, negative = down).
+    """
+
+    mass: float = 1.325
+    inertia: tuple[float, float, float] = (0.0366, 0.0254, 0.0605)
+    rotor_offset: tuple[float, float] = (0.14, 0.18)
+    thrust_min: float = 0.0
+    thrust_max: float = 13.0
+    yaw_coefficient: float = 0.0201
+    motor_time_constant: float = 0.005
+    drag_linear: tuple[float, float, float] = (0.22, 0.22, 0.44)
+    drag_quadratic: tuple[float, float, float] = (0.005, 0.005, 0.01)
+    tilt_limit: float = 35.0
+    time_scale: float = 3.0
+    rate: float = 200.0
+    position_gain: float = 9.0
+    velocity_gain: float = 6.0
+    integral_gain: float = 1.0
+    attitude_gain: float = 150.0
+    rate_gain: float = 25.0
+    camera: str = "gimbal"
+    mount_pitch: float = -57.5
+    wind: WindConfig = field(default_factory=WindConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+
+    @property
+    def arm_length(self) -> float:
+        """Distance of each rotor from the centre of mass, metres."""
+        return float((self.rotor_offset[0] ** 2 + self.rotor_offset[1] ** 2) ** 0.5)
+
+    def __post_init__(self):
+        require(self.mass > 0 and min(self.inertia) > 0, "quadrotor: mass and inertia must be > 0")
+        require(min(self.rotor_offset) > 0, "quadrotor.rotor_offset: must be > 0 metres")
+        require(0 <= self.thrust_min < self.thrust_max, "quadrotor: need 0 <= thrust_min < thrust_max (N)")
+        require(4 * self.thrust_max > 1.2 * self.mass * 9.80665,
+                "quadrotor.thrust_max: four rotors must lift at least 1.2 x the weight; raise it or lower mass")
+        require(self.motor_time_constant > 0, "quadrotor.motor_time_constant: must be > 0 seconds")
+        require(min(self.drag_linear) >= 0 and min(self.drag_quadratic) >= 0, "quadrotor: drag must be >= 0")
+        require(0 < self.tilt_limit < 80, "quadrotor.tilt_limit: must be in (0, 80) degrees")
+        require(self.time_scale > 0, "quadrotor.time_scale: must be > 0")
+        require(self.rate >= 200, f"quadrotor.rate: must be >= 200 Hz, got {self.rate}")
+        require(min(self.position_gain, self.velocity_gain, self.attitude_gain, self.rate_gain) > 0
+                and self.integral_gain >= 0, "quadrotor: controller gains must be > 0 (integral >= 0)")
+        require(self.camera in CAMERA_MOUNTS,
+                f"quadrotor.camera: unknown mount {self.camera!r}; valid: {', '.join(CAMERA_MOUNTS)}")
+        require(-90 <= self.mount_pitch <= 90, "quadrotor.mount_pitch: must be in [-90, 90] degrees")
+
+
 @dataclass(frozen=True)
 class TrajectoryConfig:
     """Everything that decides where each drone's camera is at each frame.
 
     The flight lasts ``duration`` seconds (default: one full figure-8); frame k of
-    n is at t = k * duration / n.
+    n is at t = k * duration / n.  ``dynamics``: ``kinematic`` (the paper's formulas,
+    default) or ``quadrotor`` (MuJoCo-simulated drones following the formation, see
+    :class:`QuadrotorConfig`; frame k is then at t = time_scale * k * duration / n).
     """
 
     drones: int = 16
@@ -135,8 +298,12 @@ class TrajectoryConfig:
     attitude: AttitudeConfig = field(default_factory=AttitudeConfig)
     jitter: JitterConfig = field(default_factory=JitterConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    dynamics: str = "kinematic"
+    quadrotor: QuadrotorConfig = field(default_factory=QuadrotorConfig)
 
     def __post_init__(self):
+        require(self.dynamics in DYNAMICS,
+                f"dynamics: unknown mode {self.dynamics!r}; valid: {', '.join(DYNAMICS)}")
         require(self.drones >= 1, f"drones: must be >= 1, got {self.drones}")
         require(self.frames >= 1, f"frames: must be >= 1, got {self.frames}")
         require(self.duration > 0, "duration: must be > 0 seconds")

@@ -4,6 +4,11 @@ Random draws, all from the one ``rng`` passed to :func:`plan_flight`, in this fi
 order and independent of the frames requested: position jitter (n_drones * 3
 series, drone-major, axes x, y, z), then yaw, pitch and roll jitter (n_drones
 series each), each via :func:`~swarmgen.flight.jitter.smooth_bounded_noise`.
+
+With ``cfg.dynamics == "quadrotor"`` the poses come from the MuJoCo simulation of
+:mod:`swarmgen.flight.dynamics` instead (no jitter, no roll-by-column: attitude is
+what the flight gives); the one draw from ``rng`` is a 63-bit seed of the simulation
+(wind, sensors), taken whatever ``frames`` is.
 """
 
 from __future__ import annotations
@@ -66,7 +71,7 @@ class FlightPlan:
 
 
 def plan_flight(cfg: TrajectoryConfig, rng: np.random.Generator,
-                frames: slice | None = None) -> FlightPlan:
+                frames: slice | None = None, ground=None) -> FlightPlan:
     """Plan the flight: frame k of cfg.frames is at t_k = k * cfg.duration / cfg.frames.
 
     positions = centre_path(t) + Rz(grid_angle(t)) @ grid offset + position jitter
@@ -82,6 +87,10 @@ def plan_flight(cfg: TrajectoryConfig, rng: np.random.Generator,
     rng : np.random.Generator, consumed identically whatever ``frames`` is
     frames : slice of range(cfg.frames) or None for all; the result equals
         ``plan_flight(cfg, same_rng_state).frames(...)`` bit for bit.
+    ground : the scene's height field (``scene.terrain.Terrain``, anything with
+        ``height(xy (..., 2)) -> (...)`` metres) or None; used, and needed, only when
+        ``cfg.path.altitude_reference == "terrain"``: each drone's z then gets the
+        ground height under its (x, y) added (None there means a flat map).
 
     Returns
     -------
@@ -89,27 +98,33 @@ def plan_flight(cfg: TrajectoryConfig, rng: np.random.Generator,
     """
     k_all = np.arange(cfg.frames, dtype=np.int64)
     k = k_all if frames is None else k_all[frames]
+    if cfg.dynamics == "quadrotor":
+        return _physical_plan(cfg, rng, k)
     t = k * (cfg.duration / cfg.frames)
     # Unwrapping needs every earlier frame: compute on the full grid, then index.
     heading = np.rad2deg(path_heading(k_all * (cfg.duration / cfg.frames), cfg.path))[k]
-    return _plan(cfg, rng, t, heading, k)
+    return _plan(cfg, rng, t, heading, k, ground)
 
 
-def plan_at_times(cfg: TrajectoryConfig, rng: np.random.Generator, times: np.ndarray) -> FlightPlan:
+def plan_at_times(cfg: TrajectoryConfig, rng: np.random.Generator, times: np.ndarray,
+                  ground=None) -> FlightPlan:
     """The same flight evaluated at arbitrary times (e.g. inside an exposure).
 
     times : (T,) float64 seconds.  Rotations equal those of :func:`plan_flight` at frame
     times (yaw is not unwrapped here, which changes the attitude angles by multiples of
-    360 degrees but not the poses).  ``frame_index`` is -1.
+    360 degrees but not the poses).  ``frame_index`` is -1.  ``ground`` as in
+    :func:`plan_flight`.
     """
     t = np.asarray(times, np.float64)
+    if cfg.dynamics == "quadrotor":
+        return _physical_plan(cfg, rng, np.full(t.shape, -1, np.int64), t)
     v = centre_velocity(t, cfg.path)
     heading = np.rad2deg(np.arctan2(v[:, 1], v[:, 0]))
-    return _plan(cfg, rng, t, heading, np.full(t.shape, -1, np.int64))
+    return _plan(cfg, rng, t, heading, np.full(t.shape, -1, np.int64), ground)
 
 
 def _plan(cfg: TrajectoryConfig, rng: np.random.Generator, t: np.ndarray, heading: np.ndarray,
-          k: np.ndarray) -> FlightPlan:
+          k: np.ndarray, ground=None) -> FlightPlan:
     n, fc, att, jit = cfg.drones, cfg.formation, cfg.attitude, cfg.jitter
     # Random draws: fixed order, evaluated only at the requested times.
     noise = lambda count, amp: smooth_bounded_noise(t, count, amp, jit.max_frequency, jit.components, rng)
@@ -120,6 +135,8 @@ def _plan(cfg: TrajectoryConfig, rng: np.random.Generator, t: np.ndarray, headin
     index = grid_index(n, rows, cols)
     positions = formation_positions(centre_path(t, cfg.path), grid_angle(t, fc),
                                     grid_offsets(n, rows, cols, fc.spacing)) + pos_jitter
+    if cfg.path.altitude_reference == "terrain" and ground is not None:
+        positions[..., 2] += ground.height(positions[..., :2])
 
     yaw = heading[:, None] + att.yaw_offset + yaw_j
     lo, hi = att.pitch_range
@@ -133,5 +150,72 @@ def _plan(cfg: TrajectoryConfig, rng: np.random.Generator, t: np.ndarray, headin
     return FlightPlan(times=t, positions=positions, rotations=R, quaternions=quaternion_wxyz(R),
                       world_from_camera=world_from_camera(positions, R),
                       attitude=np.stack([yaw, pitch, roll], axis=-1),
+                      K=intrinsics(cam.width, cam.height, cam.fov), width=cam.width,
+                      height=cam.height, grid_index=index, frame_index=k)
+
+
+def flight_seed(rng: np.random.Generator) -> int:
+    """The simulation seed of a quadrotor flight: one 63-bit draw from the flight stream."""
+    return int(rng.integers(0, 2 ** 63 - 1))
+
+
+def camera_from_body(cfg: TrajectoryConfig, R_body: np.ndarray, pitch_cmd: np.ndarray) -> np.ndarray:
+    """World-from-camera rotations of cameras carried by bodies.
+
+    The camera sits at the centre of mass on a mount turned about body y:
+    R_cam = R_body @ Ry(-p) @ C (camera.py's body frame: x forward = optical axis at
+    p = 0, y left, z up).  ``fixed``: p = mount_pitch; ``gimbal``: p = pitch_cmd -
+    body pitch (body pitch = elevation of body x, asin(R[2, 0])), so with zero body
+    roll the optical axis elevation equals the commanded pitch.
+
+    R_body : (F, N, 3, 3) world_from_body ; pitch_cmd : (F,) degrees
+    Returns (F, N, 3, 3) world_from_camera rotations.
+    """
+    from .camera import C_BODY_FROM_CAM, _axis_rotation
+
+    q = cfg.quadrotor
+    if q.camera == "fixed":
+        p = np.full(R_body.shape[:2], q.mount_pitch, np.float64)
+    else:
+        p = np.asarray(pitch_cmd, np.float64)[:, None] - np.rad2deg(np.arcsin(np.clip(R_body[..., 2, 0], -1, 1)))
+    return R_body @ _axis_rotation(np.deg2rad(-p), 1) @ C_BODY_FROM_CAM
+
+
+def camera_attitude(R_cam: np.ndarray) -> np.ndarray:
+    """(yaw, pitch, roll) degrees of world-from-camera rotations (..., 3, 3), the
+    inverse of :func:`~swarmgen.flight.camera.camera_rotation` (yaw in (-180, 180])."""
+    from scipy.spatial.transform import Rotation
+
+    from .camera import C_BODY_FROM_CAM
+
+    B = (R_cam @ C_BODY_FROM_CAM.T).reshape(-1, 3, 3)
+    zyx = np.rad2deg(Rotation.from_matrix(B).as_euler("ZYX"))
+    return np.stack([zyx[:, 0], -zyx[:, 1], zyx[:, 2]], -1).reshape(R_cam.shape[:-2] + (3,))
+
+
+def _physical_plan(cfg: TrajectoryConfig, rng: np.random.Generator, k: np.ndarray,
+                   times: np.ndarray | None = None) -> FlightPlan:
+    """Frames ``k`` (or arbitrary ``times``) of the simulated quadrotor flight."""
+    from .dynamics import flight_times, simulate, states_at
+
+    flight = simulate(cfg, flight_seed(rng))
+    fc, n = cfg.formation, cfg.drones
+    index = grid_index(n, *grid_shape(n, fc.rows, fc.cols))
+    if times is None:
+        t_all = flight_times(cfg)
+        pos_all, Rb_all = states_at(flight, t_all)
+        pitch_all = np.interp(t_all, flight.times, flight.ref_pitch)
+        R_all = camera_from_body(cfg, Rb_all, pitch_all)
+        att = camera_attitude(R_all)
+        att[..., 0] = np.rad2deg(np.unwrap(np.deg2rad(att[..., 0]), axis=0))
+        t, positions, R, att = t_all[k], pos_all[k], R_all[k], att[k]
+    else:
+        t = times
+        positions, Rb = states_at(flight, t)
+        R = camera_from_body(cfg, Rb, np.interp(t, flight.times, flight.ref_pitch))
+        att = camera_attitude(R)
+    cam = cfg.camera
+    return FlightPlan(times=t, positions=positions, rotations=R, quaternions=quaternion_wxyz(R),
+                      world_from_camera=world_from_camera(positions, R), attitude=att,
                       K=intrinsics(cam.width, cam.height, cam.fov), width=cam.width,
                       height=cam.height, grid_index=index, frame_index=k)
