@@ -227,7 +227,7 @@ class QuadrotorConfig:
     X2 (top speed ~16 m/s); the default s = 3 peaks near 16 m/s and 0.2 g, which the
     default model follows within the tilt limit (see docs of swarmgen.flight.control).
 
-    ``rate`` Hz: physics and control rate (MuJoCo RK4 integrator, timestep 1 / rate).
+    ``rate`` Hz: physics and control rate (MuJoCo semi-implicit Euler, timestep 1 / rate).
     Controller gains (Lee, Leok, McClamroch 2010, mass- and inertia-normalised):
     ``position_gain`` 1/s^2, ``velocity_gain`` 1/s, ``attitude_gain`` 1/s^2,
     ``rate_gain`` 1/s.  ``camera``: ``gimbal`` (ideal pitch gimbal: the optical axis

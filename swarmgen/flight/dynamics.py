@@ -7,8 +7,11 @@ z plus reaction yaw torque), each a first-order lag (``dyntype="filterexact"``,
 time constant ``motor_time_constant``: the thrust a_i obeys da/dt = (u - a) / tau,
 integrated exactly) with ``ctrlrange`` = the thrust limits.  Drag (linear +
 quadratic, body axes, on the velocity relative to the wind) is applied through
-``xfrc_applied`` at the centre of mass.  Integrator: MuJoCo RK4 at ``rate`` Hz
-(timestep 1 / rate), gravity (0, 0, -9.81).  The controller
+``xfrc_applied`` at the centre of mass.  Integrator: MuJoCo's semi-implicit Euler at
+``rate`` Hz (timestep 1 / rate; v += a dt, then x += v dt), gravity (0, 0, -9.81);
+Euler rather than RK4 because MuJoCo applies the exact first-order actuator filter
+only under Euler (under RK4 the lag is integrated approximately: 61.3 % instead of
+63.2 % at t = tau with tau = 10 dt).  The controller
 (:func:`swarmgen.flight.control.lee_control`) runs once per step (zero-order hold).
 
 :func:`simulate` is a pure function of (TrajectoryConfig, seed); its result is cached
@@ -31,6 +34,7 @@ from .wind import wind_field
 _CACHE: dict = {}
 _CACHE_SIZE = 4
 INTEGRAL_LIMIT = 5.0   # m s, anti-windup bound of the position-error integral
+INTEGRAL_ZONE = 0.5    # m, the integral only runs while the position error is below this
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,7 +90,7 @@ def build_model(cfg: TrajectoryConfig):
                         f'ctrllimited="true" ctrlrange="{q.thrust_min!r} {q.thrust_max!r}" '
                         f'dyntype="filterexact" dynprm="{q.motor_time_constant!r}" gainprm="1"/>')
         sensors.append(f'<gyro site="c{i}"/><accelerometer site="c{i}"/>')
-    xml = (f'<mujoco><option timestep="{1.0 / q.rate!r}" integrator="RK4" gravity="0 0 -9.81">'
+    xml = (f'<mujoco><option timestep="{1.0 / q.rate!r}" integrator="Euler" gravity="0 0 -9.81">'
            '<flag contact="disable"/></option>'
            f'<worldbody>{"".join(bodies)}</worldbody><actuator>{"".join(acts)}</actuator>'
            f'<sensor>{"".join(sensors)}</sensor></mujoco>')
@@ -108,7 +112,11 @@ def simulate(cfg: TrajectoryConfig, seed: int) -> Flight:
     return _CACHE[key]
 
 
-def _simulate(cfg: TrajectoryConfig, seed: int) -> Flight:
+def _simulate(cfg: TrajectoryConfig, seed: int, reference=None, start=None) -> Flight:
+    """The simulation behind :func:`simulate`.  ``reference`` (optional) replaces the
+    formation slots: a function of the step times (S,) s returning the dict of
+    :func:`~swarmgen.flight.control.slot_reference`; ``start`` (N, 3) m (optional)
+    places the drones elsewhere than on the reference at t = 0 (at rest, level)."""
     import time
 
     import mujoco
@@ -120,7 +128,7 @@ def _simulate(cfg: TrajectoryConfig, seed: int) -> Flight:
     T_end = float(flight_times(cfg)[-1]) if cfg.frames > 1 else 0.0
     S = int(np.floor(T_end / dt + 1e-9)) + 2          # steps bracketing every frame time
     times = np.arange(S) * dt
-    ref = slot_reference(times, cfg)
+    ref = (reference or (lambda tt: slot_reference(tt, cfg)))(times)
 
     wind_rng, _ = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     extent = float(np.abs(ref["position"]).max()) + 50.0
@@ -149,6 +157,11 @@ def _simulate(cfg: TrajectoryConfig, seed: int) -> Flight:
     qpos[:, 3:] = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], 1)
     qvel[:, :3] = v0
     d.act[:] = thr.ravel()
+    if start is not None:
+        qpos[:, :3] = start
+        qpos[:, 3:] = (1.0, 0.0, 0.0, 0.0)
+        qvel[:] = 0.0
+        d.act[:] = q.mass * g / 4.0
 
     out = {k: np.empty((S, N, 3)) for k in ("position", "velocity", "omega", "wind", "gyro", "accel")}
     quat = np.empty((S, N, 4))
@@ -167,7 +180,8 @@ def _simulate(cfg: TrajectoryConfig, seed: int) -> Flight:
         mujoco.mj_step(m, d)
         sd = d.sensordata.reshape(N, 6)          # computed by mj_step's mj_forward at time t_k
         out["gyro"][k], out["accel"][k] = sd[:, :3], sd[:, 3:]
-        integral = np.clip(integral + ex * dt, -INTEGRAL_LIMIT, INTEGRAL_LIMIT)
+        near = np.linalg.norm(ex, axis=-1, keepdims=True) < INTEGRAL_ZONE      # conditional integration
+        integral = np.clip(integral + np.where(near, ex, 0.0) * dt, -INTEGRAL_LIMIT, INTEGRAL_LIMIT)
     quat *= np.where(quat[..., :1] < 0, -1.0, 1.0)
     return Flight(times=times, position=out["position"], quaternion=quat, velocity=out["velocity"],
                   omega=out["omega"], thrust=thrust, wind=out["wind"], gyro=out["gyro"],
