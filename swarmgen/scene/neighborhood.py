@@ -43,6 +43,12 @@ KIND_FINE = {"wall": "wall", "roof": "roof", "flatroof": "flat_roof", "trunk": "
 
 #: how far a building's foundation reaches below the lowest ground under it, metres
 FOUNDATION_DEPTH = 0.3
+#: on terrain the bare-ground tiles lie this far below the field (metres) and
+#: vegetation is sunk as far into it: every draped surface (roads 3 cm above the field)
+#: interpolates the field linearly between its own vertices, 4 m apart, which departs
+#: from the ground tiles' interpolation by up to curvature * cell^2 / 8 (~4 cm on
+#: steep hills); the margin keeps the ground from poking through
+TERRAIN_SINK = 0.15
 
 
 def _road_lines(lo: float, hi: float, block: float, road: float, rng) -> np.ndarray:
@@ -95,7 +101,7 @@ class _Builder:
         out = []
         for mesh, kind, var in pieces:
             m = mesh.copy()
-            m.vertices = self.terrain.follow(mesh.vertices)
+            m.vertices = self.terrain.follow(mesh.vertices) - (0.0, 0.0, TERRAIN_SINK)
             out.append((m, kind, var))
         return out
 
@@ -166,11 +172,14 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     if terrain is None:
         b.add_ground("ground", "background", shapes.quad(x_lo, y_lo, x_hi, y_hi, 0.0), "bare_ground")
     else:  # tiles of at most 2 * 10 * 10 triangles (the truths test faces per part)
-        for (c, r), tile in terrain_tiles(terrain, x_lo, y_lo, x_hi, y_hi, 0.0, cfg.terrain.cell, 10):
+        for (c, r), tile in terrain_tiles(terrain, x_lo, y_lo, x_hi, y_hi, -TERRAIN_SINK, cfg.terrain.cell, 10):
             b.add_ground(f"ground_{c}_{r}", "background", tile, "bare_ground")
     far = 3000.0
-    field = shapes.quad(-far, -far, far, far, -0.05)
-    b.add_object("fields", "background", [(field, "field", 0)])
+    if terrain is None:
+        b.add_object("fields", "background", [(shapes.quad(-far, -far, far, far, -0.05), "field", 0)])
+    else:  # a frame around the map only: the map's hollows dip below the plane
+        ring = [(-far, -far, far, y_lo), (-far, y_hi, far, far), (-far, y_lo, x_lo, y_hi), (x_hi, y_lo, far, y_hi)]
+        b.add_object("fields", "background", [(shapes.quad(*r, -0.05), "field", 0) for r in ring])
 
     xs = _road_lines(x_lo, x_hi, nb.block[0], rw, rng)
     ys = _road_lines(y_lo, y_hi, nb.block[1], rw, rng)
