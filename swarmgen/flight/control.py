@@ -17,7 +17,9 @@ Reference (:func:`slot_reference`): drone i follows its formation slot
 Controller (:func:`lee_control`): Lee, Leok & McClamroch, "Geometric tracking control
 of a quadrotor UAV on SE(3)", CDC 2010, vectorised over drones, with gains normalised
 by mass and inertia, plus an integral of the position error and a feed-forward of
-the nominal body drag on the reference velocity relative to the mean wind:
+the nominal body drag on the reference velocity relative to the mean wind (the
+integral runs only while |e_x| < 0.5 m and is bounded to 5 m s, see
+:mod:`swarmgen.flight.dynamics`, so a large step does not wind it up):
 
     F   = m (-kx e_x - kv e_v - ki int e_x + a_d + g e3) - D(R, v_d - w_mean)
     b3d = F / |F|  (tilt of F capped at tilt_limit),  b1c = (cos yaw, sin yaw, 0)

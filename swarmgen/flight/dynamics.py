@@ -194,8 +194,6 @@ def states_at(flight: Flight, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ``t`` (T,) s inside the flight: cubic Hermite in position (with the velocities),
     spherical-linear in attitude between the bracketing physics steps; at step times
     exactly the simulated state."""
-    from scipy.spatial.transform import Rotation, Slerp  # noqa: F401
-
     t = np.asarray(t, np.float64)
     dt = flight.times[1] - flight.times[0]
     s = t / dt
