@@ -219,3 +219,21 @@ def _physical_plan(cfg: TrajectoryConfig, rng: np.random.Generator, k: np.ndarra
                       world_from_camera=world_from_camera(positions, R), attitude=att,
                       K=intrinsics(cam.width, cam.height, cam.fov), width=cam.width,
                       height=cam.height, grid_index=index, frame_index=k)
+
+
+def body_poses(cfg: TrajectoryConfig, rng: np.random.Generator, frames: slice | None = None) -> np.ndarray:
+    """``world_from_body`` (F, N, 4, 4) float64 of the frames of :func:`plan_flight`
+    (same rng use, same slicing rule).  BODY axes x forward, y left, z up.  Quadrotor:
+    the simulated rigid body (camera at its centre of mass).  Kinematic: the camera's
+    body frame of :mod:`~swarmgen.flight.camera` (R_cam C^T; no separate airframe)."""
+    from .camera import C_BODY_FROM_CAM
+
+    k = np.arange(cfg.frames, dtype=np.int64)
+    k = k if frames is None else k[frames]
+    if cfg.dynamics != "quadrotor":
+        p = plan_flight(cfg, rng, frames)
+        return world_from_camera(p.positions, p.rotations @ C_BODY_FROM_CAM.T)
+    from .dynamics import flight_times, simulate, states_at
+
+    pos, Rb = states_at(simulate(cfg, flight_seed(rng)), flight_times(cfg)[k])
+    return world_from_camera(pos, Rb)
