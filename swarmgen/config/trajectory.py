@@ -304,6 +304,9 @@ class TrajectoryConfig:
     def __post_init__(self):
         require(self.dynamics in DYNAMICS,
                 f"dynamics: unknown mode {self.dynamics!r}; valid: {', '.join(DYNAMICS)}")
+        require(self.dynamics == "kinematic" or self.path.altitude_reference == "datum",
+                "dynamics: quadrotor flights fly above the datum only; set path.altitude_reference "
+                "to datum or dynamics to kinematic")
         require(self.drones >= 1, f"drones: must be >= 1, got {self.drones}")
         require(self.frames >= 1, f"frames: must be >= 1, got {self.frames}")
         require(self.duration > 0, "duration: must be > 0 seconds")
