@@ -90,7 +90,8 @@ def plan_flight(cfg: TrajectoryConfig, rng: np.random.Generator,
     ground : the scene's height field (``scene.terrain.Terrain``, anything with
         ``height(xy (..., 2)) -> (...)`` metres) or None; used, and needed, only when
         ``cfg.path.altitude_reference == "terrain"``: each drone's z then gets the
-        ground height under its (x, y) added (None there means a flat map).
+        ground height under its (x, y) added (``scene.terrain.FLAT`` on a flat map;
+        None there raises SwarmgenError).
 
     Returns
     -------
@@ -135,7 +136,12 @@ def _plan(cfg: TrajectoryConfig, rng: np.random.Generator, t: np.ndarray, headin
     index = grid_index(n, rows, cols)
     positions = formation_positions(centre_path(t, cfg.path), grid_angle(t, fc),
                                     grid_offsets(n, rows, cols, fc.spacing)) + pos_jitter
-    if cfg.path.altitude_reference == "terrain" and ground is not None:
+    if cfg.path.altitude_reference == "terrain":
+        if ground is None:
+            from ..config import SwarmgenError
+
+            raise SwarmgenError("path.altitude_reference: terrain needs the scene's ground height; plan with "
+                                "plan_flight(..., ground=scene.terrain.scene_ground(scene)) or use datum")
         positions[..., 2] += ground.height(positions[..., :2])
 
     yaw = heading[:, None] + att.yaw_offset + yaw_j

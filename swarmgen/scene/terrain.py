@@ -87,6 +87,25 @@ class Terrain:
         return v
 
 
+class FlatGround:
+    """The flat map's ground (h = 0 everywhere), for callers that need a height field
+    whatever the scene (``plan_flight(..., ground=...)``)."""
+
+    def height(self, xy) -> np.ndarray:
+        """(..., 2) metres -> (...,) zeros."""
+        return np.zeros(np.shape(xy)[:-1])
+
+
+FLAT = FlatGround()
+
+
+def scene_ground(scene):
+    """The height field of a built scene (a :class:`Terrain`) or :data:`FLAT` when its
+    map is flat (its baked-shadow record holds the terrain it was laid on)."""
+    t = getattr(scene.bake, "terrain", None)
+    return FLAT if t is None else t
+
+
 def make_terrain(relief: float, scale: float, bounds, rng: np.random.Generator,
                  fade: float | None = None) -> Terrain:
     """A field of range ``relief`` metres over the map ``bounds`` (x0, y0, x1, y1),

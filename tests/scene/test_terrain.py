@@ -229,6 +229,16 @@ def test_moving_vehicles_stay_on_the_road(hilly):
     assert np.ptp(climbs) > 3.0  # they do drive over hills
 
 
+def test_scene_ground(hilly):
+    from swarmgen.scene.terrain import FLAT, scene_ground
+
+    xy = np.random.default_rng(0).uniform(-90, 90, (50, 2))
+    np.testing.assert_array_equal(scene_ground(hilly).height(xy), _terrain().height(xy))
+    flat = build_scene(replace(SMALL, terrain=TerrainConfig(), neighborhood=NeighborhoodConfig(size=(100.0, 100.0))),
+                       rng_for(0, "scene"))
+    assert scene_ground(flat) is FLAT
+
+
 def test_gltf_export_loads_back(hilly):
     check_gltf(hilly)
 
@@ -256,6 +266,13 @@ def test_flight_altitude_above_datum_or_terrain():
     np.testing.assert_allclose(above.positions[..., 2] - t.height(above.positions[..., :2]),
                                datum.positions[..., 2], atol=1e-9)
     assert np.ptp(above.positions[..., 2] - datum.positions[..., 2]) > 3.0
+    from swarmgen.config import SwarmgenError
+    from swarmgen.scene.terrain import FLAT
+
+    with pytest.raises(SwarmgenError, match="altitude_reference"):
+        plan_flight(follow, np.random.default_rng(1))
+    np.testing.assert_array_equal(plan_flight(follow, np.random.default_rng(1), ground=FLAT).positions,
+                                  datum.positions)
     np.testing.assert_allclose(above.world_from_camera[..., :3, 3], above.positions)
 
 
