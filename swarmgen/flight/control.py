@@ -56,6 +56,16 @@ def mixer(q: QuadrotorConfig) -> np.ndarray:
     return np.stack([np.ones(4), xy[:, 1], -xy[:, 0], SPIN * q.yaw_coefficient])
 
 
+_MIXER_INV: dict = {}
+
+
+def _mixer_inverse(q: QuadrotorConfig) -> np.ndarray:
+    key = (q.rotor_offset, q.yaw_coefficient)
+    if key not in _MIXER_INV:
+        _MIXER_INV[key] = np.linalg.inv(mixer(q))
+    return _MIXER_INV[key]
+
+
 def body_drag(q: QuadrotorConfig, R: np.ndarray, v_air: np.ndarray) -> np.ndarray:
     """Drag force in WORLD axes, (N, 3) newtons, of velocities relative to the air.
 
@@ -118,24 +128,34 @@ def slot_reference(t: np.ndarray, cfg: TrajectoryConfig) -> dict:
             "yaw": heading + np.deg2rad(att.yaw_offset), "yaw_rate": yaw_rate / s, "pitch": pitch}
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays (np.cross without its per-call overhead)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    return a / np.sqrt(np.einsum("ni,ni->n", a, a))[:, None]
+
+
 def _vee(S: np.ndarray) -> np.ndarray:
     return np.stack([S[..., 2, 1], S[..., 0, 2], S[..., 1, 0]], -1)
 
 
 def desired_rotation(F: np.ndarray, yaw: np.ndarray) -> np.ndarray:
     """R_d (N, 3, 3) world_from_body with b3 along F (N, 3) and b1 towards ``yaw`` (N,) rad."""
-    b3 = F / np.linalg.norm(F, axis=-1, keepdims=True)
+    b3 = _unit(F)
     b1c = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], -1)
-    b2 = np.cross(b3, b1c)
-    b2 /= np.linalg.norm(b2, axis=-1, keepdims=True)
-    return np.stack([np.cross(b2, b3), b2, b3], -1)
+    b2 = _unit(_cross(b3, b1c))
+    return np.stack([_cross(b2, b3), b2, b3], -1)
 
 
 def limit_tilt(F: np.ndarray, tilt_deg: float) -> np.ndarray:
     """Cap the angle of force vectors F (N, 3) from +z at ``tilt_deg``, keeping the
     vertical part (at least 10 % of |F| upwards) and shrinking the horizontal part."""
-    Fz = np.maximum(F[:, 2], 0.1 * np.linalg.norm(F, axis=-1))
-    h = np.linalg.norm(F[:, :2], axis=-1)
+    h = np.sqrt(F[:, 0] ** 2 + F[:, 1] ** 2)
+    Fz = np.maximum(F[:, 2], 0.1 * np.sqrt(h * h + F[:, 2] ** 2))
     hmax = Fz * np.tan(np.deg2rad(tilt_deg))
     k = np.where(h > hmax, hmax / np.maximum(h, 1e-300), 1.0)
     return np.concatenate([F[:, :2] * k[:, None], Fz[:, None]], -1)
@@ -171,9 +191,9 @@ def lee_control(q: QuadrotorConfig, g: float, x, v, R, W, ref: dict, integral, w
     f = np.einsum("ni,ni->n", F, R[:, :, 2])
     eR = 0.5 * _vee(np.einsum("nji,njk->nik", Rd, R) - np.einsum("nji,njk->nik", R, Rd))
     Wd = np.broadcast_to(ref["yaw_rate"], (n,))[:, None] * Rd[:, 2, :]       # R_d^T (0, 0, r)
-    eW = W - np.einsum("nji,njk,nk->ni", R, Rd, Wd)
+    eW = W - np.einsum("nji,nj->ni", R, np.einsum("njk,nk->nj", Rd, Wd))
     J = np.asarray(q.inertia, np.float64)
-    M = J * (-q.attitude_gain * eR - q.rate_gain * eW) + np.cross(W, J * W)
+    M = J * (-q.attitude_gain * eR - q.rate_gain * eW) + _cross(W, J * W)
     wrench = np.concatenate([f[:, None], M], -1)                                # (N, 4)
-    T = np.linalg.solve(mixer(q), wrench.T).T
+    T = wrench @ _mixer_inverse(q).T
     return np.clip(T, q.thrust_min, q.thrust_max), Rd, ex

@@ -1,18 +1,20 @@
 """MuJoCo simulation of the quadrotor swarm flying its formation slots.
 
 One MuJoCo model holds one free rigid body per drone (explicit mass and diagonal
-inertia, no geoms, so no collisions), four thrust actuators per drone at the rotor
-sites (MuJoCo ``motor`` on a site with gear (0, 0, 1, 0, 0, s_i c): thrust along body
-z plus reaction yaw torque), each a first-order lag (``dyntype="filterexact"``,
-time constant ``motor_time_constant``: the thrust a_i obeys da/dt = (u - a) / tau,
-integrated exactly) with ``ctrlrange`` = the thrust limits.  Drag (linear +
-quadratic, body axes, on the velocity relative to the wind) is applied through
-``xfrc_applied`` at the centre of mass.  Integrator: MuJoCo's semi-implicit Euler at
-``rate`` Hz (timestep 1 / rate; v += a dt, then x += v dt), gravity (0, 0, -9.81);
-Euler rather than RK4 because MuJoCo applies the exact first-order actuator filter
-only under Euler (under RK4 the lag is integrated approximately: 61.3 % instead of
-63.2 % at t = tau with tau = 10 dt).  The controller
+inertia, no geoms, so no collisions; a gyro and an accelerometer site at the centre
+of mass).  The four rotors act through ``xfrc_applied`` (force and torque at the
+centre of mass, world axes): rotor i at body (x_i, y_i, 0) with thrust T_i along body
+z gives the force R e3 sum T_i and the body torque (sum y_i T_i, -sum x_i T_i,
+sum s_i c T_i) (moment arms plus reaction yaw torque, c = yaw_coefficient).  Each
+thrust is a first-order lag of its command u (clipped to the thrust limits),
+dT/dt = (u - T) / tau, integrated exactly for a command held over the step:
+T_{k+1} = u_k + (T_k - u_k) exp(-dt / tau) (:func:`motor_response`).  Drag (linear +
+quadratic, body axes, on the velocity relative to the wind) is added to the same
+force.  Integrator: MuJoCo's semi-implicit Euler at ``rate`` Hz (timestep 1 / rate;
+v += a dt, then x += v dt), gravity (0, 0, -9.81).  The controller
 (:func:`swarmgen.flight.control.lee_control`) runs once per step (zero-order hold).
+(The rotors were MuJoCo site actuators with ``filterexact`` dynamics at first; with
+256 drones their 1024 x 1536 transmission made a step cost 6 ms instead of 0.2 ms.)
 
 :func:`simulate` is a pure function of (TrajectoryConfig, seed); its result is cached
 per process keyed by (config JSON, seed), so each shard slices the same flight.
@@ -28,7 +30,7 @@ import numpy as np
 
 from ..config.base import to_json
 from ..config.trajectory import TrajectoryConfig
-from .control import SPIN, body_drag, lee_control, rotor_positions, slot_reference
+from .control import body_drag, lee_control, mixer, slot_reference
 from .wind import wind_field
 
 _CACHE: dict = {}
@@ -43,7 +45,8 @@ class Flight:
 
     times : (S,) s ; position : (S, N, 3) m world ; quaternion : (S, N, 4) (w, x, y, z)
     world_from_body ; velocity : (S, N, 3) m/s world ; omega : (S, N, 3) rad/s body ;
-    thrust : (S, N, 4) N (actual rotor thrusts) ; wind : (S, N, 3) m/s world at the drone ;
+    thrust : (S, N, 4) N (actual rotor thrusts during step k) ; command : (S, N, 4) N
+    (the controller's clipped commands at step k) ; wind : (S, N, 3) m/s world at the drone ;
     gyro : (S, N, 3) rad/s body and accel : (S, N, 3) m/s^2 body (exact specific
     force, MuJoCo gyro / accelerometer sensors at the centre of mass) ;
     ref_position : (S, N, 3) m ; ref_pitch : (S,) degrees (commanded camera pitch) ;
@@ -56,6 +59,7 @@ class Flight:
     velocity: np.ndarray
     omega: np.ndarray
     thrust: np.ndarray
+    command: np.ndarray
     wind: np.ndarray
     gyro: np.ndarray
     accel: np.ndarray
@@ -66,11 +70,12 @@ class Flight:
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(..., 4) unit (w, x, y, z) -> (..., 3, 3) rotation matrices."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return R
 
 
 def build_model(cfg: TrajectoryConfig):
@@ -78,23 +83,30 @@ def build_model(cfg: TrajectoryConfig):
     import mujoco
 
     q = cfg.quadrotor
-    xy = rotor_positions(q)
     I = " ".join(repr(float(v)) for v in q.inertia)
-    bodies, acts, sensors = [], [], []
+    bodies, sensors = [], []
     for i in range(cfg.drones):
-        sites = "".join(f'<site name="r{i}_{j}" pos="{float(xy[j, 0])!r} {float(xy[j, 1])!r} 0"/>' for j in range(4))
         bodies.append(f'<body name="d{i}"><freejoint/><inertial pos="0 0 0" mass="{q.mass!r}" '
-                      f'diaginertia="{I}"/><site name="c{i}"/>{sites}</body>')
-        for j in range(4):
-            acts.append(f'<general site="r{i}_{j}" gear="0 0 1 0 0 {float(SPIN[j] * q.yaw_coefficient)!r}" '
-                        f'ctrllimited="true" ctrlrange="{q.thrust_min!r} {q.thrust_max!r}" '
-                        f'dyntype="filterexact" dynprm="{q.motor_time_constant!r}" gainprm="1"/>')
+                      f'diaginertia="{I}"/><site name="c{i}"/></body>')
         sensors.append(f'<gyro site="c{i}"/><accelerometer site="c{i}"/>')
     xml = (f'<mujoco><option timestep="{1.0 / q.rate!r}" integrator="Euler" gravity="0 0 -9.81">'
            '<flag contact="disable"/></option>'
-           f'<worldbody>{"".join(bodies)}</worldbody><actuator>{"".join(acts)}</actuator>'
-           f'<sensor>{"".join(sensors)}</sensor></mujoco>')
+           f'<worldbody>{"".join(bodies)}</worldbody><sensor>{"".join(sensors)}</sensor></mujoco>')
     return mujoco.MjModel.from_xml_string(xml)
+
+
+def motor_response(thrust: np.ndarray, command: np.ndarray, dt: float, tau: float) -> np.ndarray:
+    """Rotor thrusts after ``dt`` s of a first-order lag (time constant ``tau`` s) towards
+    ``command`` held constant: u + (T - u) exp(-dt / tau).  Any matching shapes, N."""
+    return command + (thrust - command) * np.exp(-dt / tau)
+
+
+def rotor_wrench(q, R: np.ndarray, thrust: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Force and torque (N, 3) each, N and N m, WORLD axes, of rotor thrusts (N, 4) N on
+    bodies with world_from_body R (N, 3, 3) (module docstring)."""
+    A = mixer(q)                                   # (f, Mx, My, Mz) = A @ T
+    w = thrust @ A.T
+    return R[:, :, 2] * w[:, :1], np.einsum("nij,nj->ni", R, w[:, 1:])
 
 
 def flight_times(cfg: TrajectoryConfig) -> np.ndarray:
@@ -156,35 +168,39 @@ def _simulate(cfg: TrajectoryConfig, seed: int, reference=None, start=None) -> F
     qpos[:, :3] = x0
     qpos[:, 3:] = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], 1)
     qvel[:, :3] = v0
-    d.act[:] = thr.ravel()
+    act = thr.copy()
     if start is not None:
         qpos[:, :3] = start
         qpos[:, 3:] = (1.0, 0.0, 0.0, 0.0)
         qvel[:] = 0.0
-        d.act[:] = q.mass * g / 4.0
+        act[:] = q.mass * g / 4.0
+    decay = np.exp(-dt / q.motor_time_constant)
 
     out = {k: np.empty((S, N, 3)) for k in ("position", "velocity", "omega", "wind", "gyro", "accel")}
     quat = np.empty((S, N, 4))
     thrust = np.empty((S, N, 4))
+    command = np.empty((S, N, 4))
     for k in range(S):
         x, v, W = qpos[:, :3].copy(), qvel[:, :3].copy(), qvel[:, 3:].copy()
         qk = qpos[:, 3:].copy()
         R = quat_to_matrix(qk)
         wk = wind(times[k], x)
         thr, _, ex = lee_control(q, g, x, v, R, W, ref_at(k), integral, w_mean)
-        d.ctrl[:] = thr.ravel()
-        d.xfrc_applied[1:, :3] = body_drag(q, R, v - wk)  # body 0 is the world
+        force, torque = rotor_wrench(q, R, act)
+        d.xfrc_applied[1:, :3] = force + body_drag(q, R, v - wk)  # body 0 is the world
+        d.xfrc_applied[1:, 3:] = torque
         out["position"][k], out["velocity"][k], out["omega"][k], out["wind"][k] = x, v, W, wk
         quat[k] = qk
-        thrust[k] = d.act.reshape(N, 4)
+        thrust[k], command[k] = act, thr
         mujoco.mj_step(m, d)
+        act = thr + (act - thr) * decay                  # motor_response over this step
         sd = d.sensordata.reshape(N, 6)          # computed by mj_step's mj_forward at time t_k
         out["gyro"][k], out["accel"][k] = sd[:, :3], sd[:, 3:]
         near = np.linalg.norm(ex, axis=-1, keepdims=True) < INTEGRAL_ZONE      # conditional integration
         integral = np.clip(integral + np.where(near, ex, 0.0) * dt, -INTEGRAL_LIMIT, INTEGRAL_LIMIT)
     quat *= np.where(quat[..., :1] < 0, -1.0, 1.0)
     return Flight(times=times, position=out["position"], quaternion=quat, velocity=out["velocity"],
-                  omega=out["omega"], thrust=thrust, wind=out["wind"], gyro=out["gyro"],
+                  omega=out["omega"], thrust=thrust, command=command, wind=out["wind"], gyro=out["gyro"],
                   accel=out["accel"], ref_position=ref["position"], ref_pitch=ref["pitch"],
                   wall_seconds=time.perf_counter() - t0)
 

@@ -12,7 +12,7 @@ from swarmgen.config import ConfigError, FormationConfig, PathConfig, Trajectory
 from swarmgen.config.trajectory import QuadrotorConfig, WindConfig
 from swarmgen.flight import plan_flight
 from swarmgen.flight.control import slot_reference
-from swarmgen.flight.dynamics import _simulate, build_model, quat_to_matrix
+from swarmgen.flight.dynamics import _simulate, build_model, motor_response, quat_to_matrix
 from swarmgen.flight.formation import formation_positions, grid_angle, grid_offsets, grid_shape
 from swarmgen.flight.path import centre_path
 
@@ -115,21 +115,22 @@ def test_tilt_matches_steady_acceleration(accel):
 
 def test_motor_lag_is_first_order():
     tau, rate = 0.05, 200.0
-    cfg = _cfg(drones=1, motor_time_constant=tau, rate=rate)
-    m = build_model(cfg)
-    d = mujoco.MjData(m)
-    d.ctrl[:] = 10.0
-    steps = round(tau * rate)
-    for _ in range(steps):
-        mujoco.mj_step(m, d)
-    np.testing.assert_allclose(d.act, 10.0 * (1.0 - np.exp(-1.0)), rtol=1e-9)     # 63.2 % at t = tau
-    for _ in range(4 * steps):
-        mujoco.mj_step(m, d)
-    np.testing.assert_allclose(d.act, 10.0 * (1.0 - np.exp(-5.0)), rtol=1e-9)
-    d.ctrl[:] = 100.0                                                               # above the limit
-    for _ in range(40 * steps):
-        mujoco.mj_step(m, d)
-    np.testing.assert_allclose(d.act, cfg.quadrotor.thrust_max, rtol=1e-6)
+    dt = 1.0 / rate
+    # the lag alone: a step command reaches 1 - 1/e = 63.2 % after tau, 1 - e^-5 after 5 tau
+    T = np.zeros(4)
+    for _ in range(round(tau * rate)):
+        T = motor_response(T, np.full(4, 10.0), dt, tau)
+    np.testing.assert_allclose(T, 10.0 * (1.0 - np.exp(-1.0)), rtol=1e-12)
+    # in the closed loop: the recorded thrusts follow dT/dt = (u - T) / tau exactly for the
+    # recorded (clipped) commands, whose limits hold
+    cfg = _cfg(drones=2, duration=1.0, motor_time_constant=tau, rate=rate)
+    f = _simulate(cfg, 0, reference=_const_reference(2, (0, 0, 0)), start=np.array([[-3.0, 0, 50], [0, 3, 50]]))
+    u, Tk = f.command[:-1], f.thrust[:-1]
+    np.testing.assert_allclose(f.thrust[1:], u + (Tk - u) * np.exp(-dt / tau), rtol=1e-12, atol=1e-12)
+    assert f.command.min() >= cfg.quadrotor.thrust_min and f.command.max() <= cfg.quadrotor.thrust_max
+    assert np.abs(f.thrust - f.command).max() > 0.1                               # the lag shows
+    # and the body feels the lagged thrust: accelerometer z (body) = sum T / m (no drag at rest)
+    np.testing.assert_allclose(f.accel[0, :, 2], f.thrust[0].sum(-1) / cfg.quadrotor.mass, rtol=1e-9)
 
 
 def test_free_fall_and_torque_free_rotation():
