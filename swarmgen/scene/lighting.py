@@ -38,12 +38,15 @@ def ground_shadow_mask(triangles: np.ndarray, sun_dir: np.ndarray, ground: Groun
     sun_dir   : (3,) unit vector towards the sun (z > 0)
     terrain   : None (the ground is the plane z = plane_z) or a
                 :class:`~swarmgen.scene.terrain.Terrain`: corners are then projected
-                onto the surface z = h(x, y) + plane_z (fixed-point iteration on the
-                distance along -sun, exact where slope * cot(sun elevation) < 1)
+                onto the surface z = h(x, y) + plane_z (h sampled every metre and
+                interpolated; fixed-point iteration on the distance along -sun, which
+                converges where slope * cot(sun elevation) < 1)
     Returns (H, W) float32 in [0, 1] (1 = full shadow), slightly blurred (penumbra).
     """
     t = (triangles[..., 2] - plane_z) / sun_dir[2]  # distance along -sun to the plane
     if terrain is not None:
+        if hasattr(terrain, "sampled"):
+            terrain = terrain.sampled(1.0)  # millimetres off, and fast at every caster corner
         z = triangles[..., 2]
         t = (z - plane_z - terrain.height(triangles[..., :2])) / sun_dir[2]
         for _ in range(4):

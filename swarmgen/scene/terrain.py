@@ -62,9 +62,11 @@ class Terrain:
         flat = xy.reshape(-1, 2)
         out = np.empty(len(flat))
         inv = 1.0 / (2.0 * self.sigma ** 2)
+        c2 = (self.centres ** 2).sum(1)
         for i in range(0, len(flat), _CHUNK):
             p = flat[i:i + _CHUNK]
-            d2 = ((p[:, None, :] - self.centres[None]) ** 2).sum(-1)  # (n, K)
+            # |p - c|^2 = |p|^2 + |c|^2 - 2 p.c  (metres^2, >= 0 up to rounding)
+            d2 = np.maximum((p ** 2).sum(1)[:, None] + c2[None] - 2.0 * (p @ self.centres.T), 0.0)  # (n, K)
             out[i:i + _CHUNK] = np.exp(-d2 * inv) @ self.amp
         return out.reshape(xy.shape[:-1])
 
@@ -72,6 +74,16 @@ class Terrain:
         """Ground height above the datum at ``xy`` (..., 2) world metres -> (...,) float64 metres."""
         xy = np.asarray(xy, np.float64)
         return self._raw(xy) * self._fade(xy[..., 0], xy[..., 1])
+
+    def sampled(self, res: float = 1.0) -> "GridGround":
+        """This field sampled every ``res`` metres over the map and interpolated
+        bilinearly (off by at most ~curvature * res^2 / 8: millimetres at 1 m), for
+        callers that evaluate it at very many points (the shadow bake)."""
+        x0, y0, x1, y1 = self.bounds
+        xs = np.arange(x0, x1 + res, res)
+        ys = np.arange(y0, y1 + res, res)
+        X, Y = np.meshgrid(xs, ys)
+        return GridGround(float(xs[0]), float(ys[0]), res, self.height(np.stack([X, Y], -1)))
 
     def gradient(self, xy, step: float = 0.05) -> np.ndarray:
         """(..., 2) slope (dh/dx, dh/dy) at ``xy`` (..., 2) metres (central differences)."""
@@ -85,6 +97,29 @@ class Terrain:
         v = np.array(vertices, np.float64)
         v[:, 2] += self.height(v[:, :2])
         return v
+
+
+@dataclass(frozen=True, eq=False)
+class GridGround:
+    """A height field given on a grid: ``grid`` (ny, nx) float64 metres at x = x0 + i * res,
+    y = y0 + j * res; bilinear between samples, the edge value beyond the grid."""
+
+    x0: float
+    y0: float
+    res: float
+    grid: np.ndarray
+
+    def height(self, xy) -> np.ndarray:
+        """(..., 2) metres -> (...,) float64 metres."""
+        xy = np.asarray(xy, np.float64)
+        ny, nx = self.grid.shape
+        u = np.clip((xy[..., 0] - self.x0) / self.res, 0, nx - 1 - 1e-9)
+        v = np.clip((xy[..., 1] - self.y0) / self.res, 0, ny - 1 - 1e-9)
+        i, j = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+        fu, fv = u - i, v - j
+        g = self.grid
+        return ((g[j, i] * (1 - fu) + g[j, i + 1] * fu) * (1 - fv)
+                + (g[j + 1, i] * (1 - fu) + g[j + 1, i + 1] * fu) * fv)
 
 
 class FlatGround:
