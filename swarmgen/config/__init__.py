@@ -2,6 +2,7 @@
 
 from .base import ConfigError, SwarmgenError, from_dict, load_yaml, require, to_dict, to_json
 from .dataset import DatasetConfig, rng_for
+from .labels import LabelConfig
 from .render import RenderConfig
 from .train import CommConfig, DataConfig, ModelConfig, TrainConfig
 from .scene import ClassSpec, NeighborhoodConfig, SceneConfig, SunConfig
@@ -20,5 +21,5 @@ __all__ = [
     "AttitudeConfig", "CommConfig", "ConditionSpec", "DEFAULT_CONDITIONS", "CameraConfig", "DataConfig", "ModelConfig", "TrainConfig", "DatasetConfig", "rng_for", "ClassSpec", "ConfigError", "FormationConfig",
     "JitterConfig", "NeighborhoodConfig", "PathConfig", "RenderConfig", "SceneConfig",
     "SunConfig", "SwarmgenError", "TrajectoryConfig", "from_dict", "load_yaml", "require",
-    "to_dict", "to_json", "TRAFFIC_MODES", "TrafficConfig",
+    "to_dict", "to_json", "TRAFFIC_MODES", "TrafficConfig", "LabelConfig",
 ]

@@ -45,11 +45,13 @@ def identity_dict(config: dict) -> dict:
 
     The GL platform is left out (EGL and OSMesa give bit-identical output, so a dataset
     may be resumed on another machine with the other platform), and so are the default
-    modalities, so a default dataset keeps the identity (and config hash) it had before
-    optional truths existed.  Returns a new dict.
+    modalities and label settings, so a default dataset keeps the identity (and config
+    hash) it had before optional truths existed.  Returns a new dict.
     """
     import json
 
+    from .base import to_dict
+    from .labels import LabelConfig
     from .render import BASE_MODALITIES
 
     d = json.loads(json.dumps(config))
@@ -57,6 +59,8 @@ def identity_dict(config: dict) -> dict:
     render.pop("gl", None)
     if tuple(render.get("modalities", BASE_MODALITIES)) == BASE_MODALITIES:
         render.pop("modalities", None)
+    if render.get("labels", to_dict(LabelConfig())) == to_dict(LabelConfig()):
+        render.pop("labels", None)
     return d
 
 

@@ -2,22 +2,26 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .base import require
+from .labels import LabelConfig
 
 BACKENDS = ("mujoco", "pyrender")
 GL_PLATFORMS = ("auto", "egl", "osmesa")
 SHADOW_MODES = ("baked", "map", "off")
 BASE_MODALITIES = ("rgb", "depth", "segmentation", "instance")  # always rendered and stored
 # optional truths (swarmgen.pipeline.truths registers one function per name)
-TRUTH_MODALITIES = ("normals", "flow", "covisibility")
+TRUTH_MODALITIES = ("normals", "flow", "covisibility", "segmentation_fine", "boxes", "bev")
 # the shard datasets each optional truth writes (swarmgen.store.EXTRA_SCHEMA names);
 # covisibility's per-pixel bits are left out for swarms of more than 64 drones
 TRUTH_DATASETS = {
     "normals": ("normals",),
     "flow": ("flow_forward", "flow_backward", "flow_valid"),
     "covisibility": ("covisibility", "overlap"),
+    "segmentation_fine": ("segmentation_fine",),
+    "boxes": ("box2d", "box2d_projected", "visible_pixels", "silhouette_pixels", "visible_fraction", "truncation"),
+    "bev": ("bev_fine", "bev_vehicle", "bev_origin"),
 }
 
 
@@ -28,7 +32,8 @@ class RenderConfig:
 
     ``modalities``: what each shard stores; rgb, depth, segmentation and instance are
     always rendered, the optional truths (:data:`TRUTH_MODALITIES`: normals, flow,
-    covisibility; ``all`` = every one) are computed beside them (docs/format.md)."""
+    covisibility, segmentation_fine, boxes, bev; ``all`` = every one) are computed
+    beside them (docs/format.md).  ``labels``: the BEV window of the ``bev`` truth."""
 
     backend: str = "mujoco"
     gl: str = "auto"
@@ -37,6 +42,7 @@ class RenderConfig:
     compression: str = "blosc"
     msaa: int = 0
     modalities: tuple[str, ...] = BASE_MODALITIES
+    labels: LabelConfig = field(default_factory=LabelConfig)
 
     def __post_init__(self):
         mods = tuple(self.modalities)

@@ -35,7 +35,7 @@ def fine_segmentation(ctx: TruthContext) -> dict[str, np.ndarray]:
     parts without one)."""
     from ..render.truth.faces import hit_faces
     from ..render.truth.fine import FineLookup
-    from .truths import _planes
+    from .truths import planes_of
 
     lookup = scene_tables(ctx.scene, "fine", lambda: FineLookup(ctx.scene))
     out = np.zeros(ctx.instance.shape, np.uint8)
@@ -48,7 +48,7 @@ def fine_segmentation(ctx: TruthContext) -> dict[str, np.ndarray]:
                 face = ctx.cache[key]
             else:  # only the pixels of the parts without a region test
                 face, _ = hit_faces(ctx.scene, float(ctx.times[f]), ctx.depth[f], np.where(rest, inst, 0),
-                                    ctx.world_from_camera[f], ctx.K, _planes(ctx.scene))
+                                    ctx.world_from_camera[f], ctx.K, planes_of(ctx.scene))
             out[f][rest] = lookup.fine(inst, face)[rest]
     return {"segmentation_fine": out}
 

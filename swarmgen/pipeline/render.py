@@ -117,6 +117,8 @@ def shard_attrs(cfg: DatasetConfig, index: int, start: int, stop: int) -> dict:
         "backend": cfg.render.backend,
         "shadows": cfg.render.shadows,
         "condition": json.dumps(scene.condition.attrs(), sort_keys=True),
+        **({"fine_classes": json.dumps(scene.fine_table())}
+           if "segmentation_fine" in cfg.render.modalities or "bev" in cfg.render.modalities else {}),
     }
 
 

@@ -106,7 +106,8 @@ def compute_truths(names, ctx: TruthContext, progress=None) -> dict[str, np.ndar
 _PLANES: dict = {}
 
 
-def _planes(scene):
+def planes_of(scene):
+    """The :class:`~swarmgen.render.truth.faces.PlaneTable` of ``scene``, built once per process."""
     from ..render.truth.faces import PlaneTable
 
     key = id(scene)
@@ -128,7 +129,7 @@ def frame_faces(ctx: TruthContext, f: int, with_normals: bool = False):
     if key in ctx.cache and not with_normals:
         return ctx.cache[key]
     face, normal = hit_faces(ctx.scene, float(ctx.times[f]), ctx.depth[f], ctx.instance[f],
-                             ctx.world_from_camera[f], ctx.K, _planes(ctx.scene))
+                             ctx.world_from_camera[f], ctx.K, planes_of(ctx.scene))
     ctx.cache[key] = face.astype(np.int32)
     return (ctx.cache[key], normal) if with_normals else ctx.cache[key]
 
@@ -181,3 +182,6 @@ def _covisibility(ctx: TruthContext) -> dict[str, np.ndarray]:
         if bits is not None:
             bits[f] = b
     return {"overlap": overlap} if bits is None else {"covisibility": bits, "overlap": overlap}
+
+
+from . import labels  # noqa: E402,F401  (registers segmentation_fine, boxes, bev)

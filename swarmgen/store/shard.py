@@ -331,6 +331,9 @@ def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "bl
                 _, template, description = EXTRA_SCHEMA[name]
                 if _is_image(template):
                     ds = f.create_dataset(name, data=arr, chunks=(1, 1) + arr.shape[2:], **filters)
+                elif template[0] == "F" and arr.shape[0] > 0 and arr[:1].nbytes >= 1024:
+                    # per-frame maps and tables (BEV, boxes): one frame per chunk, compressed like the images
+                    ds = f.create_dataset(name, data=arr, chunks=(1,) + arr.shape[1:], **filters)
                 else:
                     ds = f.create_dataset(name, data=arr)
                 ds.attrs["description"] = description

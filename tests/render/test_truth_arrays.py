@@ -63,7 +63,9 @@ def ray_cast(scene, data, f):
 
 def test_shard_holds_every_truth(shard):
     cfg, _, data = shard
-    assert set(data.extras) == {"normals", "flow_forward", "flow_backward", "flow_valid", "covisibility", "overlap"}
+    from swarmgen.config.render import TRUTH_DATASETS
+
+    assert set(data.extras) == {d for ds in TRUTH_DATASETS.values() for d in ds}  # all: every truth
     assert data.extras["normals"].dtype == np.float16 and data.extras["covisibility"].dtype == np.uint8
 
 

@@ -19,6 +19,17 @@ def extras(rng):
         "flow_valid": rng.integers(0, 8, (F, N, H, W, 2), dtype=np.uint8),
         "covisibility": rng.integers(0, 2 ** N, (F, N, H, W)).astype(np.uint8),
         "overlap": rng.random((F, N, N), dtype=np.float32),
+        # the detection labels (store/label_schema.py), V = 5 vehicles, a 40 x 32 BEV map
+        "segmentation_fine": rng.integers(0, 17, (F, N, H, W), dtype=np.uint8),
+        "box2d": rng.random((F, N, 5, 4), dtype=np.float32),
+        "box2d_projected": rng.random((F, N, 5, 4), dtype=np.float32),
+        "visible_pixels": rng.integers(0, 50, (F, N, 5)).astype(np.int32),
+        "silhouette_pixels": rng.integers(50, 99, (F, N, 5)).astype(np.int32),
+        "visible_fraction": rng.random((F, N, 5), dtype=np.float32),
+        "truncation": rng.random((F, N, 5), dtype=np.float32),
+        "bev_fine": rng.integers(0, 17, (F, 40, 32), dtype=np.uint8),
+        "bev_vehicle": rng.integers(0, 9, (F, 40, 32), dtype=np.uint16),
+        "bev_origin": rng.normal(size=(F, 2)),
     }
 
 
@@ -42,6 +53,7 @@ def test_round_trip_and_subsets(tmp_path):
     np.testing.assert_array_equal(part.extras["overlap"], ex["overlap"][[2, 0]])
     with h5py.File(path) as f:  # image-like truths are chunked one view per chunk, like rgb
         assert f["normals"].chunks == (1, 1, H, W, 3) and f["overlap"].chunks is None
+        assert f["bev_vehicle"].chunks == (1, 40, 32)  # per-frame maps: one frame per chunk
 
 
 def test_absent_and_unknown(tmp_path):
