@@ -14,14 +14,14 @@ h / (0.177 + 0.000823 h)^1.2, sigma_w = 0.1 W20, sigma_u = sigma_v = sigma_w /
 (0.177 + 0.000823 h)^0.4, W20 the wind at 20 ft (15 / 30 / 45 kt for light /
 moderate / severe).
 
-Frozen field (Taylor's hypothesis): the gust is a function of the along-wind air
-coordinate xi = e . x - U t (e the mean-wind direction, U its speed), sampled on a
-uniform grid by spectral synthesis (independent Gaussian Fourier coefficients of
-variance Phi(Omega_k) dOmega) and interpolated linearly.  Drones at different
-along-wind positions therefore feel the same gusts delayed by their separation / U,
-and at a fixed point the temporal one-sided PSD is S(f) = Phi(2 pi f / U) 2 pi / U.
-Not modelled: decorrelation ACROSS the wind (drones side by side across the wind
-feel identical gusts), discrete gusts, wind shear.
+Frozen field (Taylor's hypothesis): the gust is a function of the horizontal air
+coordinates xi = e . x - U t along the mean wind (e its direction, U its speed) and
+eta across it, synthesised on a grid (independent Gaussian Fourier coefficients, see
+:class:`WindField`) and interpolated bilinearly.  A drone downwind of another feels
+the same gust delayed by their separation / U; drones side by side across the wind
+feel gusts correlated as exp(-|d eta| / L); at a fixed point the temporal one-sided
+PSD is S(f) = Phi(2 pi f / U) 2 pi / U.  Not modelled: variation with height within
+the formation, discrete gusts, wind shear.
 """
 
 from __future__ import annotations
@@ -66,19 +66,49 @@ def wind_axes(mean) -> np.ndarray:
     return np.stack([eu, ev, np.cross(eu, ev)], -1)
 
 
+class _Grid:
+    """One gust component on a periodic (eta, xi) grid, bilinear interpolation."""
+
+    def __init__(self, values, origin, steps):
+        self.values, self.origin, self.steps = values, origin, steps
+
+    def __call__(self, eta, xi):
+        idx = []
+        for c, n in zip((eta, xi), self.values.shape):
+            s = (c - self.origin[len(idx)]) / self.steps[len(idx)]
+            i = np.clip(np.floor(s).astype(np.int64), 0, n - 2)
+            idx.append((i, s - i))
+        (i0, f0), (i1, f1) = idx
+        v = self.values
+        out = ((v[i0, i1] * (1 - f1) + v[i0, i1 + 1] * f1) * (1 - f0)
+               + (v[i0 + 1, i1] * (1 - f1) + v[i0 + 1, i1 + 1] * f1) * f0)
+        return out
+
+
 class WindField:
     """Seeded wind velocity, world frame, at any (t, x).
+
+    Each gust component c is a frozen field of the horizontal air coordinates
+    xi = e_u . x - U t (along the wind) and eta = e_v . x (across it), constant in
+    height, synthesised on a periodic grid with the two-sided 2-D spectrum
+    S(Omega_xi, Omega_eta) = Phi_c(|Omega_xi|) / 2 * g(Omega_eta),
+    g(Omega) = (L_c / pi) / (1 + (L_c Omega)^2) (normalised on the grid):
+    along the wind the one-sided spectrum is exactly the Dryden Phi_c, across it the
+    correlation is exp(-|d eta| / L_c) (a modelling choice: MIL-F-8785C gives 1-D
+    spectra only).  Grid steps: L_c / 40 along (``step`` overrides), L_c / 8 across;
+    periods: the requested ranges plus 4 L_c.
 
     Parameters
     ----------
     mean : (3,) m/s, world
     sigma, length : (3,) m/s and m for (u, v, w); sigma all 0 = steady wind
-    xi_range : (lo, hi) metres, the along-wind air coordinates that will be asked for
+    xi_range, eta_range : (lo, hi) metres, the air coordinates that will be asked for
     rng : np.random.Generator (consumed only when there is turbulence)
-    step : grid spacing in metres (default min(L) / 40, at most 0.5 m)
+    step : along-wind grid spacing in metres for every component (optional)
     """
 
-    def __init__(self, mean, sigma, length, xi_range, rng: np.random.Generator, step: float | None = None):
+    def __init__(self, mean, sigma, length, xi_range, rng: np.random.Generator, step: float | None = None,
+                 eta_range=(-1.0, 1.0)):
         self.mean = np.asarray(mean, np.float64)
         self.sigma = np.asarray(sigma, np.float64)
         self.length = np.asarray(length, np.float64)
@@ -87,29 +117,29 @@ class WindField:
             return
         self.speed = float(np.linalg.norm(self.mean))
         self.axes = wind_axes(self.mean)
-        self.step = float(step or min(0.5, self.length.min() / 40.0))
-        lo, hi = xi_range
-        span = (hi - lo) + 8.0 * self.length.max()     # margin: the synthesised field is periodic
-        n = int(2 ** np.ceil(np.log2(max(span / self.step, 16))))
-        self.origin = lo - 4.0 * self.length.max()
-        d_omega = 2.0 * np.pi / (n * self.step)
-        omega = np.arange(n // 2 + 1) * d_omega
-        comps = []
+        self.grids = []
         for c in range(3):
-            phi = dryden_psd(omega, self.sigma[c], self.length[c], longitudinal=(c == 0))
-            a, b = rng.standard_normal((2, omega.size))
-            coef = 0.5 * n * np.sqrt(phi * d_omega) * (a - 1j * b)
-            coef[0] = 0.0
-            coef[-1] = 0.0
-            comps.append(np.fft.irfft(coef, n=n))
-        self.grid = np.stack(comps, -1)                  # (n, 3) gust along (u, v, w)
+            L = float(self.length[c])
+            d1 = float(step or L / 40.0)
+            d2 = L / 8.0
+            n1 = _pow2((xi_range[1] - xi_range[0] + 4.0 * L) / d1)          # margin: the field is periodic
+            n2 = _pow2((eta_range[1] - eta_range[0] + 4.0 * L) / d2)
+            w1 = np.arange(n1 // 2 + 1) * (2.0 * np.pi / (n1 * d1))
+            w2 = np.fft.fftfreq(n2, d2) * 2.0 * np.pi
+            g = (L / np.pi) / (1.0 + (L * w2) ** 2)
+            g /= g.sum()                                   # sum_k g dOmega_eta = 1 on the grid
+            phi = dryden_psd(w1, self.sigma[c], L, longitudinal=(c == 0)) * (2.0 * np.pi / (n1 * d1))
+            a, b = rng.standard_normal((2, n2, w1.size))
+            coef = 0.5 * n1 * n2 * np.sqrt(g[:, None] * phi[None, :]) * (a - 1j * b)
+            coef[:, 0] = 0.0
+            coef[:, -1] = 0.0
+            values = np.fft.irfft2(coef, s=(n2, n1))
+            self.grids.append(_Grid(values, (eta_range[0] - 2.0 * L, xi_range[0] - 2.0 * L), (d2, d1)))
 
-    def gust_axes(self, xi) -> np.ndarray:
-        """Gust components (u, v, w), (..., 3) m/s, at air coordinates ``xi`` (...) m."""
-        s = (np.asarray(xi, np.float64) - self.origin) / self.step
-        i = np.clip(np.floor(s).astype(np.int64), 0, self.grid.shape[0] - 2)
-        f = (s - i)[..., None]
-        return self.grid[i] * (1.0 - f) + self.grid[i + 1] * f
+    def gust_axes(self, xi, eta=0.0) -> np.ndarray:
+        """Gust components (u, v, w), (..., 3) m/s, at air coordinates ``xi``, ``eta`` (...) m."""
+        xi, eta = np.broadcast_arrays(np.asarray(xi, np.float64), np.asarray(eta, np.float64))
+        return np.stack([g(eta, xi) for g in self.grids], -1)
 
     def __call__(self, t, x) -> np.ndarray:
         """Wind velocity (..., 3) m/s, world, at times ``t`` (broadcast) and points ``x`` (..., 3) m."""
@@ -117,7 +147,11 @@ class WindField:
         if not self.turbulent:
             return np.broadcast_to(self.mean, x.shape).copy()
         xi = x @ self.axes[:, 0] - self.speed * np.asarray(t, np.float64)
-        return self.mean + self.gust_axes(xi) @ self.axes.T
+        return self.mean + self.gust_axes(xi, x @ self.axes[:, 1]) @ self.axes.T
+
+
+def _pow2(n: float) -> int:
+    return int(2 ** np.ceil(np.log2(max(n, 8.0))))
 
 
 def wind_field(cfg: WindConfig, altitude: float, extent: float, duration: float,
@@ -128,4 +162,5 @@ def wind_field(cfg: WindConfig, altitude: float, extent: float, duration: float,
         return WindField(cfg.mean, np.zeros(3), np.ones(3), (0.0, 1.0), rng)
     sigma, length = dryden_parameters(cfg.turbulence, altitude)
     U = float(np.linalg.norm(cfg.mean))
-    return WindField(cfg.mean, sigma, length, (-extent - U * duration, extent), rng)
+    return WindField(cfg.mean, sigma, length, (-extent - U * duration, extent), rng,
+                     eta_range=(-extent, extent))

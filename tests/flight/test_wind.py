@@ -26,21 +26,23 @@ def test_low_altitude_parameters():
 
 @pytest.mark.parametrize("component", [0, 1, 2])
 def test_point_spectrum_matches_dryden(component):
-    U, rate, T = 5.0, 20.0, 40000.0
-    sigma, L = np.array([1.5, 1.2, 0.8]), np.array([60.0, 40.0, 10.0])
+    U, rate, T = 10.0, 20.0, 3000.0
+    sigma, L = np.array([1.5, 1.2, 0.8]), np.array([30.0, 20.0, 10.0])
     field = WindField((U, 0.0, 0.0), sigma, L, (-U * T - 10, 10.0), np.random.default_rng(3))
     t = np.arange(0.0, T, 1.0 / rate)
     w = field(t, np.zeros((t.size, 3)))[:, component]
     # wind axes for a mean wind along +x: u = +x, v = +y (left of the wind), w = +z
-    f, S = welch(w, fs=rate, nperseg=2 ** 15)
+    f, S = welch(w, fs=rate, nperseg=2 ** 13)
     Om = 2 * np.pi * f / U
     truth = (_phi_u if component == 0 else _phi_vw)(Om, sigma[component], L[component]) * 2 * np.pi / U
     corner = U / (2 * np.pi * L[component])
-    for lo, hi in ((corner / 4, corner), (corner, 4 * corner), (4 * corner, 20 * corner)):
+    # band-averaged sample PSD / formula: +-35 % below the corner (few independent
+    # segments there), +-15 % above it
+    for lo, hi, tol in ((corner / 4, corner, 0.35), (corner, 4 * corner, 0.15), (4 * corner, 20 * corner, 0.15)):
         band = (f >= lo) & (f < min(hi, 2.0))
         assert band.sum() >= 5
         ratio = S[band].mean() / truth[band].mean()
-        assert 0.8 < ratio < 1.25, (lo, hi, ratio)
+        assert 1 - tol < ratio < 1 + tol, (lo, hi, ratio)
     assert 0.85 < np.std(w) / sigma[component] < 1.15
 
 
@@ -53,3 +55,17 @@ def test_frozen_field_is_advected_by_the_mean_wind():
     down = field(t + 5.0, np.tile([0.0, 20.0, 50.0], (t.size, 1)))    # 20 m downwind, 5 s later
     np.testing.assert_allclose(down, up, atol=1e-12)
     assert np.abs(up - (0.0, U, 0.0)).max() > 0.1
+
+
+def test_crosswind_correlation_is_exponential():
+    # two points across a wind along +x, 25 m apart: correlation exp(-25 / L) of each component
+    U, T, rate = 10.0, 5000.0, 2.0
+    sigma, L = np.array([1.0, 1.0, 1.0]), np.array([50.0, 50.0, 50.0])
+    t = np.arange(0.0, T, 1.0 / rate)
+    field = WindField((U, 0.0, 0.0), sigma, L, (-U * T - 10, 10.0), np.random.default_rng(4),
+                      eta_range=(-30.0, 30.0))
+    a = field(t, np.zeros((t.size, 3))) - (U, 0, 0)
+    b = field(t, np.tile([0.0, 25.0, 0.0], (t.size, 1))) - (U, 0, 0)
+    for c in range(3):
+        r = np.corrcoef(a[:, c], b[:, c])[0, 1]
+        assert abs(r - np.exp(-25.0 / 50.0)) < 0.08, (c, r)
