@@ -333,16 +333,32 @@ def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = 
                 p.append(f"{path}: dataset {name!r} {got}, expected shape {shape}; {fix}")
                 return
         truths = _truth_datasets(m.config, N)
+        dims = {"F": F, "N": N, "H": H, "W": W}
+        if isinstance(f.get("vehicles/instance_id"), h5py.Dataset):
+            dims["V"] = f["vehicles/instance_id"].shape[0]
         for name in truths:
             ds = f.get(name)
             dtypes, template, _ = EXTRA_SCHEMA[name]
-            shape = tuple({"F": F, "N": N, "H": H, "W": W}.get(d, d) for d in template)
-            if not isinstance(ds, h5py.Dataset) or ds.shape != shape or ds.dtype not in dtypes:
+            ok = isinstance(ds, h5py.Dataset) and ds.dtype in dtypes and len(ds.shape) == len(template)
+            if ok:  # other symbols (BEV cells Y, X) are bound by the first array that has them
+                for sym, n in zip(template, ds.shape):
+                    ok &= (dims.setdefault(sym, n) if isinstance(sym, str) else sym) == n
+            if not ok:
+                shape = tuple(dims.get(d, d) for d in template)
                 got = "absent" if not isinstance(ds, h5py.Dataset) else f"{ds.dtype} {ds.shape}"
                 p.append(f"{path}: dataset {name!r} {got}, expected {'/'.join(map(str, dtypes))} {shape} "
                          f"(the dataset was rendered with it); {fix}")
                 return
         class_ids = np.array(sorted(c["id"] for c in json.loads(a["classes"])))
+        coarse_of_fine = None
+        if "segmentation_fine" in truths:
+            if "fine_classes" not in a:
+                p.append(f"{path}: no fine_classes attribute beside segmentation_fine; {fix}")
+                return
+            table = json.loads(a["fine_classes"])
+            coarse_of_fine = np.zeros(max(c["id"] for c in table) + 1, np.int64) - 1
+            for c in table:
+                coarse_of_fine[c["id"]] = c["coarse"]
         n_instances = len(json.loads(a["instance_classes"])) if "instance_classes" in a else None
         try:
             q, T = f["quaternion"][()], f["world_from_camera"][()]
@@ -368,6 +384,15 @@ def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = 
                 flag("depth == 0 differs from instance == 0", (depth == 0) != (inst == 0), k)
                 del rgb
                 _check_truths(f, truths, k, depth[0], N, flag)
+                if "segmentation_fine" in truths and coarse_of_fine is not None:
+                    fine = f["segmentation_fine"][k]
+                    flag("fine class id not in the fine table", fine[None] >= len(coarse_of_fine), k)
+                    flag("fine class's coarse class differs from segmentation",
+                         (coarse_of_fine[np.minimum(fine, len(coarse_of_fine) - 1)] != seg[0])[None], k)
+                for name in ("visible_fraction", "truncation"):
+                    if name in truths:
+                        v = f[name][k]
+                        flag(f"{name} outside [0, 1]", (~((v >= 0) & (v <= 1)))[None], k)
         except OSError as e:
             p.append(f"{path}: unreadable data ({e}); {fix}")
             return

@@ -71,6 +71,10 @@ def _own(a):
     ("overlap", lambda a: a.__setitem__((1, 2, 2), 0.5), "overlap diagonal not 1"),
     ("flow_forward", lambda a: a.__setitem__((0, 1, 5, 5, 0), np.nan), "flow_forward not finite"),
     ("flow_valid", lambda a: a.__setitem__((0, 1, 5, 5, 1), 9), "flow flags beyond 7"),
+    # the detection labels: a fine id whose coarse class is not the pixel's class, a fraction above 1
+    ("segmentation_fine", lambda a: a.__setitem__((0, 0, 20, 20), 0 if a[0, 0, 20, 20] else 2),
+     "fine class's coarse class differs from segmentation"),
+    ("visible_fraction", lambda a: a.__setitem__((1, 0, 0), 1.5), "visible_fraction outside [0, 1]"),
 ])
 def test_damage_is_reported(copy, name, fn, message):
     path = edit(copy, [1], _set(name, fn))
