@@ -7,7 +7,9 @@ Default scene and flight (seed 0), 224 x 224, MuJoCo, 1 worker, one shard of
 the flow, 2 extra frames per shard: 8 % at 25 frames, 4 % at the default 50).  Each
 round runs ``render_dataset`` with the default modalities and with ``all`` (order
 alternating), then once each ``normals``, ``flow`` and ``covisibility``; all in this
-process, with the scene built before the timing.  Cost = job seconds / the default
+process, with the scene built before the timing and one warm-up job with ``all``
+(per-scene tables of the truths, e.g. the face planes and the BEV tiles, are built
+once per process, as a campaign worker builds them once).  Cost = job seconds / the default
 job's seconds of the same round (median over rounds).  Storage per view: the
 compressed bytes (blosc, as written) of each dataset in the shard divided by its
 views, read back with h5py.
@@ -66,7 +68,7 @@ def main(argv=None) -> int:
                                                                      drones=args.drones),
                               render=dataclasses.replace(RenderConfig(), frames_per_shard=args.frames))
     _scene(cfg)  # built once, outside the timing (as a campaign worker reuses it)
-    job(cfg, RenderConfig().modalities)  # warm-up: renderer, shaders, traffic cache
+    job(cfg, ("all",))  # warm-up: renderer, shaders, traffic cache, the truths' per-scene tables
     default_mods, all_mods = RenderConfig().modalities, ("all",)
     times: dict[str, list[float]] = {"default": [], "all": [], **{m: [] for m in TRUTH_MODALITIES}}
     ratios: dict[str, list[float]] = {k: [] for k in times if k != "default"}
