@@ -6,7 +6,7 @@ Default scene and flight (seed 0), 224 x 224, MuJoCo, 1 worker, one shard of
 ``--frames`` frames (a shard's first and last frame render their neighbour frame for
 the flow, 2 extra frames per shard: 8 % at 25 frames, 4 % at the default 50).  Each
 round runs ``render_dataset`` with the default modalities and with ``all`` (order
-alternating), then once each ``normals``, ``flow`` and ``covisibility``; all in this
+alternating), then once each truth alone; all in this
 process, with the scene built before the timing and one warm-up job with ``all``
 (per-scene tables of the truths, e.g. the face planes and the BEV tiles, are built
 once per process, as a campaign worker builds them once).  Cost = job seconds / the default
