@@ -35,7 +35,7 @@ from swarmgen.config import DatasetConfig, rng_for  # noqa: E402
 from swarmgen.flight import plan_flight  # noqa: E402
 from swarmgen.pipeline import labels  # noqa: E402
 from swarmgen.pipeline.render import vehicle_table  # noqa: E402
-from swarmgen.pipeline.truths import TruthContext, _planes  # noqa: E402
+from swarmgen.pipeline.truths import TruthContext, planes_of  # noqa: E402
 from swarmgen.render import make_renderer  # noqa: E402
 from swarmgen.render.gl import configure  # noqa: E402
 from swarmgen.scene import build_scene  # noqa: E402
@@ -83,7 +83,7 @@ def main(argv=None) -> int:
     labels.scene_tables(scene, "fine", lambda: FineLookup(scene))
     labels.scene_tables(scene, "vehicles", lambda: VehicleMeshes(scene))
     labels.scene_tables(scene, ("bev", lc.bev_cell), lambda: BevRasteriser(scene, lc.bev_cell))
-    _planes(scene)
+    planes_of(scene)
     setup = time.perf_counter() - t
 
     N, H, W = traj.drones, traj.camera.height, traj.camera.width
