@@ -54,3 +54,39 @@ def sensor_streams(flight: Flight, cfg: SensorConfig, seed: int) -> dict:
     """Both streams of a flight simulated with ``seed``: {"imu": ..., "gnss": ...}."""
     rng = sensor_rng(seed)
     return {"imu": imu_readings(flight, cfg, rng), "gnss": gnss_readings(flight, cfg, rng)}
+
+
+_CACHE: dict = {}
+
+
+def shard_sensors(cfg, rng: np.random.Generator, frames: slice | None = None) -> dict:
+    """The sensor samples of a shard: every IMU / GNSS sample with a time stamp in
+    [t(first frame), t(frame after the last)) (the last shard: up to the flight's end),
+    cut from the streams of the whole flight, so shards of any size tile them bit for
+    bit.  ``rng`` is the flight stream, used as :func:`~swarmgen.flight.plan_flight`
+    uses it.  Quadrotor dynamics only.
+
+    Returns a dict of float64 arrays (N drones): ``imu_time`` (M,) s, ``gyro`` (M, N, 3)
+    rad/s, ``accel`` (M, N, 3) m/s^2 (body axes x forward, y left, z up), ``gnss_time``
+    (G,) s, ``gnss_position`` (G, N, 3) m world.
+    """
+    from ..config.base import to_json
+    from .dynamics import flight_times, simulate
+    from .plan import flight_seed
+
+    if cfg.dynamics != "quadrotor":
+        raise ValueError("shard_sensors: sensors exist for dynamics: quadrotor only")
+    seed = flight_seed(rng)
+    key = (to_json(cfg), seed)
+    if key not in _CACHE:
+        _CACHE.clear()
+        _CACHE[key] = sensor_streams(simulate(cfg, seed), cfg.quadrotor.sensors, seed)
+    s = _CACHE[key]
+    t = flight_times(cfg)
+    k = np.arange(cfg.frames)[frames if frames is not None else slice(None)]
+    lo = t[k[0]] if k.size else np.inf
+    hi = t[k[-1] + 1] if k.size and k[-1] + 1 < t.size else np.inf
+    imu = (s["imu"]["time"] >= lo - 1e-9) & (s["imu"]["time"] < hi - 1e-9)
+    gnss = (s["gnss"]["time"] >= lo - 1e-9) & (s["gnss"]["time"] < hi - 1e-9)
+    return {"imu_time": s["imu"]["time"][imu], "gyro": s["imu"]["gyro"][imu], "accel": s["imu"]["accel"][imu],
+            "gnss_time": s["gnss"]["time"][gnss], "gnss_position": s["gnss"]["position"][gnss]}

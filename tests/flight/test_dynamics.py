@@ -176,6 +176,10 @@ def test_tracking_calm_and_windy_and_body_z_along_specific_force():
     fw = _simulate(windy, 1)
     rms_w = np.sqrt(np.mean(np.sum((fw.position - fw.ref_position) ** 2, -1)))
     assert rms < rms_w < 1.5
+    # no two drones closer than the formation's 8 m spacing less half a metre
+    for fl in (f, fw):
+        gap = np.linalg.norm(fl.position[:, :, None] - fl.position[:, None], axis=-1) + 1e9 * np.eye(4)
+        assert gap.min() > 7.5
     assert np.std(fw.wind[..., 0]) > 0.2                                           # gusts present
     # body z is parallel to the specific force a + g e3 from the stored frames (finite differences)
     # (level fixed mount: camera = body turned by C, so body z = (R_cam C^T) e_z)

@@ -4,7 +4,7 @@ import numpy as np
 
 from swarmgen.config import TrajectoryConfig
 from swarmgen.flight.dynamics import _simulate, quat_to_matrix
-from swarmgen.flight.sensors import sensor_streams
+from swarmgen.flight.sensors import sensor_streams, shard_sensors
 
 G = 9.81
 
@@ -36,3 +36,17 @@ def test_imu_and_gnss_against_truth():
     np.testing.assert_allclose((gnss["position"] - gnss["truth"]).std((0, 1)), q.gnss_sigma, rtol=0.3)
     s2 = sensor_streams(f, q, 5)
     np.testing.assert_array_equal(s2["imu"]["accel"], imu["accel"])
+
+
+def test_shard_sensors_tile_the_flight():
+    cfg = TrajectoryConfig(drones=2, duration=2.0, frames=30, dynamics="quadrotor")
+    whole = shard_sensors(cfg, np.random.default_rng(3))
+    parts = [shard_sensors(cfg, np.random.default_rng(3), slice(a, b)) for a, b in ((0, 7), (7, 20), (20, 30))]
+    for name in whole:
+        np.testing.assert_array_equal(np.concatenate([p[name] for p in parts]), whole[name])
+    # 30 frames over 3 x 2 s: the last frame is at 5.8 s; streams cover [0, 5.8 s] at 200 / 10 Hz
+    np.testing.assert_allclose(np.diff(whole["imu_time"]), 0.005, atol=1e-12)
+    np.testing.assert_allclose(np.diff(whole["gnss_time"]), 0.1, atol=1e-12)
+    assert whole["imu_time"][0] == 0.0 and whole["imu_time"][-1] >= 5.8
+    assert whole["gnss_time"].size == 59
+    assert parts[1]["imu_time"][0] >= 7 * 0.2 - 1e-9 and parts[1]["imu_time"][-1] < 20 * 0.2
