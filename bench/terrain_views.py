@@ -67,7 +67,8 @@ def main(argv=None) -> int:
     h = terrain.height(g)
     u = ((h - h.min()) / max(np.ptp(h), 1e-9) * 255).astype(np.uint8)
     img = cv2.applyColorMap(u, cv2.COLORMAP_VIRIDIS)[..., ::-1].copy()
-    img[(np.floor(h / 2.0) != np.floor(np.roll(h, 1, 0) / 2.0)) | (np.floor(h / 2.0) != np.floor(np.roll(h, 1, 1) / 2.0))] = 255
+    level = np.floor(h / 2.0)
+    img[(level != np.roll(level, 1, 0)) | (level != np.roll(level, 1, 1))] = 255
     Image.fromarray(img).save(out / "terrain-hilly-height.png")
     cam = CameraConfig(width=400, height=300, fov=80.0)
     r = make_renderer("mujoco", scene, cam)

@@ -10,6 +10,12 @@ moving traffic (cars and trucks in their lanes).  Beyond the road grid lie field
 Ground-level surfaces (roads, sidewalks, lawns, driveways, parking, bare ground) all
 sample one top-down painted texture by world (x, y) so lane marks and baked shadows
 line up exactly with the geometry.  Objects sample a swatch atlas.
+
+Opt-in (docs/terrain.md; the defaults build the paper's scene unchanged): a height
+field under the map (``terrain:``, scene/terrain.py) that every surface, building pad,
+tree and vehicle follows, and building variety (``NeighborhoodConfig.roof_styles``,
+``garage_probability``, ``porch_probability``, ``varied_materials``).  Both draw from
+jumped copies of the generator, so the layout is that of the plain scene of the seed.
 """
 
 from __future__ import annotations

@@ -177,7 +177,8 @@ def test_no_two_houses_look_alike_from_above(varied):
 
 def test_varied_swatches_differ(varied):
     atlas = varied.textures["atlas"].astype(np.float64)
-    tiles = atlas.reshape(atlas.shape[0] // SWATCH, SWATCH, atlas.shape[1] // SWATCH, SWATCH, 3).transpose(0, 2, 1, 3, 4)
+    rows, cols = atlas.shape[0] // SWATCH, atlas.shape[1] // SWATCH
+    tiles = atlas.reshape(rows, SWATCH, cols, SWATCH, 3).transpose(0, 2, 1, 3, 4)
     tiles = tiles.reshape(-1, SWATCH, SWATCH, 3)
     used = tiles[tiles.reshape(len(tiles), -1).max(1) > 0]
     assert len(used) > sum(n for _, n in VARIED.values()) * 0.5
