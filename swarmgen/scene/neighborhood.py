@@ -87,11 +87,13 @@ class _Builder:
             return shapes.quad(x0, y0, x1, y1, z)
         return draped_grid(self.terrain, x0, y0, x1, y1, z, self.cell)
 
-    def slab(self, x0, y0, x1, y1, z0, z1):
-        """Raised slab from ``z0`` to ``z1`` above the ground (shapes.slab when flat)."""
+    def slab(self, x0, y0, x1, y1, z0, z1, ring=None):
+        """Raised slab from ``z0`` to ``z1`` above the ground (shapes.slab when flat);
+        on terrain its top only ``ring`` metres in from the rim when given (the lots
+        cover the rest: a block's sidewalk stays a few hundred triangles)."""
         if self.terrain is None:
             return shapes.slab(x0, y0, x1, y1, z0, z1)
-        return draped_slab(self.terrain, x0, y0, x1, y1, z0 - 0.3, z1, self.cell)
+        return draped_slab(self.terrain, x0, y0, x1, y1, z0 - 0.3, z1, self.cell, ring)
 
     def z(self, x, y, dz) -> float:
         """Height ``dz`` above the ground at (x, y), world metres."""
@@ -265,7 +267,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 _edge_zone(b, name, nb, rng, bx0, by0, bx1, by1)
                 continue
             ground.fill_rect(bx0, by0, bx1, by1, SIDEWALK, rng, noise=0.06)
-            b.add_ground(f"{name}_sidewalk", "road", b.slab(bx0, by0, bx1, by1, 0.0, kerb), "sidewalk",
+            b.add_ground(f"{name}_sidewalk", "road", b.slab(bx0, by0, bx1, by1, 0.0, kerb, sw + 0.3), "sidewalk",
                          side="kerb")
             ix0, iy0, ix1, iy1 = bx0 + sw, by0 + sw, bx1 - sw, by1 - sw
             u = rng.uniform()

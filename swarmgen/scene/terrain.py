@@ -200,12 +200,18 @@ def draped_grid(terrain: Terrain, x0, y0, x1, y1, dz: float, cell: float = 4.0) 
 
 
 def draped_slab(terrain: Terrain, x0, y0, x1, y1, bottom: float, top: float,
-                cell: float = 4.0) -> trimesh.Trimesh:
+                cell: float = 4.0, ring: float | None = None) -> trimesh.Trimesh:
     """A slab over [x0, x1] x [y0, y1] following the ground: top face at h + ``top``,
     a vertical rim from h + ``bottom`` up to it (facing outwards), no underside (it
-    lies under the ground).  Metres."""
+    lies under the ground).  ``ring`` (metres): the top only within that distance of
+    the rim (a frame; for a slab whose middle other surfaces cover).  Metres."""
     xs, ys = _lattice(x0, x1, cell), _lattice(y0, y1, cell)
-    top_mesh = draped_grid(terrain, x0, y0, x1, y1, top, cell)
+    if ring is not None and 2 * ring < min(x1 - x0, y1 - y0):
+        strips = [(x0, y0, x1, y0 + ring), (x0, y1 - ring, x1, y1), (x0, y0 + ring, x0 + ring, y1 - ring),
+                  (x1 - ring, y0 + ring, x1, y1 - ring)]
+        top_mesh = trimesh.util.concatenate([draped_grid(terrain, *r, top, cell) for r in strips])
+    else:
+        top_mesh = draped_grid(terrain, x0, y0, x1, y1, top, cell)
     # rim: the boundary walked counter-clockwise (seen from +z), so outward faces are
     # (lower k, lower k+1, upper k+1) and (lower k, upper k+1, upper k)
     ring = np.concatenate([np.column_stack([xs, np.full_like(xs, y0)])[:-1],
