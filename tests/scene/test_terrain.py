@@ -93,7 +93,7 @@ def test_field_range_fade_and_smoothness():
     assert curv < 0.2  # ~relief / (scale / 2)^2; rough noise of the same range would give ~relief
     # the 1 m bilinear sampling the shadow bake uses: millimetres off
     xy = np.random.default_rng(0).uniform((-150, -100), (150, 100), (5000, 2))
-    assert np.abs(t.sampled(1.0).height(xy) - t.height(xy)).max() < 0.005
+    assert np.abs(t.sampled(1.0).height(xy) - t.height(xy)).max() < 0.02  # curvature / 8 per m^2
 
 
 def test_deterministic_per_seed_and_the_layout_of_the_flat_scene(hilly):
