@@ -223,9 +223,13 @@ class QuadrotorConfig:
     ``time_scale`` s: the quadrotor flies the kinematic (paper) flight slowed by s:
     the reference at time t is the kinematic formula at t / s, frame k is at
     t_k = s k duration / frames (the whole flight lasts s * duration).  The paper's
-    figure-8 (s = 1) peaks near 47 m/s and ~1.8 g of lateral acceleration, beyond an
-    X2 (top speed ~16 m/s); the default s = 3 peaks near 16 m/s and 0.2 g, which the
-    default model follows within the tilt limit (see docs of swarmgen.flight.control).
+    figure-8 (s = 1) peaks near 47 m/s at the centre (51.5 m/s and 1.9 g horizontal at
+    the outer slots of the 16-drone rotating grid): holding 1.9 g alone needs a tilt of
+    62 deg and the drag at 50 m/s (~24 N) another full weight, beyond the 35 deg tilt
+    limit and an X2's ~16 m/s top speed.  The default s = 3 (a 90 s flight) peaks at
+    17.2 m/s and 0.22 g; the default model flies it with a peak tilt of 24 deg in calm
+    air (34 deg at 5 m/s mean wind with moderate turbulence), thrust-to-weight 4.0,
+    rotors at most 4-5.3 N of 13 (bench/flight.py).
 
     ``rate`` Hz: physics and control rate (MuJoCo semi-implicit Euler, timestep 1 / rate).
     Controller gains (Lee, Leok, McClamroch 2010, mass- and inertia-normalised):
