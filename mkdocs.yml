@@ -15,6 +15,8 @@ nav:
   - Dataset format: format.md
   - Conditions (time of day, sky, atmosphere): conditions.md
   - Export (AirSim, PNG, COCO, OpenCOOD): export.md
+  - Districts: districts.md
+  - Terrain and building variety: terrain.md
   - Loading for training: loader.md
   - Campaigns (many runs, Ray): campaigns.md
   - Training and evaluation: training.md

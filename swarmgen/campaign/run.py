@@ -82,8 +82,11 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
         biggest = max(spec.runs, key=lambda r: r.config.trajectory.drones * r.config.trajectory.camera.width
                       * r.config.trajectory.camera.height * min(r.config.render.frames_per_shard, r.config.trajectory.frames))
         check_memory(biggest.config, workers or os.cpu_count() or 1)
-    for r in spec.runs:
-        plan_flight(r.config.trajectory, rng_for(r.config.seed, "flight"), frames=slice(0, 1))
+    from ..scene.terrain import FLAT
+
+    for r in spec.runs:  # the flight's parameters are checked before anything is written (over flat
+        # ground: a run flying above its terrain gets the scene's field in its own shard tasks)
+        plan_flight(r.config.trajectory, rng_for(r.config.seed, "flight"), frames=slice(0, 1), ground=FLAT)
     need = max(shard_memory(r.config) for r in spec.runs)
     prepared = False
     try:

@@ -107,12 +107,15 @@ def _context(m, data):
     from ..flight.plan import plan_at_times
 
     cfg = from_dict(DatasetConfig, m.config)
+    from .render import flight_ground
+
+    ground = flight_ground(cfg)  # None unless the drones fly above the terrain
 
     def context(f: int, d: int) -> dict:
         t = float(data.time[f])
 
         def poses_at(offsets):
-            plan = plan_at_times(cfg.trajectory, rng_for(cfg.seed, "flight"), t + np.asarray(offsets))
+            plan = plan_at_times(cfg.trajectory, rng_for(cfg.seed, "flight"), t + np.asarray(offsets), ground=ground)
             return plan.world_from_camera[:, d]
 
         return {"depth": data.depth[f, d], "K": data.intrinsics, "poses_at": poses_at}

@@ -86,6 +86,16 @@ def _scene(cfg: DatasetConfig):
                    lambda: relight(base, cfg.scene.condition_spec()))
 
 
+def flight_ground(cfg: DatasetConfig):
+    """The height field the flight needs (``trajectory.path.altitude_reference:
+    terrain``: the scene's), or None when it flies above the datum."""
+    if getattr(cfg.trajectory.path, "altitude_reference", "datum") != "terrain":
+        return None
+    from ..scene.terrain import scene_ground
+
+    return scene_ground(_scene(cfg))
+
+
 def _close_renderers() -> None:
     for k in [k for k in _CACHE if k[0] == "renderer"]:
         _CACHE.pop(k).close()
@@ -132,7 +142,7 @@ def render_shard_data(cfg: DatasetConfig, index: int, progress=None) -> ShardDat
 
     traj = cfg.trajectory
     start, stop = shard_frames(traj.frames, cfg.render.frames_per_shard, index)
-    plan = plan_flight(traj, rng_for(cfg.seed, "flight"), frames=slice(start, stop))
+    plan = plan_flight(traj, rng_for(cfg.seed, "flight"), frames=slice(start, stop), ground=flight_ground(cfg))
     renderer = _renderer(cfg)
     F, N, H, W = stop - start, traj.drones, traj.camera.height, traj.camera.width
     rgb = np.empty((F, N, H, W, 3), np.uint8)
@@ -168,7 +178,7 @@ def render_frame(cfg: DatasetConfig, g: int):
     pure tasks (the same pixels the neighbouring shard stores)."""
     from ..flight import plan_flight
 
-    plan = plan_flight(cfg.trajectory, rng_for(cfg.seed, "flight"), frames=slice(g, g + 1))
+    plan = plan_flight(cfg.trajectory, rng_for(cfg.seed, "flight"), frames=slice(g, g + 1), ground=flight_ground(cfg))
     renderer = _renderer(cfg)
     views = [renderer.render(T, time=float(plan.times[0])) for T in plan.world_from_camera[0]]
     return (plan.world_from_camera[0], float(plan.times[0]), np.stack([v.depth for v in views]),
@@ -311,8 +321,8 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
     # everything that can fail on bad input runs before anything is written
     check_memory(cfg, workers)
     platform = configure(cfg.render.gl)
-    plan_flight(traj, rng_for(cfg.seed, "flight"))
     _scene(cfg)  # cached for the shards this process renders
+    plan_flight(traj, rng_for(cfg.seed, "flight"), ground=flight_ground(cfg))
     init_dataset(out, identity(cfg), cfg.seed, traj.frames, traj.drones, cfg.render.frames_per_shard)
     todo = missing_shards(out)
     total_views = 0
