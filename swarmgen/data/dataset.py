@@ -48,6 +48,7 @@ import torch
 from torch_geometric.data import Batch
 
 from ..config import ConfigError
+from ..config.labels import LabelConfig
 from ..corrupt import corrupt_view, get as get_corruption
 from ..store import ShardError, load_manifest, shard_name, variant_path
 from .batching import Prebatched, assemble, complete_bookkeeping, empty, in_worker
@@ -58,12 +59,20 @@ from .splits import SPLITS, block_splits
 from . import transforms as T
 from .transforms import IMAGENET_MEAN, IMAGENET_STD, ReadRequest
 
-MODALITIES = ("rgb", "depth", "segmentation", "instance", "normals", "flow", "covisibility", "overlap")
+MODALITIES = ("rgb", "depth", "segmentation", "instance", "normals", "flow", "covisibility", "overlap", "boxes",
+              "bev")
 # the optional truths (swarmgen render --modalities): loader modality -> (shard arrays, render modality)
 TRUTHS = {"normals": (("normals",), "normals"),
           "flow": (("flow_forward", "flow_backward", "flow_valid"), "flow"),
           "covisibility": (("covisibility",), "covisibility"),
-          "overlap": (("overlap",), "covisibility")}
+          "overlap": (("overlap",), "covisibility"),
+          "boxes": (("box2d", "box2d_projected", "visible_pixels", "silhouette_pixels", "visible_fraction",
+                     "truncation"), "boxes"),
+          "bev": (("bev_fine", "bev_vehicle", "bev_origin"), "bev")}
+CLASS_TABLES = ("coarse", "fine")
+LABELS = ("segmentation_fine", "boxes", "bev")  # the detection labels: ds.labels, not ds.truths
+# the per-frame (V, ...) keys of the boxes (a Batch stacks them as (B*V, ...); frame_stack)
+VEHICLE_KEYS = ("vehicle_id", "vehicle_class", "vehicle_moving", "vehicle_valid", "box3d", "vehicle_velocity")
 COVIS_MAX_DRONES = 64  # larger swarms store only the overlap (bits do not fit an integer)
 VARIANTS = ("auto", "stored", "on_the_fly")
 GRAPHS = ("radius", "knn", "complete", "overlap")
@@ -94,6 +103,29 @@ def overlap_matrices(data) -> torch.Tensor:
     attention by it."""
     ov = data.overlap
     return ov.reshape(-1, ov.shape[1], ov.shape[1])
+
+
+def frame_stack(data, key: str, per_frame: int | None = None) -> torch.Tensor:
+    """(B, K, ...) of a per-frame key that a Batch stacks as (B*K, ...) rows (B = 1 for
+    one frame): ``bev``/``bev_vehicle`` (B*Y, X) -> (B, Y, X), the vehicle keys
+    ``box3d`` (B*V, 7), ``vehicle_velocity``, ``vehicle_id``, ... -> (B, V, ...).
+    ``per_frame`` = K; default: from ``num_vehicles`` for the vehicle keys, from
+    ``bev_origin`` (one row per frame) for the BEV maps."""
+    x = data[key]
+    if per_frame is None:
+        if key in VEHICLE_KEYS:
+            n = data.num_vehicles
+            per_frame = int(n[0]) if len(n) else 0
+        else:
+            per_frame = x.shape[0] // data.bev_origin.shape[0]
+    b = data.bev_origin.shape[0] if key not in VEHICLE_KEYS else len(data.num_vehicles)
+    return x.reshape((b, per_frame) + tuple(x.shape[1:]))
+
+
+def bev_maps(data, key: str = "bev") -> torch.Tensor:
+    """(B, Y, X) BEV maps of a frame or batch (``bev``: class ids in the dataset's table,
+    ``bev_vehicle``: instance ids); the Batch holds them as (B*Y, X) rows."""
+    return frame_stack(data, key)
 
 
 def _matches(params: dict, where: dict) -> bool:
@@ -232,9 +264,16 @@ class SwarmDataset(torch.utils.data.Dataset):
     frames : explicit frame indices (instead of a split)
     stride : every k-th frame of the split
     modalities : of "rgb", "depth", "segmentation", "instance" (default the first three) and
-        the optional truths "normals", "flow", "covisibility", "overlap" (rendered with
-        ``swarmgen render --modalities``; keys in swarmgen/data/sample.py); those a
-        transform needs (``T.OverlapGraph``: "overlap") are added
+        the optional truths "normals", "flow", "covisibility", "overlap", "boxes", "bev"
+        (rendered with ``swarmgen render --modalities``; keys in swarmgen/data/sample.py);
+        those a transform needs (``T.OverlapGraph``: "overlap") are added
+    classes : "coarse" (default: the paper's 5 classes, ``segmentation`` as stored) or
+        "fine" (``segmentation`` = the stored ``segmentation_fine`` ids; ``classes``,
+        ``class_names``, ``num_classes`` from the shards' ``fine_classes`` table, whose
+        ``coarse`` column maps each onto the 5); ``bev`` and ``vehicle_class`` follow it
+    pad_vehicles : None, or pad every frame's boxes to this many vehicles (>= every
+        dataset's V, e.g. ``ds.max_vehicles``) so that scenes with different vehicle
+        counts batch together (``vehicle_valid`` marks the real ones)
     drones : a subset of the flight's drone indices (graphs among them only)
     variants : "auto" (stored ``swarmgen corrupt`` variant if present, else computed with
         the same function: equal pixels), "stored" (missing = error) or "on_the_fly"
@@ -254,8 +293,8 @@ class SwarmDataset(torch.utils.data.Dataset):
                  frames: Sequence[int] | None = None, stride: int = 1,
                  modalities: Sequence[str] = ("rgb", "depth", "segmentation"),
                  drones: Sequence[int] | None = None, variants: str = "auto",
-                 where: dict | None = None, split_by: str = "frames",
-                 transform: Callable | None = None, **convenience):
+                 where: dict | None = None, split_by: str = "frames", classes: str = "coarse",
+                 pad_vehicles: int | None = None, transform: Callable | None = None, **convenience):
         unknown = sorted(set(convenience) - set(CONVENIENCE))
         if unknown:
             raise TypeError(f"SwarmDataset got an unexpected keyword argument {unknown[0]!r}")
@@ -278,6 +317,13 @@ class SwarmDataset(torch.utils.data.Dataset):
             raise ConfigError(f"split must be train, val, test or all, got {split!r}")
         if variants not in VARIANTS:
             raise ConfigError(f"variants must be one of {', '.join(VARIANTS)}, got {variants!r}")
+        if classes not in CLASS_TABLES:
+            raise ConfigError(f"classes must be 'coarse' (the paper's 5) or 'fine' (the finer table), got {classes!r}")
+        if pad_vehicles is not None and (isinstance(pad_vehicles, bool) or not isinstance(pad_vehicles, int)
+                                         or pad_vehicles < 0):
+            raise ConfigError(f"pad_vehicles must be a vehicle count >= 0 (e.g. ds.max_vehicles) or None, "
+                              f"got {pad_vehicles!r}")
+        self.class_table, self.pad_vehicles = classes, pad_vehicles
         self.transform = default_transform(**given) if transform is None else transform
         steps = _flatten(self.transform)
         corrupts = [t for t in steps if isinstance(t, T.Corrupt)]
@@ -294,6 +340,7 @@ class SwarmDataset(torch.utils.data.Dataset):
                               f"from {self.roots[0]}'s; combine datasets with the same classes")
         # [{"id", "name", "color"}, ...] in id order: the segmentation classes
         self.classes = sorted(tables[0] or [], key=lambda c: c["id"])
+        self.coarse_classes = self.classes
         for r, m in zip(self.roots, self.manifests):
             missing = [i for i in range(m.n_shards) if i not in m.shards]
             if missing:
@@ -304,6 +351,14 @@ class SwarmDataset(torch.utils.data.Dataset):
         self.modalities = tuple(modalities) + tuple(needed)
         self.variants = variants
         self.truths = self._check_truths()
+        self.fine_classes = self._fine_table()  # [{"id", "name", "color", "coarse"}] or None
+        if classes == "fine":
+            self.classes = self.fine_classes
+        self._vehicle_counts = self._count_vehicles() if "boxes" in self.modalities else None
+        if pad_vehicles is not None and self._vehicle_counts is not None and max(self._vehicle_counts) > pad_vehicles:
+            s = self._vehicle_counts.index(max(self._vehicle_counts))
+            raise ConfigError(f"{self.roots[s]}: has {max(self._vehicle_counts)} vehicles, more than pad_vehicles="
+                              f"{pad_vehicles}; pass pad_vehicles=ds.max_vehicles ({max(self._vehicle_counts)}) or more")
         n_drones = self.manifests[0].n_drones
         self._subset = drones is not None
         self.drones = np.arange(n_drones) if drones is None else np.asarray(drones, np.int64)
@@ -324,7 +379,7 @@ class SwarmDataset(torch.utils.data.Dataset):
     def _check_truths(self) -> tuple[str, ...]:
         """The optional truths every dataset holds (its first shard's arrays); asking for
         one that some dataset lacks is an error naming the render option."""
-        held = set(TRUTHS)
+        held = set(TRUTHS) | {"segmentation_fine"}
         for r, m in zip(self.roots, self.manifests):
             path = r / m.shards[min(m.shards)]["file"]
             try:
@@ -334,11 +389,59 @@ class SwarmDataset(torch.utils.data.Dataset):
                 raise ShardError(f"{path}: missing or not a readable HDF5 file; delete it and rerun "
                                  f"`swarmgen render --out {r}` with the options that made it") from None
             have = {t for t, (names, _) in TRUTHS.items() if set(names) <= arrays}
+            have |= {"segmentation_fine"} & arrays
             for t in self.modalities:
                 if t in TRUTHS and t not in have:
                     raise ConfigError(self._lacks(r, m, t))
             held &= have
-        return tuple(t for t in TRUTHS if t in held)
+        # the per-view truths (issue 13) and, apart, the detection labels (issue 14)
+        self.labels = tuple(t for t in LABELS if t in held)
+        return tuple(t for t in TRUTHS if t in held and t not in LABELS)
+
+    def _first_shard(self, s: int) -> Path:
+        m = self.manifests[s]
+        return self.roots[s] / m.shards[min(m.shards)]["file"]
+
+    def _fine_table(self) -> list[dict] | None:
+        """The fine class table (shard attribute ``fine_classes``), needed for
+        ``classes="fine"`` and for the coarse ``bev``; the same in every dataset."""
+        if self.class_table != "fine" and "bev" not in self.modalities:
+            return None
+        tables = []
+        for s, r in enumerate(self.roots):
+            path = self._first_shard(s)
+            with h5py.File(path, "r") as f:
+                has = "segmentation_fine" in f or self.class_table != "fine"
+                text = f.attrs.get("fine_classes")
+            if not has or text is None:
+                raise ConfigError(f"{r}: rendered without fine classes (its shards hold no 'segmentation_fine'); "
+                                  "render it with `swarmgen render --modalities segmentation_fine` (or 'all'), "
+                                  "or use classes='coarse'")
+            tables.append(sorted(json.loads(text), key=lambda c: c["id"]))
+        for s, t in enumerate(tables):
+            if t != tables[0]:
+                raise ConfigError(f"{self.roots[s]}: its fine class table differs from {self.roots[0]}'s; combine "
+                                  "datasets with the same classes")
+        return tables[0]
+
+    def _count_vehicles(self) -> list[int]:
+        """V (vehicles of the scene) of every dataset, from its first shard's table."""
+        out = []
+        for s in range(len(self.roots)):
+            with h5py.File(self._first_shard(s), "r") as f:
+                out.append(int(f["box2d"].shape[2]))
+        return out
+
+    @property
+    def max_vehicles(self) -> int:
+        """The largest vehicle count V of the datasets (for ``pad_vehicles=``); needs
+        the ``boxes`` modality."""
+        if self._vehicle_counts is None:
+            raise ConfigError("max_vehicles counts the boxes' vehicles; read them with modalities=(..., 'boxes')")
+        return max(self._vehicle_counts)
+
+    def _served_vehicles(self, s: int) -> int:
+        return self.pad_vehicles if self.pad_vehicles is not None else self._vehicle_counts[s]
 
     @staticmethod
     def _lacks(root, m, modality: str) -> str:
@@ -409,8 +512,19 @@ class SwarmDataset(torch.utils.data.Dataset):
                  f"drones: {drones}",
                  f"stored size: {', '.join(f'{h}x{w}' for h, w in sizes)}",
                  f"modalities: {', '.join(self.modalities)}",
-                 f"stored truths: {', '.join(self.truths) or 'none'} (of {', '.join(TRUTHS)})",
-                 f"classes: {self.num_classes} ({', '.join(self.class_names)})",
+                 f"stored truths: {', '.join(self.truths) or 'none'} "
+                 f"(of {', '.join(t for t in TRUTHS if t not in LABELS)})",
+                 f"stored labels: {', '.join(self.labels) or 'none'} (of {', '.join(LABELS)})",
+                 f"classes: {self.class_table}, {self.num_classes} ({', '.join(self.class_names)})",
+                 *([f"boxes: box2d, box2d_projected, box_visible, visible_pixels, silhouette_pixels, "
+                    f"visible_fraction, truncation (N, V, ...); vehicle_id, vehicle_class, vehicle_moving, "
+                    f"vehicle_valid, box3d, vehicle_velocity (V, ...); V = "
+                    + "/".join(map(str, sorted(set(self._vehicle_counts))))
+                    + (f", padded to {self.pad_vehicles}" if self.pad_vehicles is not None else "")]
+                   if "boxes" in self.modalities else []),
+                 *([f"bev: bev (classes), bev_vehicle (Y, X) of "
+                    + ", ".join(f"{y}x{x}" for y, x in sorted({self._bev_shape(s) for s in range(len(self.roots))}))
+                    + " cells, bev_origin, bev_cell"] if "bev" in self.modalities else []),
                  f"variants: {self.variants}",
                  "transform: " + repr(self.transform).replace("\n", "\n  ")]
         return "SwarmDataset(\n  " + "\n  ".join(lines) + "\n)"
@@ -484,6 +598,10 @@ class SwarmDataset(torch.utils.data.Dataset):
         requests = [self._request(i) for i in indices]
         if "overlap" in self.modalities:
             self._check_counts([len(r.drones) for r in requests])
+        if "boxes" in self.modalities:
+            self._check_vehicles(requests)
+        if "bev" in self.modalities:
+            self._check_bev(requests)
         sizes = {self._stored_size(r.source) for r in requests}
         if self._batched and len(sizes) == 1:
             small, nodes = self._read(requests)
@@ -507,6 +625,23 @@ class SwarmDataset(torch.utils.data.Dataset):
             raise ConfigError(f"frames of {' and '.join(map(str, sorted(set(counts))))} drones in one batch cannot "
                               "stack their (N, N) 'overlap' rows; batch runs of one drone count (campaign where=) "
                               "or drop 'overlap'")
+
+    def _check_vehicles(self, requests: list[ReadRequest]) -> None:
+        counts = sorted({self._served_vehicles(r.source) for r in requests})
+        if len(counts) > 1:
+            raise ConfigError(f"frames of scenes with {' and '.join(map(str, counts))} vehicles in one batch cannot "
+                              f"stack their (N, V, 4) boxes; pass SwarmDataset(pad_vehicles=ds.max_vehicles) "
+                              f"({self.max_vehicles}) or batch runs of one scene (campaign where=)")
+
+    def _bev_shape(self, s: int) -> tuple[int, int]:
+        lab = (self.manifests[s].config.get("render") or {}).get("labels") or {}
+        return LabelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in lab.items()}).bev_shape
+
+    def _check_bev(self, requests: list[ReadRequest]) -> None:
+        shapes = sorted({self._bev_shape(r.source) for r in requests})
+        if len(shapes) > 1:
+            raise ConfigError(f"frames with BEV maps of {' and '.join(f'{y}x{x}' for y, x in shapes)} cells in one "
+                              "batch cannot stack; batch runs of one render.labels window (campaign where=)")
 
     def _check_sizes(self, data) -> None:
         frames = data if isinstance(data, list) else [data]
@@ -600,7 +735,7 @@ class SwarmDataset(torch.utils.data.Dataset):
                 nodes[key] = buf[key]
         return small, nodes
 
-    def _fill(self, req: ReadRequest, slots: dict[str, np.ndarray]) -> SwarmData:
+    def _fill(self, req: ReadRequest, slots: dict[str, np.ndarray], labels: bool = True) -> SwarmData:
         """Read the views of ``req`` into ``slots`` (stored dtypes and size); return the
         frame's small tensors."""
         s, frame = req.source, req.frame
@@ -615,7 +750,13 @@ class SwarmDataset(torch.utils.data.Dataset):
                 t = _modality_of(k)  # an optional truth: absent from a later shard = the render hint
                 if t is not None and (str(path), k) not in self._readers and k not in self._file(path):
                     raise ConfigError(self._lacks(path, m, t))
-                if k == "covisibility":
+                if k == "segmentation" and self.class_table == "fine":
+                    if (str(path), "segmentation_fine") not in self._readers and "segmentation_fine" not in self._file(path):
+                        raise ConfigError(f"{path}: rendered without fine classes (no 'segmentation_fine'); render "
+                                          "it with `swarmgen render --modalities segmentation_fine` (or 'all'), "
+                                          "or use classes='coarse'")
+                    self._reader(path, "segmentation_fine").read(local, pick, a)
+                elif k == "covisibility":
                     reader = self._reader(path, k)
                     raw = np.empty((len(d),) + reader.view_shape, reader.dset.dtype)
                     reader.read(local, pick, raw)
@@ -625,6 +766,11 @@ class SwarmDataset(torch.utils.data.Dataset):
                     a[...] = ov if pick is None else ov[np.ix_(d, d)]
                 else:
                     self._reader(path, k).read(local, pick, a)
+            extra = {}
+            if labels and "boxes" in self.modalities:
+                extra.update(self._boxes(path, m, s, local, d))
+            if labels and "bev" in self.modalities:
+                extra.update(self._bev(path, m, local))
         except ConfigError:
             raise
         except (OSError, KeyError, ValueError) as e:
@@ -646,7 +792,112 @@ class SwarmDataset(torch.utils.data.Dataset):
             corruption=torch.from_numpy(np.asarray(kind, np.int64).copy()),
             intensity=torch.from_numpy(np.asarray(level, np.int64).copy()),
             drone=torch.from_numpy(np.asarray(d, np.int64).copy()), frame=torch.tensor([frame]),
-            time=torch.tensor([float(meta["time"][local])], dtype=torch.float64), source=torch.tensor([s]))
+            time=torch.tensor([float(meta["time"][local])], dtype=torch.float64), source=torch.tensor([s]), **extra)
+
+    def _label_arrays(self, path: Path, m, modality: str) -> dict[str, np.ndarray]:
+        """A shard's small per-frame label arrays of ``modality`` ("boxes": the (F, N, V)
+        box arrays and the vehicle table; "bev": bev_origin), read once per process."""
+        meta = self._meta[str(path)]
+        key = "labels/" + modality
+        if key not in meta:
+            f = self._file(path)
+            names = TRUTHS[modality][0] if modality == "boxes" else ("bev_origin",)
+            if any(n not in f for n in names):
+                raise ConfigError(self._lacks(path, m, modality))
+            got = {n: f[n][()] for n in names}
+            if modality == "boxes":
+                V = got["box2d"].shape[2]
+                g = f["vehicles"] if "vehicles" in f else None
+                if g is None and V:
+                    raise ShardError(f"{path}: holds boxes of {V} vehicles but no vehicle table; delete it and rerun "
+                                     "`swarmgen render` with the options that made it")
+                F = got["box2d"].shape[0]
+                for n, shape, dt in (("instance_id", (V,), np.uint16), ("class_id", (V,), np.uint8),
+                                     ("kind", (V,), np.uint8), ("moving", (V,), np.uint8),
+                                     ("size", (V, 3), np.float64), ("position", (F, V, 3), np.float64),
+                                     ("heading", (F, V), np.float64), ("velocity", (F, V, 3), np.float64)):
+                    got["vehicles/" + n] = g[n][()] if g is not None else np.zeros(shape, dt)
+                got["vehicles/kinds"] = json.loads(g.attrs["kinds"]) if g is not None else []
+            meta[key] = got
+        return meta[key]
+
+    def _vehicle_classes(self, arrays: dict) -> np.ndarray:
+        """(V,) int64 class of each vehicle in the served table: the vehicle table's
+        (coarse) class_id, or with ``classes="fine"`` the fine class named by its kind."""
+        if self.class_table != "fine":
+            return arrays["vehicles/class_id"].astype(np.int64)
+        ids = {c["name"]: c["id"] for c in self.classes}
+        kinds = arrays["vehicles/kinds"]
+        missing = sorted({kinds[k] for k in arrays["vehicles/kind"] if kinds[k] not in ids})
+        if missing:
+            raise ConfigError(f"vehicle kind {missing[0]!r} has no class in the fine table "
+                              f"({', '.join(ids)}); use classes='coarse'")
+        return np.array([ids[kinds[k]] for k in arrays["vehicles/kind"]], np.int64)
+
+    def _boxes(self, path: Path, m, s: int, local: int, d: np.ndarray) -> dict[str, torch.Tensor]:
+        """The frame's box keys (sample.py), V padded to ``pad_vehicles`` if set."""
+        a = self._label_arrays(path, m, "boxes")
+        V = a["box2d"].shape[2]
+        n = self._served_vehicles(s)
+        if V > n or V != self._vehicle_counts[s]:
+            raise ShardError(f"{path}: holds {V} vehicles, the dataset's first shard {self._vehicle_counts[s]}; "
+                             "delete it and rerun `swarmgen render` with the options that made it")
+        pad = n - V
+
+        def views(name, fill, dtype):
+            x = a[name][local][d].astype(dtype)
+            if pad:
+                x = np.concatenate([x, np.full((len(d), pad) + x.shape[2:], fill, dtype)], 1)
+            return torch.from_numpy(np.ascontiguousarray(x))
+
+        def rows(x, fill, dtype):
+            x = np.asarray(x).astype(dtype)
+            if pad:
+                x = np.concatenate([x, np.full((pad,) + x.shape[1:], fill, dtype)], 0)
+            return torch.from_numpy(np.ascontiguousarray(x))
+
+        out = {"box2d": views("box2d", np.nan, np.float32),
+               "box2d_projected": views("box2d_projected", np.nan, np.float32),
+               "visible_pixels": views("visible_pixels", 0, np.int32),
+               "silhouette_pixels": views("silhouette_pixels", 0, np.int32),
+               "visible_fraction": views("visible_fraction", 0, np.float32),
+               "truncation": views("truncation", 1, np.float32)}
+        out["box_visible"] = out["visible_pixels"] > 0
+        box3d = np.concatenate([a["vehicles/position"][local], a["vehicles/size"],
+                                a["vehicles/heading"][local][:, None]], 1)
+        out.update(vehicle_id=rows(a["vehicles/instance_id"], 0, np.int64),
+                   vehicle_class=rows(self._vehicle_classes(a), -1, np.int64),
+                   vehicle_moving=rows(a["vehicles/moving"] > 0, False, bool),
+                   vehicle_valid=rows(np.ones(V, bool), False, bool),
+                   box3d=rows(box3d.reshape(V, 7), np.nan, np.float32),
+                   vehicle_velocity=rows(a["vehicles/velocity"][local].reshape(V, 3), np.nan, np.float32),
+                   num_vehicles=torch.tensor([n]))
+        return out
+
+    def _bev(self, path: Path, m, local: int) -> dict[str, torch.Tensor]:
+        """The frame's BEV keys: ``bev`` (Y, X) uint8 in the served class table,
+        ``bev_vehicle`` (Y, X) int64, ``bev_origin`` (1, 2) float64, ``bev_cell`` (1,)."""
+        origin = self._label_arrays(path, m, "bev")["bev_origin"]
+        f = self._file(path)
+        if "bev_fine" not in f or "bev_vehicle" not in f:
+            raise ConfigError(self._lacks(path, m, "bev"))
+        fine = f["bev_fine"][local]
+        cls = fine if self.class_table == "fine" else self._coarse_lut()[fine]
+        veh = f["bev_vehicle"][local].astype(np.int64)
+        cell = float(((m.config.get("render") or {}).get("labels") or {}).get("bev_cell", LabelConfig().bev_cell))
+        return {"bev": torch.from_numpy(np.ascontiguousarray(cls)), "bev_vehicle": torch.from_numpy(veh),
+                "bev_origin": torch.from_numpy(np.asarray(origin[local], np.float64).reshape(1, 2)),
+                "bev_cell": torch.tensor([cell], dtype=torch.float64)}
+
+    def _coarse_lut(self) -> np.ndarray:
+        """(256,) uint8: coarse class id of every fine id (the table's coarse column)."""
+        if getattr(self, "_lut", None) is None:
+            background = next((c["id"] for c in self.coarse_classes if c["name"] == "background"), 0)
+            lut = np.full(256, background, np.uint8)
+            for c in self.fine_classes:
+                lut[c["id"]] = c["coarse"]
+            self._lut = lut
+        return self._lut
 
     def _fill_comm(self, req: ReadRequest, data, rgb: np.ndarray | None) -> None:
         """What the drones of ``req`` sent for frame ``req.comm_frame`` (CommModel): the
@@ -666,7 +917,7 @@ class SwarmDataset(torch.utils.data.Dataset):
                            frame_period=req.frame_period, n_flight=req.n_flight)
         if self._corrupt is not None:
             self._corrupt.plan(past)
-        self._fill(past, {"rgb": rgb})
+        self._fill(past, {"rgb": rgb}, labels=False)
 
     def _shard_meta(self, path: Path, expect: dict) -> dict:
         """The small arrays of a shard (poses, times, K), read once per process."""

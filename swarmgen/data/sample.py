@@ -46,6 +46,47 @@ the optional truths (``modalities=``; stored only when rendered with
                                     b's matrix at rows ptr[b]:ptr[b+1] (``overlap_matrices``
                                     gives (B, N, N)); so frames of one batch need equal N
 
+the detection labels (``modalities=("boxes", "bev")``, ``classes="fine"``; rendered with
+``swarmgen render --modalities segmentation_fine,boxes,bev``; V = the scene's vehicles in
+the order of the shard's vehicle table, every one of them in every frame, also those no
+drone sees; 2-D boxes (x0, y0, x1, y1) in the image coordinates of ``intrinsics``: pixel
+(r, c) centred at (c, r), the image spans -0.5 .. W - 0.5; NaN = undefined):
+
+    segmentation      (N, H, W)     with ``classes="fine"``: the fine class ids (the
+                                    dataset's ``classes`` table; ``coarse`` column = the
+                                    paper's 5)
+    box2d             (N, V, 4)     float32 tight box of the vehicle's visible pixels
+                                    (NaN: this drone does not see it)
+    box2d_projected   (N, V, 4)     float32 bounds of the projected 3-D box (clipped at
+                                    the near plane, not to the image; NaN: behind)
+    box_visible       (N, V)        bool visible_pixels > 0 (the drone sees the vehicle);
+                                    ``.sum(1)`` = vehicles each drone sees
+    visible_pixels    (N, V)        int32 pixels showing the vehicle; silhouette_pixels
+                                    (N, V) int32 its unoccluded silhouette's pixels
+    visible_fraction  (N, V)        float32 visible / silhouette (occlusion; 0 = unseen)
+    truncation        (N, V)        float32 share of the silhouette outside the image
+    vehicle_id        (V,)          int64 instance id (as in ``instance``)
+    vehicle_class     (V,)          int64 class in the dataset's table (coarse: vehicle;
+                                    fine: car / truck ...); -1 = padding
+    vehicle_moving    (V,)          bool driven by the traffic simulation
+    vehicle_valid     (V,)          bool a real vehicle (False: ``pad_vehicles`` rows)
+    box3d             (V, 7)        float32 world box: centre x, y, z, size l, w, h
+                                    (metres), yaw of the length axis (rad CCW from +x)
+    vehicle_velocity  (V, 3)        float32 m/s of the box centre, world
+    num_vehicles      (1,)          int64 V as served (rows per frame of the V keys)
+    bev               (Y, X)        uint8 class id (in the dataset's table) of the top
+                                    surface at each BEV cell; rows north, columns east
+    bev_vehicle       (Y, X)        int64 instance id of the vehicle on top (0 = none)
+    bev_origin        (1, 2)        float64 world (x, y) of the map's south-west corner,
+                                    metres: cell (i, j) is centred at origin + ((j + 0.5)
+                                    c, (i + 0.5) c)
+    bev_cell          (1,)          float64 c, the cell size in metres
+
+    The (N, V, ...) keys are node-level (a Batch of B frames holds (B*N, V, ...), so the
+    frames of one batch need one V: ``pad_vehicles=`` or one scene per batch); the
+    (V, ...) keys are per frame and stack as (B*V, ...), the BEV maps as (B*Y, X);
+    ``frame_stack(batch, key)`` / ``bev_maps(batch)`` give (B, V, ...) / (B, Y, X).
+
 added by the graph transforms:
 
     edge_index        (2, E)        int64, column (j, i) = message from j to i

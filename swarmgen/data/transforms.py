@@ -270,6 +270,14 @@ class Resize(BaseTransform):
       output pixels; exact under the ``intrinsics`` rule below).  ``overlap`` is a
       property of the stored views (fractions of their pixels) and stays as it is.
     - ``intrinsics``: pixel centres at integer coordinates, u' + 0.5 = (u + 0.5) * w / W.
+    - the 2-D boxes ``box2d``, ``box2d_projected`` (x0, y0, x1, y1) are in those image
+      coordinates (the image spans -0.5 .. W - 0.5), so they follow the same rule per
+      axis: x' = (x + 0.5) * w / W - 0.5, y' = (y + 0.5) * h / H - 0.5 (the pixel-edge
+      distance from the image's left edge scales by w / W; NaN stays NaN).  A projected
+      box is then exactly the projection through the rescaled K; a tight box is the
+      scaled box of the stored pixels, not recomputed from resized masks.  The pixel
+      counts, fractions and the BEV maps are properties of the stored views / the
+      scene and stay as they are.
     """
 
     IMAGE_KEYS = ("rgb", "rgb_comm")
@@ -277,6 +285,7 @@ class Resize(BaseTransform):
     # (R, C, H, W) truths sampled like the labels; the flows' (du, dv) are also rescaled
     VECTOR_KEYS = ("normals", "flow_valid", "flow_forward", "flow_backward")
     FLOW_KEYS = ("flow_forward", "flow_backward")
+    BOX_KEYS = ("box2d", "box2d_projected")
 
     def __init__(self, size: tuple[int, int], depth: str = "nearest"):
         from ..config import ConfigError
@@ -316,6 +325,9 @@ class Resize(BaseTransform):
                 v = _alloc((len(dep), 1, h, w), torch.bool)
                 np.greater(out, 0, out=v.numpy()[:, 0])
                 data.depth_valid = v
+        for key in self.BOX_KEYS:
+            if key in data:
+                data[key] = self._boxes(data[key], w / W, h / H)
         if "intrinsics" in data:
             K = data.intrinsics.clone()
             sx, sy = w / W, h / H
@@ -369,6 +381,17 @@ class Resize(BaseTransform):
             o[..., 0] *= o.dtype.type(scale[0])
             o[..., 1] *= o.dtype.type(scale[1])
         return out.permute(0, 3, 1, 2)
+
+    @staticmethod
+    def _boxes(x: torch.Tensor, sx: float, sy: float) -> torch.Tensor:
+        """(..., 4) (x0, y0, x1, y1) in K's image coordinates -> the same box in the
+        resized image: (c + 0.5) * s - 0.5 per axis, computed in float64."""
+        b = x.numpy().astype(np.float64)
+        b[..., 0::2] = (b[..., 0::2] + 0.5) * sx - 0.5
+        b[..., 1::2] = (b[..., 1::2] + 0.5) * sy - 0.5
+        out = _alloc(x.shape, x.dtype)
+        np.copyto(out.numpy(), b, casting="same_kind")
+        return out
 
     def _args(self) -> str:
         return f"size={self.size}" + (f", depth={self.depth!r}" if self.depth != "nearest" else "")
