@@ -1,5 +1,6 @@
 """Pictures of the scene generators for docs/districts.md: per generator a top-down map
-(RGB and semantic classes side by side) and a strip of oblique views from 55 m.
+(RGB and semantic classes side by side) and a strip of three oblique views pitched 35°
+down from 55 m or 30 m above the tallest roof, whichever is higher.
 
     .venv/bin/python bench/district_views.py [--out docs/img] [--seed 0] [--generators downtown rural]
 
@@ -65,8 +66,9 @@ def main(argv=None) -> int:
         r = make_renderer("mujoco", scene, cam)
         try:
             shots = []
+            z = max(55.0, float(hi[2]) + 30.0)  # above the tallest roof
             for k, (x, y, yaw) in enumerate(((-60.0, -60.0, 45.0), (60.0, -40.0, 135.0), (0.0, 80.0, -90.0))):
-                T = world_from_camera([x, y, 55.0], camera_rotation(yaw, -35.0, 0.0))
+                T = world_from_camera([x, y, z], camera_rotation(yaw, -35.0, 0.0))
                 shots.append(r.render(T).rgb)
         finally:
             r.close()
