@@ -39,28 +39,41 @@ class DatasetConfig:
         return -(-self.trajectory.frames // self.render.frames_per_shard)
 
 
+# config keys added after datasets were first made: left out of a dataset's identity
+# while they hold their default, so a dataset that does not use them keeps the identity
+# (config hash, resumability) it had before they existed
+ADDED_KEYS = (
+    "render.modalities", "render.labels",                          # optional truths and labels
+    "scene.terrain", "scene.downtown", "scene.rural",              # terrain, districts
+    "scene.neighborhood.roof_styles", "scene.neighborhood.garage_probability",
+    "scene.neighborhood.porch_probability", "scene.neighborhood.varied_materials",
+    "trajectory.dynamics", "trajectory.quadrotor", "trajectory.path.altitude_reference",
+)
+
+
 def identity_dict(config: dict) -> dict:
     """The part of a dataset config (plain dict, as saved) that decides its arrays: what
     a rerun must match and what the config hash covers.
 
     The GL platform is left out (EGL and OSMesa give bit-identical output, so a dataset
-    may be resumed on another machine with the other platform), and so are the default
-    modalities and label settings, so a default dataset keeps the identity (and config
-    hash) it had before optional truths existed.  Returns a new dict.
+    may be resumed on another machine with the other platform), and so is every key of
+    :data:`ADDED_KEYS` that holds its default, so a default dataset keeps the identity
+    (and config hash) it had before those options existed.  Returns a new dict.
     """
     import json
 
     from .base import to_dict
-    from .labels import LabelConfig
-    from .render import BASE_MODALITIES
 
     d = json.loads(json.dumps(config))
-    render = d.get("render", {})
-    render.pop("gl", None)
-    if tuple(render.get("modalities", BASE_MODALITIES)) == BASE_MODALITIES:
-        render.pop("modalities", None)
-    if render.get("labels", to_dict(LabelConfig())) == to_dict(LabelConfig()):
-        render.pop("labels", None)
+    d.get("render", {}).pop("gl", None)
+    defaults = to_dict(DatasetConfig())
+    for path in ADDED_KEYS:
+        *parents, key = path.split(".")
+        node, default = d, defaults
+        for k in parents:
+            node, default = node.get(k, {}), default[k]
+        if key in node and node[key] == default[key]:
+            del node[key]
     return d
 
 
