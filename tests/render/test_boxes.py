@@ -209,3 +209,22 @@ def test_unseen_vehicles_are_kept_with_visibility_zero(scene, frames, labels):
         assert np.all(np.isnan(lab["box2d"][:, nobody])) and np.all(lab["visible_fraction"][:, nobody] == 0)
         seen = np.flatnonzero(lab["visible_pixels"].sum(0) > 0)
         assert len(seen) > 0 and np.all(lab["visible_fraction"][:, seen].max(0) > 0)
+
+
+def test_a_frame_whose_views_show_no_piece_of_some_rank(gl_platform):
+    """Regression: parked traffic, seed 11, two frames rendered with boxes failed when one
+    piece rank (e.g. the wheels) had no piece in any view; now it gives a table per vehicle."""
+    from swarmgen.pipeline.render import _close_renderers, render_shard_data
+    from tests.data._labels import config
+
+    try:
+        data = render_shard_data(config(traffic="parked", frames=2, seed=11, modalities=("boxes",)), 0)
+    finally:
+        _close_renderers()
+    V = len(data.vehicles["instance_id"])
+    assert V > 0 and data.extras["box2d"].shape[2] == V
+    vis = data.extras["visible_pixels"]
+    for f in range(2):  # the visible pixel counts are the instance masks' sizes
+        for d in range(data.instance.shape[1]):
+            want = [(data.instance[f, d] == i).sum() for i in data.vehicles["instance_id"]]
+            np.testing.assert_array_equal(vis[f, d], want)

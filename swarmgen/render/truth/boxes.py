@@ -407,6 +407,8 @@ def piece_silhouettes(meshes: "VehicleMeshes", pairs_view: np.ndarray, pairs_veh
     rank = piece - meshes.piece_first[meshes.piece_vehicle[piece]]
     for rk in range(int(rank.max()) + 1):
         grp = np.flatnonzero(rank == rk)
+        if not grp.size:  # no piece of this rank in view (e.g. only bodies, no wheels, project here)
+            continue
         pl = int(meshes.piece_planes[piece[grp]].max())
         n = nc[grp] * nr[grp]
         it = np.repeat(grp, n)
