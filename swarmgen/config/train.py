@@ -100,8 +100,11 @@ class DataConfig:
                                        # test split is whole unseen runs, train/val are frame blocks of the others
     test_runs: int = 1                 # split_by=runs: how many runs are held out for the test split
     comm: CommConfig = field(default_factory=CommConfig)  # pose error / latency / loss (all splits)
+    classes: str = "coarse"            # coarse: the paper's 5 classes; fine: the 17 of segmentation_fine
+                                       # (needs datasets rendered with --modalities segmentation_fine)
 
     def __post_init__(self):
+        require(self.classes in ("coarse", "fine"), f"data.classes: 'coarse' or 'fine', got {self.classes!r}")
         require(self.threshold is None or self.threshold > 0,
                 f"data.threshold: must be > 0 metres or null (complete graph), got {self.threshold}")
         require(self.pose_scale is None or (self.pose_scale > 0 and self.pose_scale != float("inf")),

@@ -49,6 +49,7 @@ from torch_geometric.data import Batch
 
 from ..config import ConfigError
 from ..config.labels import LabelConfig
+from ..config.dataset import identity_dict
 from ..corrupt import corrupt_view, get as get_corruption
 from ..store import ShardError, load_manifest, shard_name, variant_path
 from .batching import Prebatched, assemble, complete_bookkeeping, empty, in_worker
@@ -555,8 +556,8 @@ class SwarmDataset(torch.utils.data.Dataset):
             for k, v in (expect or {}).items():
                 if k == "config":  # compare what decides the arrays: seed, scene, trajectory
                     try:
-                        cfg = json.loads(attrs.get("config", "{}"))
-                    except ValueError:
+                        cfg = identity_dict(json.loads(attrs.get("config", "{}")))  # the manifest's form
+                    except (ValueError, AttributeError, KeyError):
                         cfg = {}
                     got = {n: cfg.get(n) for n in v}
                 else:

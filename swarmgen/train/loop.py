@@ -104,7 +104,7 @@ def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train
                   depth_cap=d.depth_cap, graph="radius",
                   threshold=math.inf if d.threshold is None else d.threshold, variants=d.variants,
                   dtype="uint8", modalities=tuple(modalities), pose_scale=pose_scale(cfg),
-                  comm=comm_model(cfg, comm))
+                  comm=comm_model(cfg, comm), classes=d.classes)
     out = {}
     for split in splits:
         corruption = (TrainPolicy(types=d.corruption_types, levels=d.corruption_levels,
