@@ -86,7 +86,8 @@ def main(argv=None) -> int:
                 ratios[name].append(sec / run["default"])
     _close_renderers()
     views = args.frames * args.drones
-    rep.print(f"render_dataset, default scene, {args.drones} drones x {args.frames} frames at "
+    rep.print(f"render_dataset, default scene, {args.drones} drones x {args.frames} frames "
+              f"({rep.figure('views', views)} views) at "
               f"{cfg.trajectory.camera.width}x{cfg.trajectory.camera.height}, 1 worker, one shard; "
               f"{args.rounds} round(s), medians")
     rows = [["default (rgb, depth, segmentation, instance)",
@@ -104,7 +105,6 @@ def main(argv=None) -> int:
              "flow_valid", "covisibility", "overlap"]
     srows = [[name, rep.figure(f"storage.{name}", sizes[name] / views / 1e3, ".1f")] for name in order if name in sizes]
     rep.table(["dataset", "kB per view (blosc, as stored)"], srows)
-    rep.figure("views", views)
     rep.save(args.json)
     return 0
 
