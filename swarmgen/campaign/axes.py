@@ -64,6 +64,9 @@ def _visibility(value: Any, where: str) -> Any:
 
 AXES: dict[str, Axis] = {a.name: a for a in (
     Axis("scene_seed", "seed of the procedural scene (integer >= 0)", ("scene.seed",)),
+    Axis("generator", "scene generator (district): neighborhood, downtown or rural", ("scene.generator",)),
+    Axis("relief", "terrain relief in metres under the neighbourhood (0 = flat)", ("scene.terrain.relief",)),
+    Axis("dynamics", "flight model: kinematic (the paper's) or quadrotor (MuJoCo)", ("trajectory.dynamics",)),
     Axis("scene_size", "map extent in metres: a number (square) or [x, y]",
          ("scene.neighborhood.size",), scalar_pair=True),
     Axis("traffic", "traffic mode: moving, parked or none", ("scene.traffic.mode",), prepare=_traffic_mode),

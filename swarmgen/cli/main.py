@@ -147,6 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), default=RenderConfig.msaa,
                    help="multisample anti-aliasing of RGB (samples per pixel; 0 = off, fastest). Depth and "
                    "ids are always single-sample")
+    r.add_argument("--dynamics", choices=("kinematic", "quadrotor"),
+                   help="flight model: kinematic (default, the paper's formula) or quadrotor (MuJoCo rigid bodies "
+                   "under an SE(3) controller, in the trajectory's wind; its time scale: trajectory.quadrotor)")
     r.add_argument("--modalities", metavar="LIST",
                    help="what to store besides rgb, depth, segmentation and instance (always stored): a comma "
                    "list of " + ", ".join(TRUTH_MODALITIES) + ", or all (default: none of them; see docs/format.md)")
@@ -235,6 +238,8 @@ def render_config(args) -> DatasetConfig:
     cam = {k: getattr(args, k) for k in ("width", "height") if getattr(args, k) is not None}
     if cam:
         over["camera"] = dataclasses.replace(traj.camera, **cam)
+    if args.dynamics is not None:
+        over["dynamics"] = args.dynamics
     traj = dataclasses.replace(traj, **over)
     render = RenderConfig(backend=args.backend, gl=args.gl, shadows=args.shadows,
                           frames_per_shard=args.frames_per_shard, compression=args.compression,

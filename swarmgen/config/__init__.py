@@ -5,7 +5,7 @@ from .dataset import DatasetConfig, rng_for
 from .labels import LabelConfig
 from .render import RenderConfig
 from .train import CommConfig, DataConfig, ModelConfig, TrainConfig
-from .scene import ClassSpec, NeighborhoodConfig, SceneConfig, SunConfig
+from .scene import ClassSpec, NeighborhoodConfig, SceneConfig, SunConfig, TerrainConfig
 from .conditions import DEFAULT_CONDITIONS, ConditionSpec
 from .traffic import TRAFFIC_MODES, TrafficConfig
 from .trajectory import (
@@ -14,7 +14,10 @@ from .trajectory import (
     FormationConfig,
     JitterConfig,
     PathConfig,
+    QuadrotorConfig,
+    SensorConfig,
     TrajectoryConfig,
+    WindConfig,
 )
 
 __all__ = [
@@ -22,4 +25,5 @@ __all__ = [
     "JitterConfig", "NeighborhoodConfig", "PathConfig", "RenderConfig", "SceneConfig",
     "SunConfig", "SwarmgenError", "TrajectoryConfig", "from_dict", "load_yaml", "require",
     "to_dict", "to_json", "TRAFFIC_MODES", "TrafficConfig", "LabelConfig",
+    "TerrainConfig", "QuadrotorConfig", "SensorConfig", "WindConfig",
 ]
