@@ -112,6 +112,17 @@ def _renderer(cfg: DatasetConfig):
     return _CACHE[key]
 
 
+def shard_config(cfg: DatasetConfig) -> str:
+    """The config JSON a shard records: the dataset's identity (options added this
+    release left out at their defaults, so readers of earlier releases, which compare a
+    shard's scene and trajectory with the manifest's, still read it) plus the GL platform."""
+    import json as _json
+
+    d = identity_dict(to_dict(cfg))
+    d["render"]["gl"] = cfg.render.gl
+    return _json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
 def shard_attrs(cfg: DatasetConfig, index: int, start: int, stop: int) -> dict:
     scene = _scene(cfg)
     return {
@@ -120,7 +131,7 @@ def shard_attrs(cfg: DatasetConfig, index: int, start: int, stop: int) -> dict:
         "shard_index": index,
         "frame_start": start,
         "frame_stop": stop,
-        "config": to_json(cfg),
+        "config": shard_config(cfg),
         "classes": json.dumps(scene.class_table()),
         "instance_classes": json.dumps(scene.instance_table().tolist()),
         "swarmgen_version": __version__,
@@ -211,7 +222,7 @@ def _adopt(cfg: DatasetConfig, out: Path, index: int) -> bool:
     try:
         with ShardReader(path) as r:
             a = r.attrs
-            ok = (a["config"] == to_json(cfg) and a["shard_index"] == index
+            ok = (a["config"] == shard_config(cfg) and a["shard_index"] == index
                   and (a["frame_start"], a["frame_stop"]) == shard_frames(cfg.trajectory.frames,
                                                                            cfg.render.frames_per_shard, index))
     except Exception:  # unreadable or foreign: render it again (the rename replaces it)
