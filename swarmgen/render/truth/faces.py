@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .visibility import camera_rays
+
 TIE = 1e-3  # metres: plane distances closer than this are resolved by a containment test
 
 
@@ -100,19 +102,6 @@ def _plane_groups(part):
     return n[first], c[first], first, group, bool(split)
 
 
-def surface_points(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """(N, H, W, 3) float64 world points of every pixel (meaningless where depth == 0).
-
-    depth : (N, H, W) planar depth, metres; world_from_camera : (N, 4, 4); K : (3, 3)
-    """
-    N, H, W = depth.shape
-    vv, uu = np.mgrid[0:H, 0:W]
-    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1)
-    Xc = (rays[None] * np.asarray(depth, np.float64)[..., None]).reshape(N, H * W, 3)
-    T = np.asarray(world_from_camera, np.float64)
-    return (np.matmul(Xc, T[:, :3, :3].transpose(0, 2, 1)) + T[:, None, :3, 3]).reshape(N, H, W, 3)
-
-
 def hit_faces(scene, time: float, depth: np.ndarray, instance: np.ndarray, world_from_camera: np.ndarray,
               K: np.ndarray, planes: PlaneTable | None = None, tie: float = TIE):
     """The face hit by every pixel of N views of one frame, and its normal.
@@ -135,8 +124,7 @@ def hit_faces(scene, time: float, depth: np.ndarray, instance: np.ndarray, world
     flat = np.flatnonzero((depth > 0).reshape(-1) & (np.asarray(instance).reshape(-1) > 0))
     if flat.size == 0:
         return face.reshape(N, H, W), normal.reshape(N, H, W, 3)
-    vv, uu = np.mgrid[0:H, 0:W]
-    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1).reshape(-1, 3)
+    rays = camera_rays(K, H, W)
     part = np.asarray(instance).reshape(-1)[flat].astype(np.int64) - 1
     view_start = np.searchsorted(flat, np.arange(N + 1) * (H * W))   # flat is sorted: views are runs
     best = np.zeros(len(flat), np.int64)

@@ -14,7 +14,7 @@ Flags (uint8 bits) of each pixel:
 - :data:`IN_VIEW` (2): ``X'`` lies in front of the other camera (z > 0) and inside its
   image (``-0.5 <= u' < W - 0.5``, same for v);
 - :data:`VISIBLE` (4): not occluded there: ``z`` lies within the other frame's depths at
-  the 2 x 2 pixel centres around ``(u', v')`` (:func:`.visibility.unoccluded`, 1 %).
+  the 2 x 2 pixel centres around ``(u', v')`` (:func:`.visibility.project_and_test`, 1 %).
 
 ``7`` means the flow is fully valid.  Warping frame t' by the flow (sampling it at
 ``(u + du, v + dv)``) reproduces frame t on valid pixels (tests/render/test_flow.py).
@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .visibility import COVIS_TOLERANCE, depth_brackets
+from .visibility import COVIS_TOLERANCE, camera_rays, inverse_brackets, point_rows, project_and_test
 
 SURFACE, IN_VIEW, VISIBLE = 1, 2, 4
 VALID = SURFACE | IN_VIEW | VISIBLE
@@ -68,29 +68,17 @@ def optical_flow(depth: np.ndarray, instance: np.ndarray, T_from: np.ndarray, T_
     flags = np.where(depth > 0, SURFACE, 0).astype(np.uint8)
     if depth_to is None:
         return flow, flags
-    import cv2
-
     vv, uu = np.mgrid[0:H, 0:W].astype(np.float64)
-    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1).reshape(-1, 3)
+    rays = camera_rays(K, H, W)
     T_from = np.asarray(T_from, np.float64)
-    T_to = np.asarray(T_to, np.float64)
-    to_from_world = np.linalg.inv(T_to)
-    lo, hi = depth_brackets(depth_to)
-    with np.errstate(divide="ignore"):  # inverse-depth brackets, as in visibility.covisibility
-        ibr = np.stack([1.0 / (hi * (1 + tolerance)), 1.0 / (lo * (1 - tolerance))], -1)
-    ibr = ibr.astype(np.float32).reshape(N, H, W, 2)
-    lower = np.array([-1.0, -1.0, 1e-30])
-    upper = np.array([np.nextafter(W - 1.0, -np.inf), np.nextafter(H - 1.0, -np.inf), 1e6])
-    cols = 1024  # OpenCV point arrays as rows of 1024 (maps must be under 32767 wide)
+    to_from_world = np.linalg.inv(np.asarray(T_to, np.float64))
+    ibr = inverse_brackets(depth_to, tolerance)
     for i in range(N):
         valid = np.flatnonzero(depth[i].ravel() > 0)
         P = valid.size
         if P == 0:
             continue
-        rows = -(-P // cols)
-        Xc = np.zeros((rows * cols, 3))
-        Xc[:P] = rays[valid] * depth[i].ravel()[valid, None].astype(np.float64)   # camera i at t
-        rel = to_from_world[i] @ T_from[i]                                   # camera at t' <- camera at t
+        Xc = rays[valid] * depth[i].ravel()[valid, None].astype(np.float64)  # camera i at t
         if motion is not None:  # moving vehicles: through the world, moved with their vehicle
             index, M = motion
             k = index[instance[i].ravel()[valid]]
@@ -102,20 +90,15 @@ def optical_flow(depth: np.ndarray, instance: np.ndarray, T_from: np.ndarray, T_
                 # back into camera-i-at-t coordinates, so one transform below serves every point
                 inv = np.linalg.inv(T_from[i])
                 Xc[movers] = X @ inv[:3, :3].T + inv[:3, 3]
-        # (u - 0.5, v - 0.5, 1/z) in the other frame, bounds, depth brackets (as covisibility)
-        KP = K @ rel[:3]
-        M4 = np.zeros((4, 4))
-        M4[:2], M4[2, 3], M4[3] = KP[:2] - 0.5 * KP[2], 1.0, KP[2]
-        out = cv2.perspectiveTransform(Xc.astype(np.float32).reshape(rows, cols, 3), M4)
-        inside = cv2.inRange(out, lower, upper).reshape(-1)[:P] != 0
-        b = cv2.remap(ibr[i], out[..., 0], out[..., 1], cv2.INTER_NEAREST,
-                      borderMode=cv2.BORDER_REPLICATE).reshape(-1, 2)[:P]
-        iz = out[..., 2].reshape(-1)[:P]
-        seen = inside & (iz >= b[:, 0]) & (iz <= b[:, 1])
+        rel = to_from_world[i] @ T_from[i]                                   # camera at t' <- camera at t
+        out, inside, seen = project_and_test(point_rows(Xc), K @ rel[:3], ibr[i])
+        out = out.reshape(-1, 3)[:P]
+        inside, seen = inside.reshape(-1)[:P], seen.reshape(-1)[:P]
+        iz = out[:, 2]
         # flow from the same float32 projection (u, v < 2^13: steps below 1e-3 px);
         # behind the other camera (1/z <= 0) it is left 0
         front = iz > 0
-        uv = out.reshape(-1, 3)[:P, :2] + np.float32(0.5)
+        uv = out[:, :2] + np.float32(0.5)
         fl = flow[i].reshape(-1, 2)
         fl[valid, 0] = np.where(front, uv[:, 0] - uu.ravel()[valid], 0.0)
         fl[valid, 1] = np.where(front, uv[:, 1] - vv.ravel()[valid], 0.0)

@@ -59,15 +59,59 @@ def depth_brackets(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def unoccluded(z, u, v, lo, hi, W: int, H: int, view=0, tolerance: float = COVIS_TOLERANCE) -> np.ndarray:
-    """Condition 3 of the module doc: depth ``z`` at image point ``(u, v)`` of ``view``
-    lies within the depths there (``lo``/``hi`` from :func:`depth_brackets`, widened by
-    ``tolerance``).  ``z``, ``u``, ``v`` broadcast together; ``view`` is the index of the
-    view (scalar or broadcastable) in the maps."""
-    c0 = np.clip(np.floor(u), 0, W - 1).astype(np.int64)
-    r0 = np.clip(np.floor(v), 0, H - 1).astype(np.int64)
-    idx = np.asarray(view) * (H * W) + r0 * W + c0
-    return (z >= lo[idx] * (1 - tolerance)) & (z <= hi[idx] * (1 + tolerance))
+def camera_rays(K: np.ndarray, H: int, W: int) -> np.ndarray:
+    """(H * W, 3) float64 rays K^-1 [u, v, 1] of every pixel centre (z = 1), row-major:
+    a pixel's camera-frame point is its ray times its planar depth."""
+    vv, uu = np.mgrid[0:H, 0:W]
+    return np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1).reshape(-1, 3)
+
+
+def inverse_brackets(depth: np.ndarray, tolerance: float = COVIS_TOLERANCE) -> np.ndarray:
+    """(N, H, W, 2) float32 inverse-depth form of :func:`depth_brackets` widened by
+    ``tolerance``: z in [lo (1 - tol), hi (1 + tol)] <=> 1/z in [ibr[..., 0], ibr[..., 1]]."""
+    N, H, W = np.shape(depth)
+    lo, hi = depth_brackets(depth)
+    with np.errstate(divide="ignore"):
+        ibr = np.stack([1.0 / (hi * (1 + tolerance)), 1.0 / (lo * (1 - tolerance))], -1)
+    return ibr.astype(np.float32).reshape(N, H, W, 2)
+
+
+POINT_COLS = 1024  # OpenCV point arrays as rows of 1024 (its maps must be under 32767 wide)
+
+
+def point_rows(points: np.ndarray) -> np.ndarray:
+    """(P, 3) camera-frame points as a zero-padded (rows, POINT_COLS, 3) float32 array
+    (a padded point projects to 1/z = 0, which :func:`project_and_test` never sees)."""
+    rows = -(-len(points) // POINT_COLS)
+    out = np.zeros((rows * POINT_COLS, 3), np.float32)
+    out[:len(points)] = points
+    return out.reshape(rows, POINT_COLS, 3)
+
+
+def project_and_test(points: np.ndarray, KP: np.ndarray, ibr: np.ndarray):
+    """Project :func:`point_rows` ``points`` with the 3 x 4 ``KP`` (= K [R | t] of the
+    other view from these points' frame) and test conditions 1-3 of the module doc.
+
+    ibr : (H, W, 2) :func:`inverse_brackets` of the other view.
+    Returns (out (rows, cols, 3) float32 = (u - 0.5, v - 0.5, 1/z), inside (rows, cols)
+    bool (conditions 1-2), seen (rows, cols) bool (1-3)).  OpenCV does the per-point
+    work: ``perspectiveTransform`` with a 4 x 4 matrix, ``inRange`` for the bounds, and
+    a nearest ``remap`` at (u - 0.5, v - 0.5) fetching the brackets at (floor u, floor v)
+    (it rounds half to even, which differs from floor only at exact pixel centres, where
+    both candidate brackets hold that centre's depth).
+    """
+    import cv2
+
+    H, W = ibr.shape[:2]
+    M4 = np.zeros((4, 4))
+    M4[:2], M4[2, 3], M4[3] = KP[:2] - 0.5 * KP[2], 1.0, KP[2]
+    out = cv2.perspectiveTransform(points, M4)
+    lower = np.array([-1.0, -1.0, 1e-30])
+    upper = np.array([np.nextafter(W - 1.0, -np.inf), np.nextafter(H - 1.0, -np.inf), 1e6])
+    inside = cv2.inRange(out, lower, upper) != 0
+    b = cv2.remap(ibr, out[..., 0], out[..., 1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    iz = out[..., 2]
+    return out, inside, inside & (iz >= b[..., 0]) & (iz <= b[..., 1])
 
 
 def covisibility(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray,
@@ -79,17 +123,10 @@ def covisibility(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray
     K                 : (3, 3) float64 intrinsics (shared by the drones)
     Returns (bits (N, H, W) of :func:`bits_dtype` or None, overlap (N, N) float32).
 
-    Per pair (i, j), OpenCV does the per-point work in three vectorised calls: camera-i
-    points to (u - 0.5, v - 0.5, 1 / z) in j (``perspectiveTransform`` with a 4 x 4
-    matrix), the image-bounds and in-front test (``inRange``) and the fetch of j's depth
-    brackets at (floor u, floor v) (nearest ``remap`` at (u - 0.5, v - 0.5); it rounds half
-    to even, which differs from floor only at exact pixel centres, where both candidate
-    brackets hold that centre's depth).  The test is done in inverse depth:
-    ``z in [lo (1 - tol), hi (1 + tol)]`` <=> ``1/z in [1/(hi (1 + tol)), 1/(lo (1 - tol))]``.
-    2.8x faster than the NumPy gathers it replaced (same bits but for float rounding).
+    Per pair (i, j), :func:`project_and_test` tests i's points in j's view (OpenCV, in
+    inverse depth; 2.8x faster than the NumPy gathers it replaced, same bits but for
+    float rounding).
     """
-    import cv2
-
     depth = np.asarray(depth)
     N, H, W = depth.shape
     T = np.asarray(world_from_camera, np.float64)
@@ -98,40 +135,20 @@ def covisibility(depth: np.ndarray, world_from_camera: np.ndarray, K: np.ndarray
     bits = np.zeros((N, H, W), dt) if dt is not None else None
     overlap = np.eye(N, dtype=np.float32)
     cam_from_world = np.linalg.inv(T)
-    vv, uu = np.mgrid[0:H, 0:W]
-    rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1], np.ones((H, W))], -1).reshape(-1, 3)
+    rays = camera_rays(K, H, W)
     flat = depth.reshape(N, -1)
-    lo, hi = depth_brackets(depth)
-    with np.errstate(divide="ignore"):
-        # inverse-depth brackets: z in [lo (1 - tol), hi (1 + tol)] <=> 1/z in [1/(hi (1 + tol)), 1/(lo (1 - tol))]
-        ibr = np.stack([1.0 / (hi * (1 + tolerance)), 1.0 / (lo * (1 - tolerance))], -1).astype(np.float32).reshape(N, H, W, 2)
-    lower = np.array([-1.0, -1.0, 1e-30])
-    upper = np.array([np.nextafter(W - 1.0, -np.inf), np.nextafter(H - 1.0, -np.inf), 1e6])
+    ibr = inverse_brackets(depth, tolerance)
     for i in range(N):
         valid = np.flatnonzero(flat[i] > 0)
         if valid.size == 0:
             continue
         P = valid.size
-        cols = 1024
-        rows = -(-P // cols)
-        Xc = np.zeros((rows * cols, 3), np.float32)
-        Xc[:P] = rays[valid] * flat[i, valid, None]
-        Xc = Xc.reshape(rows, cols, 3)
-        acc = np.zeros(rows * cols, dt) if dt is not None else None
+        Xc = point_rows(rays[valid] * flat[i, valid, None])
+        acc = np.zeros(Xc.shape[0] * Xc.shape[1], dt) if dt is not None else None
         for j in range(N):
             if j == i:
                 continue
-            rel = cam_from_world[j] @ T[i]
-            M4 = np.zeros((4, 4))
-            M4[:2] = (K @ rel[:3])[:2]
-            M4[2, 3] = 1.0
-            M4[3] = (K @ rel[:3])[2]
-            M4[:2] -= 0.5 * M4[3]   # outputs u - 0.5, v - 0.5: the remap coordinates of floor(u), floor(v)
-            out = cv2.perspectiveTransform(Xc, M4)            # (rows, cols, 3): u, v, 1/z
-            inside = cv2.inRange(out, lower, upper)           # uint8 0/255
-            b = cv2.remap(ibr[j], out[..., 0], out[..., 1], cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-            iz = out[..., 2]
-            seen = (inside != 0) & (iz >= b[..., 0]) & (iz <= b[..., 1])
+            _, _, seen = project_and_test(Xc, K @ (cam_from_world[j] @ T[i])[:3], ibr[j])
             s = seen.reshape(-1)
             overlap[i, j] = np.count_nonzero(s) / P
             if acc is not None:
