@@ -20,6 +20,8 @@ jumped copies of the generator, so the layout is that of the plain scene of the 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..config import SceneConfig
@@ -298,30 +300,11 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
 
 
 def _traffic(b: _Builder, graph, cfg: SceneConfig, rng) -> Traffic:
-    """The scene's vehicle records and, in ``moving`` mode, their simulation.  The
-    simulation's seed is drawn from ``rng`` after everything else (so it changes no
-    other draw), and only when something moves."""
-    vs = b.vehicles
-    moving = np.array([v["sim"] is not None for v in vs])
-    sim_index = np.cumsum(moving) - 1
-    sim = None
-    if moving.any():
-        seed = int(rng.integers(2**63))
-        tc = cfg.traffic
-        mv = [v for v in vs if v["sim"] is not None]
-        speed = np.random.default_rng(seed).uniform(*tc.speed_range, len(mv))
-        sim = TrafficSim(graph, [v["sim"][0] for v in mv], [v["sim"][1] for v in mv],
-                         [v["size"][0] for v in mv], speed, seed, tc.time_step, [v["size"][1] for v in mv])
-    part = np.array([v["part"] for v in vs], np.int64)
-    return Traffic(part_index=part,
-                   instance_id=np.array([b.parts[i].instance_id for i in part], np.uint16),
-                   class_id=np.array([b.parts[i].class_id for i in part], np.uint8),
-                   kind=np.array([VEHICLE_KINDS.index(v["kind"]) for v in vs], np.uint8),
-                   size=np.array([v["size"] for v in vs], np.float64).reshape(-1, 3),
-                   centre_local=np.array([v["centre"] for v in vs], np.float64).reshape(-1, 3),
-                   origin=np.array([v["origin"] for v in vs], np.float64).reshape(-1, 4),
-                   moving=moving, sim_index=np.where(moving, sim_index, -1), sim=sim,
-                   ground=b.terrain)
+    """The scene's vehicle records and, in ``moving`` mode, their simulation on the
+    road graph (:func:`.roads.traffic_record`, shared with the other districts)."""
+    from .roads import traffic_record
+
+    return traffic_record(b, functools.partial(TrafficSim, graph), cfg, rng)
 
 
 def _local_box(pieces) -> tuple[np.ndarray, np.ndarray]:

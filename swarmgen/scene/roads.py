@@ -412,8 +412,8 @@ def lane_traffic(b, graph: RoadGraph, lanes, per_km: float, rng: np.random.Gener
 def traffic_record(b, make_sim, cfg, rng: np.random.Generator):
     """The :class:`~.traffic.Traffic` of builder ``b``'s vehicles (None without any), the
     moving ones driven by ``make_sim(lanes, arcs, lengths, speeds, seed, dt, widths)``.
-    As the neighbourhood's: the simulation seed is drawn from ``rng`` last, and only
-    when something moves."""
+    The simulation seed is drawn from ``rng`` last (so it changes no other draw), and
+    only when something moves; the ground is the builder's terrain, if it has one."""
     from .traffic import VEHICLE_KINDS, Traffic
 
     vs = b.vehicles
@@ -437,7 +437,8 @@ def traffic_record(b, make_sim, cfg, rng: np.random.Generator):
                    size=np.array([v["size"] for v in vs], np.float64).reshape(-1, 3),
                    centre_local=np.array([v["centre"] for v in vs], np.float64).reshape(-1, 3),
                    origin=np.array([v["origin"] for v in vs], np.float64).reshape(-1, 4),
-                   moving=moving, sim_index=np.where(moving, sim_index, -1), sim=sim)
+                   moving=moving, sim_index=np.where(moving, sim_index, -1), sim=sim,
+                   ground=getattr(b, "terrain", None))
 
 
 def finish_scene(b, cfg, atlas, ground, rng, make_traffic):
