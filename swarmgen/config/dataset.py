@@ -48,15 +48,21 @@ ADDED_KEYS = (
     "scene.neighborhood.roof_styles", "scene.neighborhood.garage_probability",
     "scene.neighborhood.porch_probability", "scene.neighborhood.varied_materials",
     "trajectory.dynamics", "trajectory.quadrotor", "trajectory.path.altitude_reference",
+    "scene.neighborhood.streets", "trajectory.swarm",              # street networks, swarm modes
 )
+
+#: render options that change how a view is computed, never what it holds (their
+#: arrays are bit-identical either way, tested): left out of a dataset's identity
+NON_IDENTITY_RENDER_KEYS = ("gl", "culling")
 
 
 def identity_dict(config: dict) -> dict:
     """The part of a dataset config (plain dict, as saved) that decides its arrays: what
     a rerun must match and what the config hash covers.
 
-    The GL platform is left out (EGL and OSMesa give bit-identical output, so a dataset
-    may be resumed on another machine with the other platform), and so is every key of
+    The GL platform and the other :data:`NON_IDENTITY_RENDER_KEYS` are left out (EGL and
+    OSMesa give bit-identical output, so a dataset may be resumed on another machine with
+    the other platform; culling draws less, never differently), and so is every key of
     :data:`ADDED_KEYS` that holds its default, so a default dataset keeps the identity
     (and config hash) it had before those options existed.  Returns a new dict.
     """
@@ -65,7 +71,8 @@ def identity_dict(config: dict) -> dict:
     from .base import to_dict
 
     d = json.loads(json.dumps(config))
-    d.get("render", {}).pop("gl", None)
+    for key in NON_IDENTITY_RENDER_KEYS:
+        d.get("render", {}).pop(key, None)
     defaults = to_dict(DatasetConfig())
     for path in ADDED_KEYS:
         *parents, key = path.split(".")
