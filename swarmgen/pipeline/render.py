@@ -175,11 +175,42 @@ def render_shard_data(cfg: DatasetConfig, index: int, progress=None) -> ShardDat
         ctx = TruthContext(cfg, _scene(cfg), start, stop, plan.times, plan.world_from_camera, plan.K,
                            depth, seg, inst, vehicles, render_frame=lambda g: render_frame(cfg, g))
         extras = compute_truths(truths, ctx)
+    body, sensors = physical_records(cfg, start, stop)
     return ShardData(rgb=rgb, depth=depth, segmentation=seg, instance=inst,
                      position=plan.positions, quaternion=plan.quaternions,
                      world_from_camera=plan.world_from_camera, time=plan.times,
                      frame_index=plan.frame_index.astype(np.int64), intrinsics=plan.K,
-                     attrs=shard_attrs(cfg, index, start, stop), vehicles=vehicles, extras=extras)
+                     attrs=shard_attrs(cfg, index, start, stop), vehicles=vehicles, extras=extras,
+                     body=body, sensors=sensors)
+
+
+def physical_records(cfg: DatasetConfig, start: int, stop: int) -> tuple[dict | None, dict | None]:
+    """The physical flight's records of frames ``start:stop`` (``store.shard.BODY_SCHEMA``,
+    ``SENSOR_SCHEMA``), or (None, None) for a kinematic flight (its shards hold neither).
+
+    ``world_from_body`` (F, N, 4, 4) is :func:`~swarmgen.flight.plan.body_poses` of the
+    whole flight, sliced (every shard computes the same whole-flight arrays, so the
+    values cannot depend on the split); ``wind`` (F, N, 3) m/s is the simulated air
+    velocity at each drone, linear in time between the physics steps bracketing the
+    frame; the sensors are :func:`~swarmgen.flight.sensors.shard_sensors` of the frames.
+    """
+    traj = cfg.trajectory
+    if traj.dynamics != "quadrotor":
+        return None, None
+    from ..flight.dynamics import flight_times, simulate
+    from ..flight.plan import body_poses, flight_seed
+    from ..flight.sensors import shard_sensors
+
+    T = body_poses(traj, rng_for(cfg.seed, "flight"))                       # (F_all, N, 4, 4)
+    flight = simulate(traj, flight_seed(rng_for(cfg.seed, "flight")))
+    t = flight_times(traj)
+    dt = flight.times[1] - flight.times[0]
+    i = np.clip(np.floor(t / dt + 1e-9).astype(np.int64), 0, flight.times.size - 2)
+    u = np.clip(t / dt - i, 0.0, 1.0)[:, None, None]
+    wind = (1.0 - u) * flight.wind[i] + u * flight.wind[i + 1]
+    sensors = shard_sensors(traj, rng_for(cfg.seed, "flight"), slice(start, stop))
+    body = {"world_from_body": np.ascontiguousarray(T[start:stop]), "wind": np.ascontiguousarray(wind[start:stop])}
+    return body, {k: np.ascontiguousarray(v, np.float64) for k, v in sensors.items()}
 
 
 def render_frame(cfg: DatasetConfig, g: int):

@@ -22,10 +22,12 @@ from .manifest import (
     verify_shards,
 )
 from .shard import (
+    BODY_SCHEMA,
     COMPRESSIONS,
     EXTRA_SCHEMA,
     IMAGE_MODALITIES,
     REQUIRED_ATTRS,
+    SENSOR_SCHEMA,
     ShardData,
     ShardError,
     ShardReader,
@@ -39,7 +41,7 @@ from .variant import VariantData, read_variant, variant_path, write_variant
 __all__ = [
     "VariantData", "missing_variants", "read_variant", "record_variant", "variant_key", "variant_path",
     "write_variant",
-    "COMPRESSIONS", "EXTRA_SCHEMA", "IMAGE_MODALITIES", "MANIFEST_NAME", "REQUIRED_ATTRS", "DatasetConflictError",
+    "BODY_SCHEMA", "COMPRESSIONS", "EXTRA_SCHEMA", "SENSOR_SCHEMA", "IMAGE_MODALITIES", "MANIFEST_NAME", "REQUIRED_ATTRS", "DatasetConflictError",
     "DatasetError", "DatasetLockedError", "DirLock", "Manifest", "ShardData", "ShardError",
     "ShardReader", "atomic_write", "clean_stale_temps", "config_hash", "init_dataset",
     "load_manifest", "missing_shards", "read_shard", "record_shard", "sha256_file",

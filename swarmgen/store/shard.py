@@ -37,6 +37,20 @@ specifies each: frames, units, flags, tolerances)::
     covisibility       (F,N,H,W)   uint8..uint64  bit j set: drone j sees this pixel's point
     overlap            (F,N,N)     float32  fraction of i's valid pixels that j sees
 
+Physical flight (written only with ``trajectory.dynamics: quadrotor``; kinematic shards
+hold none of these): root datasets :data:`BODY_SCHEMA` and group ``sensors``
+(:data:`SENSOR_SCHEMA`, its own time stamps: every sample in [time of the shard's first
+frame, time of the frame after its last), the last shard up to the flight's end)::
+
+    world_from_body    (F,N,4,4)   float64  body-to-world transform (body x forward, y left,
+                                            z up; origin at the centre of mass = camera centre)
+    wind               (F,N,3)     float64  air velocity at the drone, m/s, world frame
+    sensors/imu_time       (M,)     float64  seconds (flight clock, as ``time``)
+    sensors/gyro           (M,N,3)  float64  angular velocity + noise + bias, rad/s, body frame
+    sensors/accel          (M,N,3)  float64  specific force + noise + bias, m/s^2, body frame
+    sensors/gnss_time      (G,)     float64  seconds
+    sensors/gnss_position  (G,N,3)  float64  position + white error, metres, world frame
+
 Image datasets are chunked one view per chunk, ``chunks=(1,1,H,W[,3])`` (measured by
 bench/chunking.py: faster to decode even for whole frames, 5.7x for one drone), and
 compressed with ``none``, ``lzf`` (h5py built-in), ``gzip`` (level 1) or ``blosc``
@@ -134,6 +148,61 @@ VEHICLE_SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
 }
 
 
+# the physical flight's per-frame arrays (root datasets, quadrotor dynamics only)
+BODY_SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
+    "world_from_body": (np.dtype(np.float64), ("F", "N", 4, 4),
+                        "body-to-world transform, metres; body x forward, y left, z up, origin at the centre of mass"),
+    "wind": (np.dtype(np.float64), ("F", "N", 3), "air velocity at the drone, m/s, world frame"),
+}
+
+# the sensor streams (group "sensors", quadrotor dynamics only): name -> (dtype, shape, description)
+SENSOR_SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
+    "imu_time": (np.dtype(np.float64), ("M",), "IMU sample times, seconds"),
+    "gyro": (np.dtype(np.float64), ("M", "N", 3), "gyroscope: angular velocity + noise + bias, rad/s, body frame"),
+    "accel": (np.dtype(np.float64), ("M", "N", 3),
+              "accelerometer: specific force R^T (a - g) + noise + bias, m/s^2, body frame"),
+    "gnss_time": (np.dtype(np.float64), ("G",), "GNSS fix times, seconds"),
+    "gnss_position": (np.dtype(np.float64), ("G", "N", 3), "GNSS position: true + white error, metres, world frame"),
+}
+SENSORS = "sensors"  # the modality name of the group in read(modalities=...)
+
+
+def _check_table(where: str, table: dict, schema: dict, dims: dict) -> None:
+    """Keys, dtypes and shapes of ``table`` against ``schema``; binds new symbols in ``dims``."""
+    if not isinstance(table, dict) or set(table) != set(schema):
+        got = sorted(table) if isinstance(table, dict) else type(table).__name__
+        raise ValueError(f"ShardData.{where}: expected a dict with keys {sorted(schema)}, got {got}")
+    for name, (dtype, template, _) in schema.items():
+        arr = table[name]
+        want = f"dtype {dtype} with shape ({','.join(map(str, template))})"
+        if not isinstance(arr, np.ndarray) or arr.dtype != dtype or arr.ndim != len(template):
+            raise ValueError(f"ShardData.{where}[{name!r}]: expected {want}, got "
+                             f"{getattr(arr, 'dtype', type(arr).__name__)} {getattr(arr, 'shape', '')}")
+        for sym, n in zip(template, arr.shape):
+            expected = dims.setdefault(sym, n) if isinstance(sym, str) else sym
+            if n != expected:
+                bound = ", ".join(f"{k}={v}" for k, v in dims.items())
+                raise ValueError(f"ShardData.{where}[{name!r}]: expected {want} ({bound}), got shape {arr.shape}")
+
+
+def sensor_window(frame_times: np.ndarray, streams: dict, chosen: np.ndarray) -> dict:
+    """The samples of ``streams`` (:data:`SENSOR_SCHEMA` arrays) inside the windows of the
+    chosen frames: sample time in [frame_times[i], frame_times[i + 1]) for ``chosen[i]``
+    (the last frame's window is open-ended), in time order.
+
+    frame_times : (F,) s increasing ; chosen : (F,) bool ; returns a dict like ``streams``.
+    """
+    out = {}
+    for clock, names in (("imu_time", ("gyro", "accel")), ("gnss_time", ("gnss_position",))):
+        ts = streams[clock]
+        owner = np.searchsorted(frame_times, ts, side="right") - 1     # the frame whose window holds it
+        keep = (owner >= 0) & chosen[np.clip(owner, 0, None)]
+        out[clock] = ts[keep]
+        for name in names:
+            out[name] = streams[name][keep]
+    return {k: out[k] for k in SENSOR_SCHEMA}
+
+
 class ShardError(SwarmgenError):
     """A shard file is missing, unreadable, foreign, or from a newer swarmgen."""
 
@@ -182,8 +251,16 @@ class ShardData:
     attrs: dict
     vehicles: dict | None = None  # the vehicle table (VEHICLE_SCHEMA names -> arrays) or None
     extras: dict | None = None  # optional truths (EXTRA_SCHEMA names -> arrays) or None
+    # the physical flight (BODY_SCHEMA names -> (F, N, ...) arrays) and its sensor streams
+    # (SENSOR_SCHEMA names -> arrays), or None: init arguments kept as attributes ``body`` /
+    # ``sensors``, not dataclass fields, so code that enumerates the fields still sees the
+    # arrays of SCHEMA plus attrs, vehicles and extras
+    body: dataclasses.InitVar[dict | None] = None
+    sensors: dataclasses.InitVar[dict | None] = None
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, body: dict | None = None, sensors: dict | None = None) -> None:
+        object.__setattr__(self, "body", body)
+        object.__setattr__(self, "sensors", sensors)
         dims: dict[str, int] = {}
         for name, (dtype, template, _) in SCHEMA.items():
             arr = getattr(self, name)
@@ -230,6 +307,10 @@ class ShardData:
                     if n != expected:
                         bound = ", ".join(f"{k}={v}" for k, v in dims.items())
                         raise ValueError(f"ShardData.extras[{name!r}]: expected {want} ({bound}), got shape {arr.shape}")
+        if self.body is not None:
+            _check_table("body", self.body, BODY_SCHEMA, {"F": dims["F"], "N": dims["N"]})
+        if self.sensors is not None:
+            _check_table("sensors", self.sensors, SENSOR_SCHEMA, {"N": dims["N"]})
         if self.depth is not None and not np.all((self.depth >= 0) & (self.depth < np.inf)):
             raise ValueError("ShardData.depth: values must be finite and >= 0 metres, never NaN (0.0 = invalid)")
         if not isinstance(self.attrs, dict):
@@ -275,6 +356,7 @@ class ShardData:
         """Uncompressed size of all arrays, bytes."""
         table = sum(a.nbytes for a in self.vehicles.values()) if self.vehicles is not None else 0
         table += sum(a.nbytes for a in self.extras.values()) if self.extras is not None else 0
+        table += sum(a.nbytes for t in (self.body, self.sensors) if t is not None for a in t.values())
         return table + sum(getattr(self, n).nbytes for n in SCHEMA if getattr(self, n) is not None)
 
 
@@ -337,6 +419,12 @@ def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "bl
                 else:
                     ds = f.create_dataset(name, data=arr)
                 ds.attrs["description"] = description
+            for name, (_, _, description) in (BODY_SCHEMA.items() if data.body is not None else ()):
+                f.create_dataset(name, data=data.body[name]).attrs["description"] = description
+            if data.sensors is not None:
+                g = f.create_group(SENSORS)
+                for name, (_, _, description) in SENSOR_SCHEMA.items():
+                    g.create_dataset(name, data=data.sensors[name]).attrs["description"] = description
             for key, value in data.attrs.items():
                 f.attrs[key] = value
     return path
@@ -407,6 +495,35 @@ class ShardReader:
         """Names of the optional truths (:data:`EXTRA_SCHEMA`) this shard holds."""
         return tuple(k for k in EXTRA_SCHEMA if isinstance(self._f.get(k), h5py.Dataset))
 
+    @property
+    def has_body(self) -> bool:
+        """Whether the shard holds the physical flight's ``world_from_body`` and ``wind``."""
+        return all(isinstance(self._f.get(k), h5py.Dataset) for k in BODY_SCHEMA)
+
+    @property
+    def has_sensors(self) -> bool:
+        """Whether the shard holds the sensor streams (group ``sensors``)."""
+        return isinstance(self._f.get(SENSORS), h5py.Group)
+
+    def sensors(self, frames: Any = None) -> dict:
+        """The sensor samples of frames ``frames`` (as in :meth:`read`): those whose time
+        stamp lies in [time of a chosen frame, time of the frame after it) (after the
+        shard's last frame: up to the end of what the shard holds), in time order.
+
+        Returns ``{name: array}`` of :data:`SENSOR_SCHEMA` (M and G the samples kept).
+        """
+        if not self.has_sensors:
+            raise ShardError(f"{self.path}: holds no sensor streams (group 'sensors'); only physical flights "
+                             "have them: render the dataset with `swarmgen render --dynamics quadrotor`")
+        sel = _frame_indices(frames, self.n_frames)
+        chosen = np.zeros(self.n_frames, bool)
+        chosen[sel] = True
+        try:
+            g = self._f[SENSORS]
+            return sensor_window(self._f["time"][()], {k: g[k][()] for k in SENSOR_SCHEMA}, chosen)
+        except (OSError, KeyError) as e:
+            raise self._error(f"corrupt data in group 'sensors' ({e})") from None
+
     def _error(self, problem: str) -> ShardError:
         return ShardError(f"{self.path}: {problem}; delete it and rerun `swarmgen render` to re-create it")
 
@@ -416,16 +533,20 @@ class ShardReader:
         ``frames``: None (all), an int, a slice, or a sequence of local frame indices
         (0..F-1 within this shard, negatives from the end, any order, repeats allowed).
         ``modalities``: image modalities (:data:`IMAGE_MODALITIES`) and optional truths
-        (:data:`EXTRA_SCHEMA`, in ``extras``) to read; None = everything the shard holds.
-        Image modalities not asked for are ``None``; an optional truth asked for but not
-        in the shard is an error that says how to render it.  Pose/time arrays are always read.
+        (:data:`EXTRA_SCHEMA`, in ``extras``) and ``"sensors"`` (the sensor streams of the
+        chosen frames' windows, see :meth:`sensors`) to read; None = everything the shard
+        holds.  Image modalities not asked for are ``None``; an optional truth asked for but
+        not in the shard is an error that says how to render it.  Pose/time arrays (and the
+        physical flight's ``world_from_body`` / ``wind``, in ``body``) are always read.
         """
         have = self.extras
-        mods = IMAGE_MODALITIES + have if modalities is None else tuple(modalities)
-        unknown = [m for m in mods if m not in IMAGE_MODALITIES and m not in EXTRA_SCHEMA]
+        mods = (IMAGE_MODALITIES + have + ((SENSORS,) if self.has_sensors else ())
+                if modalities is None else tuple(modalities))
+        unknown = [m for m in mods if m not in IMAGE_MODALITIES and m not in EXTRA_SCHEMA and m != SENSORS]
         if unknown:
             raise ValueError(f"unknown modality {unknown[0]!r}; choose from "
-                             f"{', '.join(IMAGE_MODALITIES + tuple(EXTRA_SCHEMA))}")
+                             f"{', '.join(IMAGE_MODALITIES + tuple(EXTRA_SCHEMA) + (SENSORS,))}")
+        sensors = self.sensors(frames) if SENSORS in mods else None
         absent = [m for m in mods if m in EXTRA_SCHEMA and m not in have]
         if absent:
             raise ShardError(f"{self.path}: holds no {absent[0]!r} (rendered without it); render the dataset "
@@ -456,6 +577,12 @@ class ShardReader:
                     for k, i in enumerate(sel):
                         ds.read_direct(out, np.s_[i], np.s_[k])
                     extras[name] = out
+            body = None
+            if self.has_body:
+                name = "world_from_body"
+                body = {}
+                for name in BODY_SCHEMA:
+                    body[name] = self._f[name][sel] if isinstance(sel, slice) else self._f[name][()][sel]
             vehicles = None
             if "vehicles" in self._f:
                 name = "vehicles"
@@ -472,7 +599,8 @@ class ShardReader:
         except (OSError, KeyError) as e:
             raise self._error(f"corrupt data in dataset {name!r} ({e})") from None
         try:
-            return ShardData(attrs=dict(self.attrs), vehicles=vehicles, extras=extras or None, **arrays)
+            return ShardData(attrs=dict(self.attrs), vehicles=vehicles, extras=extras or None, body=body,
+                             sensors=sensors, **arrays)
         except ValueError as e:
             raise self._error(f"inconsistent contents ({e})") from None
 

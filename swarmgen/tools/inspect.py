@@ -1,7 +1,8 @@
 """What a dataset holds, as a table or JSON (``swarmgen inspect``).
 
-Layout facts (shards, frames, drones, resolution, modalities, variants, bytes on disk)
-come from the manifest and the files' metadata; pixel statistics (class shares, depth
+Layout facts (shards, frames, drones, resolution, modalities, variants, bytes on disk,
+the flight's dynamics and, for physical flights, the recorded body pose, wind and
+sensor streams with their sample counts and rates) come from the manifest and the files' metadata; pixel statistics (class shares, depth
 range, invalid-depth fraction) from ``sample`` views spread evenly over the recorded
 frames (whole frames, every drone), or from every view with ``sample=0``.
 """
@@ -61,6 +62,7 @@ def inspect_dataset(directory: str | os.PathLike, sample: int = DEFAULT_SAMPLE) 
         with h5py.File(m.shard_path(directory, min(m.shards)), "r") as f:
             info["modalities"] = [k for k in IMAGE_MODALITIES if k in f]
             classes = json.loads(f.attrs["classes"])
+    info["flight"] = _flight_info(directory, m)
     recorded = [f for i in sorted(m.shards) for f in range(m.shards[i]["frame_start"], m.shards[i]["frame_stop"])]
     frames = sample_frames(recorded, m.n_drones, sample)
     counts = np.zeros(256, np.int64)
@@ -91,8 +93,47 @@ def inspect_dataset(directory: str | os.PathLike, sample: int = DEFAULT_SAMPLE) 
     return info
 
 
+def _flight_info(directory: Path, m) -> dict:
+    """``dynamics`` and, where shards hold them, ``records`` (root arrays and groups of
+    the physical flight) and ``sensors`` (samples over all recorded shards, rates in Hz)."""
+    import h5py
+
+    from ..store import BODY_SCHEMA
+
+    info: dict = {"dynamics": m.config["trajectory"].get("dynamics", "kinematic"), "records": []}
+    counts = {"imu_samples": 0, "gnss_samples": 0}
+    span = {}
+    for i in sorted(m.shards):
+        with h5py.File(m.shard_path(directory, i), "r") as f:
+            if i == min(m.shards):
+                info["records"] = [k for k in BODY_SCHEMA if k in f] + (["sensors"] if "sensors" in f else [])
+            if "sensors" not in f:
+                continue
+            for key, clock in (("imu_samples", "imu_time"), ("gnss_samples", "gnss_time")):
+                ts = f["sensors"][clock][()]
+                counts[key] += int(ts.size)
+                if ts.size > 1:
+                    span.setdefault(key, float(ts[1] - ts[0]))
+    if "sensors" in info["records"]:
+        info["sensors"] = {**counts, "imu_hz": 1.0 / span["imu_samples"] if "imu_samples" in span else None,
+                           "gnss_hz": 1.0 / span["gnss_samples"] if "gnss_samples" in span else None}
+    return info
+
+
 def _gb(n: int) -> str:
     return f"{n / 1e9:.2f} GB" if n >= 1e8 else f"{n / 1e6:.1f} MB"
+
+
+def _flight_text(fl: dict) -> str:
+    text = str(fl.get("dynamics", "kinematic"))
+    if fl.get("records"):
+        text += f" (records {', '.join(fl['records'])})"
+    sn = fl.get("sensors")
+    if sn:
+        rate = lambda hz: f" at {hz:.4g} Hz" if hz else ""
+        text += (f"; IMU {sn['imu_samples']} samples{rate(sn['imu_hz'])}, GNSS {sn['gnss_samples']} fixes"
+                 f"{rate(sn['gnss_hz'])}")
+    return text
 
 
 def format_table(info: dict) -> str:
@@ -110,6 +151,7 @@ def format_table(info: dict) -> str:
         ("resolution", f"{res['width']}x{res['height']} px, {res['fov_deg']:g} deg horizontal FOV"),
         ("modalities", ", ".join(info["modalities"]) or "-"),
         ("compression", str(info["compression"])),
+        ("flight", _flight_text(info.get("flight") or {})),
         ("variants", variants),
         ("size on disk", f"{_gb(b['on_disk'])} (shards {_gb(b['shards'])}, variants {_gb(b['variants'])})"),
     ]

@@ -13,7 +13,14 @@ moving, size) in every shard, instance ids of class ``vehicle`` in
 ``instance_classes``, no moving vehicle unless ``scene.traffic.mode`` is ``moving``,
 parked vehicles at one pose with zero velocity, finite values and headings in
 [-pi, pi).  A dataset whose shards have no group ``vehicles`` (rendered before the
-table existed) passes; one where only some shards have it does not.  Each problem is
+table existed) passes; one where only some shards have it does not.  Physical flights
+(``trajectory.dynamics: quadrotor``): ``world_from_body`` and ``wind`` (F, N, ...) and
+the group ``sensors`` with the dtypes and shapes of ``BODY_SCHEMA`` / ``SENSOR_SCHEMA``,
+finite values, rigid body poses (orthonormal rotation with det +1 to 1e-9, last row
+0 0 0 1) whose origin is the camera position, IMU / GNSS time stamps strictly
+increasing at their configured rates and covering exactly the shard's time span
+([first frame's time, next frame's time), the last shard to the flight's end); a
+kinematic dataset's shards hold none of these.  Each problem is
 one line naming the file, what is wrong and how to fix it.
 """
 
@@ -286,6 +293,94 @@ def _check_vehicles(path: Path, index: int, f, a: dict, F: int, m, p: list, stat
                  f"(first: vehicle {np.flatnonzero(parked)[k]} at frame {fr}); {fix}")
 
 
+RIGID_TOL = 1e-9
+
+
+def _check_physical(path: Path, f, rec: dict, m, t: np.ndarray, pos: np.ndarray, p: list, fix: str) -> None:
+    """The physical flight's records of one open shard (module docstring).  ``t`` (F,)
+    and ``pos`` (F, N, 3) are the shard's frame times and camera positions."""
+    import h5py
+
+    from ..config import TrajectoryConfig, from_dict
+    from ..store import BODY_SCHEMA, SENSOR_SCHEMA
+
+    traj = m.config.get("trajectory", {})
+    held = [k for k in BODY_SCHEMA if k in f] + (["sensors"] if "sensors" in f else [])
+    if traj.get("dynamics", "kinematic") != "quadrotor":
+        if held:
+            p.append(f"{path}: holds {', '.join(held)} but the dataset's trajectory.dynamics is kinematic (only "
+                     f"physical flights record them); {fix}")
+        return
+    try:
+        cfg = from_dict(TrajectoryConfig, traj, "manifest.json config.trajectory")
+    except Exception as e:  # a manifest this swarmgen cannot read as a config: say so once
+        p.append(f"{path}: the manifest's trajectory config is unreadable ({e}); {fix}")
+        return
+    F, N = t.shape[0], pos.shape[1]
+    g = f.get("sensors")
+    if not isinstance(g, h5py.Group):
+        p.append(f"{path}: no group 'sensors' (a dynamics: quadrotor flight records its IMU and GNSS); {fix}")
+        return
+    dims = {"F": F, "N": N}
+    arrays = {}
+    for where, names, schema in (("", BODY_SCHEMA, BODY_SCHEMA), ("sensors/", SENSOR_SCHEMA, SENSOR_SCHEMA)):
+        for name in names:
+            dtype, template, _ = schema[name]
+            ds = f.get(where + name)
+            ok = isinstance(ds, h5py.Dataset) and ds.dtype == dtype and len(ds.shape) == len(template)
+            if ok:
+                for sym, n in zip(template, ds.shape):
+                    ok &= (dims.setdefault(sym, n) if isinstance(sym, str) else sym) == n
+            if not ok:
+                shape = tuple(dims.get(d, d) for d in template)
+                got = "absent" if not isinstance(ds, h5py.Dataset) else f"{ds.dtype} {ds.shape}"
+                p.append(f"{path}: dataset {where + name!r} {got}, expected {dtype} {shape}; {fix}")
+                return
+            try:
+                arrays[where + name] = ds[()]
+            except OSError as e:
+                p.append(f"{path}: unreadable data in {where + name!r} ({e}); {fix}")
+                return
+    for name, arr in arrays.items():
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            p.append(f"{path}: {int(bad.sum())} NaN/infinite value(s) in {name!r}; {fix}")
+            return
+    T = arrays["world_from_body"]
+    R = T[..., :3, :3]
+    ortho = np.abs(np.einsum("fnji,fnjk->fnik", R, R) - np.eye(3)).max(axis=(-1, -2)) > RIGID_TOL
+    flipped = np.linalg.det(R) <= 0
+    row = np.any(T[..., 3, :] != (0.0, 0.0, 0.0, 1.0), axis=-1)
+    for what, mask in (("a rotation that is not orthonormal", ortho), ("a reflection (det <= 0)", flipped),
+                       ("a last row other than 0 0 0 1", row)):
+        if mask.any():
+            p.append(f"{path}: world_from_body is not rigid: {int(mask.sum())} pose(s) with {what} (first at "
+                     f"{_first(mask)}); {fix}")
+    if np.abs(T[..., :3, 3] - pos).max(initial=0) > RIGID_TOL:
+        p.append(f"{path}: world_from_body's origin differs from the camera position (the camera sits at the "
+                 f"centre of mass); {fix}")
+    period = cfg.quadrotor.time_scale * cfg.duration / cfg.frames      # the physical flight's frame period, s
+    q = cfg.quadrotor
+    last = rec["frame_stop"] >= cfg.frames
+    lo = t[0] if F else 0.0
+    hi = t[-1] + 2.0 / q.rate if last else rec["frame_stop"] * period   # last shard: the flight's end
+    for clock, step in (("imu_time", q.sensors.imu_every / q.rate), ("gnss_time", 1.0 / q.sensors.gnss_rate)):
+        ts = arrays["sensors/" + clock]
+        tol = 1e-9 * max(1.0, hi)
+        if ts.size and np.any(np.diff(ts) <= 0):
+            p.append(f"{path}: sensors/{clock} is not strictly increasing; {fix}")
+        elif ts.size > 1 and np.abs(np.diff(ts) - step).max() > 1e-6:
+            p.append(f"{path}: sensors/{clock} is not sampled every {step:g} s (the configured rate); {fix}")
+        elif ts.size and (ts[0] < lo - tol or ts[-1] > hi + tol or (not last and ts[-1] >= hi - tol)):
+            p.append(f"{path}: sensors/{clock} spans [{ts[0]:.6f}, {ts[-1]:.6f}] s, outside the shard's "
+                     f"[{lo:.6f}, {hi:.6f}{']' if last else ')'} s; {fix}")
+        elif not ts.size and hi - lo >= step:
+            p.append(f"{path}: sensors/{clock} is empty but the shard spans {hi - lo:.3f} s; {fix}")
+        elif ts.size and (ts[0] - lo >= step + tol or (not last and hi - ts[-1] > step + tol)):
+            p.append(f"{path}: sensors/{clock} [{ts[0]:.6f}, {ts[-1]:.6f}] s does not cover the shard's "
+                     f"[{lo:.6f}, {hi:.6f}) s (a gap of more than one sample at an end); {fix}")
+
+
 def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = RENDER_FIX,
                           vehicles: dict | None = None) -> None:
     import h5py
@@ -420,6 +515,7 @@ def _check_shard_contents(path: Path, index: int, m, report: Report, fix: str = 
         if not np.array_equal(fi, np.arange(rec["frame_start"], rec["frame_stop"])):
             p.append(f"{path}: frame_index is not {rec['frame_start']}..{rec['frame_stop'] - 1}; {fix}")
         _check_vehicles(path, index, f, a, F, m, p, {} if vehicles is None else vehicles, fix)
+        _check_physical(path, f, rec, m, t, pos, p, fix)
 
 
 def _check_variant_contents(path: Path, key: str, v: dict, index: int, m, report: Report) -> None:
