@@ -16,6 +16,14 @@ Per sample (frame t, N drones):
   ``b(t)`` a slowly drifting bias per drone (``xyz_bias`` metres std per axis, a sum of
   three sinusoids of periods ``bias_period * (1, 1.7, 2.9)`` seconds with seeded
   phases: a pure function of time, so no history is needed);
+  With ``position_error="gnss"`` the position error is instead the one of the
+  drone's own GNSS fixes stored in the shards (a physical flight, ``swarmgen render
+  --dynamics quadrotor``): ``p_est = p + e_gnss(t)``, ``e_gnss(t)`` = the GNSS position
+  linearly interpolated at the frame's time minus the true position
+  (:meth:`SwarmDataset.gnss_error <swarmgen.data.SwarmDataset.gnss_error>`; white
+  error of the configured ``sensors.gnss_sigma`` at the fixes, its variance reduced by
+  (1 - u)^2 + u^2 at a fraction u between two fixes); ``xyz_std`` and ``xyz_bias``
+  must then be 0, the attitude error stays ``rpy_std``;
 - ``pose_comm`` (N, 4, 4): what drone j sent, its estimate at frame ``t - k``;
 - ``rgb_comm`` (N, 3, H, W) with ``latency > 0``: the observation j sent, the view of
   frame ``t - k`` (corrupted as the corruption policy made frame ``t - k``); the model
@@ -51,6 +59,7 @@ from .batching import drop_batch_key, set_batch_key
 from .transforms import BaseTransform, ReadRequest, _is_batch
 
 _MASK = np.uint64(0xFFFFFFFFFFFFFFFF)
+POSITION_ERRORS = ("gaussian", "gnss")
 
 
 def splitmix64(x: np.ndarray) -> np.ndarray:
@@ -86,6 +95,8 @@ class CommModel(BaseTransform):
     burst : frames per loss block (None: independent per frame)
     range_loss : (d50 metres, width metres) or None
     seed : the model's own seed (independent of the corruption policy's)
+    position_error : "gaussian" (xyz_std, xyz_bias) or "gnss" (the stored GNSS error of
+        a physical flight; the loader reads the ``gnss`` modality for it)
     """
 
     xyz_std: float = 0.0
@@ -98,6 +109,7 @@ class CommModel(BaseTransform):
     burst: int | None = None
     range_loss: tuple[float, float] | None = None
     seed: int = 0
+    position_error: str = "gaussian"
 
     def __post_init__(self):
         from ..config import ConfigError
@@ -119,6 +131,16 @@ class CommModel(BaseTransform):
              f"burst must be None or frames >= 1, got {self.burst}")
         need(self.range_loss is None or (len(self.range_loss) == 2 and self.range_loss[1] > 0),
              f"range_loss must be (d50 metres, width metres > 0), got {self.range_loss}")
+        need(self.position_error in POSITION_ERRORS,
+             f"position_error must be one of {', '.join(POSITION_ERRORS)}, got {self.position_error!r}")
+        need(self.position_error != "gnss" or (self.xyz_std == 0 and self.xyz_bias == 0),
+             "position_error='gnss' takes the position error from the stored GNSS fixes; set xyz_std and "
+             "xyz_bias to 0 (or use position_error='gaussian')")
+
+    @property
+    def requires(self) -> tuple[str, ...]:
+        """Modalities the loader must read: ``gnss`` for ``position_error="gnss"``."""
+        return ("gnss",) if self.position_error == "gnss" else ()
 
     # --- what it draws ------------------------------------------------------------------
     def latency_frames(self, frame_period: float) -> int:
@@ -181,8 +203,16 @@ class CommModel(BaseTransform):
                               "T.CompleteGraph) before it")
         if "comm_noise" not in data:
             raise ConfigError("CommModel works inside SwarmDataset (its plan() draws before reading)")
-        data.pose_est = _apply(data.pose, data.comm_noise)
-        data.pose_comm = _apply(data.pose_sent, data.comm_noise_sent)
+        noise, sent_noise = data.comm_noise, data.comm_noise_sent
+        if self.position_error == "gnss":
+            if "gnss_error" not in data or "gnss_error_sent" not in data:
+                raise ConfigError("CommModel(position_error='gnss') needs the loader's 'gnss' modality "
+                                  "(SwarmDataset reads it for this model: use the model inside SwarmDataset)")
+            noise, sent_noise = noise.clone(), sent_noise.clone()
+            noise[:, 3:] += data.gnss_error.to(noise.dtype)
+            sent_noise[:, 3:] += data.gnss_error_sent.to(noise.dtype)
+        data.pose_est = _apply(data.pose, noise)
+        data.pose_comm = _apply(data.pose_sent, sent_noise)
         ei = data.edge_index.numpy()
         src, dst = ei
         if _is_batch(data):
@@ -211,13 +241,13 @@ class CommModel(BaseTransform):
             data.edge_index = data.edge_index[:, keep]
             if "edge_weight" in data:
                 data.edge_weight = data.edge_weight[keep]
-        for name in ("comm_noise", "comm_noise_sent", "comm_key", "pose_sent"):
+        for name in ("comm_noise", "comm_noise_sent", "comm_key", "pose_sent", "gnss_error_sent"):
             drop_batch_key(data, name)
         return data
 
     def _args(self) -> str:
         parts = [f"{f}={getattr(self, f)!r}" for f in ("xyz_std", "rpy_std", "xyz_bias", "latency", "latency_ms",
-                                                        "drop", "burst", "range_loss", "seed")
+                                                        "drop", "burst", "range_loss", "seed", "position_error")
                  if getattr(self, f) != type(self).__dataclass_fields__[f].default]
         return ", ".join(parts)
 

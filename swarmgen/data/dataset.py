@@ -61,7 +61,9 @@ from . import transforms as T
 from .transforms import IMAGENET_MEAN, IMAGENET_STD, ReadRequest
 
 MODALITIES = ("rgb", "depth", "segmentation", "instance", "normals", "flow", "covisibility", "overlap", "boxes",
-              "bev")
+              "bev", "body", "gnss")
+# the physical flight's records (trajectory.dynamics: quadrotor): loader modality -> what the shards need
+FLIGHT = {"body": "world_from_body", "gnss": "sensors"}
 # the optional truths (swarmgen render --modalities): loader modality -> (shard arrays, render modality)
 TRUTHS = {"normals": (("normals",), "normals"),
           "flow": (("flow_forward", "flow_backward", "flow_valid"), "flow"),
@@ -267,7 +269,11 @@ class SwarmDataset(torch.utils.data.Dataset):
     modalities : of "rgb", "depth", "segmentation", "instance" (default the first three) and
         the optional truths "normals", "flow", "covisibility", "overlap", "boxes", "bev"
         (rendered with ``swarmgen render --modalities``; keys in swarmgen/data/sample.py);
-        those a transform needs (``T.OverlapGraph``: "overlap") are added
+        and the physical flight's records ("body": ``body_pose`` (N, 4, 4) float32
+        world_from_body and ``wind`` (N, 3) m/s world; "gnss": ``gnss_error`` (N, 3) float32
+        metres, :meth:`gnss_error`; shards of ``--dynamics quadrotor`` only; the raw sensor
+        samples of a frame: :meth:`sensors`); those a transform needs (``T.OverlapGraph``:
+        "overlap", ``CommModel(position_error="gnss")``: "gnss") are added
     classes : "coarse" (default: the paper's 5 classes, ``segmentation`` as stored) or
         "fine" (``segmentation`` = the stored ``segmentation_fine`` ids; ``classes``,
         ``class_names``, ``num_classes`` from the shards' ``fine_classes`` table, whose
@@ -352,6 +358,7 @@ class SwarmDataset(torch.utils.data.Dataset):
         self.modalities = tuple(modalities) + tuple(needed)
         self.variants = variants
         self.truths = self._check_truths()
+        self._check_flight()
         self.fine_classes = self._fine_table()  # [{"id", "name", "color", "coarse"}] or None
         if classes == "fine":
             self.classes = self.fine_classes
@@ -398,6 +405,25 @@ class SwarmDataset(torch.utils.data.Dataset):
         # the per-view truths (issue 13) and, apart, the detection labels (issue 14)
         self.labels = tuple(t for t in LABELS if t in held)
         return tuple(t for t in TRUTHS if t in held and t not in LABELS)
+
+    def _check_flight(self) -> None:
+        """``body`` / ``gnss`` need shards of a physical flight (``world_from_body``, group ``sensors``)."""
+        want = [t for t in FLIGHT if t in self.modalities]
+        for s, r in enumerate(self.roots):
+            if not want:
+                return
+            with h5py.File(self._first_shard(s), "r") as f:
+                held = {t for t in want if FLIGHT[t] in f}
+            for t in want:
+                if t not in held:
+                    raise ConfigError(self._no_flight(r, t))
+
+    @staticmethod
+    def _no_flight(root, modality: str) -> str:
+        what = {"body": "body pose (world_from_body)", "gnss": "sensor streams (group 'sensors')"}[modality]
+        return (f"{root}: holds no {what}: only physical flights record it; render the dataset with `swarmgen render "
+                f"--dynamics quadrotor`, or drop {modality!r} from modalities= (CommModel(position_error='gnss') "
+                f"needs 'gnss')")
 
     def _first_shard(self, s: int) -> Path:
         m = self.manifests[s]
@@ -772,6 +798,12 @@ class SwarmDataset(torch.utils.data.Dataset):
                 extra.update(self._boxes(path, m, s, local, d))
             if labels and "bev" in self.modalities:
                 extra.update(self._bev(path, m, local))
+            if labels and "body" in self.modalities:
+                body = self._flight_arrays(path, root, "body")
+                extra["body_pose"] = torch.as_tensor(body["world_from_body"][local][d], dtype=torch.float32)
+                extra["wind"] = torch.as_tensor(body["wind"][local][d], dtype=torch.float32)
+            if labels and "gnss" in self.modalities:
+                extra["gnss_error"] = torch.as_tensor(self.gnss_error(s, frame, d), dtype=torch.float32)
         except ConfigError:
             raise
         except (OSError, KeyError, ValueError) as e:
@@ -912,6 +944,8 @@ class SwarmDataset(torch.utils.data.Dataset):
         path = self.roots[s] / m.shards[shard]["file"]
         meta = self._shard_meta(path, self._shard_expect(m, shard))
         data.pose_sent = torch.as_tensor(meta["world_from_camera"][local][req.drones], dtype=torch.float32)
+        if "gnss" in self.modalities:
+            data.gnss_error_sent = torch.as_tensor(self.gnss_error(s, sent, req.drones), dtype=torch.float32)
         if rgb is None:
             return
         past = ReadRequest(frame=sent, source=s, seed=req.seed, epoch=req.epoch, drones=req.drones,
@@ -932,6 +966,84 @@ class SwarmDataset(torch.utils.data.Dataset):
             except (OSError, KeyError) as e:
                 raise ShardError(f"{path}: unreadable ({e!r}); delete it and rerun `swarmgen render`") from None
         return self._meta[key]
+
+    # --- the physical flight's records (trajectory.dynamics: quadrotor) -------------------
+    def _flight_arrays(self, path: Path, root, what: str) -> dict[str, np.ndarray]:
+        """A shard's ``body`` (world_from_body, wind) or ``sensors`` streams, read once per process."""
+        from ..store import BODY_SCHEMA, SENSOR_SCHEMA
+
+        meta = self._meta[str(path)]
+        key = "flight/" + what
+        if key not in meta:
+            f = self._file(path)
+            names = BODY_SCHEMA if what == "body" else ["sensors/" + k for k in SENSOR_SCHEMA]
+            if any(n not in f for n in names):
+                raise ConfigError(self._no_flight(root, "body" if what == "body" else "gnss"))
+            meta[key] = {n.split("/")[-1]: f[n][()] for n in names}
+        return meta[key]
+
+    def _locate(self, s: int, frame: int) -> tuple[Path, int, dict]:
+        """(shard path, local frame, its small arrays) of frame ``frame`` of dataset ``s``."""
+        m = self.manifests[s]
+        shard, local = divmod(int(frame), m.frames_per_shard)
+        path = self.roots[s] / m.shards[shard]["file"]
+        return path, local, self._shard_meta(path, self._shard_expect(m, shard))
+
+    def _gnss_stream(self, s: int) -> tuple[np.ndarray, np.ndarray]:
+        """Dataset ``s``'s whole GNSS stream: times (G,) s, positions (G, N, 3) m (all shards)."""
+        key = f"gnss-stream/{self.roots[s]}"
+        self._locate(s, 0)  # opens a file first: a fresh process resets the caches
+        if key not in self._meta:
+            m = self.manifests[s]
+            parts = [self._flight_arrays(*self._locate(s, m.shards[i]["frame_start"])[:1], self.roots[s], "sensors")
+                     for i in sorted(m.shards)]
+            self._meta[key] = (np.concatenate([p["gnss_time"] for p in parts]),
+                               np.concatenate([p["gnss_position"] for p in parts]))
+        return self._meta[key]
+
+    def gnss_error(self, s: int, frame: int, drones: np.ndarray | None = None) -> np.ndarray:
+        """(n, 3) float64 metres, world: the GNSS position linearly interpolated at the
+        frame's time (between the fixes before and after it, from whichever shards hold
+        them; clamped to the first / last fix outside the stream) minus the true position
+        (the body origin = camera centre), for ``drones`` (None: all) of frame ``frame``
+        of dataset ``s`` (an index of ``roots``).  Physical flights only."""
+        path, local, meta = self._locate(s, frame)
+        gt, gp = self._gnss_stream(s)
+        t = float(meta["time"][local])
+        if gt.size == 1:
+            est = gp[0]
+        else:
+            i = int(np.clip(np.searchsorted(gt, t, side="right") - 1, 0, gt.size - 2))
+            u = float(np.clip((t - gt[i]) / (gt[i + 1] - gt[i]), 0.0, 1.0))
+            est = (1.0 - u) * gp[i] + u * gp[i + 1]
+        err = est - meta["position"][local]
+        return err if drones is None else err[np.asarray(drones, np.int64)]
+
+    def body(self, idx: int) -> dict[str, np.ndarray]:
+        """Sample ``idx``'s body pose: ``world_from_body`` (n, 4, 4) float64 (body x
+        forward, y left, z up, origin at the centre of mass) and ``wind`` (n, 3) m/s world,
+        for the sample's drones (physical flights only; also modality ``"body"``)."""
+        s, frame = self.index[idx]
+        path, local, _ = self._locate(s, frame)
+        b = self._flight_arrays(path, self.roots[s], "body")
+        d = self._drones_of(s)
+        return {k: v[local][d] for k, v in b.items()}
+
+    def sensors(self, idx: int) -> dict[str, np.ndarray]:
+        """The sensor samples of sample ``idx``'s frame window [t_frame, t_next frame)
+        (the flight's last frame: to its end), for the sample's drones: ``imu_time`` (M,)
+        s, ``gyro`` (M, n, 3) rad/s and ``accel`` (M, n, 3) m/s^2 body frame, ``gnss_time``
+        (G,) s, ``gnss_position`` (G, n, 3) m world (docs/format.md; physical flights only)."""
+        from ..store.shard import sensor_window
+
+        s, frame = self.index[idx]
+        path, local, meta = self._locate(s, frame)
+        streams = self._flight_arrays(path, self.roots[s], "sensors")
+        chosen = np.zeros(meta["time"].shape[0], bool)
+        chosen[local] = True
+        w = sensor_window(meta["time"], streams, chosen)
+        d = self._drones_of(s)
+        return {k: v if v.ndim == 1 else v[:, d] for k, v in w.items()}
 
     def _reader(self, path: Path, name: str, expect: dict | None = None) -> ViewReader:
         key = (str(path), name)
