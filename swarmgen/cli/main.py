@@ -26,7 +26,7 @@ from ..config import (
     load_yaml,
 )
 from ..config.render import BACKENDS, BASE_MODALITIES, GL_PLATFORMS, SHADOW_MODES, TRUTH_MODALITIES
-from .args import RENDER_MODULES, Parser, positive_int, require, seed_int
+from .args import RENDER_MODULES, Parser, nonneg_float, positive_int, require, seed_int
 
 # modules that add more subcommands: ``add_commands(subparsers)``; each imports its
 # heavy dependencies inside the handlers, so building the parser stays light
@@ -194,6 +194,26 @@ def build_parser() -> argparse.ArgumentParser:
                          "sun, ambient light, visibility and extinction; * marks the spec's chosen condition.")
     sc.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in table)")
     sc.set_defaults(func=cmd_scene_conditions)
+    sp = ssub.add_parser("preview", help="pictures of a scene: top-down map and four oblique views, RGB and classes",
+                         description="Build a scene and write PNGs to --out: a top-down map (the renderer, a "
+                         "narrow camera far above, looking straight down, north up), four oblique views (50 m up "
+                         "from the four sides, pitched 55 deg down), both also in class colours, and the height "
+                         "field on terrain; print the paths and a one-line summary (docs/districts.md).")
+    sp.add_argument("file", nargs="?", type=Path, metavar="FILE",
+                    help="scene spec YAML (default: the built-in neighbourhood)")
+    sp.add_argument("--generator", metavar="NAME", help="scene generator, replacing the spec's (the scene "
+                    "registry's names: neighborhood, downtown, rural, ...)")
+    sp.add_argument("--seed", type=seed_int, default=0,
+                    help="dataset seed: the scene of a dataset with this seed (default 0; a spec's own seed wins)")
+    sp.add_argument("--relief", type=nonneg_float, metavar="R", help="terrain.relief in metres, replacing the spec's")
+    sp.add_argument("--out", type=Path, required=True, help="output directory")
+    sp.add_argument("--name", help="file name stem (default <generator>[-<spec stem>][-relief<R>]-s<seed>)")
+    sp.add_argument("--size", type=positive_int, default=512, help="map side, pixels (default 512)")
+    sp.add_argument("--view-size", type=positive_int, default=320,
+                    help="width of each oblique view, pixels (height 3/4 of it; default 320)")
+    sp.add_argument("--colors", type=positive_int, help="palette PNGs of this many colours (2..256; smaller files)")
+    sp.add_argument("--backend", choices=tuple(BACKENDS), default="mujoco", help="renderer (default mujoco)")
+    sp.set_defaults(func=cmd_scene_preview)
     for module in COMMAND_MODULES:  # each adds its subcommands with set_defaults(func=...)
         module.add_commands(sub)
     return parser
@@ -291,6 +311,22 @@ def cmd_scene_export(args) -> int:
     with atomic_write(args.out) as tmp:
         Path(tmp).write_bytes(data)
     print(f"wrote {args.out} ({len(scene.parts)} parts, {scene.n_triangles} triangles, {len(data) / 1e6:.1f} MB)")
+    return 0
+
+
+def cmd_scene_preview(args) -> int:
+    from ..tools.scene_preview import default_name, preview_config, scene_preview
+
+    require(*RENDER_MODULES, "PIL", "cv2", *(("pyrender",) if args.backend == "pyrender" else ()))
+    cfg = preview_config(load_yaml(SceneConfig, args.file) if args.file else SceneConfig(), args.generator,
+                         args.relief)
+    seed = args.seed if cfg.seed is None else cfg.seed
+    summary = scene_preview(cfg, seed, args.out, name=args.name or default_name(cfg, seed, args.file),
+                            size=args.size, view_size=(args.view_size, max(1, args.view_size * 3 // 4)),
+                            backend=args.backend, colors=args.colors)
+    for path in summary.paths.values():
+        print(path)
+    print(summary.text())
     return 0
 
 
