@@ -1,5 +1,5 @@
 """``swarmgen`` subcommands of the tools subpackage (registered by cli/main.py):
-preview, plot {trajectory,graph,corruptions,conditions,overlap}, video, inspect, verify, export."""
+preview, plot {trajectory,graph,corruptions,conditions,overlap,sensors}, video, inspect, verify, export."""
 
 from __future__ import annotations
 
@@ -70,11 +70,22 @@ def add_commands(sub) -> None:
     psub = plot.add_subparsers(dest="plot_command", required=True, metavar="PLOT", parser_class=Parser)
     t = psub.add_parser("trajectory", help="formation centre path (altitude as colour) and formation snapshots",
                         description="The formation centre's path over the flight with altitude as colour, every "
-                        "drone's track, and snapshots of the rotating grid with camera headings.")
+                        "drone's track, and snapshots of the rotating grid with camera headings. A quadrotor "
+                        "flight (render --dynamics quadrotor) adds commanded vs flown paths, the tracking error, "
+                        "the body attitude (roll, pitch, yaw) and the wind at the drones.")
     _dir(t)
     t.add_argument("--snapshots", type=positive_int, default=6, help="formation snapshots (default 6)")
     _out(t)
     t.set_defaults(func=cmd_plot_trajectory)
+    sn = psub.add_parser("sensors", help="one drone's IMU and GNSS against the truth of the stored poses",
+                         description="Gyro and accelerometer of one drone per body axis (every sample, the mean "
+                         "per frame interval, and the truth derived from the stored world_from_body by finite "
+                         "differences) and its GNSS error per world axis. Needs a quadrotor flight (render "
+                         "--dynamics quadrotor): a kinematic dataset has no sensors.")
+    _dir(sn)
+    sn.add_argument("--drone", type=seed_int, default=0, metavar="K", help="drone index (default 0)")
+    _out(sn)
+    sn.set_defaults(func=cmd_plot_sensors)
     g = psub.add_parser("graph", help="drones and communication edges within distance thresholds",
                         description="Drones seen from above with an edge for every pair within each threshold, "
                         "one panel per threshold, mean degree (at the frame and over the flight) in the titles.")
@@ -192,6 +203,13 @@ def cmd_plot_trajectory(args) -> int:
     from ..tools.plots import plot_trajectory
 
     print(plot_trajectory(args.dir, args.out, args.snapshots))
+    return 0
+
+
+def cmd_plot_sensors(args) -> int:
+    from ..tools.plots import plot_sensors
+
+    print(plot_sensors(args.dir, args.drone, args.out))
     return 0
 
 
