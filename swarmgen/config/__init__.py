@@ -16,6 +16,7 @@ from .trajectory import (
     PathConfig,
     QuadrotorConfig,
     SensorConfig,
+    SwarmConfig,
     TrajectoryConfig,
     WindConfig,
 )
@@ -25,5 +26,5 @@ __all__ = [
     "JitterConfig", "NeighborhoodConfig", "PathConfig", "RenderConfig", "SceneConfig",
     "SunConfig", "SwarmgenError", "TrajectoryConfig", "from_dict", "load_yaml", "require",
     "to_dict", "to_json", "TRAFFIC_MODES", "TrafficConfig", "LabelConfig",
-    "TerrainConfig", "QuadrotorConfig", "SensorConfig", "WindConfig",
+    "TerrainConfig", "QuadrotorConfig", "SensorConfig", "SwarmConfig", "WindConfig",
 ]

@@ -134,6 +134,8 @@ class CameraConfig:
 DYNAMICS = ("kinematic", "quadrotor")
 TURBULENCE = {"none": 0.0, "light": 15.0, "moderate": 30.0, "severe": 45.0}  # W20, knots (MIL-F-8785C)
 CAMERA_MOUNTS = ("gimbal", "fixed")
+WIND_SHEAR = ("none", "log", "power")
+SWARM_MODES = ("grid", "independent", "leader_follower")
 
 
 @dataclass(frozen=True)
@@ -148,10 +150,33 @@ class WindConfig:
     L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2 (lengths converted to metres).
     The turbulence is a frozen field advected by the mean wind (Taylor's hypothesis),
     so it needs a mean wind of at least 0.5 m/s; see :mod:`swarmgen.flight.wind`.
+
+    Discrete gusts (``gusts`` > 0, default 0 = none): that many MIL-F-8785C "1-cosine"
+    gusts, each v(s) = v_m / 2 (1 - cos(pi s / d_m)) for 0 <= s <= 2 d_m (the spec's
+    rise over d_m and its mirror image back to 0), s the distance the gust front has
+    travelled past the point; ``gust_amplitude`` v_m (m/s) and ``gust_length`` d_m (m)
+    for the (u along the wind, v across it, w up) components; defaults (3.5, 3.5, 3.0)
+    m/s over (120, 120, 80) m are those of MATLAB Aerospace Blockset's Discrete Wind
+    Gust Model.  The fronts cross the origin at seeded times uniform over the flight,
+    frozen in the air like the turbulence (needs a mean wind of at least 0.5 m/s).
+
+    ``shear`` (default ``none``: the mean wind is the same at every height): ``log``,
+    MIL-F-8785C's low-altitude profile U(z) = U ln(z / z0) / ln(z_ref / z0) with
+    ``roughness`` z0 = 0.0457 m (0.15 ft, the spec's Category C figure) and
+    ``shear_height`` z_ref = 6.096 m (20 ft); or ``power``, U(z) = U (z / z_ref)^alpha,
+    ``shear_exponent`` alpha = 0.143 (1/7, neutral air over open country).  ``mean``'s
+    horizontal part is then the wind at z_ref; z is the height above the datum.
     """
 
     mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
     turbulence: str = "none"
+    gusts: int = 0
+    gust_amplitude: tuple[float, float, float] = (3.5, 3.5, 3.0)
+    gust_length: tuple[float, float, float] = (120.0, 120.0, 80.0)
+    shear: str = "none"
+    shear_height: float = 6.096
+    shear_exponent: float = 0.143
+    roughness: float = 0.0457
 
     def __post_init__(self):
         require(self.turbulence in TURBULENCE,
@@ -160,6 +185,15 @@ class WindConfig:
         require(self.turbulence == "none" or speed >= 0.5,
                 "wind.turbulence: a frozen turbulence field is advected by the mean wind; "
                 "set wind.mean to at least 0.5 m/s or turbulence to none")
+        require(self.gusts >= 0, "wind.gusts: the number of discrete gusts must be >= 0")
+        require(self.gusts == 0 or speed >= 0.5,
+                "wind.gusts: discrete gusts are frozen in the air and advected by the mean wind; "
+                "set wind.mean to at least 0.5 m/s or gusts to 0")
+        require(min(self.gust_length) > 0, "wind.gust_length: must be > 0 metres (u, v, w)")
+        require(self.shear in WIND_SHEAR, f"wind.shear: unknown profile {self.shear!r}; valid: {', '.join(WIND_SHEAR)}")
+        require(self.roughness > 0 and self.shear_height > self.roughness,
+                "wind: need 0 < roughness < shear_height (metres)")
+        require(0 <= self.shear_exponent <= 1, "wind.shear_exponent: must be in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -285,6 +319,62 @@ class QuadrotorConfig:
 
 
 @dataclass(frozen=True)
+class SwarmConfig:
+    """How the drones fly relative to each other (``trajectory.swarm``).
+
+    ``mode``:
+
+    * ``grid`` (default, the paper's): the rotating rows x cols grid of ``formation``
+      around the centre path.
+    * ``independent``: each drone flies its own seeded smooth path inside ``region``
+      (x0, y0, x1, y1) m and ``altitude_range`` (low, high) m: per axis a sum of
+      ``components`` sinusoids, x(tau) = c + sum_k a_k sin(2 pi tau / P_k + phi_k), with
+      periods P_k uniform in ``period_range`` s, phases uniform, amplitudes summing to
+      the half-extent (so the path never leaves the box).  Separation is guaranteed by
+      check-and-redraw with the seeded generator: drone i's candidate is kept only if,
+      at time samples h apart over the flight, its distance to every kept drone is at
+      least ``min_separation`` + 2 |jitter.position| + (V_i + V_j) h / 2 (V the bound
+      sum |a_k| 2 pi / P_k on each drone's speed, so between samples no pair can come
+      closer than ``min_separation``), and its horizontal speed stays above
+      ``min_speed`` m/s (its yaw follows its own heading); after 1000 rejected draws of
+      one drone planning stops with an error (enlarge the region, lower the drone count
+      or the separation).
+    * ``leader_follower``: drone 0 (the leader) flies ``path``; follower i (row
+      r = i // cols, column c = i % cols of ``formation``'s grid) aims at the slot
+      r spacing[1] behind and c spacing[0] to the right of the leader in the leader's
+      heading frame, through a first-order lag of time constant ``lag`` s: its
+      reference obeys lag r' + r = slot(t) (as if it had always flown so, a pure
+      function of time; see :mod:`swarmgen.flight.swarm`); its yaw follows the lagged
+      heading.  Planning stops with an error if any two references come closer than
+      ``min_separation`` (lower ``lag`` or widen ``formation.spacing``); the kinematic
+      position jitter comes on top, as in the grid.
+
+    Times (``period_range``, ``lag``) and speeds (``min_speed``) are on the kinematic
+    clock; the quadrotor flies them slowed by ``quadrotor.time_scale``.
+    """
+
+    mode: str = "grid"
+    region: tuple[float, float, float, float] = (-100.0, -100.0, 100.0, 100.0)
+    altitude_range: tuple[float, float] = (40.0, 60.0)
+    period_range: tuple[float, float] = (20.0, 60.0)
+    components: int = 3
+    min_separation: float = 5.0
+    min_speed: float = 2.0
+    lag: float = 1.0
+
+    def __post_init__(self):
+        require(self.mode in SWARM_MODES, f"swarm.mode: unknown mode {self.mode!r}; valid: {', '.join(SWARM_MODES)}")
+        x0, y0, x1, y1 = self.region
+        require(x0 < x1 and y0 < y1, "swarm.region: need x0 < x1 and y0 < y1 (metres)")
+        lo, hi = self.altitude_range
+        require(1.0 < lo <= hi, "swarm.altitude_range: need 1 < low <= high (metres)")
+        require(0 < self.period_range[0] <= self.period_range[1], "swarm.period_range: need 0 < low <= high seconds")
+        require(self.components >= 1, "swarm.components: must be >= 1")
+        require(self.min_separation >= 0 and self.min_speed >= 0, "swarm: min_separation and min_speed must be >= 0")
+        require(self.lag > 0, "swarm.lag: the followers' time constant must be > 0 seconds")
+
+
+@dataclass(frozen=True)
 class TrajectoryConfig:
     """Everything that decides where each drone's camera is at each frame.
 
@@ -292,6 +382,8 @@ class TrajectoryConfig:
     n is at t = k * duration / n.  ``dynamics``: ``kinematic`` (the paper's formulas,
     default) or ``quadrotor`` (MuJoCo-simulated drones following the formation, see
     :class:`QuadrotorConfig`; frame k is then at t = time_scale * k * duration / n).
+    ``swarm``: how the drones fly relative to each other (:class:`SwarmConfig`; the
+    rotating grid by default).
     """
 
     drones: int = 16
@@ -304,13 +396,11 @@ class TrajectoryConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     dynamics: str = "kinematic"
     quadrotor: QuadrotorConfig = field(default_factory=QuadrotorConfig)
+    swarm: SwarmConfig = field(default_factory=SwarmConfig)
 
     def __post_init__(self):
         require(self.dynamics in DYNAMICS,
                 f"dynamics: unknown mode {self.dynamics!r}; valid: {', '.join(DYNAMICS)}")
-        require(self.dynamics == "kinematic" or self.path.altitude_reference == "datum",
-                "dynamics: quadrotor flights fly above the datum only; set path.altitude_reference "
-                "to datum or dynamics to kinematic")
         require(self.drones >= 1, f"drones: must be >= 1, got {self.drones}")
         require(self.frames >= 1, f"frames: must be >= 1, got {self.frames}")
         require(self.duration > 0, "duration: must be > 0 seconds")

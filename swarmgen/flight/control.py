@@ -77,22 +77,35 @@ def body_drag(q: QuadrotorConfig, R: np.ndarray, v_air: np.ndarray) -> np.ndarra
     return np.einsum("nij,nj->ni", R, fb)
 
 
-def slot_reference(t: np.ndarray, cfg: TrajectoryConfig) -> dict:
+def slot_reference(t: np.ndarray, cfg: TrajectoryConfig, seed: int | None = None) -> dict:
     """Formation-slot references at physical times ``t``.
 
     Parameters
     ----------
     t : (T,) float64, seconds (physical, quadrotor clock), increasing (yaw is unwrapped)
     cfg : TrajectoryConfig
+    seed : the flight seed; needed by ``swarm.mode: independent`` only (other non-grid
+        modes: :func:`swarmgen.flight.swarm.swarm_reference` on tau = t / s, its
+        derivatives divided by s and s^2, yaw unwrapped along t)
 
     Returns
     -------
     dict of float64 arrays: ``position``, ``velocity``, ``acceleration`` (T, N, 3)
-    metres, m/s, m/s^2, world; ``yaw``, ``yaw_rate`` (T,) rad, rad/s; ``pitch`` (T,)
-    degrees (commanded camera pitch)
+    metres, m/s, m/s^2, world; ``yaw``, ``yaw_rate`` (T,) rad, rad/s ((T, N) in the
+    non-grid swarm modes); ``pitch`` (T,) degrees (commanded camera pitch)
     """
     s = cfg.quadrotor.time_scale
     tau = np.asarray(t, np.float64) / s
+    att = cfg.attitude
+    lo, hi = att.pitch_range
+    pitch = (lo + hi) / 2.0 + (hi - lo) / 2.0 * np.sin(2.0 * np.pi * tau / att.pitch_period)
+    if cfg.swarm.mode != "grid":
+        from .swarm import swarm_reference
+
+        r = swarm_reference(tau, cfg, seed)
+        return {"position": r["position"], "velocity": r["velocity"] / s, "acceleration": r["acceleration"] / (s * s),
+                "yaw": np.unwrap(r["yaw"], axis=0) + np.deg2rad(att.yaw_offset), "yaw_rate": r["yaw_rate"] / s,
+                "pitch": pitch}
     p = cfg.path
     A = np.asarray(p.amplitude, np.float64)
     w = 2.0 * np.pi * np.asarray(p.freq, np.float64) / p.period
@@ -121,9 +134,6 @@ def slot_reference(t: np.ndarray, cfg: TrajectoryConfig) -> dict:
 
     heading = np.unwrap(np.arctan2(cd[:, 1], cd[:, 0]))
     yaw_rate = (cd[:, 0] * cdd[:, 1] - cd[:, 1] * cdd[:, 0]) / np.maximum(cd[:, 0] ** 2 + cd[:, 1] ** 2, 1e-12)
-    att = cfg.attitude
-    lo, hi = att.pitch_range
-    pitch = (lo + hi) / 2.0 + (hi - lo) / 2.0 * np.sin(2.0 * np.pi * tau / att.pitch_period)
     return {"position": pos, "velocity": vel / s, "acceleration": acc / (s * s),
             "yaw": heading + np.deg2rad(att.yaw_offset), "yaw_rate": yaw_rate / s, "pitch": pitch}
 
@@ -197,3 +207,37 @@ def lee_control(q: QuadrotorConfig, g: float, x, v, R, W, ref: dict, integral, w
     wrench = np.concatenate([f[:, None], M], -1)                                # (N, 4)
     T = wrench @ _mixer_inverse(q).T
     return np.clip(T, q.thrust_min, q.thrust_max), Rd, ex
+
+
+GROUND_STEP = 1.0   # m, finite-difference step on the height field (ground_reference)
+
+
+def ground_reference(ref: dict, ground, step: float = GROUND_STEP) -> dict:
+    """References above the ground (``path.altitude_reference: terrain``): z_d = h(x_d, y_d)
+    + z, with h the ground height under the commanded (x, y).
+
+    Time derivatives by the chain rule, dh/dt = grad h . v, d2h/dt2 = grad h . a +
+    v^T H v, with the gradient and the Hessian H of ``ground.height`` (anything with
+    ``height(xy (..., 2)) -> (...)`` metres) by central differences ``step`` m apart.
+
+    ref : the dict of :func:`slot_reference` ((T, N, 3) position, velocity,
+        acceleration); returns a new dict with those three replaced, the rest shared.
+    """
+    p, v, a = ref["position"], ref["velocity"], ref["acceleration"]
+    xy = p[..., :2]
+    ex, ey = np.array([step, 0.0]), np.array([0.0, step])
+    h = ground.height(xy)
+    hxp, hxm = ground.height(xy + ex), ground.height(xy - ex)
+    hyp, hym = ground.height(xy + ey), ground.height(xy - ey)
+    gx, gy = (hxp - hxm) / (2 * step), (hyp - hym) / (2 * step)
+    hxx, hyy = (hxp - 2 * h + hxm) / step ** 2, (hyp - 2 * h + hym) / step ** 2
+    hxy = (ground.height(xy + ex + ey) - ground.height(xy + ex - ey) - ground.height(xy - ex + ey)
+           + ground.height(xy - ex - ey)) / (4 * step ** 2)
+    vx, vy = v[..., 0], v[..., 1]
+    out = dict(ref)
+    out["position"], out["velocity"], out["acceleration"] = p.copy(), v.copy(), a.copy()
+    out["position"][..., 2] += h
+    out["velocity"][..., 2] += gx * vx + gy * vy
+    out["acceleration"][..., 2] += (gx * a[..., 0] + gy * a[..., 1]
+                                    + hxx * vx * vx + 2 * hxy * vx * vy + hyy * vy * vy)
+    return out

@@ -30,8 +30,8 @@ import numpy as np
 
 from ..config.base import to_json
 from ..config.trajectory import TrajectoryConfig
-from .control import body_drag, lee_control, mixer, slot_reference
-from .wind import wind_field
+from .control import body_drag, ground_reference, lee_control, mixer, slot_reference
+from .wind import mean_wind, wind_field
 
 _CACHE: dict = {}
 _CACHE_SIZE = 4
@@ -114,21 +114,44 @@ def flight_times(cfg: TrajectoryConfig) -> np.ndarray:
     return np.arange(cfg.frames, dtype=np.int64) * (cfg.quadrotor.time_scale * cfg.duration / cfg.frames)
 
 
-def simulate(cfg: TrajectoryConfig, seed: int) -> Flight:
-    """Simulate the whole flight (cached per process by (config JSON, seed))."""
-    key = (to_json(cfg), int(seed))
+def ground_key(ground) -> str | None:
+    """A fingerprint of a height field (sha256 of its pickle; None for None), so the
+    per-process flight cache tells flights over different ground apart."""
+    if ground is None:
+        return None
+    import hashlib
+    import pickle
+
+    return hashlib.sha256(pickle.dumps(ground)).hexdigest()
+
+
+def simulate(cfg: TrajectoryConfig, seed: int, ground=None) -> Flight:
+    """Simulate the whole flight (cached per process by (config JSON, seed, ground)).
+
+    ``ground``: the scene's height field, needed (and used) only when
+    ``cfg.path.altitude_reference == "terrain"``: every reference is then lifted by
+    the ground height under its commanded (x, y)
+    (:func:`~swarmgen.flight.control.ground_reference`)."""
+    terrain = cfg.path.altitude_reference == "terrain"
+    if terrain and ground is None:
+        from ..config import SwarmgenError
+
+        raise SwarmgenError("path.altitude_reference: terrain needs the scene's ground height; plan with "
+                            "plan_flight(..., ground=scene.terrain.scene_ground(scene)) or use datum")
+    key = (to_json(cfg), int(seed)) + ((ground_key(ground),) if terrain else ())
     if key not in _CACHE:
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = _simulate(cfg, int(seed))
+        _CACHE[key] = _simulate(cfg, int(seed), ground=ground if terrain else None)
     return _CACHE[key]
 
 
-def _simulate(cfg: TrajectoryConfig, seed: int, reference=None, start=None) -> Flight:
+def _simulate(cfg: TrajectoryConfig, seed: int, reference=None, start=None, ground=None) -> Flight:
     """The simulation behind :func:`simulate`.  ``reference`` (optional) replaces the
     formation slots: a function of the step times (S,) s returning the dict of
     :func:`~swarmgen.flight.control.slot_reference`; ``start`` (N, 3) m (optional)
-    places the drones elsewhere than on the reference at t = 0 (at rest, level)."""
+    places the drones elsewhere than on the reference at t = 0 (at rest, level);
+    ``ground`` (optional) lifts the reference above it (``simulate``)."""
     import time
 
     import mujoco
@@ -140,10 +163,12 @@ def _simulate(cfg: TrajectoryConfig, seed: int, reference=None, start=None) -> F
     T_end = float(flight_times(cfg)[-1]) if cfg.frames > 1 else 0.0
     S = int(np.floor(T_end / dt + 1e-9)) + 2          # steps bracketing every frame time
     times = np.arange(S) * dt
-    ref = (reference or (lambda tt: slot_reference(tt, cfg)))(times)
+    ref = (reference or (lambda tt: slot_reference(tt, cfg, seed)))(times)
 
     wind_rng, _ = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     extent = float(np.abs(ref["position"]).max()) + 50.0
+    if ground is not None:
+        ref = ground_reference(ref, ground)
     wind = wind_field(q.wind, cfg.path.altitude, extent, times[-1] + 1.0, wind_rng)
 
     m = build_model(cfg)
@@ -151,7 +176,7 @@ def _simulate(cfg: TrajectoryConfig, seed: int, reference=None, start=None) -> F
     g = -float(m.opt.gravity[2])
     qpos = d.qpos.reshape(N, 7)
     qvel = d.qvel.reshape(N, 6)
-    w_mean = np.asarray(q.wind.mean, np.float64)
+    w_mean = mean_wind(q.wind, cfg.path.altitude)   # the controller's drag feed-forward
 
     def ref_at(k):
         return {name: ref[name][k] for name in ("position", "velocity", "acceleration", "yaw", "yaw_rate")}

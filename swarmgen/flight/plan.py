@@ -5,10 +5,16 @@ order and independent of the frames requested: position jitter (n_drones * 3
 series, drone-major, axes x, y, z), then yaw, pitch and roll jitter (n_drones
 series each), each via :func:`~swarmgen.flight.jitter.smooth_bounded_noise`.
 
+Swarm modes other than ``grid`` (:mod:`swarmgen.flight.swarm`) first take one 63-bit
+draw, the swarm seed (:func:`flight_seed`), then the jitter as above; positions and
+headings are then the mode's references (per drone) plus the same jitter (no
+roll-by-column in ``independent`` flight).
+
 With ``cfg.dynamics == "quadrotor"`` the poses come from the MuJoCo simulation of
 :mod:`swarmgen.flight.dynamics` instead (no jitter, no roll-by-column: attitude is
 what the flight gives); the one draw from ``rng`` is a 63-bit seed of the simulation
-(wind, sensors), taken whatever ``frames`` is.
+(wind, sensors, swarm paths), taken whatever ``frames`` is: the same value as the
+kinematic swarm seed, so a seed's ``independent`` paths are the same in both.
 """
 
 from __future__ import annotations
@@ -100,8 +106,15 @@ def plan_flight(cfg: TrajectoryConfig, rng: np.random.Generator,
     k_all = np.arange(cfg.frames, dtype=np.int64)
     k = k_all if frames is None else k_all[frames]
     if cfg.dynamics == "quadrotor":
-        return _physical_plan(cfg, rng, k)
+        return _physical_plan(cfg, rng, k, ground=ground)
     t = k * (cfg.duration / cfg.frames)
+    if cfg.swarm.mode != "grid":
+        from .swarm import swarm_reference
+
+        seed = flight_seed(rng)
+        yaw = swarm_reference(k_all * (cfg.duration / cfg.frames), cfg, seed)["yaw"]
+        heading = np.rad2deg(np.unwrap(yaw, axis=0))[k]
+        return _plan(cfg, rng, t, heading, k, ground, seed)
     # Unwrapping needs every earlier frame: compute on the full grid, then index.
     heading = np.rad2deg(path_heading(k_all * (cfg.duration / cfg.frames), cfg.path))[k]
     return _plan(cfg, rng, t, heading, k, ground)
@@ -118,14 +131,22 @@ def plan_at_times(cfg: TrajectoryConfig, rng: np.random.Generator, times: np.nda
     """
     t = np.asarray(times, np.float64)
     if cfg.dynamics == "quadrotor":
-        return _physical_plan(cfg, rng, np.full(t.shape, -1, np.int64), t)
+        return _physical_plan(cfg, rng, np.full(t.shape, -1, np.int64), t, ground=ground)
+    if cfg.swarm.mode != "grid":
+        from .swarm import swarm_reference
+
+        seed = flight_seed(rng)
+        heading = np.rad2deg(swarm_reference(t, cfg, seed)["yaw"])
+        return _plan(cfg, rng, t, heading, np.full(t.shape, -1, np.int64), ground, seed)
     v = centre_velocity(t, cfg.path)
     heading = np.rad2deg(np.arctan2(v[:, 1], v[:, 0]))
     return _plan(cfg, rng, t, heading, np.full(t.shape, -1, np.int64), ground)
 
 
 def _plan(cfg: TrajectoryConfig, rng: np.random.Generator, t: np.ndarray, heading: np.ndarray,
-          k: np.ndarray, ground=None) -> FlightPlan:
+          k: np.ndarray, ground=None, seed: int | None = None) -> FlightPlan:
+    """Kinematic poses at times ``t`` (F,).  heading: (F,) degrees (grid) or (F, N)
+    (other swarm modes, whose references come from :mod:`.swarm` with ``seed``)."""
     n, fc, att, jit = cfg.drones, cfg.formation, cfg.attitude, cfg.jitter
     # Random draws: fixed order, evaluated only at the requested times.
     noise = lambda count, amp: smooth_bounded_noise(t, count, amp, jit.max_frequency, jit.components, rng)
@@ -134,8 +155,13 @@ def _plan(cfg: TrajectoryConfig, rng: np.random.Generator, t: np.ndarray, headin
 
     rows, cols = grid_shape(n, fc.rows, fc.cols)
     index = grid_index(n, rows, cols)
-    positions = formation_positions(centre_path(t, cfg.path), grid_angle(t, fc),
-                                    grid_offsets(n, rows, cols, fc.spacing)) + pos_jitter
+    if cfg.swarm.mode == "grid":
+        positions = formation_positions(centre_path(t, cfg.path), grid_angle(t, fc),
+                                        grid_offsets(n, rows, cols, fc.spacing)) + pos_jitter
+    else:
+        from .swarm import swarm_reference
+
+        positions = swarm_reference(t, cfg, seed)["position"] + pos_jitter
     if cfg.path.altitude_reference == "terrain":
         if ground is None:
             from ..config import SwarmgenError
@@ -144,11 +170,11 @@ def _plan(cfg: TrajectoryConfig, rng: np.random.Generator, t: np.ndarray, headin
                                 "plan_flight(..., ground=scene.terrain.scene_ground(scene)) or use datum")
         positions[..., 2] += ground.height(positions[..., :2])
 
-    yaw = heading[:, None] + att.yaw_offset + yaw_j
+    yaw = (heading if heading.ndim == 2 else heading[:, None]) + att.yaw_offset + yaw_j
     lo, hi = att.pitch_range
     base_pitch = (lo + hi) / 2.0 + (hi - lo) / 2.0 * np.sin(2.0 * np.pi * t / att.pitch_period)
     pitch = np.clip(base_pitch[:, None] + pitch_j, -PITCH_LIMIT, PITCH_LIMIT)
-    side = np.sign(index[:, 1] - (cols - 1) / 2.0)
+    side = np.sign(index[:, 1] - (cols - 1) / 2.0) * (cfg.swarm.mode != "independent")
     roll = side * att.roll_by_column + roll_j
 
     R = camera_rotation(yaw, pitch, roll)
@@ -200,11 +226,11 @@ def camera_attitude(R_cam: np.ndarray) -> np.ndarray:
 
 
 def _physical_plan(cfg: TrajectoryConfig, rng: np.random.Generator, k: np.ndarray,
-                   times: np.ndarray | None = None) -> FlightPlan:
+                   times: np.ndarray | None = None, ground=None) -> FlightPlan:
     """Frames ``k`` (or arbitrary ``times``) of the simulated quadrotor flight."""
     from .dynamics import flight_times, simulate, states_at
 
-    flight = simulate(cfg, flight_seed(rng))
+    flight = simulate(cfg, flight_seed(rng), ground=ground)
     fc, n = cfg.formation, cfg.drones
     index = grid_index(n, *grid_shape(n, fc.rows, fc.cols))
     if times is None:
@@ -227,9 +253,11 @@ def _physical_plan(cfg: TrajectoryConfig, rng: np.random.Generator, k: np.ndarra
                       height=cam.height, grid_index=index, frame_index=k)
 
 
-def body_poses(cfg: TrajectoryConfig, rng: np.random.Generator, frames: slice | None = None) -> np.ndarray:
+def body_poses(cfg: TrajectoryConfig, rng: np.random.Generator, frames: slice | None = None,
+               ground=None) -> np.ndarray:
     """``world_from_body`` (F, N, 4, 4) float64 of the frames of :func:`plan_flight`
-    (same rng use, same slicing rule).  BODY axes x forward, y left, z up.  Quadrotor:
+    (same rng use, same slicing rule, same ``ground``: needed when
+    ``path.altitude_reference`` is terrain).  BODY axes x forward, y left, z up.  Quadrotor:
     the simulated rigid body (camera at its centre of mass).  Kinematic: the camera's
     body frame of :mod:`~swarmgen.flight.camera` (R_cam C^T; no separate airframe)."""
     from .camera import C_BODY_FROM_CAM
@@ -237,9 +265,9 @@ def body_poses(cfg: TrajectoryConfig, rng: np.random.Generator, frames: slice | 
     k = np.arange(cfg.frames, dtype=np.int64)
     k = k if frames is None else k[frames]
     if cfg.dynamics != "quadrotor":
-        p = plan_flight(cfg, rng, frames)
+        p = plan_flight(cfg, rng, frames, ground=ground)
         return world_from_camera(p.positions, p.rotations @ C_BODY_FROM_CAM.T)
     from .dynamics import flight_times, simulate, states_at
 
-    pos, Rb = states_at(simulate(cfg, flight_seed(rng)), flight_times(cfg)[k])
+    pos, Rb = states_at(simulate(cfg, flight_seed(rng), ground=ground), flight_times(cfg)[k])
     return world_from_camera(pos, Rb)

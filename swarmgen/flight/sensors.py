@@ -59,12 +59,13 @@ def sensor_streams(flight: Flight, cfg: SensorConfig, seed: int) -> dict:
 _CACHE: dict = {}
 
 
-def shard_sensors(cfg, rng: np.random.Generator, frames: slice | None = None) -> dict:
+def shard_sensors(cfg, rng: np.random.Generator, frames: slice | None = None, ground=None) -> dict:
     """The sensor samples of a shard: every IMU / GNSS sample with a time stamp in
     [t(first frame), t(frame after the last)) (the last shard: up to the flight's end),
     cut from the streams of the whole flight, so shards of any size tile them bit for
     bit.  ``rng`` is the flight stream, used as :func:`~swarmgen.flight.plan_flight`
-    uses it.  Quadrotor dynamics only.
+    uses it; ``ground`` as there (needed when ``path.altitude_reference`` is terrain).
+    Quadrotor dynamics only.
 
     Returns a dict of float64 arrays (N drones): ``imu_time`` (M,) s, ``gyro`` (M, N, 3)
     rad/s, ``accel`` (M, N, 3) m/s^2 (body axes x forward, y left, z up), ``gnss_time``
@@ -77,10 +78,13 @@ def shard_sensors(cfg, rng: np.random.Generator, frames: slice | None = None) ->
     if cfg.dynamics != "quadrotor":
         raise ValueError("shard_sensors: sensors exist for dynamics: quadrotor only")
     seed = flight_seed(rng)
-    key = (to_json(cfg), seed)
+    from .dynamics import ground_key
+
+    terrain = cfg.path.altitude_reference == "terrain"
+    key = (to_json(cfg), seed) + ((ground_key(ground),) if terrain else ())
     if key not in _CACHE:
         _CACHE.clear()
-        _CACHE[key] = sensor_streams(simulate(cfg, seed), cfg.quadrotor.sensors, seed)
+        _CACHE[key] = sensor_streams(simulate(cfg, seed, ground=ground), cfg.quadrotor.sensors, seed)
     s = _CACHE[key]
     t = flight_times(cfg)
     k = np.arange(cfg.frames)[frames if frames is not None else slice(None)]

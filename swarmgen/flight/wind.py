@@ -20,8 +20,21 @@ eta across it, synthesised on a grid (independent Gaussian Fourier coefficients,
 :class:`WindField`) and interpolated bilinearly.  A drone downwind of another feels
 the same gust delayed by their separation / U; drones side by side across the wind
 feel gusts correlated as exp(-|d eta| / L); at a fixed point the temporal one-sided
-PSD is S(f) = Phi(2 pi f / U) 2 pi / U.  Not modelled: variation with height within
-the formation, discrete gusts, wind shear.
+PSD is S(f) = Phi(2 pi f / U) 2 pi / U.  The turbulence does not vary with height
+within the formation.
+
+Discrete gusts (:class:`DiscreteGusts`, ``WindConfig.gusts``): MIL-F-8785C's
+"1-cosine" shape, v(s) = v_m / 2 (1 - cos(pi s / d_m)) for 0 <= s <= 2 d_m, else 0
+(the spec's rise over d_m followed by its mirror image), per component (u, v, w) with
+its own v_m and d_m; s = U (t - t_k) - e_u . x is the distance the gust front, which
+crosses the plane e_u . x = 0 at the seeded time t_k, has travelled past the point x:
+frozen in the air and advected by the mean wind like the turbulence, so a drone
+d metres downwind of another meets the same gust d / U later.
+
+Wind shear (``WindConfig.shear``): the horizontal mean wind at height z (above the
+datum) is ``mean`` times f(z), f = ln(z / z0) / ln(z_ref / z0) (``log``, MIL-F-8785C
+low altitude; f = 0 below z0) or (z / z_ref)^alpha (``power``); the turbulence and
+the gusts are advected by the mean wind at the flight's mean altitude.
 """
 
 from __future__ import annotations
@@ -141,13 +154,80 @@ class WindField:
         xi, eta = np.broadcast_arrays(np.asarray(xi, np.float64), np.asarray(eta, np.float64))
         return np.stack([g(eta, xi) for g in self.grids], -1)
 
+    #: optional extras set by :func:`wind_field`: discrete gusts and a height profile
+    gusts = None
+    profile = None
+
     def __call__(self, t, x) -> np.ndarray:
         """Wind velocity (..., 3) m/s, world, at times ``t`` (broadcast) and points ``x`` (..., 3) m."""
         x = np.asarray(x, np.float64)
-        if not self.turbulent:
-            return np.broadcast_to(self.mean, x.shape).copy()
-        xi = x @ self.axes[:, 0] - self.speed * np.asarray(t, np.float64)
-        return self.mean + self.gust_axes(xi, x @ self.axes[:, 1]) @ self.axes.T
+        if self.profile is None and self.gusts is None:
+            if not self.turbulent:
+                return np.broadcast_to(self.mean, x.shape).copy()
+            xi = x @ self.axes[:, 0] - self.speed * np.asarray(t, np.float64)
+            return self.mean + self.gust_axes(xi, x @ self.axes[:, 1]) @ self.axes.T
+        out = self.profile(x[..., 2]) if self.profile is not None else np.broadcast_to(self.mean, x.shape).copy()
+        if self.turbulent:
+            xi = x @ self.axes[:, 0] - self.speed * np.asarray(t, np.float64)
+            out = out + self.gust_axes(xi, x @ self.axes[:, 1]) @ self.axes.T
+        if self.gusts is not None:
+            out = out + self.gusts(t, x)
+        return out
+
+
+def one_minus_cosine(s, amplitude: float, length: float) -> np.ndarray:
+    """MIL-F-8785C 1-cosine gust at distances ``s`` (...) m past its front: v_m / 2
+    (1 - cos(pi s / d_m)) on [0, 2 d_m], 0 elsewhere (m/s)."""
+    s = np.asarray(s, np.float64)
+    inside = (s >= 0.0) & (s <= 2.0 * length)
+    return np.where(inside, 0.5 * amplitude * (1.0 - np.cos(np.pi * s / length)), 0.0)
+
+
+class DiscreteGusts:
+    """A train of 1-cosine gusts frozen in the air (module docstring).
+
+    onsets : (G,) s, times the fronts cross e_u . x = 0 ; amplitude, length : (3,) m/s
+    and m for (u, v, w) ; mean : (3,) m/s, the advecting wind (world)
+    """
+
+    def __init__(self, onsets, amplitude, length, mean):
+        self.onsets = np.asarray(onsets, np.float64)
+        self.amplitude = np.asarray(amplitude, np.float64)
+        self.length = np.asarray(length, np.float64)
+        self.axes = wind_axes(mean)
+        self.speed = float(np.linalg.norm(mean))
+
+    def components(self, t, x) -> np.ndarray:
+        """(u, v, w) (..., 3) m/s at times ``t`` (broadcast) and points ``x`` (..., 3) m."""
+        x = np.asarray(x, np.float64)
+        along = x @ self.axes[:, 0]
+        t = np.broadcast_to(np.asarray(t, np.float64), along.shape)
+        s = self.speed * (t[..., None] - self.onsets) - along[..., None]        # (..., G)
+        return np.stack([one_minus_cosine(s, a, d).sum(-1) for a, d in zip(self.amplitude, self.length)], -1)
+
+    def __call__(self, t, x) -> np.ndarray:
+        """Gust velocity (..., 3) m/s, world."""
+        return self.components(t, x) @ self.axes.T
+
+
+def shear_factor(cfg: WindConfig, z) -> np.ndarray:
+    """f(z) of the height profile (module docstring) at heights ``z`` (...) m; 1 for ``none``."""
+    z = np.asarray(z, np.float64)
+    if cfg.shear == "log":
+        return np.log(np.maximum(z, cfg.roughness) / cfg.roughness) / np.log(cfg.shear_height / cfg.roughness)
+    if cfg.shear == "power":
+        return (np.maximum(z, 0.0) / cfg.shear_height) ** cfg.shear_exponent
+    return np.ones_like(z)
+
+
+def mean_wind(cfg: WindConfig, z=None) -> np.ndarray:
+    """Mean wind (..., 3) m/s at heights ``z`` (...) m: ``cfg.mean`` with its horizontal
+    part scaled by :func:`shear_factor`; exactly ``cfg.mean`` without shear or z."""
+    m = np.asarray(cfg.mean, np.float64)
+    if cfg.shear == "none" or z is None:
+        return m if z is None else np.broadcast_to(m, np.shape(z) + (3,)).copy()
+    f = shear_factor(cfg, z)[..., None]
+    return np.concatenate([m[:2] * f, np.broadcast_to(m[2:], f.shape)], -1)
 
 
 def _pow2(n: float) -> int:
@@ -157,10 +237,20 @@ def _pow2(n: float) -> int:
 def wind_field(cfg: WindConfig, altitude: float, extent: float, duration: float,
                rng: np.random.Generator) -> WindField:
     """The configured wind for a flight within ``extent`` metres of the origin lasting
-    ``duration`` s at mean altitude ``altitude`` m (sets the Dryden scales)."""
+    ``duration`` s at mean altitude ``altitude`` m (sets the Dryden scales and, with
+    shear, the advecting wind).  Draws: the turbulence's, then the gusts' onsets
+    (uniform over [0, duration], sorted)."""
+    mean = mean_wind(cfg, altitude) if cfg.shear != "none" else cfg.mean
     if cfg.turbulence == "none":
-        return WindField(cfg.mean, np.zeros(3), np.ones(3), (0.0, 1.0), rng)
-    sigma, length = dryden_parameters(cfg.turbulence, altitude)
-    U = float(np.linalg.norm(cfg.mean))
-    return WindField(cfg.mean, sigma, length, (-extent - U * duration, extent), rng,
-                     eta_range=(-extent, extent))
+        field = WindField(mean, np.zeros(3), np.ones(3), (0.0, 1.0), rng)
+    else:
+        sigma, length = dryden_parameters(cfg.turbulence, altitude)
+        U = float(np.linalg.norm(mean))
+        field = WindField(mean, sigma, length, (-extent - U * duration, extent), rng,
+                          eta_range=(-extent, extent))
+    if cfg.gusts:
+        field.gusts = DiscreteGusts(np.sort(rng.uniform(0.0, duration, cfg.gusts)), cfg.gust_amplitude,
+                                    cfg.gust_length, mean)
+    if cfg.shear != "none":
+        field.profile = lambda z: mean_wind(cfg, z)
+    return field

@@ -46,7 +46,7 @@ def test_default_is_kinematic_and_config_errors():
                       ({"quadrotor": {"rate": 100.0}}, "rate"),
                       ({"quadrotor": {"thrust_max": 1.0}}, "thrust_max"),
                       ({"quadrotor": {"camera": "helmet"}}, "camera"),
-                      ({"dynamics": "quadrotor", "path": {"altitude_reference": "terrain"}}, "datum"),
+                      ({"swarm": {"mode": "flock"}}, "swarm.mode"),
                       ({"quadrotor": {"wind": {"turbulence": "moderate"}}}, "mean")):
         with pytest.raises(ConfigError, match=word):
             from_dict(TrajectoryConfig, bad)
