@@ -321,9 +321,10 @@ def cmd_scene_preview(args) -> int:
     cfg = preview_config(load_yaml(SceneConfig, args.file) if args.file else SceneConfig(), args.generator,
                          args.relief)
     seed = args.seed if cfg.seed is None else cfg.seed
-    summary = scene_preview(cfg, seed, args.out, name=args.name or default_name(cfg, seed, args.file),
-                            size=args.size, view_size=(args.view_size, max(1, args.view_size * 3 // 4)),
-                            backend=args.backend, colors=args.colors)
+    name = args.name or default_name(cfg, seed, args.file, args.relief)
+    summary = scene_preview(cfg, seed, args.out, name=name, size=args.size,
+                            view_size=(args.view_size, max(1, args.view_size * 3 // 4)), backend=args.backend,
+                            colors=args.colors)
     for path in summary.paths.values():
         print(path)
     print(summary.text())

@@ -275,14 +275,16 @@ def encode_png(img: np.ndarray, colors: int | None = None) -> bytes:
     return buf.getvalue()
 
 
-def default_name(cfg: SceneConfig, seed: int, scene_file: str | os.PathLike | None = None) -> str:
+def default_name(cfg: SceneConfig, seed: int, scene_file: str | os.PathLike | None = None,
+                 relief: float | None = None) -> str:
     """File name stem: ``<generator>[-<scene file stem>][-relief<R>]-s<seed>`` (the file's
-    stem left out when it is the generator's name; the relief when it is 0)."""
+    stem left out when it is the generator's name; ``-relief<R>`` when a ``relief``
+    replaced the spec's, as ``scene preview --relief`` does)."""
     parts = [cfg.generator]
     if scene_file is not None and Path(scene_file).stem != cfg.generator:
         parts.append(Path(scene_file).stem)
-    if cfg.terrain.relief:
-        parts.append(f"relief{cfg.terrain.relief:g}")
+    if relief is not None:
+        parts.append(f"relief{relief:g}")
     return "-".join(parts + [f"s{seed}"])
 
 

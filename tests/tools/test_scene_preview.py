@@ -66,7 +66,7 @@ def caster(made):
 def test_every_image_is_written_with_its_size(made):
     summary, scene, images = made
     assert set(images) == {"map", "map-classes", "oblique", "oblique-classes", "height"}
-    assert all(p.name.startswith("neighborhood-relief10-s3-") for p in summary.paths.values())
+    assert all(p.name.startswith("neighborhood-s3-") for p in summary.paths.values())
     assert images["map"].shape == (SIZE, SIZE, 3) and images["height"].shape == (SIZE, SIZE, 3)
     assert images["map-classes"].shape[1:] == (SIZE, 3) and images["map-classes"].shape[0] > SIZE  # + legend
     assert images["oblique"].shape == (2 * VIEW[1], 2 * VIEW[0], 3)
@@ -176,3 +176,11 @@ def test_bad_generator_and_relief_are_one_line_config_errors():
     cfg = preview_config(SceneConfig(), "rural", None)
     assert cfg.generator == "rural" and cfg.rural == SceneConfig().rural
     assert preview_config(SceneConfig(), None, 12.0).terrain.relief == 12.0
+
+
+def test_default_names():
+    from swarmgen.tools.scene_preview import default_name
+
+    assert default_name(SceneConfig(), 2, "scenes/hilly.yaml") == "neighborhood-hilly-s2"
+    assert default_name(SceneConfig(generator="rural"), 0, "scenes/rural.yaml") == "rural-s0"
+    assert default_name(SceneConfig(generator="rural"), 0, None, 24.0) == "rural-relief24-s0"
