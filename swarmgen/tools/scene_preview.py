@@ -6,8 +6,8 @@ map lies on terrain.
   degrees) far above the centre of the scene's bounds, looking straight down, north up
   (image right = east), framed so the whole of ``scene.bounds`` fits.  It is a
   perspective view, but from ~7 map radii up: a roof h metres high at distance r from the
-  centre leans out by h * r / height (a 90 m tower at the edge of downtown's 440 m map
-  by ~16 m; 4 m roofs by under 1 m).  The map is rendered in clear air (the
+  centre leans out by h * r / height (a 90 m tower at the middle of the edge of
+  downtown's 440 m map by ~15 m, an 8 m house at the suburb's by ~1.5 m).  The map is rendered in clear air (the
   condition's visibility set to infinity: its haze would hide the ground from that
   height); sun, shadows and colours are the condition's.
 * **Oblique views**: four cameras at the map's four sides (half-way from the centre
