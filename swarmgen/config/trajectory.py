@@ -162,7 +162,7 @@ class WindConfig:
 
     ``shear`` (default ``none``: the mean wind is the same at every height): ``log``,
     MIL-F-8785C's low-altitude profile U(z) = U ln(z / z0) / ln(z_ref / z0) with
-    ``roughness`` z0 = 0.0457 m (0.15 ft, the spec's Category C figure) and
+    ``roughness`` z0 = 0.04572 m (0.15 ft, the spec's Category C figure) and
     ``shear_height`` z_ref = 6.096 m (20 ft); or ``power``, U(z) = U (z / z_ref)^alpha,
     ``shear_exponent`` alpha = 0.143 (1/7, neutral air over open country).  ``mean``'s
     horizontal part is then the wind at z_ref; z is the height above the datum.
@@ -176,7 +176,7 @@ class WindConfig:
     shear: str = "none"
     shear_height: float = 6.096
     shear_exponent: float = 0.143
-    roughness: float = 0.0457
+    roughness: float = 0.04572
 
     def __post_init__(self):
         require(self.turbulence in TURBULENCE,

@@ -28,14 +28,16 @@ of ``path`` (:mod:`swarmgen.flight.path`), heading psi = atan2(p'_y, p'_x).  Fol
 q_i(tau) = p(tau) + Rz(psi(tau)) s_i, and the reference the first-order lag
 ``lag r_i' + r_i = q_i`` gives after flying forever:
 
-    r_i(tau) = int_0^inf exp(-u) q_i(tau - lag u) du ~ sum_k w_k q_i(tau - lag y_k)
+    r_i(tau) = int_0^inf exp(-u) q_i(tau - lag u) du = P(tau) + M(tau) s_i
 
-(Gauss-Laguerre nodes y_k and weights w_k, :data:`LAGUERRE_NODES` of them; the
-error is below a millimetre on the default flight, tested against an ODE solver).
-The sum is linear in s_i, so r_i = P + M s_i with P = sum w_k p(tau - lag y_k) and
-M = sum w_k Rz(psi_k) = [[C, -S], [S, C]]; derivatives are the same sums of the
-analytic derivatives (psi' = (vx ay - vy ax) / v^2, psi'' from the jerk).  The
-followers' yaw is the lagged heading atan2(S, C).  Since r_i - r_j = M (s_i - s_j),
+(linear in s_i), P the lagged path and M = [[C, -S], [S, C]] with C + i S the lagged
+heading vector exp(i psi).  P is closed form (each sinusoid of the path through the
+lag, :func:`path_derivatives`); exp(i psi) is periodic with the path's period, so
+C + i S is its Fourier series (FFT of HEADING_SAMPLES samples per period, harmonic k
+times 1 / (1 + i omega_k lag); the coefficients fall below 1e-16 well before the
+Nyquist limit on the default path), evaluated at any tau, derivatives by i omega_k:
+no history, no quadrature error (tested against an ODE solver).  The followers' yaw
+is the lagged heading atan2(S, C).  Since r_i - r_j = M (s_i - s_j),
 followers keep the grid's shape, scaled by |(C, S)| <= 1 (it shrinks in tight
 turns); :func:`leader_follower` raises SwarmgenError when any pair of references,
 the leader included, comes closer than ``min_separation`` (dense samples over the
@@ -55,7 +57,6 @@ from ..config.trajectory import TrajectoryConfig
 from .formation import grid_index, grid_shape
 
 MAX_DRAWS = 1000          # candidate paths per drone before giving up
-LAGUERRE_NODES = 32       # Gauss-Laguerre nodes of the follower lag integral
 _CACHE: dict = {}
 
 
@@ -162,21 +163,27 @@ def independent_paths(cfg: TrajectoryConfig, seed: int) -> IndependentPaths:
     return out
 
 
-def path_derivatives(tau, p) -> tuple[np.ndarray, ...]:
+def path_derivatives(tau, p, lag: float = 0.0) -> tuple[np.ndarray, ...]:
     """Centre path of ``p`` (PathConfig) and its first three derivatives at ``tau``
     (...,) s: four (..., 3) arrays, m, m/s, m/s^2, m/s^3 (the formula of
-    :mod:`swarmgen.flight.path`)."""
+    :mod:`swarmgen.flight.path`).  ``lag`` > 0: the same of the path passed through the
+    first-order lag ``lag r' + r = path`` (exact: each sinusoid A sin(w tau + phi)
+    becomes A / sqrt(1 + (w lag)^2) sin(w tau + phi - atan(w lag)))."""
     tau = np.asarray(tau, np.float64)
     A = np.asarray(p.amplitude, np.float64)
     w = 2.0 * np.pi * np.asarray(p.freq, np.float64) / p.period
     wz = 2.0 * np.pi / p.altitude_period
     arg = tau[..., None] * w + np.asarray(p.phase, np.float64)
     az = wz * tau
+    Az = p.altitude_amplitude
+    if lag:
+        A, Az = A / np.sqrt(1.0 + (w * lag) ** 2), Az / np.sqrt(1.0 + (wz * lag) ** 2)
+        arg, az = arg - np.arctan(w * lag), az - np.arctan(wz * lag)
     out = []
-    for n, (f, g) in enumerate(((np.sin, np.sin), (np.cos, np.cos), (np.sin, np.sin), (np.cos, np.cos))):
+    for n, f in enumerate((np.sin, np.cos, np.sin, np.cos)):
         sign = (1.0, 1.0, -1.0, -1.0)[n]
         xy = sign * A * w ** n * f(arg)
-        z = sign * p.altitude_amplitude * wz ** n * g(az) + (p.altitude if n == 0 else 0.0)
+        z = sign * Az * wz ** n * f(az) + (p.altitude if n == 0 else 0.0)
         out.append(np.concatenate([xy, z[..., None]], -1))
     return tuple(out)
 
@@ -189,20 +196,42 @@ def follower_slots(cfg: TrajectoryConfig) -> np.ndarray:
     return np.stack([-rc[:, 0] * fc.spacing[1], -rc[:, 1] * fc.spacing[0]], -1)
 
 
+HEADING_SAMPLES = 4096    # samples of the leader's heading per path period (Fourier series)
+
+
+def _heading_series(cfg: TrajectoryConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Fourier series of the lagged heading vector: (omega (K,) rad/s, coefficients (K,)
+    complex) with C + i S = sum_k c_k exp(i omega_k tau).  The leader's heading vector
+    exp(i psi) is periodic with the path's period (integer frequencies), sampled
+    HEADING_SAMPLES times per period; the lag multiplies harmonic k by
+    1 / (1 + i omega_k lag); harmonics below 1e-16 of the largest are dropped."""
+    p = cfg.path
+    key = ("heading", to_json(p), cfg.swarm.lag)
+    if key not in _CACHE:
+        s = np.arange(HEADING_SAMPLES) * (p.period / HEADING_SAMPLES)
+        v = path_derivatives(s, p)[1]
+        c = np.fft.fft(np.exp(1j * np.arctan2(v[:, 1], v[:, 0]))) / HEADING_SAMPLES
+        omega = 2.0 * np.pi * np.fft.fftfreq(HEADING_SAMPLES, p.period / HEADING_SAMPLES)
+        c = c / (1.0 + 1j * omega * cfg.swarm.lag)
+        keep = np.abs(c) > 1e-16 * np.abs(c).max()
+        _CACHE[key] = (omega[keep], c[keep])
+    return _CACHE[key]
+
+
 def _lagged(tau: np.ndarray, cfg: TrajectoryConfig) -> dict:
-    """The lag sums of the module docstring at ``tau`` (T,): P, P', P'' (T, 3) and
-    (C, S) with their first two derivatives (T, 2)."""
-    y, w = np.polynomial.laguerre.laggauss(LAGUERRE_NODES)
-    u = np.asarray(tau, np.float64)[:, None] - cfg.swarm.lag * y[None, :]            # (T, n)
-    p, v, a, j = path_derivatives(u, cfg.path)
-    psi, d1, d2 = _heading(v, a, j)
-    c, s = np.cos(psi), np.sin(psi)
-    cs = np.stack([c, s], -1)                                                          # (T, n, 2)
-    perp = np.stack([-s, c], -1)
-    return {"P": np.einsum("k,tkc->tc", w, p), "P1": np.einsum("k,tkc->tc", w, v),
-            "P2": np.einsum("k,tkc->tc", w, a), "CS": np.einsum("k,tkc->tc", w, cs),
-            "CS1": np.einsum("k,tk,tkc->tc", w, d1, perp),
-            "CS2": np.einsum("k,tkc->tc", w, d2[..., None] * perp - (d1 ** 2)[..., None] * cs)}
+    """The lagged leader at ``tau`` (T,): P, P', P'' (T, 3) (closed form) and the
+    lagged heading vector (C, S) with its first two derivatives (T, 2)."""
+    tau = np.asarray(tau, np.float64)
+    P, P1, P2, _ = path_derivatives(tau, cfg.path, cfg.swarm.lag)
+    omega, c = _heading_series(cfg)
+    Z = np.empty((3, tau.size), np.complex128)
+    for i in range(0, tau.size, 2048):                      # (chunk, K) at a time
+        e = np.exp(1j * np.outer(tau[i:i + 2048], omega)) * c
+        Z[0, i:i + 2048] = e.sum(1)
+        Z[1, i:i + 2048] = e @ (1j * omega)
+        Z[2, i:i + 2048] = e @ (-(omega ** 2))
+    cs = lambda z: np.stack([z.real, z.imag], -1)
+    return {"P": P, "P1": P1, "P2": P2, "CS": cs(Z[0]), "CS1": cs(Z[1]), "CS2": cs(Z[2])}
 
 
 def _rotate(cs: np.ndarray, slots: np.ndarray) -> np.ndarray:
