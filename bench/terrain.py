@@ -18,7 +18,8 @@ Interleaved rounds (every variant once per round, the order rotating); prints th
 median wall and CPU seconds of a build, the ratio of the wall time to the same
 generator flat, and parts / triangles / largest part / ground range / atlas size.
 Figures ``<variant>.wall_s``, ``.cpu_s``, ``.ratio``, ``.parts``, ``.triangles``,
-``.largest_part`` for every variant (``--quick``: one round).
+``.largest_part`` for every variant, and ``slowest`` (its name), ``slowest_wall_s``,
+``slowest_cpu_s`` (``--quick``: one round).
 """
 
 from __future__ import annotations
@@ -114,6 +115,10 @@ def main(argv=None) -> int:
     rep.print()
     rep.print("(wall / flat: the variant's median wall time over that of its generator flat; terrain: "
               "scenes/hilly.yaml's block)")
+    slow = max(names, key=lambda k: statistics.median(wall[k]))
+    rep.print(f"slowest build: {rep.figure('slowest', slow)}, "
+              f"{rep.figure('slowest_wall_s', statistics.median(wall[slow]), '.2f')} s wall, "
+              f"{rep.figure('slowest_cpu_s', statistics.median(cpu[slow]), '.2f')} s CPU (goal: at most 10 s)")
     rep.save(a.json)
     return 0
 
