@@ -201,14 +201,15 @@ def physical_records(cfg: DatasetConfig, start: int, stop: int) -> tuple[dict | 
     from ..flight.plan import body_poses, flight_seed
     from ..flight.sensors import shard_sensors
 
-    T = body_poses(traj, rng_for(cfg.seed, "flight"))                       # (F_all, N, 4, 4)
-    flight = simulate(traj, flight_seed(rng_for(cfg.seed, "flight")))
+    ground = flight_ground(cfg)
+    T = body_poses(traj, rng_for(cfg.seed, "flight"), ground=ground)        # (F_all, N, 4, 4)
+    flight = simulate(traj, flight_seed(rng_for(cfg.seed, "flight")), ground=ground)
     t = flight_times(traj)
     dt = flight.times[1] - flight.times[0]
     i = np.clip(np.floor(t / dt + 1e-9).astype(np.int64), 0, flight.times.size - 2)
     u = np.clip(t / dt - i, 0.0, 1.0)[:, None, None]
     wind = (1.0 - u) * flight.wind[i] + u * flight.wind[i + 1]
-    sensors = shard_sensors(traj, rng_for(cfg.seed, "flight"), slice(start, stop))
+    sensors = shard_sensors(traj, rng_for(cfg.seed, "flight"), slice(start, stop), ground=ground)
     body = {"world_from_body": np.ascontiguousarray(T[start:stop]), "wind": np.ascontiguousarray(wind[start:stop])}
     return body, {k: np.ascontiguousarray(v, np.float64) for k, v in sensors.items()}
 

@@ -39,15 +39,31 @@ def body_attitude(T: np.ndarray) -> np.ndarray:
     return np.rad2deg(zyx[..., ::-1])
 
 
-def flight_panels(fig, cell, flight: dict, traj: TrajectoryConfig) -> None:
-    """The physical flight's row (module docstring) in gridspec ``cell``; ``flight`` =
-    :func:`~swarmgen.tools.plots.sensors.read_flight` arrays."""
+def commanded_positions(t: np.ndarray, traj: TrajectoryConfig, seed: int, ground=None) -> np.ndarray:
+    """(T, N, 3) metres: the positions the controller was commanded at times ``t`` (T,) s,
+    :func:`~swarmgen.flight.control.slot_reference` of the flight seed (drawn from the
+    dataset seed's flight stream, as the render does), lifted by ``ground`` (the scene's
+    height field) when ``path.altitude_reference`` is terrain."""
+    from ...config import rng_for
     from ...flight.control import slot_reference
+    from ...flight.plan import flight_seed
 
+    ref = slot_reference(np.asarray(t, np.float64), traj, flight_seed(rng_for(seed, "flight")))
+    if getattr(traj.path, "altitude_reference", "datum") == "terrain":
+        from ...flight.control import ground_reference
+
+        ref = ground_reference(ref, ground)
+    return ref["position"]
+
+
+def flight_panels(fig, cell, flight: dict, traj: TrajectoryConfig, commanded: np.ndarray) -> None:
+    """The physical flight's row (module docstring) in gridspec ``cell``; ``flight`` =
+    :func:`~swarmgen.tools.plots.sensors.read_flight` arrays, ``commanded`` (F, N, 3) m
+    (:func:`commanded_positions` at its times)."""
     t = flight["time"]
     T = flight["world_from_body"]
     flown = T[..., :3, 3]
-    cmd = slot_reference(t, traj)["position"]
+    cmd = commanded
     sub = cell.subgridspec(1, 5, wspace=0.35)
     a = fig.add_subplot(sub[0])
     for d in range(flown.shape[1]):
@@ -91,7 +107,7 @@ def flight_panels(fig, cell, flight: dict, traj: TrajectoryConfig) -> None:
 
 
 def trajectory_figure(poses: dict, traj: TrajectoryConfig, snapshots: int = 6, title: str = "",
-                      flight: dict | None = None):
+                      flight: dict | None = None, commanded: np.ndarray | None = None):
     """Figure: centre path over the whole flight (colour = altitude, metres) with every
     drone's recorded track, and ``snapshots`` panels of the formation around its centre.
 
@@ -99,8 +115,8 @@ def trajectory_figure(poses: dict, traj: TrajectoryConfig, snapshots: int = 6, t
     each drone's horizontal offset from the centre (metres; axes x east, y north) and
     an arrow along its optical axis projected onto the ground.  ``flight``: the physical
     flight's records (:func:`~swarmgen.tools.plots.sensors.read_flight`) for a third
-    row (:func:`flight_panels`); the path is then on the physical clock (t = time_scale
-    x the kinematic one).
+    row (:func:`flight_panels`, with ``commanded`` (F, N, 3) m at its times); the path is
+    then on the physical clock (t = time_scale x the kinematic one).
     """
     from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
@@ -161,16 +177,28 @@ def trajectory_figure(poses: dict, traj: TrajectoryConfig, snapshots: int = 6, t
             a.set_ylabel("north of centre (m)", fontsize=7)
         a.set_xlabel("east of centre (m)", fontsize=7)
     if flight is not None:
-        flight_panels(fig, grid[2, :], flight, traj)
+        flight_panels(fig, grid[2, :], flight, traj, commanded)
     return fig
+
+
+def _physical(directory, m, traj: TrajectoryConfig) -> dict:
+    """The keyword arguments of :func:`trajectory_figure` for a physical flight."""
+    from .sensors import read_flight
+
+    flight = read_flight(directory)
+    ground = None
+    if getattr(traj.path, "altitude_reference", "datum") == "terrain":  # the scene's height field
+        from ...config import DatasetConfig
+        from ...pipeline.render import flight_ground
+
+        ground = flight_ground(from_dict(DatasetConfig, m.config, "manifest.json config"))
+    return {"flight": flight, "commanded": commanded_positions(flight["time"], traj, m.seed, ground)}
 
 
 def plot_trajectory(directory: str | os.PathLike, out: str | os.PathLike | None = None,
                     snapshots: int = 6) -> Path:
     """Write the trajectory figure of dataset ``directory``; returns the PNG path."""
     from ..preview import default_path
-
-    from .sensors import read_flight
 
     m = load_manifest(directory)
     traj = from_dict(TrajectoryConfig, m.config["trajectory"], "manifest.json config.trajectory")
@@ -180,5 +208,5 @@ def plot_trajectory(directory: str | os.PathLike, out: str | os.PathLike | None 
                             f"{Path(directory).resolve().name}: formation centre path "
                             f"({seconds:g} s, {traj.drones} drones, altitude as colour"
                             f"{', quadrotor flight' if physical else ''})",
-                            flight=read_flight(directory) if physical else None)
+                            **_physical(directory, m, traj) if physical else {})
     return save_figure(fig, out or default_path(directory, "trajectory"))
