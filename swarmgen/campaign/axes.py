@@ -54,6 +54,14 @@ def _traffic_mode(value: Any, where: str) -> Any:
     return value
 
 
+def _swarm_mode(value: Any, where: str) -> Any:
+    from ..config.trajectory import SWARM_MODES
+
+    if value not in SWARM_MODES:
+        raise ConfigError(f"{where}: unknown swarm mode {value!r}; valid: {', '.join(SWARM_MODES)}")
+    return value
+
+
 def _visibility(value: Any, where: str) -> Any:
     if _is_number(value) and value == float("inf"):
         return "inf"  # YAML .inf: kept as the string, configs stay JSON
@@ -67,6 +75,8 @@ AXES: dict[str, Axis] = {a.name: a for a in (
     Axis("generator", "scene generator (district): neighborhood, downtown or rural", ("scene.generator",)),
     Axis("relief", "terrain relief in metres under the neighbourhood (0 = flat)", ("scene.terrain.relief",)),
     Axis("dynamics", "flight model: kinematic (the paper's) or quadrotor (MuJoCo)", ("trajectory.dynamics",)),
+    Axis("swarm", "swarm mode: grid (the paper's rotating grid), independent or leader_follower",
+         ("trajectory.swarm.mode",), prepare=_swarm_mode),
     Axis("scene_size", "map extent in metres: a number (square) or [x, y]",
          ("scene.neighborhood.size",), scalar_pair=True),
     Axis("traffic", "traffic mode: moving, parked or none", ("scene.traffic.mode",), prepare=_traffic_mode),

@@ -163,3 +163,12 @@ def test_quadrotor_flies_the_swarm_modes(mode):
     full = plan_flight(cfg, rng_for(1, "flight"))
     part = plan_flight(cfg, rng_for(1, "flight"), frames=slice(40, 60))
     np.testing.assert_array_equal(part.world_from_camera, full.world_from_camera[40:60])
+
+
+def test_campaign_swarm_axis():
+    from swarmgen.campaign.axes import assignments, canonical, resolve
+
+    axis = resolve("swarm")
+    assert assignments(axis, canonical(axis, "independent", "axes.swarm")) == {"trajectory.swarm.mode": "independent"}
+    with pytest.raises(ConfigError, match="swarm mode"):
+        canonical(axis, "flock", "axes.swarm")
