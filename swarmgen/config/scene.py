@@ -166,7 +166,7 @@ class NeighborhoodConfig:
 ROOF_STYLES = ("gable", "hip", "flat", "shed", "mansard")
 
 #: generators that lay their map on the ``terrain:`` field (the others are flat)
-TERRAIN_GENERATORS = ("neighborhood",)
+TERRAIN_GENERATORS = ("neighborhood", "downtown", "rural")
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,16 @@ drives every lane of the street grid (:func:`.roads.multilane_grid_graph`).
 Ground-level surfaces sample one painted top-down texture by world (x, y), objects
 sample the swatch atlas, and sun shadows are baked into the ground texture, as in
 the neighbourhood (whose builder, tree and vehicle helpers this module reuses).
+
+Terrain (``terrain.relief > 0``, docs/terrain.md): the map is laid on the scene's height
+field (:func:`.terrain.scene_terrain`, a jumped copy of the generator, so the plan is the
+flat scene's): bare-ground tiles 15 cm below it, streets draped 3 cm above it, each
+block's sidewalk a draped slab (a kerb rim and a frame ``sidewalk_width`` wide) with
+its interior in tiles at the kerb, beds and parking lots draped on those, buildings on
+level pads at the highest ground under their footprint with a foundation below the
+lowest, trees bent onto the field, vehicles level at the height of their reference
+point, moving traffic following the ground (``Traffic.ground``) and shadows baked onto
+the field.  With relief 0 every surface is the flat original, byte for byte.
 """
 
 from __future__ import annotations
@@ -26,10 +36,15 @@ import trimesh
 from ..config import SceneConfig
 from . import shapes
 from .model import Scene
-from .neighborhood import _add_vehicle, _Builder, _tree
+from .neighborhood import TERRAIN_SINK, _add_vehicle, _Builder, _tree
 from .registry import register
 from .roads import SETBACK, LaneSim, finish_scene, lane_traffic, multilane_grid_graph, traffic_record
+from .terrain import scene_terrain, terrain_tiles
 from .textures import Atlas, GroundMap
+
+#: on terrain, ground parts (tiles of a rectangle) have at most 2 * TILE^2 triangles: the
+#: per-pixel truths test a part's face planes, and a draped face is a plane of its own
+TILE = 10
 
 # ground paint (RGB)
 ASPHALT, WHITE, YELLOW = (64, 64, 68), (232, 232, 226), (226, 190, 60)
@@ -145,12 +160,11 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     rw, sw, kerb, n_lanes, lw = dc.road_width, dc.sidewalk_width, dc.kerb_height, dc.lanes_per_direction, dc.lane_width
     atlas = Atlas()
     ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
-    b = _Builder(cfg, atlas, ground)
+    # the height field draws from a jumped copy of rng (None when flat): the plan is the flat scene's
+    b = _Builder(cfg, atlas, ground, scene_terrain(cfg.terrain, (x_lo, y_lo, x_hi, y_hi), rng))
 
     ground.fill_rect(x_lo, y_lo, x_hi, y_hi, BARE, rng, noise=0.2)
-    b.add_ground("ground", "background", shapes.quad(x_lo, y_lo, x_hi, y_hi, 0.0), "bare_ground")
-    far = 3000.0
-    b.add_object("fields", "background", [(shapes.quad(-far, -far, far, far, -0.05), "field", 0)])
+    lay_ground(b, (x_lo, y_lo, x_hi, y_hi), bare=True)
 
     xs = _street_lines(x_lo, x_hi, dc.block[0], rw, rng)
     ys = _street_lines(y_lo, y_hi, dc.block[1], rw, rng)
@@ -161,7 +175,7 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     segments = [sg for sg in segments if sg[2] > sg[0] and sg[3] > sg[1]]
     for k, (x0, y0, x1, y1, axis) in enumerate(segments):
         ground.fill_rect(x0, y0, x1, y1, ASPHALT, rng, noise=0.1)
-        b.add_ground(f"road_{k}", "road", shapes.quad(x0, y0, x1, y1, Z_ROAD), "road")
+        b.add_ground(f"road_{k}", "road", b.quad(x0, y0, x1, y1, Z_ROAD), "road")
     _paint_marks(ground, segments, xs, ys, rw, lw, n_lanes)
 
     # --- traffic in every lane of the grid (same draws whatever the traffic mode)
@@ -183,8 +197,7 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 continue  # a sliver at the map edge: bare ground
             name = f"block_{i}_{j}"
             ground.fill_rect(bx0, by0, bx1, by1, SIDEWALK, rng, noise=0.06)
-            b.add_ground(f"{name}_sidewalk", "road", shapes.slab(bx0, by0, bx1, by1, 0.0, kerb), "sidewalk",
-                         side="kerb")
+            _block_slab(b, name, bx0, by0, bx1, by1, kerb, sw)
             ix0, iy0, ix1, iy1 = bx0 + sw, by0 + sw, bx1 - sw, by1 - sw
             centrality = math.exp(-(np.hypot((ix0 + ix1) / 2, (iy0 + iy1) / 2) / r_centre) ** 2)
             u = rng.uniform()
@@ -194,8 +207,80 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 _lots(b, name, dc, rng, ix0, iy0, ix1, iy1, kerb, centrality)
             _street_trees(b, name, dc, rng, bx0, by0, bx1, by1, kerb)
 
-    return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
+    return finish_district(b, cfg, atlas, ground, rng, lambda: traffic_record(
         b, lambda *a: LaneSim(graph, lw, n_lanes, *a), cfg, rng))
+
+
+# --------------------------------------------------------------------------- terrain
+
+
+def lay_ground(b: _Builder, bounds, bare: bool) -> None:
+    """The map's bare ground (when ``bare``; class background, fine ``bare_ground``) and
+    the far fields beyond it.  Flat: one quad at z = 0 and a 6 km plane 5 cm below.
+    On terrain: tiles of at most 2 * TILE^2 triangles ``ground_<col>_<row>``
+    TERRAIN_SINK below the field, and the fields as a frame around the map only (a
+    full plane would show through the map's hollows)."""
+    x_lo, y_lo, x_hi, y_hi = bounds
+    far = 3000.0
+    if b.terrain is None:
+        if bare:
+            b.add_ground("ground", "background", shapes.quad(x_lo, y_lo, x_hi, y_hi, 0.0), "bare_ground")
+        b.add_object("fields", "background", [(shapes.quad(-far, -far, far, far, -0.05), "field", 0)])
+        return
+    if bare:
+        for (c, r), tile in terrain_tiles(b.terrain, x_lo, y_lo, x_hi, y_hi, -TERRAIN_SINK, b.cell, TILE):
+            b.add_ground(f"ground_{c}_{r}", "background", tile, "bare_ground")
+    ring = [(-far, -far, far, y_lo), (-far, y_hi, far, far), (-far, y_lo, x_lo, y_hi), (x_hi, y_lo, far, y_hi)]
+    b.add_object("fields", "background", [(shapes.quad(*r, -0.05), "field", 0) for r in ring])
+
+
+def ground_tiles(b: _Builder, name: str, cls: str, x0, y0, x1, y1, dz: float, fine: str) -> None:
+    """A ground-textured rectangle ``dz`` above the ground: one part ``name`` (flat: a
+    quad; on terrain: one draped tile when it fits in TILE x TILE cells), else parts
+    ``<name>_<col>_<row>`` of at most 2 * TILE^2 triangles."""
+    if b.terrain is None:
+        b.add_ground(name, cls, shapes.quad(x0, y0, x1, y1, dz), fine)
+        return
+    tiles = terrain_tiles(b.terrain, x0, y0, x1, y1, dz, b.cell, TILE)
+    for (c, r), tile in tiles:
+        b.add_ground(name if len(tiles) == 1 else f"{name}_{c}_{r}", cls, tile, fine)
+
+
+def _block_slab(b: _Builder, name, x0, y0, x1, y1, kerb, sw) -> None:
+    """A block's raised slab, class road: flat, one box (top fine ``sidewalk``, rim
+    ``kerb``); on terrain a draped slab whose top is the sidewalk frame ``sw`` wide
+    (``<name>_sidewalk``) and the interior in tiles at the kerb (``<name>_sidewalk_<c>_<r>``,
+    fine ``sidewalk`` as the flat top; plazas are painted on them)."""
+    if b.terrain is None:
+        b.add_ground(f"{name}_sidewalk", "road", shapes.slab(x0, y0, x1, y1, 0.0, kerb), "sidewalk", side="kerb")
+        return
+    b.add_ground(f"{name}_sidewalk", "road", b.slab(x0, y0, x1, y1, 0.0, kerb, sw), "sidewalk", side="kerb")
+    if 2 * sw < min(x1 - x0, y1 - y0):
+        for (c, r), tile in terrain_tiles(b.terrain, x0 + sw, y0 + sw, x1 - sw, y1 - sw, kerb, b.cell, TILE):
+            b.add_ground(f"{name}_sidewalk_{c}_{r}", "road", tile, "sidewalk")
+
+
+def finish_district(b: _Builder, cfg, atlas, ground, rng, make_traffic):
+    """:func:`.roads.finish_scene` (flat map: exactly it), with the shadows baked onto
+    the builder's height field when it has one (its ``GroundBake`` records the field,
+    so ``terrain.scene_ground`` of the scene is the field)."""
+    if b.terrain is None:
+        return finish_scene(b, cfg, atlas, ground, rng, make_traffic)
+    # roads.finish_scene with the terrain given to the bake (same draws, same order)
+    from .lighting import GroundBake, sun_direction
+
+    condition = cfg.condition_spec()
+    sun = sun_direction(condition.sun_azimuth, condition.sun_elevation)
+    moving = {v["part"] for v in b.vehicles if v["sim"] is not None}
+    casters = [p.vertices[p.faces] for i, p in enumerate(b.parts)
+               if p.texture == "atlas" and p.name != "fields" and i not in moving]
+    bake = GroundBake(ground, np.concatenate(casters), b.terrain)
+    textures = {"atlas": atlas.image(rng), "ground": ground.image()}
+    shadowed = {"ground": bake.shadowed(condition)}
+    allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])
+    bounds = np.array([allv.min(0), allv.max(0)])
+    return Scene(tuple(b.parts), textures, cfg.classes, condition, sun, bounds, shadowed, bake=bake,
+                 traffic=make_traffic())
 
 
 def _paint_marks(ground: GroundMap, segments, xs, ys, rw, lw, n_lanes) -> None:
@@ -277,7 +362,7 @@ def _plaza(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
             g.fill_rect(cx0 + mx, cy0 + my, cx1 - mx, cy1 - my, GRASS[int(rng.integers(len(GRASS)))], rng,
                         noise=0.15)
             b.add_ground(f"{name}_bed_{bed}", "vegetation",
-                         shapes.quad(cx0 + mx, cy0 + my, cx1 - mx, cy1 - my, kerb + BED_DZ), "lawn")
+                         b.quad(cx0 + mx, cy0 + my, cx1 - mx, cy1 - my, kerb + BED_DZ), "lawn")
             bed += 1
     k = 0
     spacing = rng.uniform(7.0, 10.0)
@@ -330,15 +415,14 @@ def _lots(b: _Builder, name, dc, rng, x0, y0, x1, y1, kerb, centrality: float) -
             height = hlo + (hhi - hlo) * rng.uniform(0.05, 1.0) * (0.25 + 0.75 * centrality)
             heading = 0.0 if rng.uniform() < 0.5 else np.pi  # footprint axes stay on the lot's
             pieces = building(kind, bx1 - bx0, by1 - by0, height, rng)
-            b.add_object(f"{lname}_{kind}", "building",
-                         shapes.place(pieces, (bx0 + bx1) / 2, (by0 + by1) / 2, heading, kerb))
+            b.add_object(f"{lname}_{kind}", "building", b.pad(pieces, (bx0 + bx1) / 2, (by0 + by1) / 2, heading, kerb))
 
 
 def _parking(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
     """A surface parking lot: asphalt, two rows of stalls facing a middle aisle, cars in ~55 %."""
     g = b.ground
     g.fill_rect(x0, y0, x1, y1, PARKING, rng, noise=0.1)
-    b.add_ground(f"{name}_parking", "background", shapes.quad(x0, y0, x1, y1, kerb + BED_DZ), "parking")
+    b.add_ground(f"{name}_parking", "background", b.quad(x0, y0, x1, y1, kerb + BED_DZ), "parking")
     along_x = (x1 - x0) >= (y1 - y0)
     a0, a1 = (x0, x1) if along_x else (y0, y1)
     c0, c1 = (y0, y1) if along_x else (x0, x1)
@@ -362,4 +446,4 @@ def _parking(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
                 k += 1
 
 
-__all__ = ["building", "generate_downtown", "panel_walls"]
+__all__ = ["building", "finish_district", "generate_downtown", "ground_tiles", "lay_ground", "panel_walls"]

@@ -20,6 +20,16 @@ Semantics: crop fields are ``field`` (coarse background, as the fields beyond ev
 map), pastures and the woods' floor ``lawn`` (vegetation), yards ``driveway``
 (background); houses and barns have ``wall`` and ``roof`` faces, silos and shed roofs
 ``flat_roof``.
+
+Terrain (``terrain.relief > 0``, docs/terrain.md): the land lies on the scene's height
+field (:func:`.terrain.scene_terrain`, from a jumped copy of the generator: the plan is
+the flat scene's of the same seed): parcels, pastures, woods' floors and yards draped
+over it in tiles of at most 200 triangles (``<name>_<col>_<row>`` where a parcel needs
+more than one), roads as strips 4 cm above it with a vertex row on the centre line,
+cut into pieces of at most ``ROAD_PIECE`` metres (``road_<k>_<j>``), farm buildings on
+level pads with foundations, trees bent onto the field, vehicles level at the height of
+their reference point and the moving ones following the ground.  With relief 0 the
+scene is the flat original, byte for byte.
 """
 
 from __future__ import annotations
@@ -33,9 +43,11 @@ import trimesh
 from ..config import SceneConfig
 from . import shapes
 from .model import Scene
+from .downtown import finish_district, ground_tiles, lay_ground
 from .neighborhood import _add_vehicle, _Builder, _tree, _vehicle_pieces
 from .registry import register
-from .roads import LaneSim, Path, finish_scene, lane_traffic, path_graph, traffic_record
+from .roads import LaneSim, Path, lane_traffic, path_graph, traffic_record
+from .terrain import scene_terrain
 from .textures import Atlas, GroundMap, value_noise
 
 ASPHALT, WHITE, GRAVEL = (70, 70, 72), (226, 226, 220), (150, 140, 120)
@@ -46,6 +58,9 @@ CROPS = [((176, 150, 72), (140, 112, 70)), ((96, 134, 52), (112, 92, 62)), ((200
 PASTURE = [(100, 140, 62), (112, 148, 70), (92, 128, 58)]
 WOOD_FLOOR = (62, 88, 46)
 Z_ROAD, Z_YARD = 0.04, 0.02
+#: on terrain, a road's surface is cut into parts of at most this many metres of centre
+#: line (4 triangles a metre: the per-pixel truths test a part's face planes)
+ROAD_PIECE = 50.0
 
 
 def _parcels(x0, y0, x1, y1, lo, hi, rng) -> list[tuple[float, float, float, float]]:
@@ -167,6 +182,34 @@ def _road_strip(path: Path, rw: float, z: float, skip: float = 0.0) -> tuple[tri
     return mesh, np.stack([L, R], 1)
 
 
+def _draped_road(terrain, path: Path, rw: float, dz: float, skip: float = 0.0):
+    """As :func:`_road_strip` on the height field: ([upward strips ``rw`` wide along ``path``,
+    vertices ``dz`` above the field, three per cross-section (left edge, centre line,
+    right edge), each strip at most :data:`ROAD_PIECE` metres of centre line], (N, 2, 2)
+    left/right edge points) (metres, world)."""
+    flat, edges = _road_strip(path, rw, 0.0, skip)
+    L, R = edges[:, 0], edges[:, 1]
+    C = (L + R) / 2
+    n = len(C)
+    xy = np.concatenate([L, C, R])
+    v = np.column_stack([xy, terrain.height(xy) + dz])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(C, axis=0), axis=1))])
+    cuts = np.unique(np.concatenate([[0], np.searchsorted(arc, np.arange(ROAD_PIECE, arc[-1], ROAD_PIECE)),
+                                     [n - 1]]))
+    pieces = []
+    for a, c in zip(cuts[:-1], cuts[1:]):
+        i = np.arange(a, c)
+        # counter-clockwise from above: the left edge is on the left of the direction of travel
+        quads = []
+        for lo, hi in ((n, 0), (2 * n, n)):  # (centre, left) and (right, centre) rows
+            quads.append(np.stack([lo + i, lo + i + 1, hi + i + 1], 1))
+            quads.append(np.stack([lo + i, hi + i + 1, hi + i], 1))
+        f = np.concatenate(quads)
+        tri = v[f]
+        pieces.append(trimesh.Trimesh(tri.reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3), process=False))
+    return pieces, edges
+
+
 def _polyline(ground: GroundMap, pts: np.ndarray, color, width_m: float) -> None:
     """Paint a polyline (N, 2) world metres ``width_m`` wide onto the ground map."""
     mask = np.zeros(ground.shape, np.uint8)
@@ -185,9 +228,9 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     rw = rc.road_width
     atlas = Atlas()
     ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
-    b = _Builder(cfg, atlas, ground)
-    far = 3000.0
-    b.add_object("fields", "background", [(shapes.quad(-far, -far, far, far, -0.05), "field", 0)])
+    # the height field draws from a jumped copy of rng (None when flat): the plan is the flat scene's
+    b = _Builder(cfg, atlas, ground, scene_terrain(cfg.terrain, (x_lo, y_lo, x_hi, y_hi), rng))
+    lay_ground(b, (x_lo, y_lo, x_hi, y_hi), bare=False)  # the parcels tile the whole map
 
     nodes, roads = road_network(rc, rng)
     mask = _RoadMask([p for _, _, p in roads], rw / 2)
@@ -230,7 +273,8 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     # --- roads: painted asphalt with edge lines and a dashed centre line, strips above the land
     for k, (n0, n1, path) in enumerate(roads):
         skip = rw / 2 if k == 2 else 0.0  # the cross road starts at the loop's edge (no overlap)
-        strip, edges = _road_strip(path, rw, Z_ROAD, skip)
+        strip, edges = _road_strip(path, rw, Z_ROAD, skip) if b.terrain is None else \
+            _draped_road(b.terrain, path, rw, Z_ROAD, skip)
         pts = path.sample(1.0)[0]
         _polyline(ground, pts, ASPHALT, rw + 0.1)
         for e in (0, 1):
@@ -240,7 +284,11 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
         for run in np.split(np.arange(len(pts)), np.flatnonzero(np.diff(dash.astype(int))) + 1):
             if dash[run[0]] and len(run) > 1:
                 _polyline(ground, pts[run], WHITE, 0.12)
-        b.add_ground(f"road_{k}", "road", strip, "road")
+        if b.terrain is None:
+            b.add_ground(f"road_{k}", "road", strip, "road")
+        else:
+            for j, piece in enumerate(strip):
+                b.add_ground(f"road_{k}_{j}", "road", piece, "road")
     # noise over the asphalt
     road_px = np.all(np.abs(ground.img - np.array(ASPHALT, np.float32)) < 0.5, axis=-1)
     n = value_noise(ground.shape, rng, octaves=(8, 32, 128))
@@ -250,7 +298,7 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     graph = path_graph(nodes, roads, rw)
     lane_traffic(b, graph, range(len(graph.lanes)), rc.cars_per_road_km / 2, rng, cfg.traffic.mode, Z_ROAD,
                  rc.truck_fraction)
-    return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
+    return finish_district(b, cfg, atlas, ground, rng, lambda: traffic_record(
         b, lambda *a: LaneSim(graph, rw / 2, 1, *a), cfg, rng))
 
 
@@ -274,18 +322,18 @@ def _crop(b: _Builder, name, rng, x0, y0, x1, y1) -> None:
     noise = value_noise(x.shape, rng, octaves=(3, 12, 48))[..., None]
     tint = rng.uniform(0.9, 1.1)
     g.img[r0:r1, c0:c1] = np.where(row, crop * tint, soil) * (1 + 0.12 * noise)
-    b.add_ground(f"{name}_field", "background", shapes.quad(x0, y0, x1, y1, 0.0), "field")
+    ground_tiles(b, f"{name}_field", "background", x0, y0, x1, y1, 0.0, "field")
 
 
 def _pasture(b: _Builder, name, rng, x0, y0, x1, y1) -> None:
     b.ground.fill_rect(x0, y0, x1, y1, PASTURE[int(rng.integers(len(PASTURE)))], rng, noise=0.2)
-    b.add_ground(f"{name}_pasture", "vegetation", shapes.quad(x0, y0, x1, y1, 0.0), "lawn")
+    ground_tiles(b, f"{name}_pasture", "vegetation", x0, y0, x1, y1, 0.0, "lawn")
 
 
 def _wood(b: _Builder, name, rc, rng, mask, x0, y0, x1, y1) -> None:
     """A dark meadow with a dense stand of trees in an ellipse of ``wood_radius``."""
     b.ground.fill_rect(x0, y0, x1, y1, WOOD_FLOOR, rng, noise=0.25)
-    b.add_ground(f"{name}_floor", "vegetation", shapes.quad(x0, y0, x1, y1, 0.0), "lawn")
+    ground_tiles(b, f"{name}_floor", "vegetation", x0, y0, x1, y1, 0.0, "lawn")
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
     ra = min(rng.uniform(*rc.wood_radius), (x1 - x0) / 2 - 2)
     rb = min(rng.uniform(*rc.wood_radius), (y1 - y0) / 2 - 2)
@@ -346,9 +394,9 @@ def _farmstead(b: _Builder, name, rc, rng, mask, x0, y0, x1, y1, yard) -> None:
                                           (bx0, by1, bx1, y1))):
         if a1 - a0 > 0.01 and b1 - b0 > 0.01:
             b.ground.fill_rect(a0, b0, a1, b1, col, rng, noise=0.2)
-            b.add_ground(f"{name}_pasture_{k}", "vegetation", shapes.quad(a0, b0, a1, b1, 0.0), "lawn")
+            ground_tiles(b, f"{name}_pasture_{k}", "vegetation", a0, b0, a1, b1, 0.0, "lawn")
     b.ground.fill_rect(bx0, by0, bx1, by1, GRAVEL, rng, noise=0.15)
-    b.add_ground(f"{name}_yard", "background", shapes.quad(bx0, by0, bx1, by1, 0.0), "driveway")
+    ground_tiles(b, f"{name}_yard", "background", bx0, by0, bx1, by1, 0.0, "driveway")
     heading = rng.choice([0.0, np.pi / 2, np.pi, -np.pi / 2])
     ca, sa = math.cos(heading), math.sin(heading)
 
@@ -362,27 +410,27 @@ def _farmstead(b: _Builder, name, rc, rng, mask, x0, y0, x1, y1, yard) -> None:
     hl, hd = rng.uniform(0.7, 1.0) * min(q, 13.0), rng.uniform(0.6, 0.9) * min(q, 9.0)
     hx, hy = at(-half / 2 - 0.75, -half / 2 - 0.75)
     b.add_object(f"{name}_house", "building",
-                 shapes.place(shapes.house(hl, hd, rng.uniform(3.5, 6), rng.uniform(2.5, 4),
-                                           "gable" if rng.uniform() < 0.7 else "hip", int(rng.integers(10)),
-                                           int(rng.integers(6))), hx, hy, heading + np.pi / 2, 0.0))
+                 b.pad(shapes.house(hl, hd, rng.uniform(3.5, 6), rng.uniform(2.5, 4),
+                                    "gable" if rng.uniform() < 0.7 else "hip", int(rng.integers(10)),
+                                    int(rng.integers(6))), hx, hy, heading + np.pi / 2, 0.0))
     bl, bd = rng.uniform(0.6, 1.0) * min(2 * half - 4, 34.0), rng.uniform(0.6, 1.0) * min(q, 16.0)
     bxc, byc = at(half / 2 + 0.75, 0.0)
     b.add_object(f"{name}_barn", "building",
-                 shapes.place(shapes.house(bl, bd, rng.uniform(4.5, 7), rng.uniform(3.5, 6), "gable",
-                                           int(rng.choice([4, 5, 8, 6])), int(rng.integers(6)), overhang=0.6),
-                              bxc, byc, heading + np.pi / 2, 0.0))
+                 b.pad(shapes.house(bl, bd, rng.uniform(4.5, 7), rng.uniform(3.5, 6), "gable",
+                                    int(rng.choice([4, 5, 8, 6])), int(rng.integers(6)), overhang=0.6),
+                       bxc, byc, heading + np.pi / 2, 0.0))
     n_sheds = int(rng.integers(1, 3))
     for k in range(n_sheds):
         sl, sd = rng.uniform(0.6, 0.95) * min(q, 10.0), rng.uniform(0.6, 0.95) * min(q / n_sheds, 7.0)
         sx, sy = at(-half / 2 - 0.75, 1.5 + (k + 0.5) * (half - 1.5) / n_sheds)
         b.add_object(f"{name}_shed_{k}", "building",
-                     shapes.place(shapes.garage(sl, sd, rng.uniform(2.5, 4), int(rng.integers(10))), sx, sy,
-                                  heading, 0.0))
+                     b.pad(shapes.garage(sl, sd, rng.uniform(2.5, 4), int(rng.integers(10))), sx, sy,
+                           heading, 0.0))
     r = rng.uniform(2.0, 3.5)
     if bl / 2 + 2 * r + 2 < half:  # a silo beyond the barn's end
         sx, sy = at(half / 2 + 0.75, half - r - 1)
-        b.add_object(f"{name}_silo", "building", shapes.place(_silo(r, rng.uniform(8, 14), int(rng.integers(2))),
-                                                              sx, sy, 0.0, 0.0))
+        b.add_object(f"{name}_silo", "building", b.pad(_silo(r, rng.uniform(8, 14), int(rng.integers(2))),
+                                                       sx, sy, 0.0, 0.0))
     pieces, vkind = _vehicle_pieces(rc, rng)
     vx, vy = at(0.0, rng.uniform(-1, 1) * max(0.0, half - 6.0))
     _add_vehicle(b, f"{name}_{vkind}", pieces, vkind, vx, vy, heading + np.pi / 2 + rng.normal(0, 0.03), 0.0)
