@@ -33,7 +33,9 @@ class RenderConfig:
     ``modalities``: what each shard stores; rgb, depth, segmentation and instance are
     always rendered, the optional truths (:data:`TRUTH_MODALITIES`: normals, flow,
     covisibility, segmentation_fine, boxes, bev; ``all`` = every one) are computed
-    beside them (docs/format.md).  ``labels``: the BEV window of the ``bev`` truth."""
+    beside them (docs/format.md).  ``labels``: the BEV window of the ``bev`` truth.
+    ``culling``: draw per view only the parts that can appear in it (MuJoCo backend;
+    the same arrays either way, docs/render_speed.md; not part of a dataset's identity)."""
 
     backend: str = "mujoco"
     gl: str = "auto"
@@ -43,6 +45,7 @@ class RenderConfig:
     msaa: int = 0
     modalities: tuple[str, ...] = BASE_MODALITIES
     labels: LabelConfig = field(default_factory=LabelConfig)
+    culling: bool = True
 
     def __post_init__(self):
         mods = tuple(self.modalities)
@@ -58,5 +61,6 @@ class RenderConfig:
         require(self.shadows in SHADOW_MODES, f"shadows: unknown {self.shadows!r}; valid: {', '.join(SHADOW_MODES)}")
         require(self.frames_per_shard >= 1, f"frames_per_shard: must be >= 1, got {self.frames_per_shard}")
         require(self.msaa in (0, 2, 4, 8), f"msaa: samples per pixel for RGB anti-aliasing must be 0, 2, 4 or 8, got {self.msaa}")
+        require(isinstance(self.culling, bool), f"culling: must be true or false, got {self.culling!r}")
         require(self.compression in ("none", "lzf", "gzip", "blosc"),
                 f"compression: unknown {self.compression!r}; valid: none, lzf, gzip, blosc")

@@ -20,15 +20,19 @@ BACKENDS = {
 
 
 def make_renderer(name: str, scene, camera: CameraConfig, shadows: str = "baked",
-                  gl: str = "auto", msaa: int = 0) -> Renderer:
-    """Build backend ``name`` for ``scene`` (see :data:`BACKENDS`)."""
+                  gl: str = "auto", msaa: int = 0, culling: bool = True) -> Renderer:
+    """Build backend ``name`` for ``scene`` (see :data:`BACKENDS`).
+
+    ``culling``: draw per view only what can appear in it (``render.culling``; the
+    same arrays either way; the MuJoCo backend's per-view frustum culling, see
+    :mod:`.culling`; pyrender's merged meshes have nothing to cull)."""
     from .gl import configure
 
     if name not in BACKENDS:
         raise ConfigError(f"backend: unknown renderer {name!r}; valid: {', '.join(BACKENDS)}")
     configure(gl)
     module, cls = BACKENDS[name]
-    return getattr(importlib.import_module(module), cls)(scene, camera, shadows, msaa)
+    return getattr(importlib.import_module(module), cls)(scene, camera, shadows, msaa, culling=culling)
 
 
 __all__ = ["BACKENDS", "Renderer", "View", "ids_to_labels", "make_renderer"]

@@ -10,6 +10,14 @@ collisions off.  Each view takes two passes sharing one
    ids are never blended at borders and depth is sampled at the pixel centre;
    :func:`.decode.decode_ids` maps colours to parts (unknown codes: nothing hit).
 
+Culling (``culling=True``, the default): after ``mjv_updateScene`` the scene's geom
+records (``mjvScene.geoms``, a C array) are compacted to the geoms whose world
+bounding box can reach the view's frustum (:mod:`.culling`; with a shadow map, the
+box swept along the sun's rays), keeping their order, so both passes draw fewer
+geoms and the same pixels: every array of a View is bit-identical with culling off
+(tests/render/test_culling.py).  Each record keeps its ``segid`` (its index in the
+full scene), so the id colours, and the table that decodes them, do not change.
+
 Depth is read with ``mjDEPTH_ZEROFAR`` (reversed z: near -> 1, far -> 0) and converted
 to metres: z = near * far / (d * (far - near) + near).  MuJoCo's offscreen depth buffer
 is 32-bit float (``GL_FRAMEBUFFER_ATTACHMENT_COMPONENT_TYPE`` = ``GL_FLOAT``, 32 bits,
@@ -22,6 +30,8 @@ depth step is ~2^-24 * z (0.01 mm at 200 m) at every distance.  (pyrender's buff
 
 from __future__ import annotations
 
+from time import perf_counter as _now
+
 import numpy as np
 
 from ..config import CameraConfig
@@ -29,6 +39,7 @@ from ..scene import Scene
 from .decode import decode_ids, focal_length
 from .gl import preload_bundled_llvm
 from .atmosphere import atmosphere_for
+from .culling import gl_frustum_planes, moved_boxes, part_boxes, visible
 from .view import View, make_view
 
 
@@ -99,10 +110,46 @@ def draw_order(scene: Scene) -> np.ndarray:
     return np.argsort(-top, kind="stable")
 
 
-class MujocoRenderer:
-    """Renders :class:`View` records of one scene with ``mujoco`` (see module doc)."""
+def geom_records(scn) -> np.ndarray | None:
+    """A writable (maxgeom, stride) uint8 view of ``scn.geoms``' C array (``mjvGeom``
+    records), or None when its layout is not the one this code checks.
 
-    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 0):
+    The bindings give no pointer to the array, but each ``MjvGeom`` wrapper's array
+    fields are views into it: the stride is the distance between two records' ``size``
+    fields, and ``size`` follows the ten ints of ``mjvGeom`` (type, dataid, objtype,
+    objid, category, matid, texid, texuniform, texcoord, segid; mjvisualize.h).  The
+    layout is verified against the wrappers' fields for every geom of the scene (call
+    after ``mjv_updateScene``); the view lives as long as ``scn``.
+    """
+    import ctypes
+
+    n = scn.ngeom
+    if n < 2 or scn.maxgeom < 2:
+        return None
+    addr = [g.size.__array_interface__["data"][0] for g in (scn.geoms[0], scn.geoms[1])]
+    stride, base = addr[1] - addr[0], addr[0] - 40
+    if stride < 40 + 4 * (3 + 3 + 9):
+        return None
+    rec = np.ctypeslib.as_array((ctypes.c_uint8 * (scn.maxgeom * stride)).from_address(base))
+    rec = rec.reshape(scn.maxgeom, stride)
+    ints, floats = rec[:n, :40].view(np.int32), rec[:n, 40:100].view(np.float32)
+    for i in range(n):
+        g = scn.geoms[i]
+        if (tuple(ints[i, [0, 1, 2, 3, 4, 5, 8, 9]]) != (g.type, g.dataid, g.objtype, g.objid, g.category,
+                                                         g.matid, g.texcoord, g.segid)
+                or not np.array_equal(floats[i, 3:6], g.pos) or not np.array_equal(floats[i, 6:15], g.mat.ravel())):
+            return None
+    return rec
+
+
+class MujocoRenderer:
+    """Renders :class:`View` records of one scene with ``mujoco`` (see module doc).
+
+    ``culling`` (default True) draws only the geoms that can appear in the view (same
+    arrays); :attr:`drawn` is the number of geoms the last view drew (both passes)."""
+
+    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 0,
+                 culling: bool = True):
         preload_bundled_llvm()  # before GL loads Mesa's LLVM (see swarmgen.render.gl)
         import mujoco
 
@@ -142,19 +189,74 @@ class MujocoRenderer:
             self._moving_geoms = geom_of_part[scene.moving_parts]
             self._xpos0 = self.data.geom_xpos[self._moving_geoms].copy()  # (M, 3)
             self._xmat0 = self.data.geom_xmat[self._moving_geoms].reshape(-1, 3, 3).copy()
+        self.culling = bool(culling)
+        self.overlap = True  # submit both passes, then read both (see draw)
+        self.stages = None  # profiling (see draw)
+        self.drawn = m.ngeom
+        self._records = None  # geom_records(self._scn), found on the first view
+        # model geom g's world box (float64, from the vertices GL draws); moving
+        # vehicles' boxes at t = 0, moved with them per view
+        self._box_c, self._box_h = part_boxes([scene.parts[i].vertices for i in order])
+        self._boxes_posed = (self._box_c, self._box_h)
+        self._light = self._light_axis = None
+        self._light_pad = 0.0
+        if shadows == "map" and scene.condition.sun_shadows:
+            # a box's shadow can fall into the view: sweep it along the sun's rays;
+            # MuJoCo's shadow map is an orthographic square of half-size shadowClip
+            # around the ray through the light's position: only boxes reaching that
+            # square's circumscribed cylinder cast; margin 4 texels + 5 cm
+            clip = float(self._ctx_rgb.shadowClip)
+            texel = 2.0 * clip / max(self._ctx_rgb.shadowSize, 1)
+            self._light = -np.asarray(scene.sun_direction, float)
+            self._light_axis = (self.data.light_xpos[0].copy(), np.sqrt(2.0) * clip)
+            self._light_pad = 4 * texel + 0.05
 
     def _scene_lut(self) -> np.ndarray:
-        """Id code (scene-geom index + 1; 0 = background) -> part index, -1 for the
-        background and non-part geoms; the scene is static, so the order of
-        ``scn.geoms`` is the same every frame."""
+        """Id code (``segid`` + 1, where ``mjv_updateScene`` sets segid = the geom's
+        index in the full scene; 0 = background) -> part index, -1 for the background
+        and non-part geoms.  Built from the full scene (before culling); the scene is
+        static, so its geoms and their segids are the same every frame."""
         mj = self._mj
         scn = self._scn
-        lut = np.full(scn.ngeom + 1, -1, np.int64)
+        segid = [scn.geoms[i].segid for i in range(scn.ngeom)]
+        lut = np.full(max(max(segid, default=-1), scn.ngeom - 1) + 2, -1, np.int64)
         for i in range(scn.ngeom):
             g = scn.geoms[i]
-            if g.objtype == mj.mjtObj.mjOBJ_GEOM:
-                lut[i + 1] = g.objid
+            if g.objtype == mj.mjtObj.mjOBJ_GEOM and g.segid >= 0:
+                lut[g.segid + 1] = g.objid
         return lut
+
+    def _cull(self) -> None:
+        """Compact ``scn.geoms`` (just filled by ``mjv_updateScene``) to the geoms whose
+        boxes can reach the frustum of the camera GL will draw with; order kept."""
+        mj, scn = self._mj, self._scn
+        n = scn.ngeom
+        if self._records is None:
+            self._records = geom_records(scn)
+            if self._records is None:
+                import warnings
+
+                warnings.warn("mujoco: unexpected mjvGeom layout in this MuJoCo version; culling is off "
+                              "(views are the same, drawn more slowly)", RuntimeWarning, stacklevel=3)
+                self.culling = False
+                return
+        cam = mj.mjv_averageCamera(scn.camera[0], scn.camera[1])
+        if cam.orthographic or getattr(cam, "projection", 0) or np.any(getattr(cam, "distortion", 0)):
+            return  # only plain perspective frustums are culled (not used by swarmgen)
+        half = cam.frustum_width or 0.5 * self.camera.width / self.camera.height * (cam.frustum_top - cam.frustum_bottom)
+        planes = gl_frustum_planes(cam.pos, cam.forward, cam.up, cam.frustum_center - half,
+                                   cam.frustum_center + half, cam.frustum_bottom, cam.frustum_top,
+                                   cam.frustum_near, cam.frustum_far)
+        rec = self._records
+        ints = rec[:n, :16].view(np.int32)  # type, dataid, objtype, objid
+        objid = ints[:, 3]
+        is_geom = (ints[:, 2] == int(mj.mjtObj.mjOBJ_GEOM)) & (objid >= 0) & (objid < len(self._box_c))
+        vis = visible(planes, *self._boxes_posed, light=self._light,
+                      light_axis=self._light_axis, light_pad=self._light_pad)
+        keep = np.flatnonzero(~is_geom | vis[np.where(is_geom, objid, 0)])
+        if len(keep) < n:
+            rec[:len(keep)] = rec[keep]
+            scn.ngeom = len(keep)
 
     def render(self, world_from_camera: np.ndarray, time: float = 0.0) -> View:
         self.draw(world_from_camera, time)
@@ -166,12 +268,26 @@ class MujocoRenderer:
         R = D[:, :3, :3]
         self.data.geom_xmat[self._moving_geoms] = (R @ self._xmat0).reshape(-1, 9)
         self.data.geom_xpos[self._moving_geoms] = np.einsum("mij,mj->mi", R, self._xpos0) + D[:, :3, 3]
+        c, h = self._box_c.copy(), self._box_h.copy()
+        g = self._moving_geoms
+        c[g], h[g] = moved_boxes(self._box_c[g], self._box_h[g], D)
+        self._boxes_posed = (c, h)
 
     def draw(self, world_from_camera: np.ndarray, time: float = 0.0) -> None:
         """The GL work of one view (both passes and read-back), without decoding;
         ``bench/render.py`` times it as the raw rasteriser cost.  ``time`` (seconds)
-        poses the moving vehicles."""
+        poses the moving vehicles.
+
+        With :attr:`overlap` (default) both passes are submitted before either is read
+        back: each context has its own framebuffer, so Mesa rasterises the RGB pass in
+        its threads while this thread submits the id pass (same pixels as drawing and
+        reading them in turn).  :attr:`stages`, when set to a list (``bench/render_profile.py``),
+        makes the view run its steps one at a time, each waited for (``mjr_finish``),
+        and appends ``(step, perf_counter())`` after each."""
         mj, m, d = self._mj, self.model, self.data
+        clock = self.stages
+        if clock is not None:
+            clock.append(("start", _now()))
         if self._traffic is not None:
             self.pose_traffic(time)
         R = np.asarray(world_from_camera, float)[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # CV -> GL axes
@@ -179,20 +295,53 @@ class MujocoRenderer:
         d.cam_xmat[0] = R.ravel()
         self._gl.make_current()  # cheap (~10 us); keeps several live renderers safe
         mj.mjv_updateScene(m, d, self._opt, None, self._cam, mj.mjtCatBit.mjCAT_ALL, self._scn)
-        if self._lut is None or len(self._lut) != self._scn.ngeom + 1:
+        if self._lut is None:
             self._lut = self._scene_lut()
+        if clock is not None:
+            clock.append(("update", _now()))
+        if self.culling:
+            self._cull()
+        self.drawn = self._scn.ngeom
+        if clock is not None:
+            clock.append(("cull", _now()))
+            for name in ("rgb", "seg"):
+                self._submit(name)
+                clock.append((f"{name}_submit", _now()))
+                mj.mjr_finish()
+                clock.append((f"{name}_raster", _now()))
+                self._read(name)
+                clock.append((f"{name}_read", _now()))
+        elif self.overlap:
+            self._submit("rgb")
+            self._submit("seg")
+            self._read("rgb")
+            self._read("seg")
+        else:
+            for name in ("rgb", "seg"):
+                self._submit(name)
+                self._read(name)
+
+    def _submit(self, name: str) -> None:
+        """Issue the draw calls of pass ``name`` ("rgb" or "seg", the id + depth pass)."""
+        mj = self._mj
+        seg = name == "seg"
         flags = self._scn.flags
-        flags[mj.mjtRndFlag.mjRND_SEGMENT] = 0
-        flags[mj.mjtRndFlag.mjRND_IDCOLOR] = 0
+        flags[mj.mjtRndFlag.mjRND_SEGMENT] = seg
+        flags[mj.mjtRndFlag.mjRND_IDCOLOR] = seg
+        ctx = self._ctx_seg if seg else self._ctx_rgb
         # each context has its own offscreen framebuffer; bind it before drawing
-        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx_rgb)
-        mj.mjr_render(self._rect, self._scn, self._ctx_rgb)
-        mj.mjr_readPixels(self._rgb, None, self._rect, self._ctx_rgb)
-        flags[mj.mjtRndFlag.mjRND_SEGMENT] = 1
-        flags[mj.mjtRndFlag.mjRND_IDCOLOR] = 1
-        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx_seg)
-        mj.mjr_render(self._rect, self._scn, self._ctx_seg)
-        mj.mjr_readPixels(self._idc, self._depth, self._rect, self._ctx_seg)
+        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, ctx)
+        mj.mjr_render(self._rect, self._scn, ctx)
+
+    def _read(self, name: str) -> None:
+        """Read pass ``name``'s pixels back (waits for its rasterisation)."""
+        mj = self._mj
+        ctx = self._ctx_seg if name == "seg" else self._ctx_rgb
+        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, ctx)
+        if name == "seg":
+            mj.mjr_readPixels(self._idc, self._depth, self._rect, ctx)
+        else:
+            mj.mjr_readPixels(self._rgb, None, self._rect, ctx)
 
     def _decode(self) -> View:
         c = self.camera

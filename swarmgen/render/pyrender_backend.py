@@ -367,15 +367,21 @@ def _renderer_classes():
 
 
 class PyrenderRenderer:
-    """Renders :class:`View` records of one scene with ``pyrender`` (see module doc)."""
+    """Renders :class:`View` records of one scene with ``pyrender`` (see module doc).
 
-    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 0):
+    ``culling`` is accepted for the common interface and changes nothing: the static
+    scene is three merged meshes that span the map (one draw each), so no view lies
+    outside any of them, and a view costs the same with or without it."""
+
+    def __init__(self, scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa: int = 0,
+                 culling: bool = True):
         preload_bundled_llvm()  # before GL loads Mesa's LLVM (see swarmgen.render.gl)
         if os.environ.get("PYOPENGL_PLATFORM") not in ("egl", "osmesa"):
             from .gl import configure
             configure("auto")
         pyrender = _import_pyrender()
         self.camera = camera
+        self.culling = bool(culling)
         self.scene, self._cam_node, self._color_meshes, self._id_mesh = build_pyrender_scene(
             scene, camera, shadows)
         self._platform = _make_platform(camera.width, camera.height)
