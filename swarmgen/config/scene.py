@@ -135,6 +135,9 @@ class NeighborhoodConfig:
     #: True: every building draws its own wall, roof and window pattern swatch from the
     #: varied atlas (textures.VARIED) instead of the ten wall and six roof colours
     varied_materials: bool = False
+    #: street network (docs/districts.md): "grid" the paper's jittered grid, "organic" a
+    #: seeded network grown from it (curved streets, T-junctions, cul-de-sacs)
+    streets: str = "grid"
 
     @property
     def default_variety(self) -> bool:
@@ -160,7 +163,12 @@ class NeighborhoodConfig:
         for name in ("garage_probability", "porch_probability"):
             v = getattr(self, name)
             require(0 <= v <= 1, f"neighborhood.{name}: must be in [0, 1], got {v}")
+        require(self.streets in STREETS,
+                f"neighborhood.streets: unknown street network {self.streets!r}; valid: {', '.join(STREETS)}")
 
+
+#: street networks of the neighbourhood (NeighborhoodConfig.streets)
+STREETS = ("grid", "organic")
 
 #: roof styles of the neighbourhood's houses (NeighborhoodConfig.roof_styles)
 ROOF_STYLES = ("gable", "hip", "flat", "shed", "mansard")

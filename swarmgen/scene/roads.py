@@ -359,6 +359,219 @@ def path_graph(nodes: np.ndarray, roads: list[tuple[int, int, Path]], road_width
     return g
 
 
+# --------------------------------------------------------------------------- organic streets
+
+
+@dataclass
+class OrganicNetwork:
+    """A street network grown from a grid (:func:`organic_network`), metres.
+
+    nodes    : (N, 2) node centres (junctions, dead ends), world x, y
+    roads    : [(from node, to node, centre line :class:`Path`)], each meeting its nodes
+               along a world axis on a straight (as :func:`path_graph` needs)
+    dead_end : (N,) bool, nodes where exactly one road ends (a cul-de-sac's turning circle)
+    """
+
+    nodes: np.ndarray
+    roads: list
+    dead_end: np.ndarray
+
+    def directions(self, n: int) -> list[np.ndarray]:
+        """Unit axis vectors (2,) of the roads leaving node ``n`` (one per road end)."""
+        out = []
+        for n0, n1, path in self.roads:
+            if n0 == n:
+                out.append(np.round(np.array([math.cos(path.heading), math.sin(path.heading)]), 9))
+            if n1 == n:
+                _, hd = path.end()
+                out.append(np.round(-np.array([math.cos(hd), math.sin(hd)]), 9))
+        return out
+
+
+def organic_network(xs: np.ndarray, ys: np.ndarray, road_width: float, rng: np.random.Generator,
+                    keep: float = 0.5, spur: float = 0.8, bend: float = 0.7,
+                    corner_radius: tuple[float, float] = (18.0, 34.0),
+                    bend_radius: tuple[float, float] = (45.0, 90.0), bulb: float = 12.0,
+                    setback: float = SETBACK) -> OrganicNetwork:
+    """A seeded street network grown from the grid of north-south lines at ``xs`` and
+    east-west lines at ``ys`` (centre lines, metres, sorted; their crossings are the
+    grid's nodes, the stubs beyond the outermost lines are dropped).
+
+    * A random spanning tree of the grid's edges (Kruskal over a permutation drawn from
+      ``rng``) keeps the network connected; each other edge stays with probability
+      ``keep``.  Removed edges leave T-junctions and dead ends.
+    * Each removed edge, with probability ``spur``, gets a cul-de-sac from one of its
+      ends (one with two or more roads left, so it becomes a junction): 45-60 % of the
+      edge long (the far node's crossing kept clear), straight or with an S-shift (two
+      opposite arcs of 10-16 m), ending in a dead-end node.
+    * Nodes left with two roads are dissolved: a straight-through road runs on, a
+      corner becomes an arc of ``corner_radius`` (the road a single curved path).
+    * Each grid leg, with probability ``bend``, gets a bend (out, back and in again:
+      three arcs of ``bend_radius``, 8-22 degrees).
+
+    Every road leaves and reaches its nodes along a world axis on a straight at least
+    ``road_width / 2 + setback + 1`` long (dead ends: at least ``bulb`` + that), so
+    :func:`path_graph` drives it.  Returns an :class:`OrganicNetwork`."""
+    h = road_width / 2
+    reserve = h + setback + 1.0  # straight kept at every node end
+    xs, ys = np.sort(np.asarray(xs, float)), np.sort(np.asarray(ys, float))
+    nx, ny = len(xs), len(ys)
+    grid = [(i, j) for j in range(ny) for i in range(nx)]
+    index = {g: k for k, g in enumerate(grid)}
+    pos = {g: np.array([xs[g[0]], ys[g[1]]]) for g in grid}
+    edges = [((i, j), (i + 1, j)) for j in range(ny) for i in range(nx - 1)]
+    edges += [((i, j), (i, j + 1)) for j in range(ny - 1) for i in range(nx)]
+    # spanning tree, then the other edges kept at random
+    parent = list(range(len(grid)))
+
+    def root(k):
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    tree = set()
+    for e in rng.permutation(len(edges)):
+        a, b = root(index[edges[e][0]]), root(index[edges[e][1]])
+        if a != b:
+            parent[a] = b
+            tree.add(int(e))
+    kept = [e in tree or rng.uniform() < keep for e in range(len(edges))]
+    adj: dict[tuple, list[tuple]] = {g: [] for g in grid}
+    for e, (u, v) in enumerate(edges):
+        if kept[e]:
+            adj[u].append(v)
+            adj[v].append(u)
+    # cul-de-sacs into removed edges
+    spurs = []  # (grid node, Path, tip xy)
+    spur_count = {g: 0 for g in grid}
+    for e, (u, v) in enumerate(edges):
+        if kept[e]:
+            continue
+        p_go, p_end, frac, shift_u, R, ang, pre_u = (rng.uniform(), rng.uniform(), rng.uniform(0.45, 0.6),
+                                                      rng.uniform(), rng.uniform(10.0, 16.0),
+                                                      math.radians(rng.uniform(25, 40)), rng.uniform(0.3, 0.7))
+        if p_go >= spur:
+            continue
+        a, b = (u, v) if p_end < 0.5 else (v, u)
+        if len(adj[a]) + spur_count[a] < 2:
+            a, b = b, a
+        if len(adj[a]) + spur_count[a] < 2:
+            continue
+        d = pos[b] - pos[a]
+        span = float(np.linalg.norm(d))
+        d /= span
+        length = span * frac
+        # the tip's turning circle and its sidewalk keep clear of the far node's crossing
+        length = min(length, span - bulb - h - 12.0)
+        if length < 2 * reserve:
+            continue
+        path = Path((float(pos[a][0]), float(pos[a][1])), float(math.atan2(d[1], d[0])))
+        adv = 2 * R * math.sin(ang)
+        if shift_u < 0.6 and length >= 2 * reserve + adv + 2.0:
+            first = reserve + (length - 2 * reserve - adv) * pre_u
+            t = 1 if shift_u < 0.3 else -1
+            path.straight(first).turn(R, t * ang).turn(R, -t * ang).straight(length - first - adv)
+        else:
+            path.straight(length)
+        tip, _ = path.end()
+        spurs.append((a, path, tip))
+        spur_count[a] += 1
+    deg = {g: len(adj[g]) + spur_count[g] for g in grid}
+
+    def leg_dir(p, q):
+        d = pos[q] - pos[p]
+        return d / np.linalg.norm(d)
+
+    def corner_ok(g):
+        """Whether a two-road grid node can become an arc of the smallest corner radius."""
+        a, b = adj[g]
+        da, db = leg_dir(g, a), leg_dir(g, b)
+        if np.dot(da, db) < -0.5:
+            return True  # straight through
+        la, lb = np.linalg.norm(pos[a] - pos[g]), np.linalg.norm(pos[b] - pos[g])
+        return min(la, lb) >= corner_radius[0] + reserve + 1.0
+
+    real = {g for g in grid if deg[g] != 2 or not corner_ok(g)}
+    if not real and grid:
+        real = {grid[0]}
+    used = set()
+    chains = []
+    for g in grid:
+        if g not in real:
+            continue
+        for nb in adj[g]:
+            if frozenset((g, nb)) in used:
+                continue
+            chain = [g, nb]
+            used.add(frozenset((g, nb)))
+            while chain[-1] not in real:
+                cur, prev = chain[-1], chain[-2]
+                nxt = [q for q in adj[cur] if q != prev][0]
+                used.add(frozenset((cur, nxt)))
+                chain.append(nxt)
+            chains.append(chain)
+    # paths: corner radii at the dissolved corners, bends on the legs
+    node_ids = {g: k for k, g in enumerate(sorted(real, key=lambda q: (q[1], q[0])))}
+    nodes = [pos[g] for g in sorted(real, key=lambda q: (q[1], q[0]))]
+    roads = []
+    for chain in chains:
+        m = len(chain) - 1
+        dirs = [leg_dir(chain[k], chain[k + 1]) for k in range(m)]
+        lens = [float(np.linalg.norm(pos[chain[k + 1]] - pos[chain[k]])) for k in range(m)]
+        radius = [0.0] * (m + 1)  # corner radius at chain point k (0: no corner)
+        for k in range(1, m):
+            draw = rng.uniform(*corner_radius)
+            if np.dot(dirs[k - 1], dirs[k]) < 0.5:
+                radius[k] = draw
+        for k in range(1, m):
+            if radius[k] > 0:
+                lim = []
+                for leg, other in ((k - 1, k - 1), (k, k + 1)):
+                    end_reserve = reserve if other in (0, m) else 0.0
+                    lim.append(lens[leg] - end_reserve - 1.0 if radius[other] == 0 or other in (0, m)
+                               else lens[leg] / 2 - 0.5)
+                radius[k] = max(corner_radius[0] / 2, min([radius[k]] + lim))
+        g0 = chain[0]
+        path = Path((float(pos[g0][0]), float(pos[g0][1])), float(math.atan2(dirs[0][1], dirs[0][0])))
+        for k in range(m):
+            start = radius[k] if 0 < k else reserve
+            end = radius[k + 1] if k + 1 < m else reserve
+            if k > 0 and radius[k] == 0:
+                start = 0.0
+            if k + 1 < m and radius[k + 1] == 0:
+                end = 0.0
+            avail = lens[k] - start - end
+            u, R, ang, side, where = (rng.uniform(), rng.uniform(*bend_radius), math.radians(rng.uniform(8, 22)),
+                                      rng.uniform(), rng.uniform(0.3, 0.7))
+            lead = lens[k] - (radius[k] if k > 0 else 0.0) - (radius[k + 1] if k + 1 < m else 0.0)
+            if u < bend and avail > 12.0:
+                ang = min(ang, math.asin(min(1.0, (avail - 4.0) / (4 * R))))
+                if ang > math.radians(5):
+                    adv = 4 * R * math.sin(ang)
+                    pre = start + (avail - adv) * where - (radius[k] if k > 0 else 0.0)
+                    path.straight(pre)
+                    t = 1 if side < 0.5 else -1
+                    path.turn(R, t * ang).turn(R, -2 * t * ang).turn(R, t * ang)
+                    path.straight(lead - pre - adv)
+                else:
+                    path.straight(lead)
+            else:
+                path.straight(lead)
+            if k + 1 < m and radius[k + 1] > 0:
+                cross = dirs[k][0] * dirs[k + 1][1] - dirs[k][1] * dirs[k + 1][0]
+                path.turn(radius[k + 1], math.copysign(math.pi / 2, cross))
+        roads.append((node_ids[chain[0]], node_ids[chain[-1]], path))
+    for a, path, tip in spurs:
+        roads.append((node_ids[a], len(nodes), path))
+        nodes.append(np.asarray(tip, float))
+    count = np.zeros(len(nodes), int)
+    for n0, n1, _ in roads:
+        count[n0] += 1
+        count[n1] += 1
+    return OrganicNetwork(np.array(nodes, np.float64).reshape(-1, 2), roads, count == 1)
+
+
 # --------------------------------------------------------------------------- vehicles
 
 
@@ -463,7 +676,7 @@ def finish_scene(b, cfg, atlas, ground, rng, make_traffic):
                  traffic=make_traffic())
 
 
-__all__ = ["SETBACK", "LaneSim", "Path", "build_vehicle", "crossing_connector", "draw_vehicle", "finish_scene",
-           "lane_traffic",
-           "multilane_conflict_matrix", "multilane_grid_graph", "offset_segment", "path_graph", "reverse_segment",
-           "swept_rectangles", "traffic_record"]
+__all__ = ["SETBACK", "LaneSim", "OrganicNetwork", "Path", "build_vehicle", "crossing_connector", "draw_vehicle",
+           "finish_scene", "lane_traffic",
+           "multilane_conflict_matrix", "multilane_grid_graph", "offset_segment", "organic_network", "path_graph",
+           "reverse_segment", "swept_rectangles", "traffic_record"]
