@@ -172,3 +172,17 @@ def test_campaign_swarm_axis():
     assert assignments(axis, canonical(axis, "independent", "axes.swarm")) == {"trajectory.swarm.mode": "independent"}
     with pytest.raises(ConfigError, match="swarm mode"):
         canonical(axis, "flock", "axes.swarm")
+
+
+@pytest.mark.parametrize("name", ["independent_quadrotor.yaml", "leader_follower_gusts.yaml"])
+def test_example_trajectories_fly(name):
+    from pathlib import Path
+
+    from swarmgen.config import load_yaml
+
+    cfg = load_yaml(TrajectoryConfig, Path(__file__).resolve().parents[2] / "trajectories" / name)
+    assert cfg.dynamics == "quadrotor" and cfg.swarm.mode != "grid"
+    short = replace(cfg, frames=20, duration=2.0)
+    p = plan_flight(short, rng_for(0, "flight"))
+    assert np.isfinite(p.world_from_camera).all()
+    assert _pairwise_min(p.positions) >= cfg.swarm.min_separation - 0.5
