@@ -94,9 +94,12 @@ class IndependentPaths:
     def derivative(self, tau, order: int) -> np.ndarray:
         """d^order/dtau^order of the positions at ``tau`` (T,) s -> (T, N, 3)."""
         tau = np.asarray(tau, np.float64)
-        arg = tau[:, None, None, None] * self.omega + self.phase           # (T, N, 3, K)
         f = (np.sin, np.cos, lambda x: -np.sin(x), lambda x: -np.cos(x))[order % 4]
-        out = np.sum(self.amplitude * self.omega ** order * f(arg), -1)
+        scale = self.amplitude * self.omega ** order
+        out = np.empty((tau.size,) + self.centre.shape)
+        for i in range(0, tau.size, 1024):                                # (chunk, N, 3, K) at a time
+            arg = tau[i:i + 1024, None, None, None] * self.omega + self.phase
+            out[i:i + 1024] = np.sum(scale * f(arg), -1)
         return out + self.centre if order == 0 else out
 
     def speed_bound(self) -> np.ndarray:
