@@ -66,17 +66,11 @@ def swarm_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(3)[2])
 
 
-def _heading(v: np.ndarray, a: np.ndarray, j: np.ndarray | None = None):
-    """Horizontal heading atan2(vy, vx) (...,) rad, its rate and (with jerk j) its
-    second derivative, from velocity, acceleration, jerk (..., 3)."""
+def _heading(v: np.ndarray, a: np.ndarray):
+    """Horizontal heading atan2(vy, vx) (...,) rad and its rate (vx ay - vy ax) / (vx^2 +
+    vy^2) rad/s, from velocity and acceleration (..., 3)."""
     v2 = np.maximum(v[..., 0] ** 2 + v[..., 1] ** 2, 1e-12)
-    psi = np.arctan2(v[..., 1], v[..., 0])
-    rate = (v[..., 0] * a[..., 1] - v[..., 1] * a[..., 0]) / v2
-    if j is None:
-        return psi, rate
-    acc = ((v[..., 0] * j[..., 1] - v[..., 1] * j[..., 0]) / v2
-           - 2.0 * rate * (v[..., 0] * a[..., 0] + v[..., 1] * a[..., 1]) / v2)
-    return psi, rate, acc
+    return np.arctan2(v[..., 1], v[..., 0]), (v[..., 0] * a[..., 1] - v[..., 1] * a[..., 0]) / v2
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,8 +161,8 @@ def independent_paths(cfg: TrajectoryConfig, seed: int) -> IndependentPaths:
 
 
 def path_derivatives(tau, p, lag: float = 0.0) -> tuple[np.ndarray, ...]:
-    """Centre path of ``p`` (PathConfig) and its first three derivatives at ``tau``
-    (...,) s: four (..., 3) arrays, m, m/s, m/s^2, m/s^3 (the formula of
+    """Centre path of ``p`` (PathConfig) and its first two derivatives at ``tau``
+    (...,) s: three (..., 3) arrays, m, m/s, m/s^2 (the formula of
     :mod:`swarmgen.flight.path`).  ``lag`` > 0: the same of the path passed through the
     first-order lag ``lag r' + r = path`` (exact: each sinusoid A sin(w tau + phi)
     becomes A / sqrt(1 + (w lag)^2) sin(w tau + phi - atan(w lag)))."""
@@ -183,8 +177,8 @@ def path_derivatives(tau, p, lag: float = 0.0) -> tuple[np.ndarray, ...]:
         A, Az = A / np.sqrt(1.0 + (w * lag) ** 2), Az / np.sqrt(1.0 + (wz * lag) ** 2)
         arg, az = arg - np.arctan(w * lag), az - np.arctan(wz * lag)
     out = []
-    for n, f in enumerate((np.sin, np.cos, np.sin, np.cos)):
-        sign = (1.0, 1.0, -1.0, -1.0)[n]
+    for n, f in enumerate((np.sin, np.cos, np.sin)):
+        sign = (1.0, 1.0, -1.0)[n]
         xy = sign * A * w ** n * f(arg)
         z = sign * Az * wz ** n * f(az) + (p.altitude if n == 0 else 0.0)
         out.append(np.concatenate([xy, z[..., None]], -1))
@@ -225,7 +219,7 @@ def _lagged(tau: np.ndarray, cfg: TrajectoryConfig) -> dict:
     """The lagged leader at ``tau`` (T,): P, P', P'' (T, 3) (closed form) and the
     lagged heading vector (C, S) with its first two derivatives (T, 2)."""
     tau = np.asarray(tau, np.float64)
-    P, P1, P2, _ = path_derivatives(tau, cfg.path, cfg.swarm.lag)
+    P, P1, P2 = path_derivatives(tau, cfg.path, cfg.swarm.lag)
     omega, c = _heading_series(cfg)
     Z = np.empty((3, tau.size), np.complex128)
     for i in range(0, tau.size, 2048):                      # (chunk, K) at a time
@@ -253,7 +247,7 @@ def _leader_follower_raw(tau: np.ndarray, cfg: TrajectoryConfig) -> dict:
         x = np.repeat(L[P][:, None], N, 1)
         x[..., :2] += _rotate(L[CS], slots)
         out[name] = x
-    p, v, a, j = path_derivatives(tau, cfg.path)
+    p, v, a = path_derivatives(tau, cfg.path)
     out["position"][:, 0], out["velocity"][:, 0], out["acceleration"][:, 0] = p, v, a
     psi, rate = _heading(v, a)
     C, S = L["CS"][:, 0], L["CS"][:, 1]
