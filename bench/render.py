@@ -30,6 +30,14 @@ same rounds; every pose is drawn at its flight frame's time, so each view also p
 the moving vehicles (``traffic.deltas`` + geom poses).  The traffic simulation over the
 flight is run before the timing (once per scene and process).
 
+Optimisations (issue 18): the configurations above render as the product does
+(``render.culling`` on: per-view frustum culling, and both passes submitted before
+either is read back).  One more renderer of the first configuration with culling
+off and the passes drawn and read in turn (the renderer before these changes) is
+measured in the same rounds (row ``culling off``), so the speed-up is a ratio of
+rates taken side by side; ``--no-baseline`` skips it.  Every array is the same
+either way (tests/render/test_culling.py).
+
 Then, for the first configuration, ``render_dataset`` of 16 drones x ``--frames``
 frames into a temporary directory, shards written (blosc), ``--job-rounds`` times
 each (order alternating), every job preceded by a raw measurement of the first
@@ -39,7 +47,11 @@ side by side:
 * ``job, 1 worker``: in this process; its scene is already built (not timed), its
   renderer is created inside the timing;
 * ``job, N workers``: N fresh (spawned) processes, each building its own scene and
-  renderer inside the timing.
+  renderer inside the timing;
+
+each with ``render.culling`` on and off (unless ``--no-baseline``).  The paper's
+dataset (the default config: 16 drones x 1,400 frames = 22,400 views) is priced at
+the N-worker job rates.
 """
 
 from __future__ import annotations
@@ -112,6 +124,16 @@ def _paired_cost(static, moving, poses) -> float:
     return statistics.median(ratios)
 
 
+def _check_job_culling(culling: bool) -> None:
+    """The in-process job's renderer must have rendered with ``render.culling`` as asked."""
+    from swarmgen.pipeline import render as job
+
+    made = [v for k, v in job._CACHE.items() if k[0] == "renderer"]
+    if made and getattr(made[-1], "culling", culling) is not culling:
+        raise SystemExit("bench/render.py: the render job ignored render.culling (swarmgen/pipeline/render.py "
+                         "must pass culling=r.culling to make_renderer); its culling-off rows would be wrong")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--views", type=int, default=240, help="views per configuration (split into rounds)")
@@ -123,6 +145,8 @@ def main(argv=None) -> int:
                     help="conditions measured beside the configurations (default: every built-in one)")
     ap.add_argument("--gl", default="auto")
     ap.add_argument("--no-traffic", action="store_true", help="skip the moving-traffic row")
+    ap.add_argument("--no-baseline", action="store_true",
+                    help="skip the rows with the optimisations off (culling off, passes in turn)")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--job-rounds", type=int, default=2, help="runs of each render job (median)")
     add_common_args(ap)
@@ -160,6 +184,13 @@ def main(argv=None) -> int:
             r.render(T)
         renderers["condition", name] = r
     keys = configs + [("condition", n) for n in conditions]
+    if not args.no_baseline:  # the first configuration as rendered before issue 18
+        r = make_renderer(default.backend, scene, camera, first[0], args.gl, first[1], culling=False)
+        r.overlap = False
+        for T in pick[:3]:
+            r.render(T)
+        renderers["baseline", "off"] = r
+        keys.append(("baseline", "off"))
     if not args.no_traffic:  # moving traffic beside the static default, same rounds
         renderers["traffic", "moving"] = _moving_traffic_renderer(base, plan, pick, camera, first, args.gl)
         keys.append(("traffic", "moving"))
@@ -181,13 +212,18 @@ def main(argv=None) -> int:
         render=dataclasses.replace(default, shadows=first[0], msaa=first[1], gl=args.gl,
                                    frames_per_shard=max(1, args.frames // 4)))
     workers = [1, args.workers]
-    jobs = {w: [] for w in workers}
+    cullings = [True] if args.no_baseline else [True, False]
+    jobs = {(w, c): [] for w in workers for c in cullings}
     job_raw = []
     for k in range(args.job_rounds):
         for w in alternating(workers, k):
-            job_raw.append(draw_rate(renderers[first], pick[:per]))
-            with tempfile.TemporaryDirectory(prefix="swarmgen-bench-render-") as tmp:
-                jobs[w].append(render_dataset(cfg, tmp, workers=w, progress=False))
+            for c in alternating(cullings, k):
+                job_raw.append(draw_rate(renderers[first], pick[:per]))
+                jcfg = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, culling=c))
+                with tempfile.TemporaryDirectory(prefix="swarmgen-bench-render-") as tmp:
+                    jobs[w, c].append(render_dataset(jcfg, tmp, workers=w, progress=False))
+                if w == 1:
+                    _check_job_culling(c)
     for r in renderers.values():
         r.close()
 
@@ -206,22 +242,52 @@ def main(argv=None) -> int:
     rep.print()
     rep.table(["shadows", "msaa", "raw views/s", "View views/s", "raw/view",
                f"raw rate / {first[0]}, msaa {first[1]}", "raw per round"], rows)
+    if not args.no_baseline:
+        b = ("baseline", "off")
+        rep.print()
+        rep.print(f"optimisations on ({first[0]}, msaa {first[1]}: culling + overlapped passes) vs off "
+                  f"(culling off, passes in turn), same rounds:")
+        rep.table(["renderer", "raw views/s", "View views/s", "raw speed-up", "View speed-up", "raw per round"],
+                  [["optimisations on (default)", f"{med[first, 'raw']:.1f}", f"{med[first, 'view']:.1f}", "1.00", "1.00",
+                    " / ".join(f"{x:.1f}" for x in rates[first, "raw"])],
+                   ["optimisations off", rep.figure("baseline.raw", med[b, "raw"], ".1f"),
+                    rep.figure("baseline.view", med[b, "view"], ".1f"),
+                    rep.figure("speedup.raw", med[first, "raw"] / med[b, "raw"], ".2f"),
+                    rep.figure("speedup.view", med[first, "view"] / med[b, "view"], ".2f"),
+                    " / ".join(f"{x:.1f}" for x in rates[b, "raw"])]])
     raw0 = statistics.median(job_raw)
     rep.print()
     rep.print(f"render jobs, {args.job_rounds} runs each (median); raw rate of {first[0]}, msaa {first[1]} "
               f"measured before each job: {rep.figure('job.raw', raw0, '.1f')} views/s (median)")
     jrows = []
-    for w in workers:
-        rate_ = statistics.median(s.views_per_second for s in jobs[w])
-        rate = rep.figure(f"job{w}.rate", rate_, ".1f")
-        ratio = rep.figure(f"job{w}.raw_per_job", raw0 / rate_, ".2f")
-        what = ("1 worker, in this process (scene prebuilt)" if w == 1
-                else f"{w} workers, spawned (each builds its scene)")
-        jrows.append([what, rep.figure(f"job{w}.views", jobs[w][0].views, ","),
-                      rep.figure(f"job{w}.seconds", statistics.median(s.seconds for s in jobs[w]), ".1f"),
-                      rate, ratio, " / ".join(f"{s.views_per_second:.1f}" for s in jobs[w])])
-    rep.table([f"render_dataset, {first[0]}, msaa {first[1]}", "views", "seconds", "views/s",
+    for c in cullings:
+        for w in workers:
+            rate_ = statistics.median(s.views_per_second for s in jobs[w, c])
+            sfx = "" if c else "_noculling"
+            rate = rep.figure(f"job{w}{sfx}.rate", rate_, ".1f")
+            ratio = rep.figure(f"job{w}{sfx}.raw_per_job", raw0 / rate_, ".2f")
+            what = ("1 worker, in this process (scene prebuilt)" if w == 1
+                    else f"{w} workers, spawned (each builds its scene)")
+            jrows.append([what, "on" if c else "off", rep.figure(f"job{w}{sfx}.views", jobs[w, c][0].views, ","),
+                          rep.figure(f"job{w}{sfx}.seconds", statistics.median(s.seconds for s in jobs[w, c]), ".1f"),
+                          rate, ratio, " / ".join(f"{s.views_per_second:.1f}" for s in jobs[w, c])])
+    rep.table([f"render_dataset, {first[0]}, msaa {first[1]}", "culling", "views", "seconds", "views/s",
                "raw/job", "views/s per run"], jrows)
+    paper = int(np.prod(plan.world_from_camera.shape[:2]))
+    wN = args.workers
+    on_rate = statistics.median(s.views_per_second for s in jobs[wN, True])
+    line = (f"paper's dataset ({rep.figure('paper.views', paper, ',')} views) at the {wN}-worker job rate: "
+            f"{rep.figure('paper.seconds', paper / on_rate, '.0f')} s")
+    if not args.no_baseline:
+        def speedup(w):
+            return (statistics.median(s.views_per_second for s in jobs[w, True])
+                    / statistics.median(s.views_per_second for s in jobs[w, False]))
+
+        off_rate = statistics.median(s.views_per_second for s in jobs[wN, False])
+        line += f" (culling off: {rep.figure('paper_noculling.seconds', paper / off_rate, '.0f')} s); job speed-up"
+        line += "".join(f" {w} worker{'s' if w > 1 else ''}: {rep.figure(f'job{w}.speedup', speedup(w), '.2f')}x"
+                        for w in dict.fromkeys(workers))
+    rep.print(line)
     if conditions:
         rep.print()
         noon = ("condition", "clear_noon") if "clear_noon" in conditions else first
