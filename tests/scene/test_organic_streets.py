@@ -24,8 +24,9 @@ from swarmgen.config import ConfigError, NeighborhoodConfig, SceneConfig, from_d
 from swarmgen.config.scene import TerrainConfig, fine_class_id
 from swarmgen.flight import camera_rotation, world_from_camera
 from swarmgen.scene import build_scene
-from test_downtown import (RayCaster, check_gltf, check_ids, check_no_overlap,  # noqa: E402
-                           check_render_against_ray_cast, check_traffic_on_road, digest, ground_under)
+from test_downtown import (RayCaster, check_gltf, check_ids, check_modes_share_the_rest,  # noqa: E402
+                           check_no_overlap, check_render_against_ray_cast, check_traffic_on_road, digest,
+                           ground_under)
 
 ROOT = Path(__file__).resolve().parents[2]
 NB = NeighborhoodConfig(size=(300.0, 300.0), streets="organic", cars_per_road_km=40.0)
@@ -185,6 +186,10 @@ def test_vehicles_seen_from_above_at_their_positions(scene):
 
 def test_vehicles_never_overlap(scene):
     check_no_overlap(scene)
+
+
+def test_traffic_modes_share_the_rest():
+    check_modes_share_the_rest(replace(CFG, neighborhood=replace(NB, size=(220.0, 220.0))))
 
 
 def test_depth_and_ids_against_ray_cast(gl_platform, scene):
