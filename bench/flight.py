@@ -18,10 +18,10 @@ of its render time": ``--render-frames`` frames of the default dataset (16 drone
 224 x 224, default scene and backend) are rendered with
 ``swarmgen.pipeline.render.render_frame`` (16 View records each, after one warm-up
 frame that builds the scene and the renderer), in the same run; the flight's render
-time is 1400 x the median frame time, its simulation time the 16-drone calm
-flight's wall time (measured with ``--full``, else 90 s / the measured simulated
-seconds per wall second, which still carries the run's fixed set-up cost).
-``--quick``: 5 simulated seconds, 3 rendered frames (what ``make bench`` runs).
+time is 1400 x the median frame time, its simulation time the wall time of the
+whole 16-drone calm flight (90 simulated s; simulated for this when the runs above
+are shorter).  ``--quick``: 5 simulated seconds per run, 3 rendered frames (what
+``make bench`` runs).
 """
 
 from __future__ import annotations
@@ -114,11 +114,11 @@ def main(argv=None) -> int:
             per.append(time.perf_counter() - t0)
         frame_s = statistics.median(per)
         render_total = frame_s * cfg.trajectory.frames
-        sim_total = wall16 if a.full else 90.0 / rate16
+        sim_total = wall16 if a.full else _simulate(_cfg(16, WINDS["calm"], None), 0).wall_seconds
         rep.print(f"render of a 16-drone frame (default dataset, {cfg.render.backend}, median of {len(per)}; "
                   f"scene + renderer set-up {setup:.1f} s apart): {rep.figure('render_frame_s', frame_s, '.2f')} s")
         rep.print(f"whole 1400-frame 16-drone flight: simulation {rep.figure('sim16_total_s', sim_total, '.1f')} s "
-                  f"({'measured' if a.full else 'from the rate'}), render {rep.figure('render16_total_s', render_total, '.0f')} s"
+                  f"(measured), render {rep.figure('render16_total_s', render_total, '.0f')} s"
                   f" (1400 x the frame): simulation / render = {rep.figure('sim_vs_render_pct', 100 * sim_total / render_total, '.2f')} %"
                   " (goal < 2 %)")
     rep.save(a.json)
