@@ -174,7 +174,7 @@ STREETS = ("grid", "organic")
 ROOF_STYLES = ("gable", "hip", "flat", "shed", "mansard")
 
 #: generators that lay their map on the ``terrain:`` field (the others are flat)
-TERRAIN_GENERATORS = ("neighborhood", "downtown", "rural")
+TERRAIN_GENERATORS = ("neighborhood", "downtown", "rural", "mixed")
 
 
 @dataclass(frozen=True)

@@ -157,7 +157,7 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     dc = cfg.downtown
     W, H = dc.size
     x_lo, y_lo, x_hi, y_hi = -W / 2, -H / 2, W / 2, H / 2
-    rw, sw, kerb, n_lanes, lw = dc.road_width, dc.sidewalk_width, dc.kerb_height, dc.lanes_per_direction, dc.lane_width
+    rw, sw, n_lanes, lw = dc.road_width, dc.sidewalk_width, dc.lanes_per_direction, dc.lane_width
     atlas = Atlas()
     ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
     # the height field draws from a jumped copy of rng (None when flat): the plan is the flat scene's
@@ -168,15 +168,7 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
 
     xs = _street_lines(x_lo, x_hi, dc.block[0], rw, rng)
     ys = _street_lines(y_lo, y_hi, dc.block[1], rw, rng)
-    # --- streets: east-west ones run the full width, north-south ones stop at them
-    segments = [(x_lo, y - rw / 2, x_hi, y + rw / 2, 0) for y in ys]
-    y_cuts = np.concatenate([[y_lo], np.ravel([(y - rw / 2, y + rw / 2) for y in ys]), [y_hi]]).reshape(-1, 2)
-    segments += [(x - rw / 2, ya, x + rw / 2, yb, 1) for x in xs for ya, yb in y_cuts]
-    segments = [sg for sg in segments if sg[2] > sg[0] and sg[3] > sg[1]]
-    for k, (x0, y0, x1, y1, axis) in enumerate(segments):
-        ground.fill_rect(x0, y0, x1, y1, ASPHALT, rng, noise=0.1)
-        b.add_ground(f"road_{k}", "road", b.quad(x0, y0, x1, y1, Z_ROAD), "road")
-    _paint_marks(ground, segments, xs, ys, rw, lw, n_lanes)
+    street_grid(b, xs, ys, (x_lo, y_lo, x_hi, y_hi), dc, rng)
 
     # --- traffic in every lane of the grid (same draws whatever the traffic mode)
     graph = multilane_grid_graph(xs, ys, (x_lo, y_lo, x_hi, y_hi), lw, n_lanes)
@@ -195,20 +187,46 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
             by1 = yb[j + 1] - (rw / 2 if j < len(yb) - 2 else 0)
             if bx1 - bx0 < 2 * sw + 4 or by1 - by0 < 2 * sw + 4:
                 continue  # a sliver at the map edge: bare ground
-            name = f"block_{i}_{j}"
-            ground.fill_rect(bx0, by0, bx1, by1, SIDEWALK, rng, noise=0.06)
-            _block_slab(b, name, bx0, by0, bx1, by1, kerb, sw)
-            ix0, iy0, ix1, iy1 = bx0 + sw, by0 + sw, bx1 - sw, by1 - sw
-            centrality = math.exp(-(np.hypot((ix0 + ix1) / 2, (iy0 + iy1) / 2) / r_centre) ** 2)
-            u = rng.uniform()
-            if u < dc.plaza_fraction:
-                _plaza(b, name, rng, ix0, iy0, ix1, iy1, kerb)
-            else:
-                _lots(b, name, dc, rng, ix0, iy0, ix1, iy1, kerb, centrality)
-            _street_trees(b, name, dc, rng, bx0, by0, bx1, by1, kerb)
+            city_block(b, f"block_{i}_{j}", dc, rng, bx0, by0, bx1, by1, (0.0, 0.0), r_centre)
 
     return finish_district(b, cfg, atlas, ground, rng, lambda: traffic_record(
         b, lambda *a: LaneSim(graph, lw, n_lanes, *a), cfg, rng))
+
+
+def street_grid(b: _Builder, xs, ys, bounds, dc, rng) -> list:
+    """The street grid's surfaces (parts ``road_<k>``, 3 cm above the ground) and paint
+    (asphalt, lane marks, zebra crossings): east-west streets at ``ys`` run the map's
+    full width, north-south ones at ``xs`` stop at them; ``dc.road_width`` wide.
+    Returns the segments [(x0, y0, x1, y1, axis)], metres."""
+    x_lo, y_lo, x_hi, y_hi = bounds
+    rw = dc.road_width
+    segments = [(x_lo, y - rw / 2, x_hi, y + rw / 2, 0) for y in ys]
+    y_cuts = np.concatenate([[y_lo], np.ravel([(y - rw / 2, y + rw / 2) for y in ys]), [y_hi]]).reshape(-1, 2)
+    segments += [(x - rw / 2, ya, x + rw / 2, yb, 1) for x in xs for ya, yb in y_cuts]
+    segments = [sg for sg in segments if sg[2] > sg[0] and sg[3] > sg[1]]
+    for k, (x0, y0, x1, y1, axis) in enumerate(segments):
+        b.ground.fill_rect(x0, y0, x1, y1, ASPHALT, rng, noise=0.1)
+        b.add_ground(f"road_{k}", "road", b.quad(x0, y0, x1, y1, Z_ROAD), "road")
+    _paint_marks(b.ground, segments, xs, ys, rw, dc.lane_width, dc.lanes_per_direction)
+    return segments
+
+
+def city_block(b: _Builder, name, dc, rng, bx0, by0, bx1, by1, centre, r_centre) -> None:
+    """One downtown block inside the streets [bx0, bx1] x [by0, by1]: its raised slab
+    (sidewalk rim), a plaza or lots of buildings and parking, and street trees;
+    buildings are taller the closer the block is to ``centre`` (x, y) (Gaussian of
+    radius ``r_centre`` metres)."""
+    sw, kerb = dc.sidewalk_width, dc.kerb_height
+    b.ground.fill_rect(bx0, by0, bx1, by1, SIDEWALK, rng, noise=0.06)
+    _block_slab(b, name, bx0, by0, bx1, by1, kerb, sw)
+    ix0, iy0, ix1, iy1 = bx0 + sw, by0 + sw, bx1 - sw, by1 - sw
+    centrality = math.exp(-(np.hypot((ix0 + ix1) / 2 - centre[0], (iy0 + iy1) / 2 - centre[1]) / r_centre) ** 2)
+    u = rng.uniform()
+    if u < dc.plaza_fraction:
+        _plaza(b, name, rng, ix0, iy0, ix1, iy1, kerb)
+    else:
+        _lots(b, name, dc, rng, ix0, iy0, ix1, iy1, kerb, centrality)
+    _street_trees(b, name, dc, rng, bx0, by0, bx1, by1, kerb)
 
 
 # --------------------------------------------------------------------------- terrain
@@ -446,4 +464,4 @@ def _parking(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
                 k += 1
 
 
-__all__ = ["building", "finish_district", "generate_downtown", "ground_tiles", "lay_ground", "panel_walls"]
+__all__ = ["building", "city_block", "finish_district", "street_grid", "generate_downtown", "ground_tiles", "lay_ground", "panel_walls"]

@@ -21,7 +21,7 @@ def register(name: str):
 
 def build_scene(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     """Generate the scene described by ``cfg``, drawing all randomness from ``rng``."""
-    from . import downtown, neighborhood, rural  # noqa: F401  (each registers itself)
+    from . import downtown, mixed, neighborhood, rural  # noqa: F401  (each registers itself)
 
     if cfg.generator not in GENERATORS:
         raise ConfigError(f"generator: unknown scene generator {cfg.generator!r}; "

@@ -1,0 +1,126 @@
+"""The ``mixed`` generator: a downtown beside a suburb, on one street grid.
+
+The map is ``DowntownConfig.size``.  Its west half (``x < 0``) is downtown, built by
+the downtown's block code (:func:`.downtown.city_block`: plazas, lots of tall buildings
+with flat roofs and rooftop units, surface parking, street trees; buildings tallest at
+the half's centre, lowest towards the suburb); its east half is the neighbourhood's
+suburb (:mod:`.neighborhood`'s residential lots, parks and commercial blocks with its
+``NeighborhoodConfig`` parameters, outskirts along the map edge).  One connected grid of
+the downtown's streets (``lanes_per_direction`` lanes each way, lane marks, zebra
+crossings) serves both: east-west streets run the map's full width, north-south streets
+follow the downtown's block spacing west of the boundary avenue at x = 0 and the
+suburb's east of it.  Moving traffic drives every lane (:func:`.roads.multilane_grid_graph`,
+:class:`.roads.LaneSim`), denser downtown (``cars_per_lane_km``) than in the suburb
+(``NeighborhoodConfig.cars_per_road_km`` per street, shared among its lanes).
+
+There is no ``mixed:`` config block: the halves take their parameters from ``downtown:``
+and ``neighborhood:`` (the suburb's ``size``, ``block[1]``, ``road_width`` and
+``streets`` are not used; the building-variety fields are).  Terrain (``terrain:``) and
+building variety draw from jumped copies of the generator as in the neighbourhood.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import SceneConfig
+from . import downtown as dt
+from .model import Scene
+from .neighborhood import SIDEWALK as SUBURB_SIDEWALK
+from .neighborhood import _Builder, _commercial, _edge_zone, _park, _residential
+from .neighborhood import _street_trees as _suburb_trees
+from .registry import register
+from .roads import LaneSim, lane_traffic, multilane_grid_graph, traffic_record
+from .terrain import scene_terrain
+from .textures import Atlas, GroundMap
+
+
+def street_lines(x_lo: float, x_hi: float, dc, nb, rng) -> np.ndarray:
+    """North-south street centre lines (sorted, metres): the downtown's jittered
+    spacing from the west edge up to the boundary avenue at x = 0, the suburb's
+    (``nb.block[0]``) east of it, the last block east reaching the map edge."""
+    rw = dc.road_width
+    west = dt._street_lines(x_lo, 0.0, dc.block[0], rw, rng)
+    west = west[west <= -(rw + 0.6 * dc.block[0])]  # no sliver of a block beside the avenue
+    east = [0.0]
+    while True:
+        nxt = east[-1] + rw + nb.block[0] * rng.uniform(0.8, 1.2)
+        if nxt + rw / 2 + 0.5 * nb.block[0] > x_hi:
+            break
+        east.append(nxt)
+    return np.concatenate([west, east])
+
+
+@register("mixed")
+def generate_mixed(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
+    """Build the mixed scene from ``cfg`` (``cfg.downtown``, ``cfg.neighborhood``) using only ``rng``."""
+    dc, nb = cfg.downtown, cfg.neighborhood
+    W, H = dc.size
+    bounds = x_lo, y_lo, x_hi, y_hi = -W / 2, -H / 2, W / 2, H / 2
+    rw, n_lanes, lw = dc.road_width, dc.lanes_per_direction, dc.lane_width
+    atlas = Atlas()
+    ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
+    terrain = scene_terrain(cfg.terrain, bounds, rng)
+    variety = None if nb.default_variety else np.random.Generator(rng.bit_generator.jumped(2))
+    b = _Builder(cfg, atlas, ground, terrain, variety)
+
+    ground.fill_rect(x_lo, y_lo, x_hi, y_hi, dt.BARE, rng, noise=0.2)
+    dt.lay_ground(b, bounds, bare=True)
+    xs = street_lines(x_lo, x_hi, dc, nb, rng)
+    ys = dt._street_lines(y_lo, y_hi, dc.block[1], rw, rng)
+    dt.street_grid(b, xs, ys, bounds, dc, rng)
+
+    # --- traffic in every lane (same draws whatever the traffic mode): downtown's density
+    # on lanes west of the avenue, the suburb's per street east of it
+    graph = multilane_grid_graph(xs, ys, bounds, lw, n_lanes)
+    mid = [lane.pose(np.array([lane.length / 2]))[0][0] for lane in graph.lanes]
+    west = [k for k, m in enumerate(mid) if m[0] < 0.0]
+    east = [k for k, m in enumerate(mid) if m[0] >= 0.0]
+    lane_traffic(b, graph, west, dc.cars_per_lane_km, rng, cfg.traffic.mode, dt.Z_ROAD, dc.truck_fraction)
+    lane_traffic(b, graph, east, nb.cars_per_road_km / (2 * n_lanes), rng, cfg.traffic.mode, dt.Z_ROAD,
+                 nb.truck_fraction)
+
+    # --- blocks: downtown west of the avenue, suburb east of it
+    xb = np.concatenate([[x_lo], xs, [x_hi]])
+    yb = np.concatenate([[y_lo], ys, [y_hi]])
+    centre, r_centre = (x_lo / 2, 0.0), 0.5 * min(W / 2, H)
+    for i in range(len(xb) - 1):
+        for j in range(len(yb) - 1):
+            bx0 = xb[i] + (rw / 2 if i > 0 else 0)
+            bx1 = xb[i + 1] - (rw / 2 if i < len(xb) - 2 else 0)
+            by0 = yb[j] + (rw / 2 if j > 0 else 0)
+            by1 = yb[j + 1] - (rw / 2 if j < len(yb) - 2 else 0)
+            name = f"block_{i}_{j}"
+            if bx1 <= 0.0:
+                if bx1 - bx0 >= 2 * dc.sidewalk_width + 4 and by1 - by0 >= 2 * dc.sidewalk_width + 4:
+                    dt.city_block(b, name, dc, rng, bx0, by0, bx1, by1, centre, r_centre)
+                continue
+            _suburb_block(b, name, nb, rng, bx0, by0, bx1, by1,
+                          edge=i == len(xb) - 2 or j == 0 or j == len(yb) - 2)
+
+    return dt.finish_district(b, cfg, atlas, ground, rng, lambda: traffic_record(
+        b, lambda *a: LaneSim(graph, lw, n_lanes, *a), cfg, rng))
+
+
+def _suburb_block(b: _Builder, name, nb, rng, x0, y0, x1, y1, edge: bool) -> None:
+    """A suburb block as the neighbourhood builds one (its draws in its order): outskirts
+    (trees and meadows) at the map edge, else a raised slab with a sidewalk rim holding
+    a park, a commercial lot or two rows of residential lots, and street trees."""
+    sw, kerb = nb.sidewalk_width, nb.kerb_height
+    if edge or x1 - x0 <= 2 * sw + 1 or y1 - y0 <= 2 * sw + 1:
+        _edge_zone(b, name, nb, rng, x0, y0, x1, y1)
+        return
+    b.ground.fill_rect(x0, y0, x1, y1, SUBURB_SIDEWALK, rng, noise=0.06)
+    b.add_ground(f"{name}_sidewalk", "road", b.slab(x0, y0, x1, y1, 0.0, kerb, sw + 0.3), "sidewalk", side="kerb")
+    ix0, iy0, ix1, iy1 = x0 + sw, y0 + sw, x1 - sw, y1 - sw
+    u = rng.uniform()
+    if u < nb.park_fraction:
+        _park(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
+    elif u < nb.park_fraction + nb.large_building_fraction:
+        _commercial(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
+    else:
+        _residential(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
+    _suburb_trees(b, name, nb, rng, x0, y0, x1, y1, kerb)
+
+
+__all__ = ["generate_mixed", "street_lines"]
