@@ -65,3 +65,25 @@ def test_inspect_lists_the_flight_records(quad_dataset, kinematic_dataset, capsy
     assert fl["sensors"]["imu_samples"] == 589                 # 0 .. 2.94 s at 200 Hz (the flight's steps)
     rc, out, _ = run(capsys, "inspect", kinematic_dataset, "--json", "--sample", "1")
     assert json.loads(out)["flight"] == {"dynamics": "kinematic", "records": []}
+
+
+def test_commanded_path_is_what_the_drones_tracked(quad_dataset):
+    """The plot's commanded positions (the slot reference on the physical clock) against
+    the stored body positions: the tracking error of a controlled flight in 4 m/s wind
+    with moderate turbulence (issue bound 1.5 m RMS at 5 m/s), not the metres a wrong
+    clock or seed would give."""
+    from swarmgen.config import TrajectoryConfig, from_dict
+    from swarmgen.store import load_manifest
+    from swarmgen.tools.plots.sensors import read_flight
+    from swarmgen.tools.plots.trajectory import commanded_positions
+
+    m = load_manifest(quad_dataset)
+    traj = from_dict(TrajectoryConfig, m.config["trajectory"], "trajectory")
+    fl = read_flight(quad_dataset)
+    cmd = commanded_positions(fl["time"], traj, m.seed)
+    err = np.linalg.norm(fl["world_from_body"][..., :3, 3] - cmd, axis=-1)
+    assert cmd.shape == (F, N, 3)
+    assert err[0].max() < 1e-9                                   # starts on its slot
+    assert 1e-3 < np.sqrt(np.mean(err ** 2)) < 1.5
+    wrong_clock = commanded_positions(fl["time"] * 3, traj, m.seed)
+    assert np.sqrt(np.mean(np.linalg.norm(fl["world_from_body"][..., :3, 3] - wrong_clock, axis=-1) ** 2)) > 3
