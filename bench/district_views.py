@@ -20,15 +20,17 @@ sys.path.insert(0, str(ROOT))
 
 #: the docs' size: map side, oblique view width (pixels), palette colours
 SIZE, VIEW, COLORS = 320, 240, 192
-#: name -> (scene file relative to the repository or None, --generator, --relief)
+#: entry -> (scene file relative to the repository or None, --generator, --relief, --name or None
+#: for the default ``<generator>[-<spec>][-relief<R>]-s<seed>``); s<seed> is appended to a name given
 SETS = {
-    "neighborhood": (None, "neighborhood", None),
-    "downtown": (None, "downtown", None),
-    "rural": (None, "rural", None),
-    "hilly": ("scenes/hilly.yaml", None, None),
-    "downtown-terrain": (None, "downtown", 24.0),
-    "rural-terrain": (None, "rural", 24.0),
-    "organic": ("scenes/organic.yaml", None, None),
+    "neighborhood": (None, "neighborhood", None, None),
+    "downtown": (None, "downtown", None, None),
+    "rural": (None, "rural", None, None),
+    "hilly": ("scenes/hilly.yaml", None, None, None),
+    "organic": ("scenes/organic.yaml", None, None, "organic"),
+    "downtown-terrain": (None, "downtown", 24.0, None),
+    "rural-hills": ("scenes/rural_hills.yaml", None, None, "rural-hills"),
+    "mixed": ("scenes/mixed.yaml", None, None, None),
 }
 
 
@@ -43,7 +45,7 @@ def main(argv=None) -> int:
     from swarmgen.tools.scene_preview import default_name, preview_config, scene_preview
 
     for key in a.only or SETS:
-        spec, generator, relief = SETS[key]
+        spec, generator, relief, stem = SETS[key]
         if spec is not None and not (ROOT / spec).exists():
             print(f"{key}: skipped ({spec} does not exist)")
             continue
@@ -53,9 +55,10 @@ def main(argv=None) -> int:
             print(f"{key}: skipped ({e})")
             continue
         seed = a.seed if cfg.seed is None else cfg.seed
-        name = default_name(cfg, seed, spec, relief)
+        name = f"{stem}-s{seed}" if stem else default_name(cfg, seed, spec, relief)
         words = ["swarmgen scene preview"] + ([spec] if spec else []) + (["--generator", generator] if generator else [])
         words += (["--relief", f"{relief:g}"] if relief is not None else [])
+        words += (["--name", name] if stem else [])
         words += ["--seed", str(seed), "--size", str(SIZE), "--view-size", str(VIEW), "--colors", str(COLORS),
                   "--out", a.out]
         s = scene_preview(cfg, seed, a.out, name=name, size=SIZE, view_size=(VIEW, VIEW * 3 // 4), colors=COLORS)

@@ -53,10 +53,13 @@ SIDES = (("from south", (0.0, -1.0), 90.0), ("from east", (1.0, 0.0), 180.0),
 
 
 def generator_names() -> list[str]:
-    """The scene registry's generator names, sorted."""
-    from ..scene import GENERATORS
-    from ..scene import downtown, neighborhood, rural  # noqa: F401  (each registers itself, as in build_scene)
+    """The scene registry's generator names, sorted (every generator module imported)."""
+    from ..scene import GENERATORS, build_scene
 
+    try:  # build_scene imports the generator modules (each registers itself), then refuses the name
+        build_scene(SceneConfig(generator="_"), np.random.default_rng(0))
+    except ConfigError:
+        pass
     return sorted(GENERATORS)
 
 

@@ -167,8 +167,13 @@ def test_height_map_shows_the_ground_that_vertical_rays_find(made, caster):
 def test_bad_generator_and_relief_are_one_line_config_errors():
     from swarmgen.tools.scene_preview import generator_names, preview_config
 
+    from swarmgen.scene import build_scene
+
     names = generator_names()
     assert {"neighborhood", "downtown", "rural"} <= set(names)
+    with pytest.raises(ConfigError) as e:  # the registry's own list, as build_scene gives it
+        build_scene(SceneConfig(generator="moon"), np.random.default_rng(0))
+    assert str(e.value).split("valid: ")[1].split(", ") == names
     with pytest.raises(ConfigError, match=r"unknown scene generator 'moon'; valid: " + ", ".join(names)):
         preview_config(SceneConfig(), "moon")
     with pytest.raises(ConfigError, match=r"--relief 500: terrain.relief: must be in \[0, 200\]"):
