@@ -3,8 +3,9 @@
     .venv/bin/python bench/districts.py [--builds 2] [--views 120] [--size 224] [--rounds 4]
         [--backend mujoco] [--quick] [--json PATH]
 
-Per generator (``neighborhood``, the paper's default, then ``downtown`` and ``rural``,
-each with its default parameters and the scene seed of the default dataset):
+Per generator of the scene registry (``neighborhood``, the paper's default, then the
+others by name: ``downtown``, ``mixed``, ``rural``), each with its default parameters and
+the scene seed of the default dataset:
 
 * build seconds, median of ``--builds`` builds, with the default traffic (``parked``)
   and with ``traffic: moving`` (which adds the road graph's simulation set-up); builds
@@ -37,7 +38,10 @@ from swarmgen.flight import plan_flight  # noqa: E402
 from swarmgen.render import make_renderer  # noqa: E402
 from swarmgen.scene import build_scene  # noqa: E402
 
-GENERATORS = ("neighborhood", "downtown", "rural")
+from swarmgen.tools.scene_preview import generator_names  # noqa: E402
+
+# every generator of the scene registry, the paper's default first
+GENERATORS = tuple(sorted(generator_names(), key=lambda g: (g != "neighborhood", g)))
 
 
 def main(argv=None) -> int:
