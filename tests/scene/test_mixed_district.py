@@ -140,6 +140,15 @@ def test_gltf_round_trip(scene):
     check_gltf(scene[1])
 
 
+def test_scene_file():
+    from pathlib import Path
+
+    from swarmgen.config import load_yaml
+
+    cfg = load_yaml(SceneConfig, Path(__file__).resolve().parents[2] / "scenes" / "mixed.yaml")
+    assert cfg == SceneConfig(generator="mixed", traffic="moving")
+
+
 def test_build_time_at_the_default_map():
     for cfg in (SceneConfig(generator="mixed", traffic="moving"),
                 SceneConfig(generator="mixed", traffic="moving", terrain=TerrainConfig(relief=24.0))):
