@@ -17,6 +17,7 @@ nav:
   - Export (AirSim, PNG, COCO, OpenCOOD): export.md
   - Districts: districts.md
   - Terrain and building variety: terrain.md
+  - Physical flight (quadrotors, wind, sensors): flight.md
   - Loading for training: loader.md
   - Campaigns (many runs, Ray): campaigns.md
   - Training and evaluation: training.md

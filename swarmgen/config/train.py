@@ -31,6 +31,7 @@ class CommConfig:
     burst: int | None = None           # frames per loss block (None: independent per frame)
     range_loss: tuple[float, float] | None = None  # (d50 metres, width metres)
     seed: int = 0
+    position_error: str = "gaussian"   # or "gnss": the stored GNSS error of quadrotor datasets
 
     def __post_init__(self):
         for name in ("xyz_std", "rpy_std", "xyz_bias"):
@@ -45,12 +46,17 @@ class CommConfig:
         require(self.range_loss is None or self.range_loss[1] > 0,
                 f"data.comm.range_loss: must be [d50, width > 0] metres or null, got {self.range_loss}")
         require(self.seed >= 0, f"data.comm.seed: must be >= 0, got {self.seed}")
+        require(self.position_error in ("gaussian", "gnss"),
+                f"data.comm.position_error: must be gaussian or gnss, got {self.position_error!r}")
+        require(self.position_error != "gnss" or (self.xyz_std == 0 and self.xyz_bias == 0),
+                "data.comm.position_error: gnss takes the position error from the stored GNSS fixes; "
+                "set xyz_std and xyz_bias to 0 (or use gaussian)")
 
     @property
     def active(self) -> bool:
         """Whether any effect is configured (else the loader runs without a CommModel)."""
         return bool(self.xyz_std or self.rpy_std or self.xyz_bias or self.latency or self.latency_ms
-                    or self.drop or self.range_loss is not None)
+                    or self.drop or self.range_loss is not None or self.position_error != "gaussian")
 
 
 @dataclass(frozen=True)

@@ -87,6 +87,15 @@ drone sees; 2-D boxes (x0, y0, x1, y1) in the image coordinates of ``intrinsics`
     (V, ...) keys are per frame and stack as (B*V, ...), the BEV maps as (B*Y, X);
     ``frame_stack(batch, key)`` / ``bev_maps(batch)`` give (B, V, ...) / (B, Y, X).
 
+the physical flight's records (``modalities=("body", "gnss")``, datasets rendered with
+``--dynamics quadrotor``; docs/format.md):
+
+    body_pose         (N, 4, 4)     float32 world_from_body: the drone body's pose (the
+                                    camera is on a mount or gimbal, ``pose`` is its pose)
+    wind              (N, 3)        float32 m/s, air velocity at the drone, world
+    gnss_error        (N, 3)        float32 metres, world: the GNSS fix interpolated at the
+                                    frame's time minus the true position
+
 added by the graph transforms:
 
     edge_index        (2, E)        int64, column (j, i) = message from j to i

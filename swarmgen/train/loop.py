@@ -53,7 +53,8 @@ def comm_model(cfg: TrainConfig, comm=None):
         return None
     return CommModel(xyz_std=c.xyz_std, rpy_std=c.rpy_std, xyz_bias=c.xyz_bias, bias_period=c.bias_period,
                      latency=c.latency, latency_ms=c.latency_ms, drop=c.drop, burst=c.burst,
-                     range_loss=None if c.range_loss is None else tuple(c.range_loss), seed=c.seed)
+                     range_loss=None if c.range_loss is None else tuple(c.range_loss), seed=c.seed,
+                     position_error=c.position_error)
 
 
 def run_split(cfg: TrainConfig, roots: Sequence[str | Path]) -> dict:
