@@ -110,15 +110,16 @@ def _moving_traffic_renderer(base, plan, pick, camera, first, gl):
     return r
 
 
-def _paired_cost(static, moving, poses) -> float:
+def _paired_cost(static, moving, poses, method: str = "render") -> float:
     """Median over ``poses`` of (moving View time / static View time), each pose
-    rendered by both back to back (order alternating): robust to slow load changes."""
+    rendered by both back to back (order alternating): robust to slow load changes.
+    ``method="draw"`` times the raw ``draw`` instead of the View."""
     ratios = []
     for k, T in enumerate(poses):
         dt = {}
         for name, r in ((("s", static), ("m", moving)) if k % 2 == 0 else (("m", moving), ("s", static))):
             t = time.perf_counter()
-            r.render(T)
+            getattr(r, method)(T)
             dt[name] = time.perf_counter() - t
         ratios.append(dt["m"] / dt["s"])
     return statistics.median(ratios)
@@ -206,6 +207,9 @@ def main(argv=None) -> int:
         paired = _paired_cost(renderers[first], renderers["traffic", "moving"], pick)
     # each condition against the default renderer, pose by pose (robust to a loaded machine)
     paired_condition = {n: _paired_cost(renderers[first], renderers["condition", n], pick) for n in conditions}
+    if not args.no_baseline:  # optimisations off vs on, pose by pose: baseline time / default time
+        paired_speedup = {m: _paired_cost(renderers[first], renderers["baseline", "off"], pick, m)
+                          for m in ("draw", "render")}
 
     cfg = dataclasses.replace(
         base, trajectory=dataclasses.replace(base.trajectory, frames=args.frames),
@@ -255,6 +259,9 @@ def main(argv=None) -> int:
                     rep.figure("speedup.raw", med[first, "raw"] / med[b, "raw"], ".2f"),
                     rep.figure("speedup.view", med[first, "view"] / med[b, "view"], ".2f"),
                     " / ".join(f"{x:.1f}" for x in rates[b, "raw"])]])
+        rep.print(f"paired per view (each pose drawn by both, order alternating, median of the {len(pick)} time "
+                  f"ratios off / on): raw speed-up {rep.figure('speedup.paired_raw', paired_speedup['draw'], '.2f')}, "
+                  f"View speed-up {rep.figure('speedup.paired_view', paired_speedup['render'], '.2f')}")
     raw0 = statistics.median(job_raw)
     rep.print()
     rep.print(f"render jobs, {args.job_rounds} runs each (median); raw rate of {first[0]}, msaa {first[1]} "

@@ -71,26 +71,34 @@ def gl_frustum_planes(pos, forward, up, left: float, right: float, bottom: float
                        p is inside the (widened) frustum when n . p + d >= 0 for all six
                        (order: left, right, bottom, top, near, far)
     """
-    pos, f, u = (np.asarray(a, np.float64) for a in (pos, forward, up))
-    f = f / np.linalg.norm(f)
-    s = np.cross(f, u)
-    s /= np.linalg.norm(s)
-    u = np.cross(s, f)
+    import math
+
+    pos = [float(x) for x in pos]
+    f, u = [float(x) for x in forward], [float(x) for x in up]
+    nf = math.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
+    f = [x / nf for x in f]
+    s = [f[1] * u[2] - f[2] * u[1], f[2] * u[0] - f[0] * u[2], f[0] * u[1] - f[1] * u[0]]  # f x up
+    ns = math.sqrt(s[0] ** 2 + s[1] ** 2 + s[2] ** 2)
+    s = [x / ns for x in s]
+    u = [s[1] * f[2] - s[2] * f[1], s[2] * f[0] - s[0] * f[2], s[0] * f[1] - s[1] * f[0]]  # s x f
     k = 1.0 + rel
+
+    def widen(e, outward):  # the extent e moved outwards by the factor k
+        return e * k if (e > 0) == outward else e / k
+
     # side planes through the apex: x / z in [left, right] / near (camera frame x = s, y = u, z = f)
-    normals = np.array([
-        s * near - f * left * k if left < 0 else s * near - f * left / k,
-        -s * near + f * right * k if right > 0 else -s * near + f * right / k,
-        u * near - f * bottom * k if bottom < 0 else u * near - f * bottom / k,
-        -u * near + f * top * k if top > 0 else -u * near + f * top / k,
-        f,
-        -f,
-    ])
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    d = -normals @ pos
-    d[4] -= near
-    d[5] += far
-    return np.concatenate([normals, (d + margin)[:, None]], axis=1)
+    rows = [(s, near, -widen(left, False)), (s, -near, widen(right, True)),
+            (u, near, -widen(bottom, False)), (u, -near, widen(top, True))]
+    planes = np.empty((6, 4))
+    for i, (a, ca, cf) in enumerate(rows):
+        n = [ca * a[j] + cf * f[j] for j in range(3)]
+        nn = math.sqrt(n[0] ** 2 + n[1] ** 2 + n[2] ** 2)
+        n = [x / nn for x in n]
+        planes[i] = (*n, -(n[0] * pos[0] + n[1] * pos[1] + n[2] * pos[2]) + margin)
+    fp = f[0] * pos[0] + f[1] * pos[1] + f[2] * pos[2]
+    planes[4] = (*f, -fp - near + margin)
+    planes[5] = (-f[0], -f[1], -f[2], fp + far + margin)
+    return planes
 
 
 def visible(planes: np.ndarray, centres: np.ndarray, halves: np.ndarray,
@@ -113,14 +121,13 @@ def visible(planes: np.ndarray, centres: np.ndarray, halves: np.ndarray,
                  shadow) into the view
     """
     n, d = planes[:, :3], planes[:, 3]
-    reach = centres @ n.T + d + halves @ np.abs(n).T  # (N, 6): max of n.p + d over the box
-    out = reach < 0
+    reach = centres @ n.T + halves @ np.abs(n).T  # (N, 6): max of n.p over the box
+    out = reach < -d
     keep = ~out.any(axis=1)
     if light is not None:
         L = np.asarray(light, np.float64)
         halves = halves + light_pad
-        reach = centres @ n.T + d + halves @ np.abs(n).T
-        out = reach < 0
+        out = centres @ n.T + halves @ np.abs(n).T < -d
         # a swept box leaves plane i's outside only if the rays move it inwards (n.L > 0)
         casts = ~(out & (n @ L <= 0)[None, :]).any(axis=1)
         if light_axis is not None:

@@ -194,6 +194,7 @@ class MujocoRenderer:
         self.stages = None  # profiling (see draw)
         self.drawn = m.ngeom
         self._records = None  # geom_records(self._scn), found on the first view
+        self._scene_geoms = None  # (non-geom records, objids, model geom per record or -1)
         # model geom g's world box (float64, from the vertices GL draws); moving
         # vehicles' boxes at t = 0, moved with them per view
         self._box_c, self._box_h = part_boxes([scene.parts[i].vertices for i in order])
@@ -248,12 +249,18 @@ class MujocoRenderer:
                                    cam.frustum_center + half, cam.frustum_bottom, cam.frustum_top,
                                    cam.frustum_near, cam.frustum_far)
         rec = self._records
-        ints = rec[:n, :16].view(np.int32)  # type, dataid, objtype, objid
-        objid = ints[:, 3]
-        is_geom = (ints[:, 2] == int(mj.mjtObj.mjOBJ_GEOM)) & (objid >= 0) & (objid < len(self._box_c))
+        objid = rec[:n, :16].view(np.int32)[:, 3]  # type, dataid, objtype, objid
+        if self._scene_geoms is None or len(self._scene_geoms) != n or not np.array_equal(self._scene_geoms[1], objid):
+            # the full scene's records (the same every view): which are model geoms
+            objtype = rec[:n, :16].view(np.int32)[:, 2]
+            is_geom = (objtype == int(mj.mjtObj.mjOBJ_GEOM)) & (objid >= 0) & (objid < len(self._box_c))
+            self._scene_geoms = (np.flatnonzero(~is_geom), objid.copy(), np.where(is_geom, objid, -1))
+        other, _, geom = self._scene_geoms
         vis = visible(planes, *self._boxes_posed, light=self._light,
                       light_axis=self._light_axis, light_pad=self._light_pad)
-        keep = np.flatnonzero(~is_geom | vis[np.where(is_geom, objid, 0)])
+        keep = np.flatnonzero(vis[geom] & (geom >= 0))
+        if len(other):
+            keep = np.union1d(keep, other)
         if len(keep) < n:
             rec[:len(keep)] = rec[keep]
             scn.ngeom = len(keep)
