@@ -49,6 +49,8 @@ ADDED_KEYS = (
     "scene.neighborhood.porch_probability", "scene.neighborhood.varied_materials",
     "trajectory.dynamics", "trajectory.quadrotor", "trajectory.path.altitude_reference",
     "scene.neighborhood.streets", "trajectory.swarm",              # street networks, swarm modes
+    *(f"trajectory.quadrotor.wind.{k}" for k in                     # gusts and shear of the wind
+      ("gusts", "gust_amplitude", "gust_length", "shear", "shear_height", "shear_exponent", "roughness")),
 )
 
 #: render options that change how a view is computed, never what it holds (their
