@@ -23,6 +23,14 @@ baked shadows, no MSAA.  ``--views`` poses spread evenly over the flight, split 
    no pixels; submit + raster, the least of 3 runs) and fitted by least squares, per
    pass, as ``fixed + a * geoms + b * triangles`` (ms); ``--fits`` subsets.
    The pixel cost of a view is its raster time at 224 x 224 minus at 8 x 8 (same views).
+4. Merged colour geometry (an experiment, not in the product; ``--no-merge`` skips):
+   the static parts merged into one mesh per (texture, ``--cell`` m grid cell), in draw
+   order (parts larger than two cells stay alone), rendered by a second MuJoCo
+   renderer with culling; its RGB pass against the per-part renderer's (culled) on
+   the same views: time and how many pixels differ.  Merged meshes are re-centred by
+   MuJoCo, so their vertices reach the GL transform as other floats: edge coverage
+   and interpolation change, and the RGB bits with them (the id pass would keep the
+   per-part geoms).
 """
 
 from __future__ import annotations
@@ -99,6 +107,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--fits", type=int, default=24, help="random geom subsets of the per-geom fit")
     ap.add_argument("--gl", default="auto")
+    ap.add_argument("--no-merge", action="store_true", help="skip the merged-colour-geometry experiment")
+    ap.add_argument("--cell", type=float, default=40.0, help="grid cell of the merge experiment, metres")
     add_common_args(ap)
     args = ap.parse_args(argv)
     if args.quick:
@@ -126,7 +136,7 @@ def main(argv=None) -> int:
     small_raster = {c: [] for c in rend}
     drawn = {c: [] for c in rend}
     tris = {c: [] for c in rend}
-    readback = []
+    readback, decode = [], []
     modes = [(c, o) for c in (False, True) for o in (False, True)]  # (culling, overlap)
     rates = {m: [] for m in modes}
     per = max(1, args.views // args.rounds)
@@ -143,6 +153,9 @@ def main(argv=None) -> int:
                 r._read("rgb")
                 r._read("seg")
                 readback.append((time.perf_counter() - t) * 1e3)
+                t = time.perf_counter()
+                r._decode()
+                decode.append((time.perf_counter() - t) * 1e3)
                 # the same view's raster time into an 8 x 8 viewport: its pixel-free part
                 full, r._rect = r._rect, small
                 try:
@@ -173,6 +186,7 @@ def main(argv=None) -> int:
     coef, *_ = np.linalg.lstsq(np.array(X), np.array(Y), rcond=None)  # (3, 2): rows fixed, per geom, per 1k tri
     for r in (*rend.values(), probe):
         r.close()
+    merge = None if args.no_merge else _merge_experiment(scene, camera, pick, args, order)
 
     med = {c: {s: statistics.median(v) for s, v in steps[c].items()} for c in rend}
     total = {c: sum(med[c].values()) for c in rend}
@@ -199,7 +213,8 @@ def main(argv=None) -> int:
                  rep.figure("on.pixels_ms", pix[True], ".2f")])
     rep.table(["step", "culling off", "culling on"], rows)
     rep.print(f"read-back alone (both passes' buffers read again, a pure copy): "
-              f"{rep.figure('readback_copy_ms', statistics.median(readback), '.2f')} ms")
+              f"{rep.figure('readback_copy_ms', statistics.median(readback), '.2f')} ms; decoding into a View "
+              f"(ids -> labels, depth -> metres; View = raw + this): {rep.figure('decode_ms', statistics.median(decode), '.2f')} ms")
     rep.print()
     rep.print("Renderer.draw as run (views/s, median of rounds):")
     mrow = []
@@ -224,8 +239,59 @@ def main(argv=None) -> int:
     rep.print(f"draw calls of the whole scene ({n_geom} geoms, both passes): "
               f"{rep.figure('fit.all_geoms_ms', g * n_geom, '.1f')} ms; of the culled views' "
               f"{np.mean(drawn[True]):.0f}: {rep.figure('fit.culled_geoms_ms', g * np.mean(drawn[True]), '.1f')} ms")
+    if merge is not None:
+        rep.print()
+        n_groups, drawn_m, t_part, t_merged, diff = merge
+        rep.print(f"merge experiment: {len(scene.parts)} parts -> {rep.figure('merge.geoms', n_groups, ',')} colour geoms "
+                  f"(texture x {args.cell:g} m cell); RGB pass (submit + raster + read, culled, median ms): per-part "
+                  f"{rep.figure('merge.rgb_parts_ms', t_part, '.2f')}, merged {rep.figure('merge.rgb_merged_ms', t_merged, '.2f')} "
+                  f"(x{rep.figure('merge.rgb_speedup', t_part / t_merged, '.2f')}; {drawn_m:.0f} geoms drawn); RGB pixels that "
+                  f"differ: {rep.figure('merge.pixels_differ_pct', 100 * diff[0], '.3f')} % (by more than 8 levels: "
+                  f"{rep.figure('merge.pixels_differ8_pct', 100 * diff[1], '.4f')} %, at most {rep.figure('merge.max_diff', diff[2], 'd')})"
+                  " - not bit-identical, so not used")
     rep.save(args.json)
     return 0
+
+
+def _merge_experiment(scene, camera, pick, args, order):
+    """(colour geoms, geoms drawn, per-part RGB ms, merged RGB ms, (frac differing,
+    frac > 8 levels, max level difference)) - see the module doc, part 4."""
+    import dataclasses
+
+    groups: dict = {}
+    for i in order:
+        p = scene.parts[i]
+        lo, hi = p.vertices.min(axis=0), p.vertices.max(axis=0)
+        if (hi - lo)[:2].max() > 2 * args.cell:
+            key = (p.texture, "alone", int(i))
+        else:
+            c = (lo + hi) / 2
+            key = (p.texture, int(np.floor(c[0] / args.cell)), int(np.floor(c[1] / args.cell)))
+        groups.setdefault(key, []).append(i)
+    merged = []
+    for idx in groups.values():
+        ps = [scene.parts[i] for i in idx]
+        offs = np.cumsum([0] + [len(p.vertices) for p in ps[:-1]])
+        merged.append(dataclasses.replace(ps[0], vertices=np.concatenate([p.vertices for p in ps]),
+                                          faces=np.concatenate([p.faces + o for p, o in zip(ps, offs)]),
+                                          uv=np.concatenate([p.uv for p in ps])))
+    mscene = dataclasses.replace(scene, parts=tuple(merged), traffic=None)
+    part_r = make_renderer("mujoco", scene, camera, "baked", args.gl, 0, culling=True)
+    merged_r = make_renderer("mujoco", mscene, camera, "baked", args.gl, 0, culling=True)
+    t = {0: [], 1: []}
+    diffs, drawn = [], []
+    for k, T in enumerate(pick):
+        for j in ((0, 1) if k % 2 == 0 else (1, 0)):
+            st = _steps((part_r, merged_r)[j], T)
+            t[j].append(st["rgb_submit"] + st["rgb_raster"] + st["rgb_read"])
+        drawn.append(merged_r.drawn)
+        d = np.abs(part_r._rgb.astype(np.int16) - merged_r._rgb.astype(np.int16)).max(axis=-1)
+        diffs.append(((d > 0).mean(), (d > 8).mean(), int(d.max())))
+    part_r.close()
+    merged_r.close()
+    diffs = np.array(diffs)
+    return (len(merged), float(np.mean(drawn)), statistics.median(t[0]), statistics.median(t[1]),
+            (float(diffs[:, 0].mean()), float(diffs[:, 1].mean()), int(diffs[:, 2].max())))
 
 
 if __name__ == "__main__":
