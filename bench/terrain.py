@@ -10,8 +10,8 @@ Variants, each with moving traffic and its generator's default parameters:
 * ``<generator>_terrain``: the same on the terrain block of scenes/hilly.yaml (24 m of
   relief, hills of 110 m), for every generator that takes terrain
   (``config.scene.TERRAIN_GENERATORS``);
-* ``neighborhood_<streets>``: each street network of the neighbourhood other than the
-  grid (``config.scene.STREETS``, when the config has it), flat;
+* ``neighborhood_<streets>`` and ``neighborhood_<streets>_terrain``: each street network
+  of the neighbourhood other than the grid (``config.scene.STREETS``), flat and on terrain;
 * ``hilly``: scenes/hilly.yaml itself (terrain and building variety).
 
 Interleaved rounds (every variant once per round, the order rotating); prints the
@@ -57,8 +57,9 @@ def variants() -> dict:
     base = out["neighborhood"][1]
     for s in getattr(scene_cfg, "STREETS", ()):
         if s != "grid":
-            out[f"neighborhood_{s}"] = ("neighborhood", replace(base, neighborhood=replace(base.neighborhood,
-                                                                                          streets=s)))
+            net = replace(base, neighborhood=replace(base.neighborhood, streets=s))
+            out[f"neighborhood_{s}"] = ("neighborhood", net)
+            out[f"neighborhood_{s}_terrain"] = ("neighborhood", replace(net, terrain=hilly.terrain))
     out["hilly"] = ("neighborhood", hilly)
     return out
 
