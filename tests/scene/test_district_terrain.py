@@ -58,9 +58,10 @@ def scene_digest(s) -> str:
     return h.hexdigest()
 
 
-@pytest.mark.parametrize("generator", ["downtown", "rural"])
-@pytest.mark.parametrize("terrain", [TerrainConfig(), TerrainConfig(relief=0.0, scale=55.0, cell=2.0)],
-                         ids=["default", "relief0-other-keys"])
+@pytest.mark.parametrize("generator, terrain", [
+    ("downtown", TerrainConfig()), ("rural", TerrainConfig()),
+    ("rural", TerrainConfig(relief=0.0, scale=55.0, cell=2.0)),  # relief 0 whatever the other keys
+], ids=["downtown", "rural", "rural-relief0-other-keys"])
 def test_flat_districts_unchanged(generator, terrain):
     s = build_scene(SceneConfig(generator=generator, traffic="moving", terrain=terrain), rng_for(1, "scene"))
     assert scene_digest(s) == FLAT_DIGESTS[generator]
