@@ -732,7 +732,7 @@ class _Street:
 def _organic_streets(b: "_Builder", cfg: SceneConfig, rng, bounds) -> object:
     """Lay the organic street network (roads.organic_network), its lots, houses, trees
     and traffic on builder ``b``; returns the road graph (None without roads)."""
-    from .roads import lane_traffic, organic_network, path_graph
+    from .roads import Path, lane_traffic, organic_network, path_graph
     from .textures import value_noise
 
     nb = cfg.neighborhood
@@ -743,13 +743,16 @@ def _organic_streets(b: "_Builder", cfg: SceneConfig, rng, bounds) -> object:
     line_step = np.inf if flat else b.cell
     xs = _road_lines(x_lo, x_hi, nb.block[0], rw, rng)
     ys = _road_lines(y_lo, y_hi, nb.block[1], rw, rng)
+    room = BULB_RADIUS + sw + 1.0  # a turning circle on the outermost line stays on the map
+    xs = xs[(xs - x_lo >= room) & (x_hi - xs >= room)]
+    ys = ys[(ys - y_lo >= room) & (y_hi - ys >= room)]
     net = organic_network(xs, ys, rw, rng, bulb=BULB_RADIUS)
     occ = _Occupancy(x_lo, y_lo, x_hi, y_hi)
     noise = value_noise(b.ground.shape, rng, octaves=(8, 32, 128))
     paint = _Painter(b.ground, noise)
     a_bulb = float(np.sqrt(BULB_RADIUS ** 2 - h ** 2))  # a dead end's strip ends this far from its node
-    across = _lattice(-h, h, b.cell)  # cross offsets of a carriageway's vertices
-    side_off = _lattice(h, h + sw, b.cell)
+    across = _lattice(-h, h, b.cell if not flat else np.inf)  # cross offsets of a carriageway's vertices
+    side_off = _lattice(h, h + sw, b.cell if not flat else np.inf)
     streets = [_Street(p) for _, _, p in net.roads]
     trims = [(a_bulb if net.dead_end[n0] else h, a_bulb if net.dead_end[n1] else h) for n0, n1, _ in net.roads]
 
@@ -759,10 +762,19 @@ def _organic_streets(b: "_Builder", cfg: SceneConfig, rng, bounds) -> object:
         cuts = t0 + STREET_CHUNK * np.arange(1, int((st.length - t1 - t0) // STREET_CHUNK) + 1)
         s_all = np.unique(np.round(np.concatenate([s_all, cuts[cuts < st.length - t1 - 1.0]]), 6))
         bounds_k = np.concatenate([[t0], cuts[cuts < st.length - t1 - 1.0], [st.length - t1]])
+        # sidewalks start where a crossing's sidewalk corners end (sw further), at a
+        # dead end where the turning circle's ring begins (the chord)
+        w0 = t0 + (sw if t0 == h else 0.0)
+        w1 = st.length - t1 - (sw if t1 == h else 0.0)
         for c, (c0, c1) in enumerate(zip(bounds_k[:-1], bounds_k[1:])):
             s = s_all[(s_all >= c0 - 1e-6) & (s_all <= c1 + 1e-6)]
             xy, hd, _ = st.pose(s)
             b.add_ground(f"road_{k}_{c}", "road", _ribbon(b, xy, hd, across, GROUND_Z["road"]), "road")
+            lo_w, hi_w = max(c0, w0), min(c1, w1)
+            if hi_w - lo_w < 0.05:
+                continue
+            s = np.unique(np.concatenate([[lo_w, hi_w], s[(s > lo_w) & (s < hi_w)]]))
+            xy, hd, _ = st.pose(s)
             pieces = [_raised_ribbon(b, xy, hd, side_off, kerb), _raised_ribbon(b, xy, hd, -side_off[::-1], kerb)]
             b.add_ground(f"sidewalk_{k}_{c}", "road", _concat(pieces), "sidewalk", side="kerb")
         s = st.stations(t0, st.length - t1, 4.0, 1.0)
@@ -784,6 +796,8 @@ def _organic_streets(b: "_Builder", cfg: SceneConfig, rng, bounds) -> object:
     for n, c in enumerate(net.nodes):
         dirs = net.directions(n)
         name = f"node_{n}"
+        if not dirs:  # a map with room for a single crossing: no street at all
+            continue
         if net.dead_end[n]:
             d_in = -dirs[0]
             disc, ring, disc_poly = _turning_circle(b, c, d_in, h, sw, kerb, across)
@@ -818,8 +832,6 @@ def _organic_streets(b: "_Builder", cfg: SceneConfig, rng, bounds) -> object:
             d_in = -net.directions(n)[0]
             phi = float(np.arccos(-a_bulb / (BULB_RADIUS + sw)))
             a0 = float(np.arctan2(d_in[1], d_in[0])) - phi
-            from .roads import Path
-
             start = c + BULB_RADIUS * np.array([np.cos(a0), np.sin(a0)])
             arc = Path((float(start[0]), float(start[1])), a0 + np.pi / 2).turn(BULB_RADIUS, 2 * phi)
             # counter-clockwise round the circle: the lots lie to the right (outside)
@@ -904,7 +916,8 @@ def _raised_rect(b: "_Builder", x0, y0, x1, y1, top: float):
     xs = _lattice(x0, x1, b.cell) if b.terrain is not None else np.array([x0, x1])
     xy = np.column_stack([xs, np.full(len(xs), (y0 + y1) / 2)])
     half = (y1 - y0) / 2
-    return _raised_ribbon(b, xy, np.zeros(len(xs)), _lattice(-half, half, b.cell), top, caps=True)
+    across = _lattice(-half, half, b.cell) if b.terrain is not None else np.array([-half, half])
+    return _raised_ribbon(b, xy, np.zeros(len(xs)), across, top, caps=True)
 
 
 def _turning_circle(b: "_Builder", c, d_in, h, sw, kerb, across):

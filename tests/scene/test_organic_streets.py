@@ -150,6 +150,13 @@ def test_no_building_on_a_road_and_lots_do_not_overlap(scene):
     for p in lawns:
         count += _raster([p], lo, res, shape, 1)
     assert count.max() <= 1
+    # nor do the streets' own parts (carriageway pieces, crossings, turning circles,
+    # sidewalks): they meet edge to edge
+    count[:] = 0
+    for p in scene.parts:
+        if p.class_id == CFG.class_id("road"):
+            count += _raster([p], lo, res, shape, 1)
+    assert count.max() <= 1
     # a house stands on its own lawn
     for p in build:
         c = p.vertices[:, :2].mean(0)
