@@ -38,17 +38,17 @@ from .textures import Atlas, GroundMap
 def street_lines(x_lo: float, x_hi: float, dc, nb, rng) -> np.ndarray:
     """North-south street centre lines (sorted, metres): the downtown's jittered
     spacing from the west edge up to the boundary avenue at x = 0, the suburb's
-    (``nb.block[0]``) east of it, the last block east reaching the map edge."""
+    (``nb.block[0]``, jittered -20..+20 %) east of it, as the neighbourhood lays its
+    roads: a street more while a block of 0.8 x ``nb.block[0]`` still fits, none
+    beyond ``x_hi`` less half a street (what remains east is the outskirts)."""
     rw = dc.road_width
     west = dt._street_lines(x_lo, 0.0, dc.block[0], rw, rng)
     west = west[west <= -(rw + 0.6 * dc.block[0])]  # no sliver of a block beside the avenue
     east = [0.0]
-    while True:
-        nxt = east[-1] + rw + nb.block[0] * rng.uniform(0.8, 1.2)
-        if nxt + rw / 2 + 0.5 * nb.block[0] > x_hi:
-            break
-        east.append(nxt)
-    return np.concatenate([west, east])
+    while east[-1] + rw + 0.8 * nb.block[0] < x_hi - rw / 2:
+        east.append(east[-1] + rw + nb.block[0] * rng.uniform(0.8, 1.2))
+    east = np.array(east)
+    return np.concatenate([west, east[east <= x_hi - rw / 2]])
 
 
 @register("mixed")
