@@ -743,9 +743,10 @@ def _organic_streets(b: "_Builder", cfg: SceneConfig, rng, bounds) -> object:
     line_step = np.inf if flat else b.cell
     xs = _road_lines(x_lo, x_hi, nb.block[0], rw, rng)
     ys = _road_lines(y_lo, y_hi, nb.block[1], rw, rng)
-    room = BULB_RADIUS + sw + 1.0  # a turning circle on the outermost line stays on the map
-    xs = xs[(xs - x_lo >= room) & (x_hi - xs >= room)]
-    ys = ys[(ys - y_lo >= room) & (y_hi - ys >= room)]
+    # a turning circle on the outermost lines stays on the map: lines nearer its edge move in
+    room = BULB_RADIUS + sw + 1.0
+    xs, ys = (_inside_lines(v, lo + room, hi - room, nb.lot_width[0] + rw) for v, lo, hi in
+              ((xs, x_lo, x_hi), (ys, y_lo, y_hi)))
     net = organic_network(xs, ys, rw, rng, bulb=BULB_RADIUS)
     occ = _Occupancy(x_lo, y_lo, x_hi, y_hi)
     noise = value_noise(b.ground.shape, rng, octaves=(8, 32, 128))
@@ -868,6 +869,16 @@ def _organic_streets(b: "_Builder", cfg: SceneConfig, rng, bounds) -> object:
     lane_traffic(b, graph, range(len(graph.lanes)), nb.cars_per_road_km / 2, rng, cfg.traffic.mode,
                  GROUND_Z["road"], nb.truck_fraction)
     return graph
+
+
+def _inside_lines(lines: np.ndarray, lo: float, hi: float, gap: float) -> np.ndarray:
+    """Sorted road lines moved into [lo, hi] (metres), dropping any that comes within
+    ``gap`` of the one before it."""
+    out: list[float] = []
+    for v in np.clip(np.sort(lines), lo, hi) if hi >= lo else []:
+        if not out or v - out[-1] >= gap:
+            out.append(float(v))
+    return np.array(out)
 
 
 AXIS_DIRS = tuple(np.array(a, float) for a in ((1, 0), (0, 1), (-1, 0), (0, -1)))
