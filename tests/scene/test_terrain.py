@@ -71,8 +71,8 @@ def test_config_errors():
         TerrainConfig(relief=-1)
     with pytest.raises(ConfigError, match="terrain.scale"):
         TerrainConfig(relief=5, scale=1)
-    with pytest.raises(ConfigError, match="downtown.*flat"):
-        SceneConfig(generator="downtown", terrain=TerrainConfig(relief=10))
+    with pytest.raises(ConfigError, match="uptown.*flat"):
+        SceneConfig(generator="uptown", terrain=TerrainConfig(relief=10))
     with pytest.raises(ConfigError, match="altitude_reference"):
         PathConfig(altitude_reference="ground")
 
