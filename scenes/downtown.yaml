@@ -1,6 +1,6 @@
 # The downtown district (docs/districts.md), equal to SceneConfig(generator="downtown").
 # Lengths in metres, angles in degrees.  Unknown keys are errors.
-generator: downtown            # scene generator (registry: neighborhood, downtown, rural)
+generator: downtown            # scene generator (registry: neighborhood, downtown, rural, mixed)
 seed: null                     # scene seed; null = use the dataset seed (swarmgen render --seed)
 downtown:
   size: [440.0, 440.0]         # map extent x, y

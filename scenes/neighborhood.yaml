@@ -1,6 +1,6 @@
 # The default procedural neighbourhood (equal to swarmgen's built-in SceneConfig()).
 # Lengths in metres, angles in degrees.  Unknown keys are errors.
-generator: neighborhood        # scene generator (registry: neighborhood)
+generator: neighborhood        # scene generator (registry: neighborhood, downtown, rural, mixed)
 seed: null                     # scene seed; null = use the dataset seed (swarmgen render --seed)
 neighborhood:
   size: [440.0, 440.0]         # map extent x, y (the flight spans ±100 m; cameras see ~±200 m)

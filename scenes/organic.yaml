@@ -2,7 +2,7 @@
 # with its grid grown into curved streets, T-junctions and cul-de-sacs with turning
 # circles, lots and houses along the curves, traffic driving the curved lanes.
 # Keys not given keep their defaults (scenes/neighborhood.yaml).  Lengths in metres.
-generator: neighborhood        # scene generator (registry: neighborhood, downtown, rural)
+generator: neighborhood        # scene generator (registry: neighborhood, downtown, rural, mixed)
 seed: null                     # scene seed; null = use the dataset seed (swarmgen render --seed)
 neighborhood:
   size: [440.0, 440.0]         # map extent x, y

@@ -1,6 +1,6 @@
 # The rural district (docs/districts.md), equal to SceneConfig(generator="rural").
 # Lengths in metres, angles in degrees.  Unknown keys are errors.
-generator: rural               # scene generator (registry: neighborhood, downtown, rural)
+generator: rural               # scene generator (registry: neighborhood, downtown, rural, mixed)
 seed: null                     # scene seed; null = use the dataset seed (swarmgen render --seed)
 rural:
   size: [480.0, 480.0]         # map extent x, y (parcels tile it all)

@@ -1,7 +1,7 @@
 # Rolling farmland (docs/terrain.md, docs/districts.md): the default rural district on
 # 28 m of relief, with moving traffic.  Keys not given keep their defaults
 # (scenes/rural.yaml).  Lengths in metres.
-generator: rural               # scene generator (registry: neighborhood, downtown, rural)
+generator: rural               # scene generator (registry: neighborhood, downtown, rural, mixed)
 seed: null                     # scene seed; null = use the dataset seed (swarmgen render --seed)
 terrain:
   relief: 28.0                 # range of the ground height over the map (default 0 = flat)
