@@ -16,6 +16,13 @@ field under the map (``terrain:``, scene/terrain.py) that every surface, buildin
 tree and vehicle follows, and building variety (``NeighborhoodConfig.roof_styles``,
 ``garage_probability``, ``porch_probability``, ``varied_materials``).  Both draw from
 jumped copies of the generator, so the layout is that of the plain scene of the seed.
+
+Opt-in street network (``NeighborhoodConfig.streets: organic``, docs/districts.md): the
+grid grown into curved streets, T-junctions and cul-de-sacs (:func:`.roads.organic_network`),
+built by :func:`_organic_streets`: carriageways, sidewalks with kerbs, crossing squares and
+turning circles as strips along the exact centre lines, lots and houses along the curves
+(kept apart by an occupancy raster), traffic on the curved lanes (:func:`.roads.path_graph`,
+:class:`.roads.LaneSim`).  The grid's code path and draws are untouched.
 """
 
 from __future__ import annotations
@@ -729,9 +736,11 @@ class _Street:
         return np.unique(np.round(np.asarray(s), 6))
 
 
-def _organic_streets(b: "_Builder", cfg: SceneConfig, rng, bounds) -> object:
+def _organic_streets(b: "_Builder", cfg: SceneConfig, rng, bounds):
     """Lay the organic street network (roads.organic_network), its lots, houses, trees
-    and traffic on builder ``b``; returns the road graph (None without roads)."""
+    and traffic on builder ``b`` over the map ``bounds`` (x0, y0, x1, y1) metres; returns
+    the road graph (:class:`.traffic.RoadGraph` of :func:`.roads.path_graph`; None
+    without streets)."""
     from .roads import Path, lane_traffic, organic_network, path_graph
     from .textures import value_noise
 
