@@ -186,7 +186,11 @@ def default_scene():
 
 @pytest.fixture(scope="module")
 def default_pair(default_scene):
+    """(the renderer as before issue 18: culling off, passes drawn and read in turn;
+    the default: culling on, both passes submitted before either is read)."""
     off, on = _pair("mujoco", default_scene, DatasetConfig().trajectory.camera)
+    off.overlap = False
+    assert on.overlap and on.culling and not off.culling
     yield off, on
     off.close()
     on.close()
