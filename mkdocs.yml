@@ -26,6 +26,7 @@ nav:
   - Configuration reference: configuration.md
   - Extending swarmgen: extending.md
   - Comparison with AirSim collection: airsim.md
+  - Render speed: render_speed.md
   - Benchmarks: benchmarks.md
 markdown_extensions:
   - tables

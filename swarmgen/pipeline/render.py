@@ -108,7 +108,8 @@ def _renderer(cfg: DatasetConfig):
     if key not in _CACHE:
         _close_renderers()  # one live GL renderer per process
         r = cfg.render
-        _CACHE[key] = make_renderer(r.backend, _scene(cfg), cfg.trajectory.camera, r.shadows, r.gl, r.msaa)
+        _CACHE[key] = make_renderer(r.backend, _scene(cfg), cfg.trajectory.camera, r.shadows, r.gl, r.msaa,
+                                      culling=r.culling)
     return _CACHE[key]
 
 

@@ -367,8 +367,6 @@ def test_a_dataset_rendered_with_and_without_culling_is_identical(tmp_path, monk
         assert _bit_equal(arrays[False][k], arrays[True][k]), k
 
 
-@pytest.mark.xfail(strict=True, reason="swarmgen/pipeline/render.py (not this area's file) does not yet pass "
-                                       "culling=cfg.render.culling to make_renderer")
 def test_the_render_job_passes_render_culling_to_its_renderer(tmp_path, monkeypatch):
     import swarmgen.render as render
     from swarmgen.pipeline.render import _close_renderers, render_dataset
