@@ -189,7 +189,7 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 continue  # a sliver at the map edge: bare ground
             city_block(b, f"block_{i}_{j}", dc, rng, bx0, by0, bx1, by1, (0.0, 0.0), r_centre)
 
-    return finish_district(b, cfg, atlas, ground, rng, lambda: traffic_record(
+    return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
         b, lambda *a: LaneSim(graph, lw, n_lanes, *a), cfg, rng))
 
 
@@ -276,29 +276,6 @@ def _block_slab(b: _Builder, name, x0, y0, x1, y1, kerb, sw) -> None:
     if 2 * sw < min(x1 - x0, y1 - y0):
         for (c, r), tile in terrain_tiles(b.terrain, x0 + sw, y0 + sw, x1 - sw, y1 - sw, kerb, b.cell, TILE):
             b.add_ground(f"{name}_sidewalk_{c}_{r}", "road", tile, "sidewalk")
-
-
-def finish_district(b: _Builder, cfg, atlas, ground, rng, make_traffic):
-    """:func:`.roads.finish_scene` (flat map: exactly it), with the shadows baked onto
-    the builder's height field when it has one (its ``GroundBake`` records the field,
-    so ``terrain.scene_ground`` of the scene is the field)."""
-    if b.terrain is None:
-        return finish_scene(b, cfg, atlas, ground, rng, make_traffic)
-    # roads.finish_scene with the terrain given to the bake (same draws, same order)
-    from .lighting import GroundBake, sun_direction
-
-    condition = cfg.condition_spec()
-    sun = sun_direction(condition.sun_azimuth, condition.sun_elevation)
-    moving = {v["part"] for v in b.vehicles if v["sim"] is not None}
-    casters = [p.vertices[p.faces] for i, p in enumerate(b.parts)
-               if p.texture == "atlas" and p.name != "fields" and i not in moving]
-    bake = GroundBake(ground, np.concatenate(casters), b.terrain)
-    textures = {"atlas": atlas.image(rng), "ground": ground.image()}
-    shadowed = {"ground": bake.shadowed(condition)}
-    allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])
-    bounds = np.array([allv.min(0), allv.max(0)])
-    return Scene(tuple(b.parts), textures, cfg.classes, condition, sun, bounds, shadowed, bake=bake,
-                 traffic=make_traffic())
 
 
 def _paint_marks(ground: GroundMap, segments, xs, ys, rw, lw, n_lanes) -> None:
@@ -464,4 +441,4 @@ def _parking(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
                 k += 1
 
 
-__all__ = ["building", "city_block", "finish_district", "street_grid", "generate_downtown", "ground_tiles", "lay_ground", "panel_walls"]
+__all__ = ["building", "city_block", "street_grid", "generate_downtown", "ground_tiles", "lay_ground", "panel_walls"]

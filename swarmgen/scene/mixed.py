@@ -30,7 +30,7 @@ from .neighborhood import SIDEWALK as SUBURB_SIDEWALK
 from .neighborhood import _Builder, _commercial, _edge_zone, _park, _residential
 from .neighborhood import _street_trees as _suburb_trees
 from .registry import register
-from .roads import LaneSim, lane_traffic, multilane_grid_graph, traffic_record
+from .roads import LaneSim, finish_scene, lane_traffic, multilane_grid_graph, traffic_record
 from .terrain import scene_terrain
 from .textures import Atlas, GroundMap
 
@@ -98,7 +98,7 @@ def generate_mixed(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
             _suburb_block(b, name, nb, rng, bx0, by0, bx1, by1,
                           edge=i == len(xb) - 2 or j == 0 or j == len(yb) - 2)
 
-    return dt.finish_district(b, cfg, atlas, ground, rng, lambda: traffic_record(
+    return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
         b, lambda *a: LaneSim(graph, lw, n_lanes, *a), cfg, rng))
 
 

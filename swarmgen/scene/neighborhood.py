@@ -178,6 +178,8 @@ class _Builder:
 @register("neighborhood")
 def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     """Build the neighbourhood scene from ``cfg`` using only ``rng`` for randomness."""
+    from .roads import finish_scene  # roads imports this module's builder
+
     nb = cfg.neighborhood
     W, H = nb.size
     x_lo, y_lo, x_hi, y_hi = -W / 2, -H / 2, W / 2, H / 2
@@ -208,7 +210,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
         from .roads import LaneSim, traffic_record
 
         graph = _organic_streets(b, cfg, rng, (x_lo, y_lo, x_hi, y_hi))
-        return _finish(b, cfg, atlas, ground, terrain, rng, lambda: traffic_record(
+        return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
             b, lambda *a: LaneSim(graph, rw / 2, 1, *a), cfg, rng))
 
     xs = _road_lines(x_lo, x_hi, nb.block[0], rw, rng)
@@ -301,28 +303,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 _residential(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
             _street_trees(b, name, nb, rng, bx0, by0, bx1, by1, kerb)
 
-    return _finish(b, cfg, atlas, ground, terrain, rng, lambda: _traffic(b, graph, cfg, rng))
-
-
-def _finish(b: _Builder, cfg: SceneConfig, atlas: Atlas, ground: GroundMap, terrain, rng, make_traffic) -> Scene:
-    """The scene of builder ``b``: baked sun shadows on the ground texture under the
-    scene's condition (lighting.py), textures, bounds and, when there are vehicles,
-    ``make_traffic()`` (called last: it draws the simulation seed from ``rng``)."""
-    condition = cfg.condition_spec()
-    sun = sun_direction(condition.sun_azimuth, condition.sun_elevation)
-    albedo = ground.image()
-    # moving vehicles cast no baked shadow (it would stay behind as a ghost)
-    moving = {v["part"] for v in b.vehicles if v["sim"] is not None}
-    casters = [p.vertices[p.faces] for i, p in enumerate(b.parts)
-               if p.texture == "atlas" and p.name != "fields" and i not in moving]
-    bake = GroundBake(ground, np.concatenate(casters), terrain)
-    textures = {"atlas": atlas.image(rng), "ground": albedo}
-    shadowed = {"ground": bake.shadowed(condition)}
-    allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])
-    bounds = np.array([allv.min(0), allv.max(0)])
-    traffic = make_traffic() if b.vehicles else None
-    return Scene(tuple(b.parts), textures, cfg.classes, condition, sun, bounds, shadowed, bake=bake,
-                 traffic=traffic)
+    return finish_scene(b, cfg, atlas, ground, rng, lambda: _traffic(b, graph, cfg, rng))
 
 
 def _traffic(b: _Builder, graph, cfg: SceneConfig, rng) -> Traffic:

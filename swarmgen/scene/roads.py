@@ -657,8 +657,10 @@ def traffic_record(b, make_sim, cfg, rng: np.random.Generator):
 def finish_scene(b, cfg, atlas, ground, rng, make_traffic):
     """The :class:`~.model.Scene` of builder ``b``: sun shadows of every object part
     (moving vehicles and the far ``fields`` plane excepted) baked into the ground map
-    under the scene's condition, as the neighbourhood does; ``make_traffic()`` is called
-    after the textures are painted (so the traffic mode changes no texture draw)."""
+    under the scene's condition (onto the builder's height field when it has one: the
+    bake records it, so ``terrain.scene_ground`` of the scene is the field); every
+    district ends with it.  ``make_traffic()`` is called after the textures are painted
+    (so the traffic mode changes no texture draw; it draws the simulation seed last)."""
     from .lighting import GroundBake, sun_direction
     from .model import Scene
 
@@ -667,7 +669,7 @@ def finish_scene(b, cfg, atlas, ground, rng, make_traffic):
     moving = {v["part"] for v in b.vehicles if v["sim"] is not None}
     casters = [p.vertices[p.faces] for i, p in enumerate(b.parts)
                if p.texture == "atlas" and p.name != "fields" and i not in moving]
-    bake = GroundBake(ground, np.concatenate(casters))
+    bake = GroundBake(ground, np.concatenate(casters), getattr(b, "terrain", None))
     textures = {"atlas": atlas.image(rng), "ground": ground.image()}
     shadowed = {"ground": bake.shadowed(condition)}
     allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])

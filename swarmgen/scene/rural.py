@@ -43,10 +43,10 @@ import trimesh
 from ..config import SceneConfig
 from . import shapes
 from .model import Scene
-from .downtown import finish_district, ground_tiles, lay_ground
+from .downtown import ground_tiles, lay_ground
 from .neighborhood import _add_vehicle, _Builder, _tree, _vehicle_pieces
 from .registry import register
-from .roads import LaneSim, Path, lane_traffic, path_graph, traffic_record
+from .roads import LaneSim, Path, finish_scene, lane_traffic, path_graph, traffic_record
 from .terrain import scene_terrain
 from .textures import Atlas, GroundMap, value_noise
 
@@ -298,7 +298,7 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     graph = path_graph(nodes, roads, rw)
     lane_traffic(b, graph, range(len(graph.lanes)), rc.cars_per_road_km / 2, rng, cfg.traffic.mode, Z_ROAD,
                  rc.truck_fraction)
-    return finish_district(b, cfg, atlas, ground, rng, lambda: traffic_record(
+    return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
         b, lambda *a: LaneSim(graph, rw / 2, 1, *a), cfg, rng))
 
 
