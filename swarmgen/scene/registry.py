@@ -19,11 +19,17 @@ def register(name: str):
     return deco
 
 
+def names() -> list[str]:
+    """The registered generator names, sorted (the built-in generator modules imported:
+    each registers itself)."""
+    from . import downtown, mixed, neighborhood, rural  # noqa: F401
+
+    return sorted(GENERATORS)
+
+
 def build_scene(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     """Generate the scene described by ``cfg``, drawing all randomness from ``rng``."""
-    from . import downtown, mixed, neighborhood, rural  # noqa: F401  (each registers itself)
-
-    if cfg.generator not in GENERATORS:
+    if cfg.generator not in names():
         raise ConfigError(f"generator: unknown scene generator {cfg.generator!r}; "
-                          f"valid: {', '.join(sorted(GENERATORS))}")
+                          f"valid: {', '.join(names())}")
     return GENERATORS[cfg.generator](cfg, rng)

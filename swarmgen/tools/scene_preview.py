@@ -53,14 +53,10 @@ SIDES = (("from south", (0.0, -1.0), 90.0), ("from east", (1.0, 0.0), 180.0),
 
 
 def generator_names() -> list[str]:
-    """The scene registry's generator names, sorted (every generator module imported)."""
-    from ..scene import GENERATORS, build_scene
+    """The scene registry's generator names, sorted."""
+    from ..scene.registry import names
 
-    try:  # build_scene imports the generator modules (each registers itself), then refuses the name
-        build_scene(SceneConfig(generator="_"), np.random.default_rng(0))
-    except ConfigError:
-        pass
-    return sorted(GENERATORS)
+    return names()
 
 
 def preview_config(cfg: SceneConfig, generator: str | None = None, relief: float | None = None) -> SceneConfig:

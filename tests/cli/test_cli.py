@@ -247,7 +247,7 @@ def test_inputs_are_positional_and_no_option_but_out_is_required():
         assert all(m in ("DIR", "FILE", "CHECKPOINT", "OUT") for m in positional), (words, positional)
 
 
-@pytest.mark.parametrize("words", [("render",), ("scene", "export"), ("export",), ("preview",), ("plot", "trajectory"),
+@pytest.mark.parametrize("words", [("render",), ("scene", "export"), ("scene", "preview"), ("export",), ("preview",), ("plot", "trajectory"),
                                    ("plot", "graph"), ("plot", "corruptions"), ("video",), ("train",), ("eval",),
                                    ("reproduce", "table1"), ("campaign", "run")])
 def test_commands_that_write_take_out(words):
