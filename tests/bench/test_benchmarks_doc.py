@@ -97,7 +97,7 @@ def _fmt_of(fig) -> str:
     if isinstance(value, int):
         return "," if "," in text else ""
     decimals = len(text.split(".")[1]) if "." in text else 0
-    return ("+" if text.startswith("+") else "") + f".{decimals}f"
+    return ("+" if text.startswith("+") else "") + ("," if "," in text else "") + f".{decimals}f"
 
 
 def test_quoted_tables_are_printed_tables():
