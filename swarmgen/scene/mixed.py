@@ -26,9 +26,7 @@ import numpy as np
 from ..config import SceneConfig
 from . import downtown as dt
 from .model import Scene
-from .neighborhood import SIDEWALK as SUBURB_SIDEWALK
-from .neighborhood import _Builder, _commercial, _edge_zone, _park, _residential
-from .neighborhood import _street_trees as _suburb_trees
+from .neighborhood import _Builder, suburb_block
 from .registry import register
 from .roads import LaneSim, finish_scene, lane_traffic, multilane_grid_graph, traffic_record
 from .terrain import scene_terrain
@@ -95,32 +93,11 @@ def generate_mixed(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 if bx1 - bx0 >= 2 * dc.sidewalk_width + 4 and by1 - by0 >= 2 * dc.sidewalk_width + 4:
                     dt.city_block(b, name, dc, rng, bx0, by0, bx1, by1, centre, r_centre)
                 continue
-            _suburb_block(b, name, nb, rng, bx0, by0, bx1, by1,
+            suburb_block(b, name, nb, rng, bx0, by0, bx1, by1,
                           edge=i == len(xb) - 2 or j == 0 or j == len(yb) - 2)
 
     return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
         b, lambda *a: LaneSim(graph, lw, n_lanes, *a), cfg, rng))
-
-
-def _suburb_block(b: _Builder, name, nb, rng, x0, y0, x1, y1, edge: bool) -> None:
-    """A suburb block as the neighbourhood builds one (its draws in its order): outskirts
-    (trees and meadows) at the map edge, else a raised slab with a sidewalk rim holding
-    a park, a commercial lot or two rows of residential lots, and street trees."""
-    sw, kerb = nb.sidewalk_width, nb.kerb_height
-    if edge or x1 - x0 <= 2 * sw + 1 or y1 - y0 <= 2 * sw + 1:
-        _edge_zone(b, name, nb, rng, x0, y0, x1, y1)
-        return
-    b.ground.fill_rect(x0, y0, x1, y1, SUBURB_SIDEWALK, rng, noise=0.06)
-    b.add_ground(f"{name}_sidewalk", "road", b.slab(x0, y0, x1, y1, 0.0, kerb, sw + 0.3), "sidewalk", side="kerb")
-    ix0, iy0, ix1, iy1 = x0 + sw, y0 + sw, x1 - sw, y1 - sw
-    u = rng.uniform()
-    if u < nb.park_fraction:
-        _park(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
-    elif u < nb.park_fraction + nb.large_building_fraction:
-        _commercial(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
-    else:
-        _residential(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
-    _suburb_trees(b, name, nb, rng, x0, y0, x1, y1, kerb)
 
 
 __all__ = ["generate_mixed", "street_lines"]

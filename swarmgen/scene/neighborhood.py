@@ -183,7 +183,7 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     nb = cfg.neighborhood
     W, H = nb.size
     x_lo, y_lo, x_hi, y_hi = -W / 2, -H / 2, W / 2, H / 2
-    rw, sw, kerb = nb.road_width, nb.sidewalk_width, nb.kerb_height
+    rw = nb.road_width
     atlas = Atlas()
     ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
     # terrain and building variety draw from jumped copies of rng: rng's own stream,
@@ -285,25 +285,31 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
             by1 = yb[j + 1] - (rw / 2 if j < len(yb) - 2 else 0)
             edge = i == 0 or j == 0 or i == len(xb) - 2 or j == len(yb) - 2
             name = f"block_{i}_{j}"
-            if bx1 - bx0 <= 2 * sw + 1 or by1 - by0 <= 2 * sw + 1:
-                edge = True  # too small for a sidewalk ring: treat as outskirts
-            if edge:
-                _edge_zone(b, name, nb, rng, bx0, by0, bx1, by1)
-                continue
-            ground.fill_rect(bx0, by0, bx1, by1, SIDEWALK, rng, noise=0.06)
-            b.add_ground(f"{name}_sidewalk", "road", b.slab(bx0, by0, bx1, by1, 0.0, kerb, sw + 0.3), "sidewalk",
-                         side="kerb")
-            ix0, iy0, ix1, iy1 = bx0 + sw, by0 + sw, bx1 - sw, by1 - sw
-            u = rng.uniform()
-            if u < nb.park_fraction:
-                _park(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
-            elif u < nb.park_fraction + nb.large_building_fraction:
-                _commercial(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
-            else:
-                _residential(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
-            _street_trees(b, name, nb, rng, bx0, by0, bx1, by1, kerb)
+            suburb_block(b, name, nb, rng, bx0, by0, bx1, by1, edge)
 
     return finish_scene(b, cfg, atlas, ground, rng, lambda: _traffic(b, graph, cfg, rng))
+
+
+def suburb_block(b: _Builder, name, nb, rng, x0, y0, x1, y1, edge: bool) -> None:
+    """One block of the suburb between the streets, (x0, y0)-(x1, y1) metres: outskirts
+    (trees and meadows) at the map edge or when too small for a sidewalk ring, else a
+    raised slab with a sidewalk rim holding a park, a commercial lot or two rows of
+    residential lots, and street trees (the mixed district builds its suburb with it)."""
+    sw, kerb = nb.sidewalk_width, nb.kerb_height
+    if edge or x1 - x0 <= 2 * sw + 1 or y1 - y0 <= 2 * sw + 1:
+        _edge_zone(b, name, nb, rng, x0, y0, x1, y1)
+        return
+    b.ground.fill_rect(x0, y0, x1, y1, SIDEWALK, rng, noise=0.06)
+    b.add_ground(f"{name}_sidewalk", "road", b.slab(x0, y0, x1, y1, 0.0, kerb, sw + 0.3), "sidewalk", side="kerb")
+    ix0, iy0, ix1, iy1 = x0 + sw, y0 + sw, x1 - sw, y1 - sw
+    u = rng.uniform()
+    if u < nb.park_fraction:
+        _park(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
+    elif u < nb.park_fraction + nb.large_building_fraction:
+        _commercial(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
+    else:
+        _residential(b, name, nb, rng, ix0, iy0, ix1, iy1, kerb)
+    _street_trees(b, name, nb, rng, x0, y0, x1, y1, kerb)
 
 
 def _traffic(b: _Builder, graph, cfg: SceneConfig, rng) -> Traffic:
