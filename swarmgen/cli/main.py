@@ -26,6 +26,7 @@ from ..config import (
     load_yaml,
 )
 from ..config.render import BACKENDS, BASE_MODALITIES, GL_PLATFORMS, SHADOW_MODES, TRUTH_MODALITIES
+from ..config.trajectory import SWARM_MODES
 from .args import RENDER_MODULES, Parser, nonneg_float, positive_int, require, seed_int
 
 # modules that add more subcommands: ``add_commands(subparsers)``; each imports its
@@ -150,6 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--dynamics", choices=("kinematic", "quadrotor"),
                    help="flight model: kinematic (default, the paper's formula) or quadrotor (MuJoCo rigid bodies "
                    "under an SE(3) controller, in the trajectory's wind; its time scale: trajectory.quadrotor)")
+    r.add_argument("--swarm", choices=SWARM_MODES,
+                   help="swarm mode: grid (default, the paper's rotating grid), independent (each drone its own "
+                   "seeded path, minimum separation) or leader_follower (trajectory.swarm; docs/flight.md)")
     r.add_argument("--modalities", metavar="LIST",
                    help="what to store besides rgb, depth, segmentation and instance (always stored): a comma "
                    "list of " + ", ".join(TRUTH_MODALITIES) + ", or all (default: none of them; see docs/format.md)")
@@ -260,6 +264,8 @@ def render_config(args) -> DatasetConfig:
         over["camera"] = dataclasses.replace(traj.camera, **cam)
     if args.dynamics is not None:
         over["dynamics"] = args.dynamics
+    if getattr(args, "swarm", None) is not None:
+        over["swarm"] = dataclasses.replace(traj.swarm, mode=args.swarm)
     traj = dataclasses.replace(traj, **over)
     render = RenderConfig(backend=args.backend, gl=args.gl, shadows=args.shadows,
                           frames_per_shard=args.frames_per_shard, compression=args.compression,
