@@ -173,16 +173,21 @@ def _check_table(where: str, table: dict, schema: dict, dims: dict) -> None:
         got = sorted(table) if isinstance(table, dict) else type(table).__name__
         raise ValueError(f"ShardData.{where}: expected a dict with keys {sorted(schema)}, got {got}")
     for name, (dtype, template, _) in schema.items():
-        arr = table[name]
-        want = f"dtype {dtype} with shape ({','.join(map(str, template))})"
-        if not isinstance(arr, np.ndarray) or arr.dtype != dtype or arr.ndim != len(template):
-            raise ValueError(f"ShardData.{where}[{name!r}]: expected {want}, got "
-                             f"{getattr(arr, 'dtype', type(arr).__name__)} {getattr(arr, 'shape', '')}")
-        for sym, n in zip(template, arr.shape):
-            expected = dims.setdefault(sym, n) if isinstance(sym, str) else sym
-            if n != expected:
-                bound = ", ".join(f"{k}={v}" for k, v in dims.items())
-                raise ValueError(f"ShardData.{where}[{name!r}]: expected {want} ({bound}), got shape {arr.shape}")
+        _check_array(f"ShardData.{where}[{name!r}]", table[name], (dtype,), template, dims)
+
+
+def _check_array(label: str, arr, dtypes: tuple, template: tuple, dims: dict) -> None:
+    """``arr`` is an ndarray of one of ``dtypes`` shaped like ``template`` (ints fixed,
+    symbols bound in ``dims`` on first sight); ValueError naming ``label`` otherwise."""
+    want = f"dtype {'/'.join(map(str, dtypes))} with shape ({','.join(map(str, template))})"
+    if not isinstance(arr, np.ndarray) or arr.dtype not in dtypes or arr.ndim != len(template):
+        raise ValueError(f"{label}: expected {want}, got "
+                         f"{getattr(arr, 'dtype', type(arr).__name__)} {getattr(arr, 'shape', '')}")
+    for sym, n in zip(template, arr.shape):
+        expected = dims.setdefault(sym, n) if isinstance(sym, str) else sym
+        if n != expected:
+            bound = ", ".join(f"{k}={v}" for k, v in dims.items())
+            raise ValueError(f"{label}: expected {want} ({bound}), got shape {arr.shape}")
 
 
 def sensor_window(frame_times: np.ndarray, streams: dict, chosen: np.ndarray) -> dict:
@@ -298,15 +303,7 @@ class ShardData:
                 if name not in EXTRA_SCHEMA:
                     raise ValueError(f"ShardData.extras: unknown array {name!r}; known: {', '.join(EXTRA_SCHEMA)}")
                 dtypes, template, _ = EXTRA_SCHEMA[name]
-                want = f"dtype {'/'.join(map(str, dtypes))} with shape ({','.join(map(str, template))})"
-                if not isinstance(arr, np.ndarray) or arr.dtype not in dtypes or arr.ndim != len(template):
-                    raise ValueError(f"ShardData.extras[{name!r}]: expected {want}, got "
-                                     f"{getattr(arr, 'dtype', type(arr).__name__)} {getattr(arr, 'shape', '')}")
-                for sym, n in zip(template, arr.shape):
-                    expected = dims.setdefault(sym, n) if isinstance(sym, str) else sym
-                    if n != expected:
-                        bound = ", ".join(f"{k}={v}" for k, v in dims.items())
-                        raise ValueError(f"ShardData.extras[{name!r}]: expected {want} ({bound}), got shape {arr.shape}")
+                _check_array(f"ShardData.extras[{name!r}]", arr, tuple(dtypes), template, dims)
         if self.body is not None:
             _check_table("body", self.body, BODY_SCHEMA, {"F": dims["F"], "N": dims["N"]})
         if self.sensors is not None:
