@@ -570,19 +570,30 @@ def _house_extras(b: _Builder, nb, pieces, hl, hd, setback, front):
     return pieces
 
 
-def _garage(b: _Builder, nb, name, world, heading, da, setback, hd, kerb) -> None:
-    """A detached garage at the house end of the driveway (lot frame a along the street,
-    b into the lot; the driveway is a in [da, da + 3]), clear of the parked car."""
+def _garage_pieces(b: _Builder, nb, setback, hd):
+    """The pieces of a detached garage behind a house ``setback`` m from the street with
+    depth ``hd`` m, its start ``b0`` and depth (metres into the lot), or None when the lot
+    gets none or has no room; draws from ``b.variety`` (every street network the same)."""
     if b.variety is None or nb.garage_probability == 0 or b.variety.uniform() >= nb.garage_probability:
-        return
+        return None
     vr = b.variety
     b0 = max(setback + 0.5, 6.2)
     depth = min(vr.uniform(5.5, 6.5), setback + hd - b0)
     if depth < 4.5:
-        return
+        return None
     pieces = shapes.garage(3.4, depth, vr.uniform(2.4, 2.9), int(vr.integers(10)))
     if nb.varied_materials:
         pieces = _vary(pieces, vr)
+    return pieces, b0, depth
+
+
+def _garage(b: _Builder, nb, name, world, heading, da, setback, hd, kerb) -> None:
+    """A detached garage at the house end of the driveway (lot frame a along the street,
+    b into the lot; the driveway is a in [da, da + 3]), clear of the parked car."""
+    drawn = _garage_pieces(b, nb, setback, hd)
+    if drawn is None:
+        return
+    pieces, b0, depth = drawn
     c = world(da + 1.5, b0 + depth / 2)
     b.add_object(name, "building", b.pad(pieces, c[0], c[1], heading, kerb))
 
@@ -1175,19 +1186,13 @@ class _LotMaker:
                 b.add_object(f"{lname}_hedge", "vegetation", b.follow(shapes.place(hedge, c[0], c[1], along, LAWN_DZ)))
 
     def _garage(self, name, lid, pd, heading, nd, front, setback, hdp) -> None:
-        """A detached garage at the house end of the driveway (its draws those of
-        :func:`_garage`), where it keeps off the house and the lot's edges."""
+        """A detached garage at the house end of the driveway (:func:`_garage_pieces`,
+        as the grid's), where it keeps off the house and the lot's edges."""
         b, nb = self.b, self.nb
-        if b.variety is None or nb.garage_probability == 0 or b.variety.uniform() >= nb.garage_probability:
+        drawn = _garage_pieces(b, nb, setback, hdp)
+        if drawn is None:
             return
-        vr = b.variety
-        b0 = max(setback + 0.5, 6.2)
-        depth = min(vr.uniform(5.5, 6.5), setback + hdp - b0)
-        if depth < 4.5:
-            return
-        pieces = shapes.garage(3.4, depth, vr.uniform(2.4, 2.9), int(vr.integers(10)))
-        if nb.varied_materials:
-            pieces = _vary(pieces, vr)
+        pieces, b0, depth = drawn
         c = pd + (front + b0 + depth / 2) * nd
         lab = self.occ.labels(_box(c, heading, 2.0, depth / 2 + 0.3))
         if lab.size and np.all((lab == lid) | (lab == -(4 * lid + 11))):
