@@ -38,7 +38,7 @@ $(VENV)/.stamp-python: pyproject.toml $(VENV)/.stamp-system
 	# airsim (its read_pfm/write_pfm check the AirSim export): its setup.py imports msgpackrpc, whose
 	# msgpack 0.5 would replace ray's, so that build-time dependency lives in build/airsim-build only
 	$(PIP) install -q --no-warn-conflicts --upgrade --target build/airsim-build msgpack-rpc-python==0.4.1
-	PYTHONPATH=build/airsim-build $(PIP) install -q --no-deps --no-build-isolation airsim==1.8.1
+	PYTHONPATH=$(abspath build/airsim-build) $(PIP) install -q --no-deps --no-build-isolation airsim==1.8.1
 	@touch $@
 
 demo: install
