@@ -136,7 +136,10 @@ def main(argv=None) -> int:
     small_raster = {c: [] for c in rend}
     drawn = {c: [] for c in rend}
     tris = {c: [] for c in rend}
-    readback, decode = [], []
+    readback, decode, decode_into = [], [], []
+    cam = probe.camera
+    outs = (np.empty((cam.height, cam.width, 3), np.uint8), np.empty((cam.height, cam.width), np.float32),
+            np.empty((cam.height, cam.width), np.uint8), np.empty((cam.height, cam.width), np.uint16))
     modes = [(c, o) for c in (False, True) for o in (False, True)]  # (culling, overlap)
     rates = {m: [] for m in modes}
     per = max(1, args.views // args.rounds)
@@ -156,6 +159,9 @@ def main(argv=None) -> int:
                 t = time.perf_counter()
                 r._decode()
                 decode.append((time.perf_counter() - t) * 1e3)
+                t = time.perf_counter()
+                r._decode_into(*outs)
+                decode_into.append((time.perf_counter() - t) * 1e3)
                 # the same view's raster time into an 8 x 8 viewport: its pixel-free part
                 full, r._rect = r._rect, small
                 try:
@@ -213,8 +219,10 @@ def main(argv=None) -> int:
                  rep.figure("on.pixels_ms", pix[True], ".2f")])
     rep.table(["step", "culling off", "culling on"], rows)
     rep.print(f"read-back alone (both passes' buffers read again, a pure copy): "
-              f"{rep.figure('readback_copy_ms', statistics.median(readback), '.2f')} ms; decoding into a View "
-              f"(ids -> labels, depth -> metres; View = raw + this): {rep.figure('decode_ms', statistics.median(decode), '.2f')} ms")
+              f"{rep.figure('readback_copy_ms', statistics.median(readback), '.2f')} ms; decoding (ids -> labels, "
+              f"depth -> metres) into the caller's arrays, as render() and the render job do: "
+              f"{rep.figure('decode_into_ms', statistics.median(decode_into), '.2f')} ms; the plain way into a "
+              f"new View (decode_ids + make_view, the code before): {rep.figure('decode_ms', statistics.median(decode), '.2f')} ms")
     rep.print()
     rep.print("Renderer.draw as run (views/s, median of rounds):")
     mrow = []

@@ -42,6 +42,24 @@ from ..store import (
 )
 
 _CACHE: dict = {}  # per-process: (scene key) -> scene, (render key) -> renderer
+_BUFFERS: dict = {}  # per-process: a shard's image arrays, reused shard after shard by render_shard
+
+
+def _shard_array(pool: dict | None, name: str, shape: tuple, dtype) -> np.ndarray:
+    """A (shape, dtype) array for a shard's ``name`` images: new, or with ``pool`` the
+    first ``shape[0]`` frames of the pool's array (made or grown as needed).
+
+    Reusing memory that is already mapped is what makes it cheap: a fresh array's pages
+    are faulted in by the kernel as the views are written (~0.1 ms per view's 0.5 MB on a
+    normal kernel, several times more on a fresh virtual machine).  Only for callers that
+    drop the shard's data before the next shard is rendered (render_shard writes it)."""
+    if pool is None:
+        return np.empty(shape, dtype)
+    a = pool.get(name)
+    if a is None or a.dtype != np.dtype(dtype) or a.shape[1:] != tuple(shape[1:]) or a.shape[0] < shape[0]:
+        pool.pop(name, None)
+        pool[name] = a = np.empty(shape, dtype)
+    return a[:shape[0]]
 
 
 @dataclass(frozen=True)
@@ -144,27 +162,31 @@ def shard_attrs(cfg: DatasetConfig, index: int, start: int, stop: int) -> dict:
     }
 
 
-def render_shard_data(cfg: DatasetConfig, index: int, progress=None) -> ShardData:
+def render_shard_data(cfg: DatasetConfig, index: int, progress=None, buffers: dict | None = None) -> ShardData:
     """Render shard ``index`` of the dataset described by ``cfg`` (no files touched).
 
     A pure function of (cfg, index): the flight's random draws come from the
     ``flight`` stream of ``cfg.seed`` and are evaluated at this shard's frames only.
+    ``buffers`` (a dict kept by the caller, e.g. :data:`_BUFFERS`) makes the image
+    arrays reuse its memory: the returned data is then only valid until the next call
+    with the same dict.
     """
     from ..flight import plan_flight
+    from ..render.view import render_into
 
     traj = cfg.trajectory
     start, stop = shard_frames(traj.frames, cfg.render.frames_per_shard, index)
     plan = plan_flight(traj, rng_for(cfg.seed, "flight"), frames=slice(start, stop), ground=flight_ground(cfg))
     renderer = _renderer(cfg)
     F, N, H, W = stop - start, traj.drones, traj.camera.height, traj.camera.width
-    rgb = np.empty((F, N, H, W, 3), np.uint8)
-    depth = np.empty((F, N, H, W), np.float32)
-    seg = np.empty((F, N, H, W), np.uint8)
-    inst = np.empty((F, N, H, W), np.uint16)
+    rgb = _shard_array(buffers, "rgb", (F, N, H, W, 3), np.uint8)
+    depth = _shard_array(buffers, "depth", (F, N, H, W), np.float32)
+    seg = _shard_array(buffers, "segmentation", (F, N, H, W), np.uint8)
+    inst = _shard_array(buffers, "instance", (F, N, H, W), np.uint16)
     for f in range(F):
         for d in range(N):
-            v = renderer.render(plan.world_from_camera[f, d], time=float(plan.times[f]))
-            rgb[f, d], depth[f, d], seg[f, d], inst[f, d] = v.rgb, v.depth, v.segmentation, v.instance
+            render_into(renderer, plan.world_from_camera[f, d], float(plan.times[f]),
+                        rgb[f, d], depth[f, d], seg[f, d], inst[f, d])
         if progress is not None:
             progress(N)
     vehicles = vehicle_table(_scene(cfg), plan.times)
@@ -285,8 +307,9 @@ def render_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progres
             return True
         if _adopt(cfg, out, index):  # written completely, but killed before it was recorded
             return True
-        data = render_shard_data(cfg, index, progress)
+        data = render_shard_data(cfg, index, progress, buffers=_BUFFERS)
         path = write_shard(out / shard_name(index), data, cfg.render.compression)
+        del data  # its image arrays are _BUFFERS, the next shard's
         record_shard(out, index, path)
         return True
     finally:
@@ -388,6 +411,7 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
         bar.close()
         clean_stale_temps(out)  # temp files of workers stopped mid-write (Ctrl-C, kill)
         _close_renderers()
+        _BUFFERS.clear()  # the job's shard arrays (this process's, when it rendered some)
     seconds = time.perf_counter() - t0
     remove_claims(out)  # when complete, claim files are no longer needed
     m = load_manifest(out)

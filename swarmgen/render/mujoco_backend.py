@@ -180,6 +180,10 @@ class MujocoRenderer:
         self._class_of_part = np.array([scene.parts[i].class_id for i in order], np.uint8)
         self._instance_of_part = np.array([scene.parts[i].instance_id for i in order], np.uint16)
         self._lut = None
+        self._code_tables = None  # (class, instance, hit) per id code (see _decode_into)
+        self._code4 = np.zeros((h, w, 4), np.uint8)  # id colours + a zero byte: a uint32 code per pixel
+        self._miss = np.empty((h, w), bool)
+        self._far = np.empty((h, w), bool)
         self._atmosphere = atmosphere_for(scene.condition, camera)  # None in clear air
         # moving vehicles: their geoms' world poses at t = 0 (MuJoCo re-centres mesh
         # geoms, so a part's motion is composed with the compiled geom pose)
@@ -194,6 +198,8 @@ class MujocoRenderer:
         self.stages = None  # profiling (see draw)
         self.drawn = m.ngeom
         self._records = None  # geom_records(self._scn), found on the first view
+        self._full = None  # with culling: the frame's full geom records (see draw)
+        self._full_time = None  # ... and the time they were posed at
         self._scene_geoms = None  # (non-geom records, objids, model geom per record or -1)
         # model geom g's world box (float64, from the vertices GL draws); moving
         # vehicles' boxes at t = 0, moved with them per view
@@ -241,18 +247,20 @@ class MujocoRenderer:
                               "(views are the same, drawn more slowly)", RuntimeWarning, stacklevel=3)
                 self.culling = False
                 return
+        rec = self._records
+        full = self._full if self._full is not None else rec[:n]  # the frame's full records
         cam = mj.mjv_averageCamera(scn.camera[0], scn.camera[1])
         if cam.orthographic or getattr(cam, "projection", 0) or np.any(getattr(cam, "distortion", 0)):
+            rec[:n] = full
             return  # only plain perspective frustums are culled (not used by swarmgen)
         half = cam.frustum_width or 0.5 * self.camera.width / self.camera.height * (cam.frustum_top - cam.frustum_bottom)
         planes = gl_frustum_planes(cam.pos, cam.forward, cam.up, cam.frustum_center - half,
                                    cam.frustum_center + half, cam.frustum_bottom, cam.frustum_top,
                                    cam.frustum_near, cam.frustum_far)
-        rec = self._records
-        objid = rec[:n, :16].view(np.int32)[:, 3]  # type, dataid, objtype, objid
-        if self._scene_geoms is None or len(self._scene_geoms) != n or not np.array_equal(self._scene_geoms[1], objid):
+        objid = full[:, :16].view(np.int32)[:, 3]  # type, dataid, objtype, objid
+        if self._scene_geoms is None or len(self._scene_geoms[1]) != n or not np.array_equal(self._scene_geoms[1], objid):
             # the full scene's records (the same every view): which are model geoms
-            objtype = rec[:n, :16].view(np.int32)[:, 2]
+            objtype = full[:, :16].view(np.int32)[:, 2]
             is_geom = (objtype == int(mj.mjtObj.mjOBJ_GEOM)) & (objid >= 0) & (objid < len(self._box_c))
             self._scene_geoms = (np.flatnonzero(~is_geom), objid.copy(), np.where(is_geom, objid, -1))
         other, _, geom = self._scene_geoms
@@ -261,13 +269,23 @@ class MujocoRenderer:
         keep = np.flatnonzero(vis[geom] & (geom >= 0))
         if len(other):
             keep = np.union1d(keep, other)
-        if len(keep) < n:
-            rec[:len(keep)] = rec[keep]
-            scn.ngeom = len(keep)
+        rec[:len(keep)] = full[keep]
+        scn.ngeom = len(keep)
 
     def render(self, world_from_camera: np.ndarray, time: float = 0.0) -> View:
+        c = self.camera
+        h, w = c.height, c.width
+        out = (np.empty((h, w, 3), np.uint8), np.empty((h, w), np.float32), np.empty((h, w), np.uint8),
+               np.empty((h, w), np.uint16))
+        self.render_into(world_from_camera, time, *out)
+        return View(*out)
+
+    def render_into(self, world_from_camera: np.ndarray, time: float, rgb: np.ndarray, depth: np.ndarray,
+                    segmentation: np.ndarray, instance: np.ndarray) -> None:
+        """:meth:`render` into caller-owned arrays (:func:`.view.render_into`): the render
+        job decodes each view straight into its shard's arrays, no View allocated."""
         self.draw(world_from_camera, time)
-        return self._decode()
+        self._decode_into(rgb, depth, segmentation, instance)
 
     def pose_traffic(self, time: float) -> None:
         """Move the moving vehicles' geoms to their poses at ``time`` seconds."""
@@ -295,18 +313,31 @@ class MujocoRenderer:
         clock = self.stages
         if clock is not None:
             clock.append(("start", _now()))
-        if self._traffic is not None:
+        # with culling, the scene's geoms are updated once per frame (time): the frame's
+        # full records are kept and each view restores its culled subset from them after
+        # moving only the camera (mjv_updateCamera, the camera part of mjv_updateScene;
+        # the geoms and lights do not depend on the camera)
+        same_frame = (self.culling and self._full is not None and self._full_time == time
+                      and self._records is not None)
+        if self._traffic is not None and not same_frame:
             self.pose_traffic(time)
         R = np.asarray(world_from_camera, float)[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # CV -> GL axes
         d.cam_xpos[0] = world_from_camera[:3, 3]
         d.cam_xmat[0] = R.ravel()
         self._gl.make_current()  # cheap (~10 us); keeps several live renderers safe
-        mj.mjv_updateScene(m, d, self._opt, None, self._cam, mj.mjtCatBit.mjCAT_ALL, self._scn)
+        if same_frame:
+            self._scn.ngeom = len(self._full)
+            mj.mjv_updateCamera(m, d, self._cam, self._scn)
+        else:
+            mj.mjv_updateScene(m, d, self._opt, None, self._cam, mj.mjtCatBit.mjCAT_ALL, self._scn)
+            self._full = None
         if self._lut is None:
             self._lut = self._scene_lut()
         if clock is not None:
             clock.append(("update", _now()))
         if self.culling:
+            if self._full is None and self._records is not None:
+                self._full, self._full_time = self._records[:self._scn.ngeom].copy(), time
             self._cull()
         self.drawn = self._scn.ngeom
         if clock is not None:
@@ -351,12 +382,55 @@ class MujocoRenderer:
             mj.mjr_readPixels(self._rgb, None, self._rect, ctx)
 
     def _decode(self) -> View:
+        """The last drawn view decoded the plain way (:func:`.decode.decode_ids`, then
+        :func:`.view.make_view`): the reference that :meth:`_decode_into` equals
+        (tests/render/test_decode_into.py)."""
         c = self.camera
         part = decode_ids(self._idc[::-1], self._lut)  # GL rows are bottom-first
         dz = self._depth[::-1]
         depth = c.near * c.far / (dz * (c.far - c.near) + c.near)
         return make_view(self._rgb[::-1].copy(), part, depth, c.far, self._instance_of_part, self._class_of_part,
                          atmosphere=self._atmosphere)
+
+    def _decode_into(self, rgb: np.ndarray, depth: np.ndarray, seg: np.ndarray, inst: np.ndarray) -> None:
+        """Decode the last drawn view into the given arrays, the values of :meth:`_decode`
+        computed without temporaries: one table lookup per pixel (id code -> class,
+        instance, hit; codes past the table clamp onto its final miss entry, as in
+        decode_ids), depth in metres by the same float32 operations in place, and the
+        misses (no part, or at the far plane) zeroed in all three.  Fresh temporaries of
+        a view's size are what made decoding slow (each is new memory the kernel must
+        fault in; ~4x the arithmetic here)."""
+        c = self.camera
+        if self._code_tables is None:
+            part = np.append(np.asarray(self._lut, np.int64), -1)
+            hit = part >= 0
+            idx = np.where(hit, part, 0)
+            self._code_tables = (np.where(hit, self._class_of_part[idx], 0).astype(np.uint8),
+                                 np.where(hit, self._instance_of_part[idx], 0).astype(np.uint16), hit)
+        cls, ins, hit = self._code_tables
+        self._code4[..., :3] = self._idc
+        code = self._code4.view(np.uint32)[..., 0]  # R | G << 8 | B << 16 (little-endian)
+        if code.dtype.byteorder == ">" or (code.dtype.byteorder == "=" and np.little_endian is False):
+            code = code.byteswap()
+        np.minimum(code, len(hit) - 1, out=code)
+        code = code[::-1]  # GL rows are bottom-first
+        # z = near * far / (d * (far - near) + near): the same ufuncs and operands as _decode
+        np.multiply(self._depth[::-1], c.far - c.near, out=depth)
+        np.add(depth, c.near, out=depth)
+        np.true_divide(c.near * c.far, depth, out=depth)
+        miss, far = self._miss, self._far
+        np.take(hit, code, out=miss)
+        np.logical_not(miss, out=miss)
+        np.greater_equal(depth, c.far * 0.9999, out=far)
+        np.logical_or(miss, far, out=miss)
+        np.take(cls, code, out=seg)
+        np.take(ins, code, out=inst)
+        np.copyto(seg, 0, where=miss)
+        np.copyto(inst, 0, where=miss)
+        np.copyto(depth, 0.0, where=miss)
+        rgb[...] = self._rgb[::-1]
+        if self._atmosphere is not None:
+            rgb[...] = self._atmosphere(rgb, depth)
 
     def close(self) -> None:
         self._gl.make_current()  # free our GL objects in our context, not another backend's

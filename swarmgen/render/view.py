@@ -41,6 +41,23 @@ class Renderer(Protocol):
     def close(self) -> None: ...
 
 
+def render_into(renderer, world_from_camera: np.ndarray, time: float, rgb: np.ndarray, depth: np.ndarray,
+                segmentation: np.ndarray, instance: np.ndarray) -> None:
+    """Render one view straight into caller-owned arrays (e.g. one view's slices of a
+    shard's arrays): the backend's own ``render_into`` where it has one (no View
+    allocated; same values), else ``render`` copied in.
+
+    rgb (H, W, 3) uint8, depth (H, W) float32, segmentation (H, W) uint8, instance
+    (H, W) uint16: writable arrays (views are fine) receiving the :class:`View`'s fields.
+    """
+    into = getattr(renderer, "render_into", None)
+    if into is not None:
+        into(world_from_camera, time, rgb, depth, segmentation, instance)
+        return
+    v = renderer.render(world_from_camera, time=time)
+    rgb[...], depth[...], segmentation[...], instance[...] = v.rgb, v.depth, v.segmentation, v.instance
+
+
 def ids_to_labels(part_index: np.ndarray, instance_of_part: np.ndarray,
                   class_of_part: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Map per-pixel part indices (-1 = nothing hit) to (class ids, instance ids).
