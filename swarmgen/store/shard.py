@@ -76,7 +76,6 @@ Reading needs only h5py (plus ``import hdf5plugin`` for blosc-compressed shards)
 
 from __future__ import annotations
 
-import ctypes
 import dataclasses
 import json
 import os
@@ -372,83 +371,6 @@ def _filter_kwargs(compression: str) -> dict:
     raise ValueError(f"compression {compression!r} is not one of {', '.join(COMPRESSIONS)}")
 
 
-BLOSC_FILTER_ID = 32001  # the HDF5 filter id of hdf5plugin.Blosc
-_BLOSC_LIB: Any = None   # the blosc entry points of hdf5plugin's filter library; False: unavailable
-
-
-def _blosc_lib() -> Any:
-    """``(blosc_compress, blosc_set_compressor, blosc_compcode_to_compname)`` of the c-blosc
-    built into hdf5plugin's HDF5 filter library (the very code the filter runs), or
-    ``False`` when that library or its symbols cannot be found (another build)."""
-    global _BLOSC_LIB
-    if _BLOSC_LIB is None:
-        try:
-            import hdf5plugin
-
-            lib = ctypes.CDLL(hdf5plugin.get_config().registered_filters["blosc"])
-            compress = lib.blosc_compress
-            compress.restype = ctypes.c_int
-            compress.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_size_t, ctypes.c_size_t,
-                                 ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
-            set_compressor = lib.blosc_set_compressor
-            set_compressor.restype = ctypes.c_int
-            set_compressor.argtypes = [ctypes.c_char_p]
-            to_name = lib.blosc_compcode_to_compname
-            to_name.restype = ctypes.c_int
-            to_name.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p)]
-            _BLOSC_LIB = (compress, set_compressor, to_name)
-        except Exception:  # noqa: BLE001 - any failure: fall back to HDF5's own filter pipeline
-            _BLOSC_LIB = False
-    return _BLOSC_LIB
-
-
-def _create_chunked(f: h5py.Group, name: str, arr: np.ndarray, chunks: tuple, filters: dict) -> h5py.Dataset:
-    """``f.create_dataset(name, data=arr, chunks=chunks, **filters)``, the same dataset
-    (dtype, chunks, filter pipeline and its cd_values, decoded values, chunk for chunk the
-    same stored bytes), written faster for blosc: each chunk is compressed by the filter's
-    own function, called as the filter calls it (``blosc_set_compressor`` + ``blosc_compress``
-    with the dataset's cd_values, output capped at the chunk's size; a chunk that does not
-    fit is stored raw with its filter-mask bit set, as HDF5 stores an optional filter's
-    failure) straight from ``arr`` into one reused buffer and handed to HDF5 by
-    ``write_direct_chunk``.  That skips HDF5's copy of each chunk into its chunk cache and
-    the filter's per-chunk malloc/free.  Only for chunks ``(1,)*k + arr.shape[k:]`` of a
-    native-endian array; anything else (or no usable library) takes the plain path.
-    ``blosc_compress`` honours the ``BLOSC_*`` environment variables (``BLOSC_NTHREADS``...)
-    just as it does when the filter calls it.
-    """
-    lib = _blosc_lib() if filters.get("compression") == BLOSC_FILTER_ID else False
-    n_lead = next((i for i, c in enumerate(chunks) if c != 1), len(chunks))  # chunks = (1,)*n_lead + the rest
-    if (not lib or len(chunks) != arr.ndim or tuple(chunks[n_lead:]) != arr.shape[n_lead:]
-            or not arr.dtype.isnative or arr.dtype.hasobject or arr.size == 0):
-        return f.create_dataset(name, data=arr, chunks=chunks, **filters)
-    ds = f.create_dataset(name, shape=arr.shape, dtype=arr.dtype, chunks=chunks, **filters)
-    compress, set_compressor, to_name = lib
-    dcpl = ds.id.get_create_plist()
-    # cd_values as blosc_set_local left them: (version, format, typesize, chunk bytes, clevel, shuffle, compcode)
-    code, _, cd, _ = dcpl.get_filter(0)
-    compname = ctypes.c_char_p(b"blosclz")  # the filter's default compressor
-    if (dcpl.get_nfilters() != 1 or code != BLOSC_FILTER_ID or len(cd) < 4
-            or (len(cd) >= 7 and to_name(cd[6], compname) == -1)):  # pragma: no cover - not hdf5plugin.Blosc's
-        ds[...] = arr
-        return ds
-    typesize, clevel, shuffle = cd[2], (cd[4] if len(cd) >= 5 else 5), (cd[5] if len(cd) >= 6 else 1)
-    src = np.ascontiguousarray(arr)
-    nbytes = src[(0,) * n_lead].nbytes
-    out = np.empty(nbytes, np.uint8)
-    out_ptr, out_view, src_view = out.ctypes.data, memoryview(out), memoryview(src.reshape(-1).view(np.uint8))
-    base = src.ctypes.data
-    write = ds.id.write_direct_chunk
-    tail = (0,) * (arr.ndim - n_lead)
-    for c, lead_index in enumerate(np.ndindex(*arr.shape[:n_lead])):
-        set_compressor(compname.value)
-        status = compress(clevel, shuffle, typesize, nbytes, base + c * nbytes, out_ptr, nbytes)
-        if status > 0:
-            write(lead_index + tail, out_view[:status])
-        else:  # the optional filter failed (would grow the chunk): HDF5 keeps it unfiltered
-            write(lead_index + tail, src_view[c * nbytes:(c + 1) * nbytes], filter_mask=1)
-    return ds
-
-
 def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "blosc") -> Path:
     """Write ``data`` to ``path`` atomically (appears only when complete); return the path.
 
@@ -475,7 +397,7 @@ def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "bl
             for name, (_, _, description) in SCHEMA.items():
                 arr = getattr(data, name)
                 if name in IMAGE_MODALITIES:
-                    ds = _create_chunked(f, name, arr, (1, 1) + arr.shape[2:], filters)
+                    ds = f.create_dataset(name, data=arr, chunks=(1, 1) + arr.shape[2:], **filters)
                 else:
                     ds = f.create_dataset(name, data=arr)
                 ds.attrs["description"] = description
@@ -487,10 +409,10 @@ def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "bl
             for name, arr in (data.extras or {}).items():
                 _, template, description = EXTRA_SCHEMA[name]
                 if _is_image(template):
-                    ds = _create_chunked(f, name, arr, (1, 1) + arr.shape[2:], filters)
+                    ds = f.create_dataset(name, data=arr, chunks=(1, 1) + arr.shape[2:], **filters)
                 elif template[0] == "F" and arr.shape[0] > 0 and arr[:1].nbytes >= 1024:
                     # per-frame maps and tables (BEV, boxes): one frame per chunk, compressed like the images
-                    ds = _create_chunked(f, name, arr, (1,) + arr.shape[1:], filters)
+                    ds = f.create_dataset(name, data=arr, chunks=(1,) + arr.shape[1:], **filters)
                 else:
                     ds = f.create_dataset(name, data=arr)
                 ds.attrs["description"] = description
