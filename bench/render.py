@@ -31,12 +31,17 @@ the moving vehicles (``traffic.deltas`` + geom poses).  The traffic simulation o
 flight is run before the timing (once per scene and process).
 
 Optimisations (issue 18): the configurations above render as the product does
-(``render.culling`` on: per-view frustum culling, and both passes submitted before
-either is read back).  One more renderer of the first configuration with culling
-off and the passes drawn and read in turn (the renderer before these changes) is
+(``render.culling`` on: per-view frustum culling with the scene updated once per
+frame, both passes submitted before either is read back, decoding without
+temporaries).  One more renderer of the first configuration with culling off (the
+scene updated for every view), the passes drawn and read in turn and the plain
+decode (``decode_ids`` + ``make_view``; the renderer before these changes) is
 measured in the same rounds (row ``culling off``), so the speed-up is a ratio of
 rates taken side by side; ``--no-baseline`` skips it.  Every array is the same
-either way (tests/render/test_culling.py).
+either way (tests/render/test_culling.py, test_decode_into.py).  The render job's
+own savings (decoding into the shard's arrays, shard arrays reused) are in both of
+its culling rows; ``bench/job_revisions.py`` compares whole jobs with an older
+revision.
 
 Then, for the first configuration, ``render_dataset`` of 16 drones x ``--frames``
 frames into a temporary directory, shards written (blosc), ``--job-rounds`` times
@@ -147,7 +152,7 @@ def main(argv=None) -> int:
     ap.add_argument("--gl", default="auto")
     ap.add_argument("--no-traffic", action="store_true", help="skip the moving-traffic row")
     ap.add_argument("--no-baseline", action="store_true",
-                    help="skip the rows with the optimisations off (culling off, passes in turn)")
+                    help="skip the rows with the optimisations off (culling off, passes in turn, plain decode)")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--job-rounds", type=int, default=2, help="runs of each render job (median)")
     add_common_args(ap)
@@ -188,6 +193,7 @@ def main(argv=None) -> int:
     if not args.no_baseline:  # the first configuration as rendered before issue 18
         r = make_renderer(default.backend, scene, camera, first[0], args.gl, first[1], culling=False)
         r.overlap = False
+        r.fast_decode = False  # decode_ids + make_view into a new View, as before
         for T in pick[:3]:
             r.render(T)
         renderers["baseline", "off"] = r
@@ -250,7 +256,7 @@ def main(argv=None) -> int:
         b = ("baseline", "off")
         rep.print()
         rep.print(f"optimisations on ({first[0]}, msaa {first[1]}: culling + overlapped passes) vs off "
-                  f"(culling off, passes in turn), same rounds:")
+                  f"(culling off: the scene updated every view; passes in turn; plain decode), same rounds:")
         rep.table(["renderer", "raw views/s", "View views/s", "raw speed-up", "View speed-up", "raw per round"],
                   [["optimisations on (default)", f"{med[first, 'raw']:.1f}", f"{med[first, 'view']:.1f}", "1.00", "1.00",
                     " / ".join(f"{x:.1f}" for x in rates[first, "raw"])],

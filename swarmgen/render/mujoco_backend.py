@@ -195,11 +195,13 @@ class MujocoRenderer:
             self._xmat0 = self.data.geom_xmat[self._moving_geoms].reshape(-1, 3, 3).copy()
         self.culling = bool(culling)
         self.overlap = True  # submit both passes, then read both (see draw)
+        self.fast_decode = True  # decode without temporaries (_decode_into; False: _decode, same arrays)
         self.stages = None  # profiling (see draw)
         self.drawn = m.ngeom
         self._records = None  # geom_records(self._scn), found on the first view
         self._full = None  # with culling: the frame's full geom records (see draw)
         self._full_time = None  # ... and the time they were posed at
+        self._full_buf = None  # memory for _full, reused frame after frame
         self._scene_geoms = None  # (non-geom records, objids, model geom per record or -1)
         # model geom g's world box (float64, from the vertices GL draws); moving
         # vehicles' boxes at t = 0, moved with them per view
@@ -269,7 +271,10 @@ class MujocoRenderer:
         keep = np.flatnonzero(vis[geom] & (geom >= 0))
         if len(other):
             keep = np.union1d(keep, other)
-        rec[:len(keep)] = full[keep]
+        if full is self._full:  # a separate copy: gather straight into the records
+            np.take(full, keep, axis=0, out=rec[:len(keep)])
+        else:
+            rec[:len(keep)] = full[keep]
         scn.ngeom = len(keep)
 
     def render(self, world_from_camera: np.ndarray, time: float = 0.0) -> View:
@@ -285,7 +290,11 @@ class MujocoRenderer:
         """:meth:`render` into caller-owned arrays (:func:`.view.render_into`): the render
         job decodes each view straight into its shard's arrays, no View allocated."""
         self.draw(world_from_camera, time)
-        self._decode_into(rgb, depth, segmentation, instance)
+        if self.fast_decode:
+            self._decode_into(rgb, depth, segmentation, instance)
+        else:  # the plain decode (benchmarks' "optimisations off")
+            v = self._decode()
+            rgb[...], depth[...], segmentation[...], instance[...] = v.rgb, v.depth, v.segmentation, v.instance
 
     def pose_traffic(self, time: float) -> None:
         """Move the moving vehicles' geoms to their poses at ``time`` seconds."""
@@ -337,7 +346,12 @@ class MujocoRenderer:
             clock.append(("update", _now()))
         if self.culling:
             if self._full is None and self._records is not None:
-                self._full, self._full_time = self._records[:self._scn.ngeom].copy(), time
+                n = self._scn.ngeom
+                if self._full_buf is None or len(self._full_buf) < n:
+                    self._full_buf = np.empty((n,) + self._records.shape[1:], np.uint8)
+                self._full = self._full_buf[:n]
+                np.copyto(self._full, self._records[:n])
+                self._full_time = time
             self._cull()
         self.drawn = self._scn.ngeom
         if clock is not None:
