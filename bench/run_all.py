@@ -47,6 +47,9 @@ BENCHMARKS = [
     ("render", "render.py", ["--quick"], []),
     ("render_revisions", "render_revisions.py", ["--base", "0ee5b1a", "--quick"], ["--base", "0ee5b1a"]),
     ("render_profile", "render_profile.py", ["--quick"], []),
+    # whole render jobs against the code of the stop before the job-level savings (issue 18)
+    ("job_revisions", "job_revisions.py", ["--base", "45e33f7", "--frames", "200", "--repeat", "1"],
+     ["--base", "45e33f7"]),
     ("truths", "truths.py", ["--frames", "25", "--rounds", "2"], ["--frames", "50", "--rounds", "3"]),
     ("labels", "labels.py", [], ["--frames", "50"]),
     ("districts", "districts.py", [], []),
@@ -76,6 +79,8 @@ SUMMARY = [
     ("render", "speedup.paired_raw", "raw rate, optimisations (culling) on / off, paired per view"),
     ("render", "baked_msaa4.raw_vs_first", "raw rate with msaa 4 / msaa 0"),
     ("render_revisions", "median_ratio", "default renderer per-view time, now / before conditions + traffic"),
+    ("job_revisions", "w1.speedup", "swarmgen render (200 frames, 1 worker): time at 45e33f7 / now"),
+    ("job_revisions", "w2.speedup", "swarmgen render (200 frames, 2 workers): time at 45e33f7 / now"),
     ("truths", "all.cost_vs_default", "render job with --modalities all / default, per view"),
     ("labels", "labels_ratio", "detection labels of a 16-drone frame / its render (median)"),
     ("districts", "downtown.view_ratio", "downtown / neighborhood View rate"),
