@@ -64,6 +64,8 @@ def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa
     vis.map.zfar = camera.far
     spec.stat.extent = 1.0  # znear/zfar are multiples of the extent: make them metres
     spec.stat.center = [0, 0, 0]
+    if shadows == "map":
+        vis.map.shadowclip = shadow_clip(scene)  # also a multiple of the extent
 
     for name in scene.textures:
         img = np.ascontiguousarray(scene.texture(name, shadows))
@@ -87,16 +89,48 @@ def build_model(scene: Scene, camera: CameraConfig, shadows: str = "baked", msaa
         spec.worldbody.add_geom(name=f"g{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"m{i}",
                                 material=part.texture, contype=0, conaffinity=0, group=0)
 
+    cast = shadows == "map" and cond.sun_shadows
+    ambient = [cond.ambient * c for c in cond.ambient_color]
     spec.worldbody.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
                              pos=(scene.sun_direction * 500).tolist(),
                              dir=(-scene.sun_direction).tolist(),
-                             castshadow=shadows == "map" and cond.sun_shadows,
+                             castshadow=cast,
                              diffuse=[cond.sun_intensity * c for c in cond.sun_color],
-                             ambient=[cond.ambient * c for c in cond.ambient_color],
+                             ambient=[0.0, 0.0, 0.0] if cast else ambient,
                              specular=[0, 0, 0])
+    if cast:
+        # MuJoCo's shadow pass masks the whole contribution of a shadow-casting light,
+        # its ambient term included (shadows came out black); the ambient goes on a
+        # light of its own that casts none, so in shadow the ambient term remains, as
+        # in the baked shadows (scene.lighting.GroundBake.shadowed).
+        spec.worldbody.add_light(name="ambient", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                                 pos=(scene.sun_direction * 500).tolist(),
+                                 dir=(-scene.sun_direction).tolist(), castshadow=False,
+                                 diffuse=[0, 0, 0], ambient=ambient, specular=[0, 0, 0])
     vfov = 2 * np.degrees(np.arctan(camera.height / 2 / focal_length(camera)))
     spec.worldbody.add_camera(name="cam", fovy=vfov)
     return spec.compile()
+
+
+def shadow_clip(scene: Scene) -> float:
+    """Half-size (m) of the sun's shadow map that covers the whole map.
+
+    MuJoCo draws a directional light's shadow map as an orthographic square of
+    half-size ``stat.extent * map.shadowclip`` around the light's axis, which passes
+    through the world origin here (the light sits at ``500 * sun_direction`` and points
+    back along it).  It must hold every point of the map's box (``scene.bounds``; the
+    far-field plane beyond it is left out: too big to shadow at any useful resolution)
+    seen along the sun's rays: the largest distance of the box's corners from that
+    axis, plus 1 m.  (With the old default, shadowclip 1 at extent 1, the map covered
+    2 x 2 m around the origin: no shadow anywhere else.)  The 4096^2 map then has
+    texels of ~2 * 311 m / 4096 = 15 cm on the default 440 m map.
+    """
+    (x0, y0, z0), (x1, y1, z1) = np.asarray(scene.bounds, float)
+    corners = np.array(np.meshgrid([x0, x1], [y0, y1], [z0, z1], indexing="ij")).reshape(3, -1).T
+    u = np.asarray(scene.sun_direction, float)
+    u = u / np.linalg.norm(u)
+    off_axis = corners - np.outer(corners @ u, u)
+    return float(np.linalg.norm(off_axis, axis=1).max()) + 1.0
 
 
 def draw_order(scene: Scene) -> np.ndarray:
