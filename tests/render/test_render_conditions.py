@@ -147,8 +147,13 @@ def test_the_relation_is_recovered_from_stored_data(gl_platform, tmp_path):
 GOLDEN = {
     ("mujoco", "baked"): {"rgb": "5a53c601e6235c5c", "depth": "9180c85ffaef5913",
                           "segmentation": "366f9e98fdd02bdd", "instance": "3d503f5eb3bdb1f7"},
-    ("mujoco", "map"): {"rgb": "e5f5bae9b8a46bdb"},
     ("pyrender", "baked"): {"rgb": "594e0f1c8465debb", "depth": "0282e72ed03135bc"},
+    # shadows: map changed on purpose in e0fde1b: MuJoCo's shadow map used to cover
+    # 2 x 2 m at the origin and its shadows were black (0ee5b1a gave rgb e5f5bae9b8a46bdb,
+    # which the commit before e0fde1b still reproduced). Its shadows are now checked
+    # against a ray cast towards the sun (test_shadow_map.py); this hash, of the render
+    # at e0fde1b, pins that clear_noon still adds nothing to the map mode.
+    ("mujoco", "map"): {"rgb": "975bc54df234f445"},
 }
 GOLDEN_GL = ("llvmpipe (LLVM 15.0.6", "Mesa 22.3.6")
 
