@@ -25,6 +25,7 @@ import re
 import statistics
 import subprocess
 import sys
+import shutil
 import tarfile
 import tempfile
 import time
@@ -113,10 +114,7 @@ def main(argv=None) -> int:
                 secs = {}
                 for rev in order:
                     out = tmp / f"out-{rev}"
-                    if out.exists():
-                        import shutil
-
-                        shutil.rmtree(out)
+                    shutil.rmtree(out, ignore_errors=True)
                     views, s, wall = run_job(paths[rev], out, args.frames, w)
                     runs[w, rev].append((views, s, wall))
                     secs[rev] = s

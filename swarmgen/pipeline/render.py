@@ -49,10 +49,10 @@ def _shard_array(pool: dict | None, name: str, shape: tuple, dtype) -> np.ndarra
     """A (shape, dtype) array for a shard's ``name`` images: new, or with ``pool`` the
     first ``shape[0]`` frames of the pool's array (made or grown as needed).
 
-    Reusing memory that is already mapped is what makes it cheap: a fresh array's pages
-    are faulted in by the kernel as the views are written (~0.1 ms per view's 0.5 MB on a
-    normal kernel, several times more on a fresh virtual machine).  Only for callers that
-    drop the shard's data before the next shard is rendered (render_shard writes it)."""
+    Reusing memory that is already mapped saves the kernel's work of faulting a fresh
+    array's pages in as the views are written (docs/render_speed.md: about 0.45 ms of
+    system time per view in a 1-worker job).  Only for callers that drop the shard's data
+    before the next shard is rendered (render_shard writes it)."""
     if pool is None:
         return np.empty(shape, dtype)
     a = pool.get(name)

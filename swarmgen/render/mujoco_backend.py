@@ -359,7 +359,8 @@ class MujocoRenderer:
         # with culling, the scene's geoms are updated once per frame (time): the frame's
         # full records are kept and each view restores its culled subset from them after
         # moving only the camera (mjv_updateCamera, the camera part of mjv_updateScene;
-        # the geoms and lights do not depend on the camera)
+        # the geoms and lights do not depend on the camera: build_model turns the
+        # headlight, the one camera-bound light, off)
         same_frame = (self.culling and self._full is not None and self._full_time == time
                       and self._records is not None)
         if self._traffic is not None and not same_frame:
@@ -458,7 +459,7 @@ class MujocoRenderer:
         cls, ins, hit = self._code_tables
         self._code4[..., :3] = self._idc
         code = self._code4.view(np.uint32)[..., 0]  # R | G << 8 | B << 16 (little-endian)
-        if code.dtype.byteorder == ">" or (code.dtype.byteorder == "=" and np.little_endian is False):
+        if not np.little_endian:  # the view is native-endian: B | G << 8 | R << 16 ... there
             code = code.byteswap()
         np.minimum(code, len(hit) - 1, out=code)
         code = code[::-1]  # GL rows are bottom-first
