@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import require
+from .base import require, to_dict
 from .render import RenderConfig
 from .scene import SceneConfig
 from .trajectory import TrajectoryConfig
@@ -69,8 +69,6 @@ def identity_dict(config: dict) -> dict:
     (and config hash) it had before those options existed.  Returns a new dict.
     """
     import json
-
-    from .base import to_dict
 
     d = json.loads(json.dumps(config))
     for key in NON_IDENTITY_RENDER_KEYS:

@@ -5,8 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from .base import require
-from .conditions import DEFAULT_CONDITIONS, ConditionSpec, condition_table, visibility_ok
+from .base import ConfigError, from_dict, require
+from .conditions import (
+    DEFAULT_CONDITIONS,
+    ConditionSpec,
+    condition_table,
+    visibility_ok,
+)
 from .traffic import TRAFFIC_MODES, TrafficConfig
 
 
@@ -398,8 +403,6 @@ class SceneConfig:
 
 def _traffic_config(value) -> TrafficConfig:
     """``SceneConfig.traffic`` from a TrafficConfig, a mode name or a mapping."""
-    from .base import ConfigError, from_dict
-
     if isinstance(value, TrafficConfig):
         return value
     if isinstance(value, str):

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .base import require
+from .base import ConfigError, require
 
 SCENARIOS = ("none", "partial", "full")
 COMPRESSIONS = ("none", "fp16", "int8")   # swarmgen.models.messages (restated: no torch import here)
@@ -184,8 +184,6 @@ SWEEP_AXES = {
 def parse_sweep(text: str) -> tuple[str, tuple[float, ...]]:
     """``AXIS=V,V,...`` -> (axis, values); ConfigError (one line) naming what is wrong."""
     import math
-
-    from .base import ConfigError
 
     axis, sep, rest = str(text).partition("=")
     axis = axis.strip()

@@ -20,6 +20,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
+from ..config import ConfigError
 from .registry import register
 
 EXPOSURE = [1 / 250, 1 / 125, 1 / 60, 1 / 30, 1 / 15]  # seconds, severity 1..5
@@ -67,8 +68,6 @@ def ego_motion_blur(image: np.ndarray, depth: np.ndarray, K: np.ndarray,
 
 def mb_ego(image: np.ndarray, severity: int, rng: np.random.Generator, context: dict | None = None):
     if context is None or not {"depth", "K", "poses_at"} <= set(context):
-        from ..config import ConfigError
-
         raise ConfigError("mb_ego needs the view's depth, intrinsics and flight poses; "
                           "use it through `swarmgen corrupt` or pass context=dict(depth=, K=, poses_at=)")
     return ego_motion_blur(image, context["depth"], context["K"], context["poses_at"], EXPOSURE[severity - 1])

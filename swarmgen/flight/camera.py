@@ -47,7 +47,7 @@ def intrinsics(width: int, height: int, fov_deg: float) -> np.ndarray:
                      [0.0, 0.0, 1.0]])
 
 
-def _axis_rotation(angle: np.ndarray, axis: int) -> np.ndarray:
+def axis_rotation(angle: np.ndarray, axis: int) -> np.ndarray:
     """Right-handed rotation by ``angle`` (radians, any shape) about body axis 0/1/2."""
     c, s = np.cos(angle), np.sin(angle)
     i, j = [(1, 2), (2, 0), (0, 1)][axis]
@@ -73,7 +73,7 @@ def camera_rotation(yaw, pitch, roll) -> np.ndarray:
     """
     yaw, pitch, roll = np.broadcast_arrays(*(np.deg2rad(np.asarray(a, dtype=np.float64))
                                              for a in (yaw, pitch, roll)))
-    return (_axis_rotation(yaw, 2) @ _axis_rotation(-pitch, 1) @ _axis_rotation(roll, 0)) @ C_BODY_FROM_CAM
+    return (axis_rotation(yaw, 2) @ axis_rotation(-pitch, 1) @ axis_rotation(roll, 0)) @ C_BODY_FROM_CAM
 
 
 def world_from_camera(positions, rotations) -> np.ndarray:

@@ -40,6 +40,7 @@ import numpy as np
 
 from ..config.trajectory import QuadrotorConfig, TrajectoryConfig
 from .formation import grid_offsets, grid_shape
+from .swarm import swarm_reference
 
 SPIN = np.array([1.0, -1.0, 1.0, -1.0])
 
@@ -100,8 +101,6 @@ def slot_reference(t: np.ndarray, cfg: TrajectoryConfig, seed: int | None = None
     lo, hi = att.pitch_range
     pitch = (lo + hi) / 2.0 + (hi - lo) / 2.0 * np.sin(2.0 * np.pi * tau / att.pitch_period)
     if cfg.swarm.mode != "grid":
-        from .swarm import swarm_reference
-
         r = swarm_reference(tau, cfg, seed)
         return {"position": r["position"], "velocity": r["velocity"] / s, "acceleration": r["acceleration"] / (s * s),
                 "yaw": np.unwrap(r["yaw"], axis=0) + np.deg2rad(att.yaw_offset), "yaw_rate": r["yaw_rate"] / s,

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import SwarmgenError
 from ..config.base import to_json
 from ..config.trajectory import TrajectoryConfig
 from .control import body_drag, ground_reference, lee_control, mixer, slot_reference
@@ -134,8 +135,6 @@ def simulate(cfg: TrajectoryConfig, seed: int, ground=None) -> Flight:
     (:func:`~swarmgen.flight.control.ground_reference`)."""
     terrain = cfg.path.altitude_reference == "terrain"
     if terrain and ground is None:
-        from ..config import SwarmgenError
-
         raise SwarmgenError("path.altitude_reference: terrain needs the scene's ground height; plan with "
                             "plan_flight(..., ground=scene.terrain.scene_ground(scene)) or use datum")
     key = (to_json(cfg), int(seed)) + ((ground_key(ground),) if terrain else ())

@@ -23,11 +23,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import SwarmgenError
 from ..config.trajectory import TrajectoryConfig
-from .camera import camera_rotation, intrinsics, quaternion_wxyz, world_from_camera
-from .formation import formation_positions, grid_angle, grid_index, grid_offsets, grid_shape
+from .camera import (
+    C_BODY_FROM_CAM,
+    axis_rotation,
+    camera_rotation,
+    intrinsics,
+    quaternion_wxyz,
+    world_from_camera,
+)
+from .dynamics import flight_times, simulate, states_at
+from .formation import (
+    formation_positions,
+    grid_angle,
+    grid_index,
+    grid_offsets,
+    grid_shape,
+)
 from .jitter import smooth_bounded_noise
 from .path import centre_path, centre_velocity, path_heading
+from .swarm import swarm_reference
 
 PITCH_LIMIT = 89.9  # degrees; keeps the optical axis off the vertical
 
@@ -109,8 +125,6 @@ def plan_flight(cfg: TrajectoryConfig, rng: np.random.Generator,
         return _physical_plan(cfg, rng, k, ground=ground)
     t = k * (cfg.duration / cfg.frames)
     if cfg.swarm.mode != "grid":
-        from .swarm import swarm_reference
-
         seed = flight_seed(rng)
         yaw = swarm_reference(k_all * (cfg.duration / cfg.frames), cfg, seed)["yaw"]
         heading = np.rad2deg(np.unwrap(yaw, axis=0))[k]
@@ -133,8 +147,6 @@ def plan_at_times(cfg: TrajectoryConfig, rng: np.random.Generator, times: np.nda
     if cfg.dynamics == "quadrotor":
         return _physical_plan(cfg, rng, np.full(t.shape, -1, np.int64), t, ground=ground)
     if cfg.swarm.mode != "grid":
-        from .swarm import swarm_reference
-
         seed = flight_seed(rng)
         heading = np.rad2deg(swarm_reference(t, cfg, seed)["yaw"])
         return _plan(cfg, rng, t, heading, np.full(t.shape, -1, np.int64), ground, seed)
@@ -159,13 +171,9 @@ def _plan(cfg: TrajectoryConfig, rng: np.random.Generator, t: np.ndarray, headin
         positions = formation_positions(centre_path(t, cfg.path), grid_angle(t, fc),
                                         grid_offsets(n, rows, cols, fc.spacing)) + pos_jitter
     else:
-        from .swarm import swarm_reference
-
         positions = swarm_reference(t, cfg, seed)["position"] + pos_jitter
     if cfg.path.altitude_reference == "terrain":
         if ground is None:
-            from ..config import SwarmgenError
-
             raise SwarmgenError("path.altitude_reference: terrain needs the scene's ground height; plan with "
                                 "plan_flight(..., ground=scene.terrain.scene_ground(scene)) or use datum")
         positions[..., 2] += ground.height(positions[..., :2])
@@ -203,22 +211,18 @@ def camera_from_body(cfg: TrajectoryConfig, R_body: np.ndarray, pitch_cmd: np.nd
     R_body : (F, N, 3, 3) world_from_body ; pitch_cmd : (F,) degrees
     Returns (F, N, 3, 3) world_from_camera rotations.
     """
-    from .camera import C_BODY_FROM_CAM, _axis_rotation
-
     q = cfg.quadrotor
     if q.camera == "fixed":
         p = np.full(R_body.shape[:2], q.mount_pitch, np.float64)
     else:
         p = np.asarray(pitch_cmd, np.float64)[:, None] - np.rad2deg(np.arcsin(np.clip(R_body[..., 2, 0], -1, 1)))
-    return R_body @ _axis_rotation(np.deg2rad(-p), 1) @ C_BODY_FROM_CAM
+    return R_body @ axis_rotation(np.deg2rad(-p), 1) @ C_BODY_FROM_CAM
 
 
 def camera_attitude(R_cam: np.ndarray) -> np.ndarray:
     """(yaw, pitch, roll) degrees of world-from-camera rotations (..., 3, 3), the
     inverse of :func:`~swarmgen.flight.camera.camera_rotation` (yaw in (-180, 180])."""
     from scipy.spatial.transform import Rotation
-
-    from .camera import C_BODY_FROM_CAM
 
     B = (R_cam @ C_BODY_FROM_CAM.T).reshape(-1, 3, 3)
     zyx = np.rad2deg(Rotation.from_matrix(B).as_euler("ZYX"))
@@ -228,8 +232,6 @@ def camera_attitude(R_cam: np.ndarray) -> np.ndarray:
 def _physical_plan(cfg: TrajectoryConfig, rng: np.random.Generator, k: np.ndarray,
                    times: np.ndarray | None = None, ground=None) -> FlightPlan:
     """Frames ``k`` (or arbitrary ``times``) of the simulated quadrotor flight."""
-    from .dynamics import flight_times, simulate, states_at
-
     flight = simulate(cfg, flight_seed(rng), ground=ground)
     fc, n = cfg.formation, cfg.drones
     index = grid_index(n, *grid_shape(n, fc.rows, fc.cols))
@@ -260,14 +262,10 @@ def body_poses(cfg: TrajectoryConfig, rng: np.random.Generator, frames: slice | 
     ``path.altitude_reference`` is terrain).  BODY axes x forward, y left, z up.  Quadrotor:
     the simulated rigid body (camera at its centre of mass).  Kinematic: the camera's
     body frame of :mod:`~swarmgen.flight.camera` (R_cam C^T; no separate airframe)."""
-    from .camera import C_BODY_FROM_CAM
-
     k = np.arange(cfg.frames, dtype=np.int64)
     k = k if frames is None else k[frames]
     if cfg.dynamics != "quadrotor":
         p = plan_flight(cfg, rng, frames, ground=ground)
         return world_from_camera(p.positions, p.rotations @ C_BODY_FROM_CAM.T)
-    from .dynamics import flight_times, simulate, states_at
-
     pos, Rb = states_at(simulate(cfg, flight_seed(rng), ground=ground), flight_times(cfg)[k])
     return world_from_camera(pos, Rb)

@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..config.base import to_json
 from ..config.trajectory import SensorConfig
-from .dynamics import Flight, states_at
+from .dynamics import Flight, flight_times, ground_key, simulate, states_at
+from .plan import flight_seed
 
 
 def sensor_rng(seed: int) -> np.random.Generator:
@@ -71,15 +73,9 @@ def shard_sensors(cfg, rng: np.random.Generator, frames: slice | None = None, gr
     rad/s, ``accel`` (M, N, 3) m/s^2 (body axes x forward, y left, z up), ``gnss_time``
     (G,) s, ``gnss_position`` (G, N, 3) m world.
     """
-    from ..config.base import to_json
-    from .dynamics import flight_times, simulate
-    from .plan import flight_seed
-
     if cfg.dynamics != "quadrotor":
         raise ValueError("shard_sensors: sensors exist for dynamics: quadrotor only")
     seed = flight_seed(rng)
-    from .dynamics import ground_key
-
     terrain = cfg.path.altitude_reference == "terrain"
     key = (to_json(cfg), seed) + ((ground_key(ground),) if terrain else ())
     if key not in _CACHE:

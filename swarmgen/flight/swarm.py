@@ -52,6 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import SwarmgenError
 from ..config.base import to_json
 from ..config.trajectory import TrajectoryConfig
 from .formation import grid_index, grid_shape
@@ -112,8 +113,6 @@ def independent_paths(cfg: TrajectoryConfig, seed: int) -> IndependentPaths:
     key = ("independent", to_json(sw), to_json(cfg.jitter), cfg.drones, cfg.duration, int(seed))
     if key in _CACHE:
         return _CACHE[key]
-    from ..config import SwarmgenError
-
     rng = swarm_rng(seed)
     x0, y0, x1, y1 = sw.region
     lo, hi = sw.altitude_range
@@ -267,8 +266,6 @@ def leader_follower(tau, cfg: TrajectoryConfig) -> dict:
     if key not in _CACHE:
         _CACHE[key] = leader_follower_separation(cfg)
         if _CACHE[key] < cfg.swarm.min_separation:
-            from ..config import SwarmgenError
-
             d = _CACHE.pop(key)
             raise SwarmgenError(
                 f"swarm.leader_follower: two drones come within {d:.2f} m (< min_separation "

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 
 from ..config import CameraConfig, ConfigError
+from .gl import configure
 from .view import Renderer, View, ids_to_labels
 
 BACKENDS = {
@@ -26,8 +27,6 @@ def make_renderer(name: str, scene, camera: CameraConfig, shadows: str = "baked"
     ``culling``: draw per view only what can appear in it (``render.culling``; the
     same arrays either way; the MuJoCo backend's per-view frustum culling, see
     :mod:`.culling`; pyrender's merged meshes have nothing to cull)."""
-    from .gl import configure
-
     if name not in BACKENDS:
         raise ConfigError(f"backend: unknown renderer {name!r}; valid: {', '.join(BACKENDS)}")
     configure(gl)

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..flight.camera import intrinsics
+
 
 def ray_length_factor(K: np.ndarray, height: int, width: int) -> np.ndarray:
     """(H, W) float32 ``|K^-1 [u, v, 1]|``: range = depth * factor (u = column, v = row)."""
@@ -96,7 +98,5 @@ def atmosphere_for(condition, camera) -> Atmosphere | None:
     None for clear air (beta = 0: nothing to apply)."""
     if condition.beta == 0:
         return None
-    from ..flight.camera import intrinsics
-
     return Atmosphere(condition, intrinsics(camera.width, camera.height, camera.fov),
                       camera.height, camera.width)

@@ -59,9 +59,9 @@ import numpy as np
 
 from ..config import CameraConfig
 from ..scene import Scene
-from .decode import decode_ids, focal_length, id_colors
-from .gl import preload_bundled_llvm
 from .atmosphere import atmosphere_for
+from .decode import decode_ids, focal_length, id_colors
+from .gl import configure, preload_bundled_llvm
 from .view import View, make_view
 
 #: the sky is cleared to the condition's horizon colour, the middle of MuJoCo's
@@ -377,7 +377,6 @@ class PyrenderRenderer:
                  culling: bool = True):
         preload_bundled_llvm()  # before GL loads Mesa's LLVM (see swarmgen.render.gl)
         if os.environ.get("PYOPENGL_PLATFORM") not in ("egl", "osmesa"):
-            from .gl import configure
             configure("auto")
         pyrender = _import_pyrender()
         self.camera = camera

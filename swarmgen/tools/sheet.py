@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import SwarmgenError
 from ..store.atomic import atomic_write
 
 DPI = 100
@@ -139,8 +140,6 @@ def save_figure(fig, path: str | os.PathLike) -> Path:
     """Write matplotlib figure ``fig`` as a PNG at its own size and dpi, atomically."""
     path = Path(path)
     if path.suffix.lower() != ".png":
-        from ..config import SwarmgenError
-
         raise SwarmgenError(f"--out {path}: pictures are written as PNG; give a path ending in .png")
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(path) as tmp:

@@ -12,8 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from ..config import SwarmgenError, TrajectoryConfig, from_dict
+from ..flight import grid_shape
 from ..store import ShardReader, load_manifest
 from .palette import colorize_depth, colorize_segmentation, depth_range
+from .preview import default_path
 from .sheet import fit_tile, tile_size
 
 CAPTION_H = 18     # white strip with the frame number on top of every video frame
@@ -23,8 +25,6 @@ FORMATS = (".gif", ".mp4")
 
 def swarm_layout(n: int, traj: TrajectoryConfig) -> tuple[int, int]:
     """(rows, cols) of the formation grid, used to arrange the drones' tiles."""
-    from ..flight import grid_shape
-
     return grid_shape(n, traj.formation.rows, traj.formation.cols)
 
 
@@ -94,8 +94,6 @@ def video(directory: str | os.PathLike, out: str | os.PathLike | None = None, dr
     in its formation grid) over every ``stride``-th recorded frame (None: at most
     :data:`MAX_FRAMES` frames).  The depth colour scale is fixed over the video (from up
     to 50 frames spread over it).  Written atomically; returns the path."""
-    from .preview import default_path
-
     directory = Path(directory)
     m = load_manifest(directory)
     if not m.shards:

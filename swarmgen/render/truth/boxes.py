@@ -46,6 +46,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .fine import closed_convex
+
 #: the silhouette is counted on the pixel centres of the image grown by this many
 #: image widths / heights on each side (for the truncation)
 WINDOW = 1
@@ -182,8 +184,6 @@ class VehicleMeshes:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
-        from .fine import _closed_convex
-
         verts, planes, first, count = [], [], [], []
         self.pieces = True
         for tri in tris:
@@ -199,7 +199,7 @@ class VehicleMeshes:
             area = [np.linalg.norm(_normals(tri[comp == c]), axis=1).sum() for c in comps]
             for c in comps[np.argsort(area)[::-1]]:  # the largest piece first
                 piece = tri[comp == c]
-                hull = _closed_convex(piece)
+                hull = closed_convex(piece)
                 if hull is None:
                     self.pieces = False
                     return

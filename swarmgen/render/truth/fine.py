@@ -226,13 +226,13 @@ def _region_rule(part):
         sel = part.fine == c
         comps = []
         for piece in _components(tri[sel]):
-            rule = _closed_convex(piece)
+            rule = closed_convex(piece)
             if rule is None:
                 break
             comps.append((rule[0], rule[1], piece.reshape(-1, 3).min(0), piece.reshape(-1, 3).max(0)))
         else:
             return int(c), int(other), comps
-    if _closed_convex(tri) is not None:  # a convex part: a class in one plane of it
+    if closed_convex(tri) is not None:  # a convex part: a class in one plane of it
         for c, other in order:
             sel = part.fine == c
             rule = _coplanar(tri, sel)
@@ -276,7 +276,7 @@ def _planes_of(tri):
     return n, np.einsum("ij,ij->i", n, tri[ok, 0]), area[ok] / 2
 
 
-def _closed_convex(tri):
+def closed_convex(tri):
     """The facet planes (normals, offsets) of the convex hull of triangles ``tri``
     (T, 3, 3) when they are exactly its boundary (same area, every face on a facet),
     else None."""

@@ -7,7 +7,9 @@ import os
 from pathlib import Path
 
 from ...config import SwarmgenError
+from ...corrupt import names
 from ...store import load_manifest
+from ..preview import default_path
 from ..sheet import TileSheet, tile_size
 from ..views import parse_variant, read_frame
 
@@ -15,8 +17,6 @@ from ..views import parse_variant, read_frame
 def stored_grid(variants: dict) -> tuple[list[str], list[int]]:
     """(corruption names in stored order of the paper's first, intensities ascending) of
     a manifest's ``variants``."""
-    from ...corrupt import names
-
     order = {n: i for i, n in enumerate(names())}
     kinds = sorted({v["corruption"] for v in variants.values()}, key=lambda n: (order.get(n, 1 << 30), n))
     levels = sorted({int(v["intensity"]) for v in variants.values()})
@@ -55,7 +55,5 @@ def corruptions_sheet(directory: str | os.PathLike, frame: int | None = None, dr
 def plot_corruptions(directory: str | os.PathLike, frame: int | None = None, drone: int = 0,
                      out: str | os.PathLike | None = None) -> Path:
     """Write the corruption sheet of one view; returns the PNG path."""
-    from ..preview import default_path
-
     sheet = corruptions_sheet(directory, frame, drone)
     return sheet.save(out or default_path(directory, f"corruptions-d{drone}"))

@@ -12,6 +12,7 @@ import numpy as np
 
 from ...config import SwarmgenError
 from ...store import load_manifest
+from ..preview import default_path
 from ..sheet import save_figure
 from ..views import default_frame, read_poses
 
@@ -88,8 +89,6 @@ def plot_graph(directory: str | os.PathLike, thresholds: list[float] = (25.0,), 
                out: str | os.PathLike | None = None) -> Path:
     """Write the communication graphs of ``frame`` (default: a middle frame) at each
     threshold (metres); returns the PNG path."""
-    from ..preview import default_path
-
     thresholds = [float(t) for t in thresholds]
     if not thresholds or any(not (t > 0) for t in thresholds):
         raise SwarmgenError(f"--threshold: give positive distances in metres, got {thresholds}")

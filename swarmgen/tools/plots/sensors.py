@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ...config import SwarmgenError
+from ...config import SwarmgenError, TrajectoryConfig, from_dict
 from ...store import BODY_SCHEMA, SENSOR_SCHEMA, ShardReader, load_manifest
+from ..preview import default_path
 from ..sheet import save_figure
 
 G = 9.81
@@ -142,9 +143,6 @@ def plot_sensors(directory: str | os.PathLike, drone: int = 0, out: str | os.Pat
     """Write the sensor figure of drone ``drone`` of dataset ``directory`` (a physical
     flight); returns the PNG path.  A kinematic dataset or a drone outside the swarm is a
     :class:`SwarmgenError` (one line, nothing written)."""
-    from ...config import TrajectoryConfig, from_dict
-    from ..preview import default_path
-
     m = load_manifest(directory)
     if not 0 <= drone < m.n_drones:
         raise SwarmgenError(f"--drone {drone}: the dataset has drones 0..{m.n_drones - 1}")

@@ -15,11 +15,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ...config import TrajectoryConfig, from_dict
+from ...config import DatasetConfig, TrajectoryConfig, from_dict, rng_for
 from ...flight import centre_path, grid_angle
+from ...flight.control import ground_reference, slot_reference
+from ...flight.plan import flight_seed
+from ...pipeline.render import flight_ground
 from ...store import load_manifest
+from ..preview import default_path
 from ..sheet import save_figure
 from ..views import read_poses
+from .sensors import read_flight
 
 
 def snapshot_frames(frame_index: np.ndarray, k: int) -> np.ndarray:
@@ -44,14 +49,8 @@ def commanded_positions(t: np.ndarray, traj: TrajectoryConfig, seed: int, ground
     :func:`~swarmgen.flight.control.slot_reference` of the flight seed (drawn from the
     dataset seed's flight stream, as the render does), lifted by ``ground`` (the scene's
     height field) when ``path.altitude_reference`` is terrain."""
-    from ...config import rng_for
-    from ...flight.control import slot_reference
-    from ...flight.plan import flight_seed
-
     ref = slot_reference(np.asarray(t, np.float64), traj, flight_seed(rng_for(seed, "flight")))
     if getattr(traj.path, "altitude_reference", "datum") == "terrain":
-        from ...flight.control import ground_reference
-
         ref = ground_reference(ref, ground)
     return ref["position"]
 
@@ -183,14 +182,9 @@ def trajectory_figure(poses: dict, traj: TrajectoryConfig, snapshots: int = 6, t
 
 def _physical(directory, m, traj: TrajectoryConfig) -> dict:
     """The keyword arguments of :func:`trajectory_figure` for a physical flight."""
-    from .sensors import read_flight
-
     flight = read_flight(directory)
     ground = None
     if getattr(traj.path, "altitude_reference", "datum") == "terrain":  # the scene's height field
-        from ...config import DatasetConfig
-        from ...pipeline.render import flight_ground
-
         ground = flight_ground(from_dict(DatasetConfig, m.config, "manifest.json config"))
     return {"flight": flight, "commanded": commanded_positions(flight["time"], traj, m.seed, ground)}
 
@@ -198,8 +192,6 @@ def _physical(directory, m, traj: TrajectoryConfig) -> dict:
 def plot_trajectory(directory: str | os.PathLike, out: str | os.PathLike | None = None,
                     snapshots: int = 6) -> Path:
     """Write the trajectory figure of dataset ``directory``; returns the PNG path."""
-    from ..preview import default_path
-
     m = load_manifest(directory)
     traj = from_dict(TrajectoryConfig, m.config["trajectory"], "manifest.json config.trajectory")
     physical = traj.dynamics == "quadrotor"
