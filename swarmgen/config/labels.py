@@ -1,4 +1,4 @@
-"""Configuration of the detection labels (issue 14): the bird's-eye-view map's window."""
+"""Configuration of the detection labels: the bird's-eye-view map's window."""
 
 from __future__ import annotations
 

@@ -39,7 +39,7 @@ DEFAULT_CLASSES = (
 
 @dataclass(frozen=True)
 class FineClassSpec:
-    """One fine semantic class (issue 14): id (0..254), name, display colour (RGB 0..255)
+    """One fine semantic class: id (0..254), name, display colour (RGB 0..255)
     and ``coarse``, the name of the class of :data:`DEFAULT_CLASSES` (the paper's five)
     that it refines.  A part's faces carry fine ids (``Part.fine``); every fine id of a
     part maps onto that part's coarse class."""

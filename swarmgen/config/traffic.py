@@ -14,7 +14,7 @@ class TrafficConfig:
     """The scene's road traffic.
 
     mode        : ``parked`` (default: the in-lane ``traffic_*`` vehicles stand still, the
-                  scene is exactly the static one of earlier releases), ``moving`` (they
+                  scene is static, a pure function of the seed), ``moving`` (they
                   drive along the road graph; parked cars in driveways and lots stay) or
                   ``none`` (no in-lane vehicles; parked cars stay).
     speed_range : (low, high) desired speed of each driving vehicle, m/s, drawn
