@@ -5,15 +5,16 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from swarmgen.campaign import campaign_from_dict, load_campaign, plan_text, run_id, run_seed
+from swarmgen.campaign import bench_rates, campaign_from_dict, load_campaign, plan_text, run_id, run_seed
 from swarmgen.campaign.ids import canonical_params
 from swarmgen.campaign.plan import (
-    REF_BYTES_PER_VIEW, WORKER_START_SECONDS, campaign_seconds, estimate_run, plan_campaign,
+    REFERENCE, WORKER_START_SECONDS, benchmarked_job, calibrate, campaign_seconds, estimate_run, plan_campaign,
 )
 from swarmgen.config import (
     CameraConfig, ConfigError, DatasetConfig, NeighborhoodConfig, RenderConfig, SceneConfig, TrajectoryConfig,
@@ -122,18 +123,65 @@ def test_run_seeds_are_seedsequence_children_of_the_campaign_seed():
     assert r0.config.trajectory == r1.config.trajectory and r0.config.scene == r1.config.scene
 
 
-def test_plan_estimates_scale_the_measured_rate_by_pixels():
+def _rates(**changed):
+    """bench_rates with some figures changed (another recorded run)."""
+    names = {k: getattr(bench_rates, k) for k in dir(bench_rates) if k.isupper()}
+    return types.SimpleNamespace(**{**names, **changed})
+
+
+def test_plan_gives_the_benchmarked_job_its_measured_time_and_size():
+    job = benchmarked_job()
+    assert job.views == bench_rates.JOB_FRAMES * bench_rates.JOB_DRONES
+    assert job.config.trajectory.camera == DatasetConfig().trajectory.camera  # bench/dataset.py: the defaults
+    e = estimate_run(job)
+    assert campaign_seconds([e], workers=bench_rates.JOB_WORKERS) == pytest.approx(bench_rates.JOB_SECONDS, rel=1e-9)
+    assert e.bytes == pytest.approx(bench_rates.JOB_BYTES)
+    assert e.scene_seconds == pytest.approx(bench_rates.SCENE_SECONDS)  # the default map, as benchmarked
+    # the view rate is what is left of the job after the model's fixed costs: above the job's own rate
+    assert REFERENCE.views_per_second > job.views / bench_rates.JOB_SECONDS
+
+
+def test_plan_time_grows_linearly_with_views_and_affinely_with_pixels():
+    runs = spec({"product": {"frames": [4, 8, 16, 64]}}).runs
+    est = [estimate_run(r) for r in runs]
+    for r, e in zip(runs, est):
+        assert e.view_seconds == pytest.approx(est[0].view_seconds * r.views / runs[0].views)
+        assert e.bytes == pytest.approx(est[0].bytes * r.views / runs[0].views)
+    times = [campaign_seconds([e]) for e in est]
+    assert times == sorted(times) and len(set(times)) == len(times)
+    one = {w: estimate_run(spec({"runs": [{"resolution": w}]}).runs[0]) for w in (32, 128, 224)}
+    per = {w: one[w].view_seconds / (one[w].run.views * REFERENCE.view_seconds) for w in one}
+    assert per[224] == pytest.approx(1.0)  # the calibrated 224x224 view
+    assert 1 - REFERENCE.pixel_share < per[32] < per[128] < 1  # draw calls stay, pixels shrink
+    px = {w: w * w for w in one}  # affine in the pixel count
+    slope = (per[224] - per[32]) / (px[224] - px[32])
+    assert per[128] == pytest.approx(per[32] + slope * (px[128] - px[32]))
+    assert one[32].bytes / one[224].bytes == pytest.approx(32 * 32 / (224 * 224))
+
+
+def test_plan_follows_the_recorded_bench_run():
+    slower = calibrate(_rates(JOB_SECONDS=2 * bench_rates.JOB_SECONDS))
+    assert slower.view_seconds > 2 * REFERENCE.view_seconds  # the fixed costs did not grow
+    job = benchmarked_job()
+    assert campaign_seconds([estimate_run(job, slower)], workers=bench_rates.JOB_WORKERS) == pytest.approx(
+        2 * bench_rates.JOB_SECONDS)
+    builds = calibrate(_rates(SCENE_SECONDS=2 * bench_rates.SCENE_SECONDS))
+    assert builds.scene_seconds_per_km2 == pytest.approx(2 * REFERENCE.scene_seconds_per_km2)
+    assert builds.view_seconds < REFERENCE.view_seconds  # more of the same job was scene builds
+    assert calibrate(_rates(PIXEL_MS=0.0)).pixel_share == 0.0
+    # a job faster than the model's fixed costs: its whole time is spread over its views
+    tiny = calibrate(_rates(JOB_SECONDS=WORKER_START_SECONDS / 2))
+    assert tiny.view_seconds == pytest.approx(bench_rates.JOB_WORKERS * WORKER_START_SECONDS / 2 / job.views)
+
+
+def test_plan_text_lists_every_run_and_names_the_bench_run():
     s = load_campaign(ROOT / "campaigns" / "tiny.yaml")
     text = plan_text(s)
     for r in s.runs:
         assert r.id in text and canonical_params(r.params) in text
     r = s.runs[0]  # 3 drones x 4 frames at 32x24
-    e = estimate_run(r)
-    assert r.views == 12 and e.bytes == pytest.approx(12 * REF_BYTES_PER_VIEW * 32 * 24 / (224 * 224))
-    big = spec({"runs": [{"drones": 16, "frames": 1400, "resolution": 224}]}).runs[0]
-    assert estimate_run(big).bytes == pytest.approx(6.19e9)  # the paper's dataset, as measured
-    assert 22_400 / 88.5 <= estimate_run(big).seconds <= 22_400 / 88.5 + 10  # + scene builds
-    assert "56 views, 8 shards" in text and "88.5 views/s" in text
+    assert r.views == 12
+    assert "56 views, 8 shards" in text and bench_rates.DATE in text and "docs/benchmarks.md" in text
 
 
 @pytest.mark.parametrize("groups, top, message", [
@@ -179,9 +227,9 @@ def test_campaign_time_on_n_machines_pays_a_scene_build_per_worker_of_a_run():
     s = load_campaign(ROOT / "campaigns" / "generalisation.yaml")
     est = plan_campaign(s)
     e = est[0]  # the paper's flight: 28 shards, 22,400 views at 224x224 on the 440 m map
-    assert e.view_seconds == pytest.approx(2 * 22_400 / 88.5)  # worker-seconds at 88.5 views/s over 2 workers
-    assert e.scene_seconds == pytest.approx(4.0)
-    assert e.worker_seconds(100) == pytest.approx(e.view_seconds + 28 * 4.0)  # at most one build per shard
+    assert e.view_seconds == pytest.approx(22_400 * REFERENCE.view_seconds)
+    assert e.scene_seconds == pytest.approx(bench_rates.SCENE_SECONDS)
+    assert e.worker_seconds(100) == pytest.approx(e.view_seconds + 28 * e.scene_seconds)  # one build per shard
     one, ten = campaign_seconds(est, 1), campaign_seconds(est, 10)
     work_10 = sum(x.view_seconds + min(20, x.run.n_shards) * x.scene_seconds for x in est)
     longest = max(x.view_seconds / x.run.n_shards + x.scene_seconds for x in est)
