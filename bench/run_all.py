@@ -47,7 +47,7 @@ BENCHMARKS = [
     ("render", "render.py", ["--quick"], []),
     ("render_revisions", "render_revisions.py", ["--base", "0ee5b1a", "--quick"], ["--base", "0ee5b1a"]),
     ("render_profile", "render_profile.py", ["--quick"], []),
-    # whole render jobs against the code of the stop before the job-level savings (issue 18)
+    # whole render jobs against 45e33f7: a view decoded into a new View, copied, the scene updated per view
     ("job_revisions", "job_revisions.py", ["--base", "45e33f7", "--frames", "200", "--repeat", "1"],
      ["--base", "45e33f7"]),
     ("truths", "truths.py", ["--frames", "25", "--rounds", "2"], ["--frames", "50", "--rounds", "3"]),
@@ -61,7 +61,7 @@ BENCHMARKS = [
     ("chunking", "chunking.py", ["{shard}"], ["{shard}"]),
     ("corrupt", "corrupt.py", ["--data", "{data}"], ["--data", "{data}"]),
     ("loader", "loader.py", ["--data", "{data}", "--quick"], ["--data", "{data}"]),
-    # the reader + transforms refactor (issue 11): its batch path against the commit before it
+    # the loader's batch path against c6daa72, the last commit before it became a reader + transforms
     ("loader_revisions", "loader_revisions.py", ["{data}", "--base", "c6daa72", "--quick"],
      ["{data}", "--base", "c6daa72"]),
     ("depth_resize", "depth_resize.py", ["--quick"], []),
