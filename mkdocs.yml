@@ -28,6 +28,7 @@ nav:
   - Comparison with AirSim collection: airsim.md
   - Render speed: render_speed.md
   - Benchmarks: benchmarks.md
+  - Changelog: changelog.md
 markdown_extensions:
   - tables
   - toc:
