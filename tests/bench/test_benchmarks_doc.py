@@ -160,9 +160,13 @@ def test_render_speed_types_no_number():
 
 
 def test_pages_say_nothing_of_who_or_when():
-    for name, text in {**TEMPLATES, "make_doc.py": (BENCH / "make_doc.py").read_text(),
-                       "run_all.py": (BENCH / "run_all.py").read_text()}.items():
-        found = re.findall(r"this session|engineers|issue [0-9]|this stop|lent to", text, re.I)
+    """The docs say why things are as they are, not who did what when (that is git's)."""
+    texts = {**TEMPLATES, "make_doc.py": (BENCH / "make_doc.py").read_text(),
+             "run_all.py": (BENCH / "run_all.py").read_text()}
+    texts.update({f"docs/{p.name}": p.read_text() for p in sorted((ROOT / "docs").glob("*.md"))})
+    assert "docs/render_speed.md" in texts
+    for name, text in texts.items():
+        found = re.findall(r"this\ssession|engineer[s']|issue\s[0-9]|this\sstop|lent\sto", text, re.I)
         assert not found, (name, found)
 
 
