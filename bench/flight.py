@@ -1,4 +1,4 @@
-"""Physical flight (issue 17): simulation speed and tracking of the quadrotor mode, and
+"""Physical flight: simulation speed and tracking of the quadrotor mode, and
 its cost against the render of the same flight.
 
     .venv/bin/python bench/flight.py [--drones 16 256] [--seconds 30] [--render-frames 5]

@@ -1,4 +1,4 @@
-"""Cost of the detection labels (issue 14) against the render of the same frames.
+"""Cost of the detection labels against the render of the same frames.
 
     .venv/bin/python bench/labels.py [--frames 20] [--start 100] [--traffic moving] [--generator NAME]
         [--quick] [--json PATH]
