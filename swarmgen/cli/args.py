@@ -41,7 +41,23 @@ nonneg_float = finite_float(0.0, True, "a number >= 0")
 
 
 class Parser(argparse.ArgumentParser):
-    """Usage errors as one line (``swarmgen: error: ...``) and exit status 2."""
+    """Usage errors as one line (``swarmgen: error: ...``) and exit status 2.
+
+    A command (a parser without subcommands) takes its positional arguments anywhere among
+    the options: ``export DIR --format airsim OUT`` and ``train DIR --out RUN DIR2`` parse
+    as they read (argparse's intermixed parsing; plain parsing would match every
+    positional at the first one and refuse the later ones as unrecognized)."""
+
+    _intermixing = False
+
+    def parse_known_args(self, args=None, namespace=None):
+        if self._intermixing or self._subparsers is not None:
+            return super().parse_known_args(args, namespace)
+        self._intermixing = True  # parse_known_intermixed_args calls parse_known_args itself
+        try:
+            return self.parse_known_intermixed_args(args, namespace)
+        finally:
+            self._intermixing = False
 
     def error(self, message: str):
         self.exit(2, f"swarmgen: error: {self.prog}: {message} (see {self.prog} --help)\n")
@@ -62,3 +78,17 @@ def require(*modules: str) -> None:
     for module in modules:
         if importlib.util.find_spec(module) is None:
             raise ModuleNotFoundError(f"No module named {module!r}", name=module)
+
+
+def default_workers() -> int:
+    """The default of every ``--workers``: the CPUs this process may run on (its affinity
+    mask, which a container or ``taskset`` narrows; ``os.cpu_count()`` where there is none)."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no affinity masks on this platform
+        return os.cpu_count() or 1
+
+
+WORKERS_DEFAULT_TEXT = "default: the CPUs this process may use"

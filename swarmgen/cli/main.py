@@ -3,7 +3,10 @@
 Errors in the user's input are one line on stderr (``swarmgen: error: ...``) and exit
 status 2; nothing is written before the input has been validated.  So is a command
 whose optional dependencies are not installed: it names the module and the extra that
-installs it (``pip install 'swarmgen[render]'``), see :data:`MODULE_EXTRAS`.
+installs it (``pip install 'swarmgen[render]'``), read from the package's declared extras
+(:mod:`swarmgen.cli.extras`).  A :class:`SwarmgenError` that is not about the input sets
+another status with its ``exit_code`` class attribute (a full disk: 1); its message is
+still one line.  Ctrl-C prints one line saying how to pick the work up again, exit 130.
 
 Conventions: what a command reads is positional (``DIR``, ``FILE``, ``CHECKPOINT``),
 what it writes is ``--out``; the exceptions and their reasons are in docs/cli.md.
@@ -27,7 +30,8 @@ from ..config import (
 )
 from ..config.render import BACKENDS, BASE_MODALITIES, GL_PLATFORMS, SHADOW_MODES, TRUTH_MODALITIES
 from ..config.trajectory import SWARM_MODES
-from .args import RENDER_MODULES, Parser, nonneg_float, positive_int, require, seed_int
+from .args import RENDER_MODULES, Parser, default_workers, nonneg_float, positive_int, require, seed_int
+from .extras import module_extras
 
 # modules that add more subcommands: ``add_commands(subparsers)``; each imports its
 # heavy dependencies inside the handlers, so building the parser stays light
@@ -36,18 +40,6 @@ from . import campaign as _campaign, tools as _tools, train as _train  # noqa: E
 COMMAND_MODULES = (_tools, _train, _campaign)
 
 
-# Third-party modules of the optional extras (pyproject.toml) -> the extras that install
-# them, the first being the one to name when the command's own extra does not have it.
-MODULE_EXTRAS: dict[str, tuple[str, ...]] = {
-    "torch": ("data",), "torch_geometric": ("data",), "blosc": ("data",),
-    "torchvision": ("train",),
-    "mujoco": ("render",), "OpenGL": ("render",), "trimesh": ("render",),
-    "matplotlib": ("tools",),
-    "cv2": ("data", "render", "tools"), "scipy": ("data", "render", "tools"),
-    "tqdm": ("render", "tools"), "PIL": ("render", "tools"),
-    "ray": ("campaign",), "psutil": ("campaign",),
-    "pyrender": ("pyrender",), "freetype": ("pyrender",), "imageio": ("pyrender",), "pyglet": ("pyrender",),
-}
 # the extra of each command (the first word, or the first two where they differ)
 COMMAND_EXTRAS: dict[str, str] = {
     "render": "render", "corrupt": "render", "scene": "render", "campaign": "render",
@@ -62,7 +54,7 @@ def missing_extra(command: str, module: str) -> str | None:
     """The one-line message for ``command`` failing to import the third-party ``module``
     (a dotted name is fine), or None when ``module`` is not one of an extra's."""
     top = module.split(".")[0]
-    extras = MODULE_EXTRAS.get(top)
+    extras = module_extras().get(top)
     if extras is None:
         return None
     own = COMMAND_EXTRAS.get(command.split()[0])
@@ -110,7 +102,7 @@ def _level_list(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(f"expected comma-separated integers 1..5, got {text!r}") from None
     bad = [i for i in items if not 1 <= i <= 5]
     if bad or not items:
-        raise argparse.ArgumentTypeError(f"intensities (severities) must be in 1..5, got {text!r}")
+        raise argparse.ArgumentTypeError(f"intensities must be in 1..5, got {text!r}")
     return sorted(set(items))
 
 
@@ -118,6 +110,11 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in neighbourhood, "
                    "as in scenes/neighborhood.yaml)")
     p.add_argument("--seed", type=seed_int, default=0, help="dataset seed; all randomness derives from it (default 0)")
+
+
+def _add_workers(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=positive_int, help="worker processes (default: the CPUs this process may "
+                   "use; 1 renders in this process). The data do not depend on it")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -136,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--height", type=positive_int, help="image height in pixels (default 224)")
     r.add_argument("--frames-per-shard", type=positive_int, default=RenderConfig.frames_per_shard,
                    help=f"frames per shard file (default {RenderConfig.frames_per_shard})")
-    r.add_argument("--workers", type=positive_int, default=1, help="local worker processes (default 1)")
+    _add_workers(r)
     r.add_argument("--backend", choices=BACKENDS, default=RenderConfig.backend,
                    help=f"renderer (default {RenderConfig.backend})")
     r.add_argument("--gl", choices=GL_PLATFORMS, default="auto",
@@ -179,17 +176,21 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("dir", type=Path, metavar="DIR", help="dataset directory made by `swarmgen render`")
     c.add_argument("--types", type=_name_list, default=["mb", "mb+sn"],
                    help="comma-separated corruption names (default mb,mb+sn); valid: " + _corruption_names())
-    c.add_argument("--intensities", "--severities", dest="intensities", type=_level_list, default=[1, 3, 5],
-                   help="comma-separated intensities 1..5 (default 1,3,5); --severities is the same "
-                   "(ImageNet-C's word for it)")
-    c.add_argument("--workers", type=positive_int, default=1, help="local worker processes (default 1)")
+    c.add_argument("--intensities", type=_level_list, default=[1, 3, 5], metavar="LIST",
+                   help="comma-separated intensities 1..5 (default 1,3,5)")
+    # ImageNet-C's word for the same levels: an older spelling, still accepted (docs/cli.md)
+    c.add_argument("--severities", dest="intensities", type=_level_list, default=argparse.SUPPRESS,
+                   help=argparse.SUPPRESS)
+    _add_workers(c)
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=cmd_corrupt)
 
     s = sub.add_parser("scene", help="scene tools")
     ssub = s.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND", parser_class=Parser)
     e = ssub.add_parser("export", help="write the scene to binary glTF (.glb)")
-    _add_scene_args(e)
+    e.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in neighbourhood, "
+                   "as in scenes/neighborhood.yaml)")
+    _add_scene_seed(e)
     e.add_argument("--out", type=Path, required=True, help="output .glb file")
     e.add_argument("--shadows", choices=("baked", "off"), default="baked", help="bake sun shadows into textures")
     e.set_defaults(func=cmd_scene_export)
@@ -203,17 +204,20 @@ def build_parser() -> argparse.ArgumentParser:
                          "narrow camera far above, looking straight down, north up), four oblique views (50 m up "
                          "from the four sides, pitched 55 deg down), both also in class colours, and the height "
                          "field on terrain; print the paths and a one-line summary (docs/districts.md).")
-    sp.add_argument("file", nargs="?", type=Path, metavar="FILE",
-                    help="scene spec YAML (default: the built-in neighbourhood)")
+    sp.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in neighbourhood)")
+    # the spec as a positional FILE: an older spelling of --scene, still accepted (docs/cli.md)
+    sp.add_argument("file", nargs="?", type=Path, metavar="FILE", help=argparse.SUPPRESS)
     sp.add_argument("--generator", metavar="NAME", help="scene generator, replacing the spec's (the scene "
                     "registry's names: neighborhood, downtown, rural, ...)")
-    sp.add_argument("--seed", type=seed_int, default=0,
-                    help="dataset seed: the scene of a dataset with this seed (default 0; a spec's own seed wins)")
+    _add_scene_seed(sp)
     sp.add_argument("--relief", type=nonneg_float, metavar="R", help="terrain.relief in metres, replacing the spec's")
     sp.add_argument("--out", type=Path, required=True, help="output directory")
     sp.add_argument("--name", help="file name stem (default <generator>[-<spec stem>][-relief<R>]-s<seed>)")
-    sp.add_argument("--size", type=positive_int, default=512, help="map side, pixels (default 512)")
-    sp.add_argument("--view-size", type=positive_int, default=320,
+    sp.add_argument("--map-size", type=positive_int, default=512, metavar="PX",
+                    help="side of the top-down map, pixels (default 512)")
+    # --size is HxW of the model's inputs everywhere else: refused here with the new name
+    sp.add_argument("--size", dest="old_size", help=argparse.SUPPRESS)
+    sp.add_argument("--view-size", type=positive_int, default=320, metavar="PX",
                     help="width of each oblique view, pixels (height 3/4 of it; default 320)")
     sp.add_argument("--colors", type=positive_int, help="palette PNGs of this many colours (2..256; smaller files)")
     sp.add_argument("--backend", choices=tuple(BACKENDS), default="mujoco", help="renderer (default mujoco)")
@@ -221,6 +225,22 @@ def build_parser() -> argparse.ArgumentParser:
     for module in COMMAND_MODULES:  # each adds its subcommands with set_defaults(func=...)
         module.add_commands(sub)
     return parser
+
+
+def _add_scene_seed(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=seed_int, help="dataset seed: the scene of a dataset with this seed (default 0; "
+                   "a spec that fixes its own seed: that one, and a different --seed is refused)")
+
+
+def scene_seed(cfg: SceneConfig, seed: int | None, spec: Path | None) -> int:
+    """The seed the scene is built from: the spec's own, else ``--seed`` (default 0), as in
+    ``swarmgen render``; a ``--seed`` that the spec's would override is refused, not ignored."""
+    if cfg.seed is None:
+        return 0 if seed is None else seed
+    if seed is not None and seed != cfg.seed:
+        raise SwarmgenError(f"--seed {seed}: {spec} fixes the scene's seed ({cfg.seed}), which every dataset of "
+                            f"it has; drop --seed, or remove `seed:` from {spec}")
+    return cfg.seed
 
 
 def _visibility(text: str):
@@ -289,7 +309,8 @@ def cmd_render(args) -> int:
     cfg = render_config(args)
     if args.out.exists() and not args.out.is_dir():
         raise SwarmgenError(f"--out {args.out}: exists and is not a directory; choose a directory path")
-    summary = render_dataset(cfg, args.out, workers=args.workers, progress=not args.no_progress)
+    summary = render_dataset(cfg, args.out, workers=args.workers or default_workers(),
+                             progress=not args.no_progress)
     print(summary.text())
     return 0
 
@@ -297,7 +318,7 @@ def cmd_render(args) -> int:
 def cmd_corrupt(args) -> int:
     from ..pipeline.corrupt import corrupt_dataset
 
-    summary = corrupt_dataset(args.dir, args.types, args.intensities, workers=args.workers,
+    summary = corrupt_dataset(args.dir, args.types, args.intensities, workers=args.workers or default_workers(),
                               progress=not args.no_progress)
     print(summary.text())
     return 0
@@ -310,25 +331,32 @@ def cmd_scene_export(args) -> int:
     from ..store.atomic import atomic_write
 
     cfg = load_yaml(SceneConfig, args.scene) if args.scene else SceneConfig()
-    seed = args.seed if cfg.seed is None else cfg.seed
+    seed = scene_seed(cfg, args.seed, args.scene)
     scene = build_scene(cfg, rng_for(seed, "scene"))
     data = gltf_bytes(scene, args.shadows)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(args.out) as tmp:
         Path(tmp).write_bytes(data)
-    print(f"wrote {args.out} ({len(scene.parts)} parts, {scene.n_triangles} triangles, {len(data) / 1e6:.1f} MB)")
+    print(f"wrote {args.out} (seed {seed}: {len(scene.parts)} parts, {scene.n_triangles} triangles, "
+          f"{len(data) / 1e6:.1f} MB)")
     return 0
 
 
 def cmd_scene_preview(args) -> int:
     from ..tools.scene_preview import default_name, preview_config, scene_preview
 
+    if args.old_size is not None:
+        raise SwarmgenError(f"scene preview: --size is now --map-size (the map side in pixels): --map-size "
+                            f"{args.old_size}; --size means the HxW input size of train and reproduce")
+    if args.file is not None and args.scene is not None:
+        raise SwarmgenError(f"scene preview: two scene specs ({args.file} and --scene {args.scene}); give only "
+                            "--scene FILE")
+    spec = args.scene if args.scene is not None else args.file
     require(*RENDER_MODULES, "PIL", "cv2", *(("pyrender",) if args.backend == "pyrender" else ()))
-    cfg = preview_config(load_yaml(SceneConfig, args.file) if args.file else SceneConfig(), args.generator,
-                         args.relief)
-    seed = args.seed if cfg.seed is None else cfg.seed
-    name = args.name or default_name(cfg, seed, args.file, args.relief)
-    summary = scene_preview(cfg, seed, args.out, name=name, size=args.size,
+    cfg = preview_config(load_yaml(SceneConfig, spec) if spec else SceneConfig(), args.generator, args.relief)
+    seed = scene_seed(cfg, args.seed, spec)
+    name = args.name or default_name(cfg, seed, spec, args.relief)
+    summary = scene_preview(cfg, seed, args.out, name=name, size=args.map_size,
                             view_size=(args.view_size, max(1, args.view_size * 3 // 4)), backend=args.backend,
                             colors=args.colors)
     for path in summary.paths.values():
@@ -353,6 +381,23 @@ def cmd_scene_conditions(args) -> int:
     return 0
 
 
+def interrupted_hint(args) -> str:
+    """What survives a Ctrl-C of the command ``args`` and how to continue (one clause)."""
+    command = getattr(args, "command", None)
+    out = getattr(args, "out", None)
+    if command in ("render", "corrupt", "campaign") and getattr(args, "campaign_command", "run") == "run":
+        return "finished shards are kept; rerun the same command to resume"
+    if command == "export":
+        return "finished files are kept; rerun the same command to resume"
+    if command == "train":
+        return f"finished epochs are kept in {out / 'last.pt'}; rerun the same command to resume"
+    if command == "reproduce":
+        return f"finished epochs and runs are kept under {out}; rerun the same command to resume"
+    if command == "eval":
+        return "nothing was written; rerun the same command to evaluate again"
+    return "nothing was half-written; rerun the same command"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = None
     try:
@@ -367,13 +412,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except SwarmgenError as e:
         print(f"swarmgen: error: {e}", file=sys.stderr)
-        return 2
+        return getattr(e, "exit_code", 2)
     except (PermissionError, IsADirectoryError, NotADirectoryError) as e:
         print(f"swarmgen: error: {e.filename}: {e.strerror}; choose a path you can write", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("swarmgen: interrupted; finished shards are kept, rerun the same command to resume",
-              file=sys.stderr)
+        print(f"swarmgen: interrupted; {interrupted_hint(args)}", file=sys.stderr)
         return 130
 
 

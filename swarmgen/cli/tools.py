@@ -168,8 +168,8 @@ def add_commands(sub) -> None:
                        "camera0 PNGs). --out must be empty or a previous export of the same dataset (then it "
                        "resumes). See docs/export.md.")
     _dir(e)
-    e.add_argument("--out", type=Path, dest="out_dir", metavar="OUT",
-                   help="output directory (required; the older `export DIR OUT` form still works)")
+    e.add_argument("--out", type=Path, dest="out_dir", metavar="OUT", help="output directory (required)")
+    # OUT as a second positional: an older spelling of --out, still accepted anywhere on the line (docs/cli.md)
     e.add_argument("old_out", type=Path, nargs="?", metavar="OUT", help=argparse.SUPPRESS)
     e.add_argument("--format", required=True, choices=tuple(FORMATS), help="output layout")
     a = e.add_argument_group("airsim options", "the defaults give the layout of the paper's data, which its loader "
@@ -303,8 +303,6 @@ def cmd_export(args) -> int:
     if args.out is None:
         raise SwarmgenError("export: give the output directory with --out OUT")
     if args.out.resolve() == args.dir.resolve() or args.dir.resolve() in args.out.resolve().parents:
-        from ..config import SwarmgenError
-
         raise SwarmgenError(f"OUT {args.out}: inside the dataset directory; choose a directory outside {args.dir}")
     options = {k: getattr(args, k) for k in ("image_paths", "first_index", "sky_depth", "pfm_rows", "settings")
                if getattr(args, k) is not None}

@@ -13,6 +13,7 @@ from .args import (
     RENDER_MODULES,
     TRAIN_MODULES,
     Parser,
+    default_workers,
     finite_float,
     nonneg_float,
     positive_float,
@@ -43,8 +44,8 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def _add_data_option(p) -> None:
-    p.add_argument("--data", dest="data_opt", type=Path, nargs="+", default=[], metavar="DIR",
-                   help="the same as the DIR arguments (kept for older scripts)")
+    # the datasets as an option: an older spelling of the DIR arguments, still accepted (docs/cli.md)
+    p.add_argument("--data", dest="data_opt", type=Path, nargs="+", default=[], metavar="DIR", help=argparse.SUPPRESS)
 
 
 def _data_dirs(args) -> list[Path]:
@@ -54,7 +55,26 @@ def _data_dirs(args) -> list[Path]:
 
 def _add_device(p) -> None:
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the config's, cpu)")
-    p.add_argument("--workers", type=seed_int, default=None, help="DataLoader worker processes (default 0)")
+    p.add_argument("--workers", type=seed_int, default=None,
+                   help="data loader worker processes (default: the CPUs this process may use, or a --config "
+                   "file's data.workers; 0 loads in the training process). The samples do not depend on it")
+
+
+def _workers(args) -> int:
+    """``--workers``, else a ``--config`` file's own ``data.workers``, else :func:`default_workers`."""
+    if args.workers is not None:
+        return args.workers
+    path = getattr(args, "config", None)
+    if path is not None:
+        import yaml
+
+        try:
+            data = (yaml.safe_load(Path(path).read_text()) or {}).get("data") or {}
+        except (OSError, yaml.YAMLError, AttributeError):
+            data = {}  # load_yaml has already reported what is wrong with the file
+        if isinstance(data, dict) and "workers" in data:
+            return load_yaml(TrainConfig, path).data.workers
+    return default_workers()
 
 
 def add_commands(sub) -> None:
@@ -98,8 +118,8 @@ def add_commands(sub) -> None:
     e.add_argument("checkpoint", type=Path, nargs="?", metavar="CHECKPOINT",
                    help="a .pt file from swarmgen train (RUN/best.pt)")
     e.add_argument("data", type=Path, nargs="*", metavar="DIR", help="datasets (default: the training ones)")
-    e.add_argument("--checkpoint", dest="checkpoint_opt", type=Path, metavar="CHECKPOINT",
-                   help="the same as the CHECKPOINT argument (then every positional argument is a DIR)")
+    # the checkpoint as an option (then every positional argument is a DIR): an older spelling (docs/cli.md)
+    e.add_argument("--checkpoint", dest="checkpoint_opt", type=Path, metavar="CHECKPOINT", help=argparse.SUPPRESS)
     _add_data_option(e)
     e.add_argument("--scenario", choices=("none", "partial", "full", "all"), default="all",
                    help="corruption scenario of the test inputs (default all)")
@@ -110,12 +130,14 @@ def add_commands(sub) -> None:
                    help="evaluate under communication conditions, one axis at a time: "
                    + "; ".join(f"{k}: {v}" for k, v in SWEEP_AXES.items())
                    + ". Repeatable. Writes sweep.md, sweep.csv, sweep.png (into --sweep-dir)")
-    e.add_argument("--sweep-dir", type=Path, help="directory of the sweep table and plots (default: beside the "
-                   "checkpoint)")
+    # the directory of the sweep files alone: an older spelling of --out, still accepted (docs/cli.md)
+    e.add_argument("--sweep-dir", dest="out", type=Path, default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     e.add_argument("--compression", choices=COMPRESSIONS, help="evaluate with this message compression")
-    e.add_argument("--out", "--json", dest="json", type=Path, metavar="FILE",
-                   help="also write the results to this JSON file (--json is the same); --visualize sheets go "
-                   "into its directory (default: beside the checkpoint)")
+    e.add_argument("--out", type=Path, metavar="DIR",
+                   help=f"results directory: {EVAL_JSON}, the --visualize sheets and the --sweep tables (default: "
+                   "the results are printed, sheets and sweep tables go beside the checkpoint)")
+    # --json FILE named the results file: refused with the directory form (docs/cli.md)
+    e.add_argument("--json", dest="old_json", type=Path, help=argparse.SUPPRESS)
     _add_device(e)
     e.set_defaults(func=cmd_eval)
 
@@ -164,8 +186,10 @@ def train_config(args) -> TrainConfig:
         model["backbone_weights"] = str(model["backbone_weights"])
     if getattr(args, "compression", None) is not None and getattr(args, "func", None) is not cmd_eval:
         model["compression"] = args.compression
-    data = {k: getattr(args, k) for k in ("size", "depth_cap", "variants", "workers", "block", "gap", "split_by")
+    data = {k: getattr(args, k) for k in ("size", "depth_cap", "variants", "block", "gap", "split_by")
             if getattr(args, k, None) is not None}
+    if hasattr(args, "workers"):
+        data["workers"] = _workers(args)
     if hasattr(args, "threshold"):
         data["threshold"] = args.threshold
     top = {k: getattr(args, k) for k in ("epochs", "batch_size", "lr", "weight_decay", "depth_weight", "seg_weight",
@@ -199,6 +223,9 @@ def cmd_train(args) -> int:
           f"({summary['seconds_per_epoch']:.1f} s/epoch; data wait {summary['data_wait_s']:.1f} s, compute "
           f"{summary['compute_s']:.1f} s); best {summary['best']}; checkpoints in {args.out}")
     return 0
+
+
+EVAL_JSON = "eval.json"  # the results file in eval's --out directory
 
 
 def format_eval(result: dict) -> str:
@@ -243,28 +270,38 @@ def cmd_eval(args) -> int:
         checkpoint, data = args.checkpoint_opt, ([checkpoint] if checkpoint is not None else []) + data
     if checkpoint is None:
         raise ConfigError("eval: give the checkpoint: swarmgen eval RUN/best.pt [DIR ...]")
-    if args.json is not None and not args.json.parent.is_dir():
-        raise ConfigError(f"--out {args.json}: its directory does not exist; create it or choose another path")
-    if args.sweep_dir is not None and not args.sweep_dir.is_dir():
-        raise ConfigError(f"--sweep-dir {args.sweep_dir}: no such directory; create it or choose another")
+    out = getattr(args, "out", None)
+    if args.old_json is not None:
+        raise ConfigError(f"eval --json {args.old_json}: the results go into a directory now: --out "
+                          f"{_dir_for(args.old_json)} (writes {_dir_for(args.old_json) / EVAL_JSON})")
+    if out is not None and (out.is_file() or out.suffix.lower() == ".json"):
+        raise ConfigError(f"eval --out {out}: --out is a directory (it receives {EVAL_JSON}, the sheets and sweep "
+                          f"tables): give --out {_dir_for(out)}")
     require(*TRAIN_MODULES, *(("matplotlib",) if args.visualize or sweeps else ()))
     from ..store.atomic import write_text_atomic
     from ..train import evaluate
 
-    result = evaluate(checkpoint, data or None, args.scenario, device=args.device, workers=args.workers or 0,
-                      max_batches=args.max_batches, visualize=args.visualize,
-                      vis_dir=args.json.parent if args.json is not None else None, sweeps=sweeps or None,
+    workers = args.workers if args.workers is not None else default_workers()
+    result = evaluate(checkpoint, data or None, args.scenario, device=args.device, workers=workers,
+                      max_batches=args.max_batches, visualize=args.visualize, vis_dir=out, sweeps=sweeps or None,
                       compression=args.compression, log=lambda _: None)
     print(format_eval(result))
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
     if sweeps:
         from ..train.robustness import write_sweep
 
-        for p in write_sweep(result, args.sweep_dir or Path(checkpoint).parent):
+        for p in write_sweep(result, out or Path(checkpoint).parent):
             print(f"wrote {p}")
-    if args.json:
-        write_text_atomic(args.json, json.dumps(result, indent=1) + "\n")
-        print(f"wrote {args.json}")
+    if out is not None:
+        write_text_atomic(out / EVAL_JSON, json.dumps(result, indent=1) + "\n")
+        print(f"wrote {out / EVAL_JSON}")
     return 0
+
+
+def _dir_for(path: Path) -> Path:
+    """The directory to give ``--out`` instead of the results file ``path``."""
+    return path.with_suffix("") if path.suffix.lower() == ".json" else path.parent / f"{path.name}-eval"
 
 
 def cmd_table1(args) -> int:

@@ -319,14 +319,7 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
 
     state = {"epoch": 0, "step": 0, "best": None, "history": []}
     if saved is not None:  # resume
-        # more epochs = continue; the worker count does not change the data
-        same = ({**to_dict(saved_cfg), "epochs": cfg.epochs, "data": {**to_dict(saved_cfg.data), "workers": 0}}
-                == {**to_dict(cfg), "data": {**to_dict(cfg.data), "workers": 0}})
-        if not same or saved.get("data") != identity:
-            raise ConfigError(f"{out}: holds a run with another config or dataset; pass a new --out, or the same "
-                              "options to resume it")
-        if len(saved["rng"]) != dist.world:
-            raise ConfigError(f"{out}: was trained with {len(saved['rng'])} processes; resume it with as many")
+        ckpt.check_resume(out, saved, saved_cfg, cfg, identity, dist.world)
         net.load_state_dict(saved["model"])
         opt.load_state_dict(saved["optimizer"])
         if scaler is not None and saved.get("scaler"):

@@ -69,7 +69,8 @@ def reproduce_table1(out: str | Path, data: Sequence[str | Path] | None = None, 
         if not data:
             data = [quick_dataset(out / "data", log)]
     if not data:
-        raise ConfigError("reproduce table1: pass --data DIR (a rendered and corrupted dataset), or --quick")
+        raise ConfigError("reproduce table1: give the dataset directory, `swarmgen reproduce table1 DIR --out OUT` "
+                          "(rendered and corrupted), or --quick")
     rows = []
     for threshold in thresholds:
         for model in models:

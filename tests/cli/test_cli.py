@@ -165,7 +165,7 @@ def run_blocked(modules: str, *argv, cwd=ROOT):
     ("cv2", ["corrupt", "{o}", "--types", "mb"], "corrupt needs cv2; install it with pip install 'swarmgen[render]'"),
     ("torchvision", ["train", "{o}/data", "--out", "{o}"],
      "train needs torchvision; install it with pip install 'swarmgen[train]'"),
-    ("torch", ["eval", "{o}/best.pt"], "eval needs torch; install it with pip install 'swarmgen[data]'"),
+    ("torch", ["eval", "{o}/best.pt"], "eval needs torch; install it with pip install 'swarmgen[train]'"),
     ("matplotlib", ["eval", "{o}/best.pt", "--visualize", "2"],
      "eval needs matplotlib; install it with pip install 'swarmgen[tools]'"),
     ("trimesh", ["reproduce", "table1", "--quick", "--out", "{o}"],
@@ -186,7 +186,7 @@ def test_the_parser_and_core_commands_need_no_extra(tmp_path):
     them) and the commands that only read manifests run."""
     res = run_blocked(EVERY_EXTRA, "corrupt", "--help")
     assert res.returncode == 0, res.stderr[-2000:]
-    assert "--severities" in res.stdout and "pip install 'swarmgen[render]'" in " ".join(res.stdout.split())
+    assert "--intensities" in res.stdout and "pip install 'swarmgen[render]'" in " ".join(res.stdout.split())
     res = run_blocked(EVERY_EXTRA, "campaign", "plan", "campaigns/generalisation.yaml")
     assert res.returncode == 0, res.stderr[-2000:]
     assert "runs" in res.stdout
@@ -198,27 +198,88 @@ def test_a_missing_core_module_is_a_bug_not_an_install_hint(tmp_path):
     assert res.returncode == 1 and "Traceback" in res.stderr and "No module named 'h5py'" in res.stderr
 
 
-def test_every_extra_named_exists_in_pyproject():
+def _pyproject_extras() -> dict:
     import tomllib
 
-    from swarmgen.cli.main import COMMAND_EXTRAS, MODULE_EXTRAS
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
 
-    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
-    named = {e for es in MODULE_EXTRAS.values() for e in es} | set(COMMAND_EXTRAS.values())
-    assert named <= set(extras), named - set(extras)
-    # each module's first extra really lists its distribution
-    dist = {"cv2": "opencv-python-headless", "OpenGL": "PyOpenGL", "PIL": "pillow", "freetype": "freetype-py",
-            "yaml": "pyyaml"}
-    for module, (first, *_) in MODULE_EXTRAS.items():
-        if module == "pyrender":  # installed --no-deps beside its extra (see PYRENDER_HINT)
-            continue
-        wanted = dist.get(module, module).lower().replace("_", "-")
-        names = [r.split(";")[0].split("[")[0].split("<")[0].split(">")[0].split("=")[0].strip().lower()
-                 .replace("_", "-") for r in extras[first]]
-        assert wanted in names, f"{module}: not in the [{first}] extra ({names})"
-    core = [r.split(">")[0].split("=")[0].lower() for r in tomllib.loads(
-        (ROOT / "pyproject.toml").read_text())["project"]["dependencies"]]
+
+def _dist(requirement: str) -> str:
+    """The distribution name of a requirement string, normalised (an independent parse)."""
+    import re
+
+    return re.split(r"[\s;\[<>=!~]", requirement.strip(), maxsplit=1)[0].lower().replace("_", "-")
+
+
+def test_every_extra_named_exists_in_pyproject():
+    from swarmgen.cli.extras import IMPORT_NAMES, UNLISTED
+    from swarmgen.cli.main import COMMAND_EXTRAS
+
+    extras = _pyproject_extras()
+    assert set(COMMAND_EXTRAS.values()) <= set(extras), set(COMMAND_EXTRAS.values()) - set(extras)
+    listed = {_dist(r) for reqs in extras.values() for r in reqs}
+    assert set(IMPORT_NAMES) <= listed, set(IMPORT_NAMES) - listed  # no stale spelling
+    assert all(e in extras for es in UNLISTED.values() for e in es)
+    core = [_dist(r) for r in tomllib_project()["dependencies"]]
     assert {"mujoco", "pyopengl", "trimesh", "matplotlib", "torch"}.isdisjoint(core)
+
+
+def tomllib_project() -> dict:
+    import tomllib
+
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+
+
+def test_module_extras_follow_pyproject():
+    """Each module's extras are the ones whose requirements (nested swarmgen[X] included)
+    list its distribution, read from pyproject by hand here."""
+    from swarmgen.cli.extras import IMPORT_NAMES, extras_from_pyproject, module_extras
+
+    extras = _pyproject_extras()
+
+    def flat(extra):
+        out = []
+        for r in extras[extra]:
+            if _dist(r) == "swarmgen":
+                for inner in r.split("[")[1].split("]")[0].split(","):
+                    out += flat(inner.strip())
+            else:
+                out.append(_dist(r))
+        return out
+
+    got = module_extras(extras_from_pyproject())
+    for extra in extras:
+        if extra in ("test", "docs"):
+            continue
+        for dist in flat(extra):
+            assert extra in got[IMPORT_NAMES.get(dist, dist.replace("-", "_"))], (extra, dist)
+    assert got["torch"][:2] == ("data", "train") and got["mujoco"][0] == "render"
+    assert got["pyrender"] == ("pyrender",)  # installed --no-deps, beside its extra
+
+
+def test_module_extras_read_the_installed_metadata_else_the_checkout(monkeypatch):
+    import importlib.metadata
+
+    from swarmgen.cli import extras as ex
+
+    meta = ['numpy>=1.26', 'torch>=2.4; extra == "data"', 'swarmgen[data]; extra == "train"',
+            'torchvision>=0.19; extra == "train"', 'PyOpenGL==3.1.10; extra == "render"',
+            'pytest>=7; extra == "test"']
+    monkeypatch.setattr(importlib.metadata, "requires", lambda name: meta)
+    ex.declared_extras.cache_clear()
+    try:
+        got = ex.module_extras()
+        assert got == {"torch": ("data", "train"), "torchvision": ("train",), "OpenGL": ("render",),
+                       "pyrender": ("pyrender",)}
+
+        def missing(name):
+            raise importlib.metadata.PackageNotFoundError(name)
+
+        monkeypatch.setattr(importlib.metadata, "requires", missing)
+        ex.declared_extras.cache_clear()
+        assert ex.declared_extras() == _pyproject_extras()
+    finally:
+        ex.declared_extras.cache_clear()
 
 
 # --- conventions: inputs positional, outputs --out --------------------------------------------
@@ -293,14 +354,27 @@ def test_eval_takes_the_checkpoint_and_datasets_positionally(monkeypatch, argv, 
     assert str(ck) == checkpoint and [str(r) for r in roots or []] == data and kw["vis_dir"] is None
 
 
-@pytest.mark.parametrize("flag", ["--out", "--json"])
-def test_eval_out_is_the_results_file_and_json_its_old_name(monkeypatch, tmp_path, flag):
+@pytest.mark.parametrize("flag", ["--out", "--sweep-dir"])
+def test_eval_out_is_the_results_directory(monkeypatch, tmp_path, flag):
     import swarmgen.train as train
 
     monkeypatch.setattr(train, "evaluate", record)
     with pytest.raises(Called) as e:
-        main(["eval", "r/best.pt", flag, str(tmp_path / "e.json")])
-    assert e.value.args[1]["vis_dir"] == tmp_path  # --visualize sheets go beside the results
+        main(["eval", "r/best.pt", flag, str(tmp_path / "ev")])
+    assert e.value.args[1]["vis_dir"] == tmp_path / "ev"  # the --visualize sheets go into it
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--out", "{t}/e.json"], "--out is a directory (it receives eval.json, the sheets and sweep tables): give "
+                              "--out {t}/e"),
+    (["--json", "{t}/e.json"], "the results go into a directory now: --out {t}/e (writes {t}/e/eval.json)"),
+    (["--out", "{t}/afile"], "--out is a directory"),
+])
+def test_eval_refuses_a_results_file_naming_the_directory_form(capsys, tmp_path, argv, words):
+    (tmp_path / "afile").write_text("x")
+    rc, err = run_main(capsys, "eval", str(tmp_path / "best.pt"), *[a.format(t=tmp_path) for a in argv])
+    assert rc == 2 and words.format(t=tmp_path) in one_line_error(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
 @pytest.mark.parametrize("argv, data", [

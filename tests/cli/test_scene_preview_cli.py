@@ -39,7 +39,10 @@ def test_an_unknown_generator_lists_the_registry_exit_2_nothing_written(tmp_path
     (["--relief", "500"], "terrain.relief: must be in [0, 200]"),
     (["--relief", "-1"], "--relief"),
     (["--colors", "300"], "colors: a palette has 2..256 colours"),
-    (["{tmp}/none.yaml"], "no such file"),
+    (["--scene", "{tmp}/none.yaml"], "no such file"),
+    (["{tmp}/none.yaml"], "no such file"),                       # the older positional spelling
+    (["--size", "320"], "--size is now --map-size (the map side in pixels): --map-size 320"),
+    (["{tmp}/a.yaml", "--scene", "{tmp}/b.yaml"], "give only --scene FILE"),
 ])
 def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, args, words):
     out = tmp_path / "p"
@@ -58,8 +61,8 @@ def test_the_command_prints_the_paths_and_one_summary_line(gl_platform, tmp_path
     spec = tmp_path / "small.yaml"
     spec.write_text("neighborhood:\n  size: [120.0, 120.0]\n")
     out = tmp_path / "p"
-    rc, stdout, _ = run_main(capsys, "scene", "preview", str(spec), "--seed", "5", "--out", str(out),
-                             "--size", "48", "--view-size", "40", "--colors", "64")
+    rc, stdout, _ = run_main(capsys, "scene", "preview", "--scene", str(spec), "--seed", "5", "--out", str(out),
+                             "--map-size", "48", "--view-size", "40", "--colors", "64")
     assert rc == 0
     lines = stdout.strip().splitlines()
     names = ["map", "map-classes", "oblique", "oblique-classes"]  # flat: no height map
@@ -73,3 +76,12 @@ def test_the_command_prints_the_paths_and_one_summary_line(gl_platform, tmp_path
     assert m, lines[-1]
     scene = build_scene(load_yaml(SceneConfig, spec), rng_for(5, "scene"))
     assert (int(m[1]), int(m[2])) == (len(scene.parts), scene.n_triangles)
+
+
+def test_a_seed_the_spec_overrides_is_refused_not_ignored(tmp_path, capsys):
+    spec = tmp_path / "seeded.yaml"
+    spec.write_text("seed: 3\n")
+    out = tmp_path / "p"
+    rc, _, err = run_main(capsys, "scene", "preview", "--scene", str(spec), "--seed", "5", "--out", str(out))
+    assert rc == 2 and "--seed 5" in one_line(err) and "fixes the scene's seed (3)" in err
+    assert not out.exists()
