@@ -23,7 +23,7 @@ PYPROJECT = Path(__file__).resolve().parents[2] / "pyproject.toml"
 
 # distribution name (lower case, "-" separated) -> the top-level module it installs, where they differ
 IMPORT_NAMES = {"opencv-python-headless": "cv2", "pyopengl": "OpenGL", "pillow": "PIL", "freetype-py": "freetype",
-                "pyyaml": "yaml", "torch-geometric": "torch_geometric", "scikit-image": "skimage"}
+                "torch-geometric": "torch_geometric", "scikit-image": "skimage"}
 # pyrender is installed beside its extra without its pins (see main.PYRENDER_HINT), so no extra lists it
 UNLISTED = {"pyrender": ("pyrender",)}
 # extras for developing swarmgen itself, never the answer to a command's missing module

@@ -106,6 +106,49 @@ def test_resume_continues_exactly(tiny, tmp_path):
         assert ra["train_loss"] == rb["train_loss"] and ra["val"]["loss"] == rb["val"]["loss"]
 
 
+def test_resume_may_change_the_device_precision_workers_and_epochs(tiny, tmp_path):
+    """What the weights' shapes, the data and the schedule do not depend on may change on
+    resume: the run continues from its checkpoint."""
+    train(small(epochs=1), [tiny], tmp_path / "r", log=lambda s: None)
+    first, _ = ckpt.load(tmp_path / "r" / "last.pt")
+    logs = []
+    summary = train(small(epochs=2, amp=True, timing=True, data=dataclasses.replace(small().data, workers=1)),
+                    [tiny], tmp_path / "r", log=logs.append)
+    assert any("resuming" in line and "after epoch 1" in line for line in logs), logs
+    state, cfg = ckpt.load(tmp_path / "r" / "last.pt")
+    assert state["epoch"] == 2 and state["step"] == 2 * first["step"] and cfg.amp and cfg.data.workers == 1
+    assert state["history"][0] == first["history"][0]  # epoch 1 was not rerun
+    assert math.isfinite(summary["history"][1]["train_loss"])
+
+
+def test_resume_refuses_another_model_data_or_optimiser_naming_each_key(tiny, tmp_path):
+    train(small(epochs=1), [tiny], tmp_path / "r", log=lambda s: None)
+    before = (tmp_path / "r" / "last.pt").read_bytes()
+    other = small(epochs=2, lr=1e-4, model=dataclasses.replace(small().model, hidden=32),
+                  data=dataclasses.replace(small().data, threshold=50.0))
+    with pytest.raises(ConfigError) as e:
+        train(other, [tiny], tmp_path / "r", log=lambda s: None)
+    msg = str(e.value)
+    assert len(msg.splitlines()) == 1
+    assert "lr: 0.001 -> 0.0001" in msg and "model.hidden: 16 -> 32" in msg and "data.threshold: 25.0 -> 50.0" in msg
+    assert "epochs" not in msg.split("(only")[0] and "amp, data.workers, device, epochs, timing" in msg
+    assert (tmp_path / "r" / "last.pt").read_bytes() == before
+
+
+def test_resume_changes_lists_only_what_may_not_change():
+    base = TrainConfig()
+    safe = dataclasses.replace(base, epochs=99, device="cuda:1", amp=True, timing=True,
+                               data=dataclasses.replace(base.data, workers=8))
+    assert ckpt.resume_changes(base, safe) == []
+    unsafe = dataclasses.replace(base, seed=1, batch_size=8, max_steps_per_epoch=5,
+                                 model=dataclasses.replace(base.model, fusion="ca"),
+                                 data=dataclasses.replace(base.data, size=(64, 64),
+                                                          comm=dataclasses.replace(base.data.comm, drop=0.5)))
+    assert ckpt.resume_changes(base, unsafe) == [
+        "batch_size: 4 -> 8", "data.comm.drop: 0.0 -> 0.5", "data.size: None -> [64, 64]",
+        "max_steps_per_epoch: None -> 5", "model.fusion: 'gat' -> 'ca'", "seed: 0 -> 1"]
+
+
 def test_checkpoint_holds_config_epoch_optimiser_rng_and_timings(tiny, tmp_path):
     summary = train(small(epochs=1), [tiny], tmp_path / "r", log=lambda s: None)
     state, cfg = ckpt.load(tmp_path / "r" / "best.pt")
@@ -172,7 +215,7 @@ def one_line_error(capsys, argv) -> str:
     (["train", "--data", "D", "--out", "o", "--threshold", "-3"], "threshold"),
     (["train", "--data", "D", "--out", "o", "--size", "40x40"], "multiples of 32"),
     (["eval", "--checkpoint", "missing.pt"], "no such checkpoint"),
-    (["reproduce", "table1", "--out", "o"], "--data DIR"),
+    (["reproduce", "table1", "--out", "o"], "swarmgen reproduce table1 DIR --out OUT"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_2(tiny, tmp_path, capsys, argv, expect):
     argv = [str(tiny) if a == "D" else str(tmp_path / a) if a in ("o", "missing.pt") else a for a in argv]
@@ -191,11 +234,10 @@ def test_cli_train_then_eval(tiny, tmp_path, capsys):
                  "--max-steps-per-epoch", "2", "--max-val-batches", "1", "--fusion", "ca", "--threshold", "inf",
                  "--block", "4", "--gap", "1"]) == 0
     assert "trained 1 epochs (2 steps)" in capsys.readouterr().out
-    assert main(["eval", "--checkpoint", str(run / "best.pt"), "--scenario", "partial", "--json",
-                 str(tmp_path / "e.json")]) == 0
+    assert main(["eval", str(run / "best.pt"), "--scenario", "partial", "--out", str(tmp_path / "ev")]) == 0
     out = capsys.readouterr().out
     assert "| partial | model |" in out and "| any | baseline |" in out
-    saved = json.loads((tmp_path / "e.json").read_text())
+    saved = json.loads((tmp_path / "ev" / "eval.json").read_text())
     assert list(saved["scenarios"]) == ["partial"] and saved["epoch"] == 1
 
 
