@@ -30,13 +30,14 @@ from ..config import (
 )
 from ..config.render import BACKENDS, BASE_MODALITIES, GL_PLATFORMS, SHADOW_MODES, TRUTH_MODALITIES
 from ..config.trajectory import SWARM_MODES
+from . import campaign as _campaign
+from . import tools as _tools
+from . import train as _train
 from .args import RENDER_MODULES, Parser, default_workers, nonneg_float, positive_int, require, seed_int
 from .extras import module_extras
 
 # modules that add more subcommands: ``add_commands(subparsers)``; each imports its
 # heavy dependencies inside the handlers, so building the parser stays light
-from . import campaign as _campaign, tools as _tools, train as _train  # noqa: E402
-
 COMMAND_MODULES = (_tools, _train, _campaign)
 
 
@@ -107,7 +108,7 @@ def _level_list(text: str) -> list[int]:
 
 
 def _add_scene_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in neighbourhood, "
+    p.add_argument("--scene", type=Path, metavar="FILE", help="scene spec YAML (default: the built-in neighbourhood, "
                    "as in scenes/neighborhood.yaml)")
     p.add_argument("--seed", type=seed_int, default=0, help="dataset seed; all randomness derives from it (default 0)")
 
@@ -188,8 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("scene", help="scene tools")
     ssub = s.add_subparsers(dest="scene_command", required=True, metavar="SUBCOMMAND", parser_class=Parser)
     e = ssub.add_parser("export", help="write the scene to binary glTF (.glb)")
-    e.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in neighbourhood, "
-                   "as in scenes/neighborhood.yaml)")
+    e.add_argument("--scene", type=Path, metavar="FILE", help="scene spec YAML (default: the built-in "
+                   "neighbourhood, as in scenes/neighborhood.yaml)")
     _add_scene_seed(e)
     e.add_argument("--out", type=Path, required=True, help="output .glb file")
     e.add_argument("--shadows", choices=("baked", "off"), default="baked", help="bake sun shadows into textures")
@@ -197,14 +198,14 @@ def build_parser() -> argparse.ArgumentParser:
     sc = ssub.add_parser("conditions", help="list the scene's conditions (sun, sky, atmosphere)",
                          description="Print the condition table of a scene spec (the built-in one without --scene): "
                          "sun, ambient light, visibility and extinction; * marks the spec's chosen condition.")
-    sc.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in table)")
+    sc.add_argument("--scene", type=Path, metavar="FILE", help="scene spec YAML (default: the built-in table)")
     sc.set_defaults(func=cmd_scene_conditions)
     sp = ssub.add_parser("preview", help="pictures of a scene: top-down map and four oblique views, RGB and classes",
                          description="Build a scene and write PNGs to --out: a top-down map (the renderer, a "
                          "narrow camera far above, looking straight down, north up), four oblique views (50 m up "
                          "from the four sides, pitched 55 deg down), both also in class colours, and the height "
                          "field on terrain; print the paths and a one-line summary (docs/districts.md).")
-    sp.add_argument("--scene", type=Path, help="scene spec YAML (default: the built-in neighbourhood)")
+    sp.add_argument("--scene", type=Path, metavar="FILE", help="scene spec YAML (default: the built-in neighbourhood)")
     # the spec as a positional FILE: an older spelling of --scene, still accepted (docs/cli.md)
     sp.add_argument("file", nargs="?", type=Path, metavar="FILE", help=argparse.SUPPRESS)
     sp.add_argument("--generator", metavar="NAME", help="scene generator, replacing the spec's (the scene "

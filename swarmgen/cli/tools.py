@@ -108,7 +108,8 @@ def add_commands(sub) -> None:
                          "default flight) under every condition of the scene's table (time of day, sky, "
                          "atmosphere) and write them side by side. Needs the render extra.")
     pc.add_argument("dir", type=Path, metavar="DIR", nargs="?", help="dataset directory made by `swarmgen render`")
-    pc.add_argument("--scene", type=Path, help="scene spec YAML instead of DIR (the default flight flies over it)")
+    pc.add_argument("--scene", type=Path, metavar="FILE",
+                    help="scene spec YAML instead of DIR (the default flight flies over it)")
     pc.add_argument("--seed", type=seed_int, default=0, help="dataset seed with --scene (default 0)")
     pc.add_argument("--frame", type=seed_int, help="global frame number (default: a middle frame)")
     pc.add_argument("--drone", type=seed_int, default=0, help="drone index (default 0)")

@@ -53,11 +53,12 @@ def _data_dirs(args) -> list[Path]:
     return list(args.data) + list(args.data_opt)
 
 
-def _add_device(p) -> None:
+def _add_device(p, config: bool = True) -> None:
     p.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: the config's, cpu)")
     p.add_argument("--workers", type=seed_int, default=None,
-                   help="data loader worker processes (default: the CPUs this process may use, or a --config "
-                   "file's data.workers; 0 loads in the training process). The samples do not depend on it")
+                   help="data loader worker processes (default: the CPUs this process may use"
+                   + (", or a --config file's data.workers" if config else "")
+                   + "; 0 loads in the training process). The samples do not depend on it")
 
 
 def _workers(args) -> int:
@@ -129,7 +130,7 @@ def add_commands(sub) -> None:
     e.add_argument("--sweep", action="append", default=[], metavar="AXIS=V,V,...",
                    help="evaluate under communication conditions, one axis at a time: "
                    + "; ".join(f"{k}: {v}" for k, v in SWEEP_AXES.items())
-                   + ". Repeatable. Writes sweep.md, sweep.csv, sweep.png (into --sweep-dir)")
+                   + ". Repeatable. Writes sweep.md, sweep.csv, sweep.png (into --out)")
     # the directory of the sweep files alone: an older spelling of --out, still accepted (docs/cli.md)
     e.add_argument("--sweep-dir", dest="out", type=Path, default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     e.add_argument("--compression", choices=COMPRESSIONS, help="evaluate with this message compression")
@@ -138,7 +139,7 @@ def add_commands(sub) -> None:
                    "the results are printed, sheets and sweep tables go beside the checkpoint)")
     # --json FILE named the results file: refused with the directory form (docs/cli.md)
     e.add_argument("--json", dest="old_json", type=Path, help=argparse.SUPPRESS)
-    _add_device(e)
+    _add_device(e, config=False)
     e.set_defaults(func=cmd_eval)
 
     r = sub.add_parser("reproduce", help="reproduce the paper's experiments")

@@ -23,17 +23,28 @@ import io
 from pathlib import Path
 from typing import Callable, Sequence
 
-from ..config import TrainConfig
+from ..config import (
+    CameraConfig,
+    ConfigError,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrainConfig,
+    TrajectoryConfig,
+)
 from ..store.atomic import write_text_atomic
+from .evaluate import evaluate
+from .loop import train
 
 COLUMNS = ("model", "threshold", "scenario", "abs_rel", "sq_rel", "rmse", "rmse_log", "delta1", "miou",
            "pixel_acc", "s_per_epoch", "total_s")
 
 
 def quick_dataset(out: Path, log: Callable[[str], None] = print) -> Path:
-    """Render (or resume) the tiny quick-mode dataset into ``out``."""
-    from ..config import CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig
-    from ..config import TrajectoryConfig
+    """Render (or resume) the tiny quick-mode dataset into ``out`` (the render extra,
+    imported here: training on a dataset made elsewhere does not need it)."""
     from ..pipeline.corrupt import corrupt_dataset
     from ..pipeline.render import render_dataset
 
@@ -58,10 +69,6 @@ def reproduce_table1(out: str | Path, data: Sequence[str | Path] | None = None, 
                      log: Callable[[str], None] = print) -> list[dict]:
     """Train and evaluate every cell; returns the table rows (also written to OUT).
     ``quick_epochs`` replaces quick mode's 2 epochs."""
-    from ..config import ConfigError
-    from .evaluate import evaluate
-    from .loop import train
-
     out = Path(out)
     base = base or TrainConfig()
     if quick:
