@@ -56,10 +56,10 @@ def main(argv=None) -> int:
             continue
         seed = a.seed if cfg.seed is None else cfg.seed
         name = f"{stem}-s{seed}" if stem else default_name(cfg, seed, spec, relief)
-        words = ["swarmgen scene preview"] + ([spec] if spec else []) + (["--generator", generator] if generator else [])
+        words = ["swarmgen scene preview"] + (["--scene", spec] if spec else []) + (["--generator", generator] if generator else [])
         words += (["--relief", f"{relief:g}"] if relief is not None else [])
         words += (["--name", name] if stem else [])
-        words += ["--seed", str(seed), "--size", str(SIZE), "--view-size", str(VIEW), "--colors", str(COLORS),
+        words += ["--seed", str(seed), "--map-size", str(SIZE), "--view-size", str(VIEW), "--colors", str(COLORS),
                   "--out", a.out]
         s = scene_preview(cfg, seed, a.out, name=name, size=SIZE, view_size=(VIEW, VIEW * 3 // 4), colors=COLORS)
         print(f"{key}: {' '.join(words)}")

@@ -35,8 +35,8 @@ def _subcommands(parser: argparse.ArgumentParser):
 def _argument_rows(parser: argparse.ArgumentParser) -> list[str]:
     rows = []
     for a in parser._actions:
-        if isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)):
-            continue
+        if isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)) or a.help == argparse.SUPPRESS:
+            continue  # hidden: older spellings (docs/cli.md lists them)
         if a.option_strings:
             name = ", ".join(f"`{o}`" for o in a.option_strings)
             if a.nargs != 0:

@@ -23,8 +23,11 @@ T = TypeVar("T")
 class SwarmgenError(Exception):
     """A user-facing error: bad input, with a one-line message saying how to fix it.
 
-    The CLI turns it into ``swarmgen: error: <message>`` and exit status 2.
+    The CLI turns it into ``swarmgen: error: <message>`` and exit status
+    :attr:`exit_code` (2: bad input; a subclass for another kind of failure sets its own).
     """
+
+    exit_code = 2
 
 
 class ConfigError(SwarmgenError, ValueError):
