@@ -36,9 +36,24 @@ from .shard import (
     write_shard,
 )
 
+from .spec import (
+    POSE_TOL,
+    SPEC,
+    check_class_ids,
+    check_dataset_spec,
+    check_poses,
+    check_shard_spec,
+    dtype_text,
+    pose_problems,
+    shard_dims,
+    shard_spec_problems,
+    spec_problem,
+)
 from .variant import VariantData, read_variant, variant_path, write_variant
 
 __all__ = [
+    "POSE_TOL", "SPEC", "check_class_ids", "check_dataset_spec", "check_poses", "check_shard_spec", "dtype_text",
+    "pose_problems", "shard_dims", "shard_spec_problems", "spec_problem",
     "VariantData", "missing_variants", "read_variant", "record_variant", "variant_key", "variant_path",
     "write_variant",
     "BODY_SCHEMA", "COMPRESSIONS", "EXTRA_SCHEMA", "SENSOR_SCHEMA", "IMAGE_MODALITIES", "MANIFEST_NAME", "REQUIRED_ATTRS", "DatasetConflictError",

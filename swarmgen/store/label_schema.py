@@ -1,4 +1,4 @@
-"""Optional per-frame / per-view label arrays of the detection truths (issue 14).
+"""Optional per-frame / per-view label arrays of the detection truths.
 
 Merged into :data:`swarmgen.store.shard.EXTRA_SCHEMA`; same form: name -> (allowed
 dtypes, shape template, description).  Templates bind F, N, H, W with the shard's

@@ -86,84 +86,21 @@ import h5py
 import numpy as np
 
 from swarmgen import FORMAT_VERSION
-from swarmgen.config.base import SwarmgenError
-
 from swarmgen.scene.traffic import VEHICLE_KINDS
 
 from .atomic import atomic_write
-from .label_schema import LABEL_SCHEMA
+from .spec import (BODY_SCHEMA, EXTRA_SCHEMA, SCHEMA, SENSOR_SCHEMA, VEHICLE_SCHEMA, ShardError, check_class_ids,
+                   check_poses, check_shard_spec)
 
 IMAGE_MODALITIES = ("rgb", "depth", "segmentation", "instance")
 COMPRESSIONS = ("none", "lzf", "gzip", "blosc")
 REQUIRED_ATTRS = ("format_version", "seed", "shard_index", "frame_start", "frame_stop", "config", "classes")
-
-# name -> (dtype, shape template, description); templates use F, N, H, W symbols.
-SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
-    "rgb": (np.dtype(np.uint8), ("F", "N", "H", "W", 3), "colour image, sRGB"),
-    "depth": (np.dtype(np.float32), ("F", "N", "H", "W"), "planar z-depth, metres; 0 = invalid"),
-    "segmentation": (np.dtype(np.uint8), ("F", "N", "H", "W"), "class id per pixel"),
-    "instance": (np.dtype(np.uint16), ("F", "N", "H", "W"), "instance id per pixel; 0 = none"),
-    "position": (np.dtype(np.float64), ("F", "N", 3), "camera position, metres, world frame"),
-    "quaternion": (np.dtype(np.float64), ("F", "N", 4), "(w,x,y,z) world_from_camera rotation"),
-    "world_from_camera": (np.dtype(np.float64), ("F", "N", 4, 4), "camera-to-world transform, metres"),
-    "time": (np.dtype(np.float64), ("F",), "seconds"),
-    "frame_index": (np.dtype(np.int64), ("F",), "global frame number"),
-    "intrinsics": (np.dtype(np.float64), (3, 3), "pinhole K, pixels"),
-}
-
-
-# optional truths: name -> (allowed dtypes, shape template, description).  Templates
-# bind F, N, H, W with SCHEMA's arrays; other symbols are bound by the first array using them.
-EXTRA_SCHEMA: dict[str, tuple[tuple[np.dtype, ...], tuple, str]] = {
-    "normals": ((np.dtype(np.float16),), ("F", "N", "H", "W", 3),
-                "unit surface normal of the face hit, camera frame (OpenCV axes); 0 = nothing hit"),
-    "flow_forward": ((np.dtype(np.float32),), ("F", "N", "H", "W", 2),
-                     "optical flow to the next frame, pixels (du, dv) in image axes"),
-    "flow_backward": ((np.dtype(np.float32),), ("F", "N", "H", "W", 2),
-                      "optical flow to the previous frame, pixels (du, dv) in image axes"),
-    "flow_valid": ((np.dtype(np.uint8),), ("F", "N", "H", "W", 2),
-                   "flow bit flags, [...,0] forward [...,1] backward: 1 surface, 2 in the other image, "
-                   "4 not occluded there; 7 = valid"),
-    "covisibility": (tuple(np.dtype(t) for t in (np.uint8, np.uint16, np.uint32, np.uint64)),
-                     ("F", "N", "H", "W"), "bit j set: drone j sees this pixel's surface point"),
-    "overlap": ((np.dtype(np.float32),), ("F", "N", "N"), "fraction of drone i's valid pixels that drone j sees"),
-}
-EXTRA_SCHEMA.update(LABEL_SCHEMA)  # the detection labels (boxes, BEV, fine classes)
 
 
 def _is_image(template: tuple) -> bool:
     return template[:4] == ("F", "N", "H", "W")
 
 
-# the vehicle table (group "vehicles"): name -> (dtype, shape template, description)
-VEHICLE_SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
-    "instance_id": (np.dtype(np.uint16), ("V",), "instance id per vehicle"),
-    "class_id": (np.dtype(np.uint8), ("V",), "semantic class id per vehicle"),
-    "kind": (np.dtype(np.uint8), ("V",), "index into the group attribute kinds"),
-    "moving": (np.dtype(np.uint8), ("V",), "1 = driven by the traffic simulation"),
-    "size": (np.dtype(np.float64), ("V", 3), "box length, width, height, metres"),
-    "position": (np.dtype(np.float64), ("F", "V", 3), "box centre, metres, world frame"),
-    "heading": (np.dtype(np.float64), ("F", "V"), "yaw of the length axis, rad CCW from +x"),
-    "velocity": (np.dtype(np.float64), ("F", "V", 3), "box centre velocity, m/s, world frame"),
-}
-
-
-# the physical flight's per-frame arrays (root datasets, quadrotor dynamics only)
-BODY_SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
-    "world_from_body": (np.dtype(np.float64), ("F", "N", 4, 4),
-                        "body-to-world transform, metres; body x forward, y left, z up, origin at the centre of mass"),
-    "wind": (np.dtype(np.float64), ("F", "N", 3), "air velocity at the drone, m/s, world frame"),
-}
-
-# the sensor streams (group "sensors", quadrotor dynamics only): name -> (dtype, shape, description)
-SENSOR_SCHEMA: dict[str, tuple[np.dtype, tuple, str]] = {
-    "imu_time": (np.dtype(np.float64), ("M",), "IMU sample times, seconds"),
-    "gyro": (np.dtype(np.float64), ("M", "N", 3), "gyroscope: angular velocity + noise + bias, rad/s, body frame"),
-    "accel": (np.dtype(np.float64), ("M", "N", 3),
-              "accelerometer: specific force R^T (a - g) + noise + bias, m/s^2, body frame"),
-    "gnss_time": (np.dtype(np.float64), ("G",), "GNSS fix times, seconds"),
-    "gnss_position": (np.dtype(np.float64), ("G", "N", 3), "GNSS position: true + white error, metres, world frame"),
-}
 SENSORS = "sensors"  # the modality name of the group in read(modalities=...)
 
 
@@ -206,10 +143,6 @@ def sensor_window(frame_times: np.ndarray, streams: dict, chosen: np.ndarray) ->
         for name in names:
             out[name] = streams[name][keep]
     return {k: out[k] for k in SENSOR_SCHEMA}
-
-
-class ShardError(SwarmgenError):
-    """A shard file is missing, unreadable, foreign, or from a newer swarmgen."""
 
 
 def shard_name(index: int) -> str:
@@ -357,7 +290,8 @@ class ShardData:
         return table + sum(getattr(self, n).nbytes for n in SCHEMA if getattr(self, n) is not None)
 
 
-def _filter_kwargs(compression: str) -> dict:
+def filter_kwargs(compression: str) -> dict:
+    """The h5py create_dataset keywords of ``compression`` (one of :data:`COMPRESSIONS`)."""
     if compression == "none":
         return {}
     if compression == "lzf":
@@ -380,7 +314,7 @@ def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "bl
     required and ``attrs["frame_stop"] - attrs["frame_start"]`` must equal F >= 1.
     """
     path = Path(path)
-    filters = _filter_kwargs(compression)
+    filters = filter_kwargs(compression)
     if data.modalities != IMAGE_MODALITIES:
         missing = sorted(set(IMAGE_MODALITIES) - set(data.modalities))
         raise ValueError(f"write_shard: ShardData lacks image modalities {missing}")
@@ -475,10 +409,11 @@ class ShardReader:
                     f"{self.path}: shard format_version {version!r} is newer than this swarmgen "
                     f"supports ({FORMAT_VERSION}); upgrade swarmgen to read it"
                 )
-            missing = [f"dataset {k!r}" for k in SCHEMA if not isinstance(self._f.get(k), h5py.Dataset)]
-            missing += [f"attribute {k!r}" for k in REQUIRED_ATTRS if k not in raw]
+            missing = [k for k in REQUIRED_ATTRS if k not in raw]
             if missing:
-                raise self._error(f"not a complete swarmgen shard (missing {missing[0]})")
+                raise self._error(f"not a complete swarmgen shard (missing attribute {missing[0]!r})")
+            # every dataset's dtype and shape against the format, before any data is read
+            self.dims = check_shard_spec(self.path, self._f)
             self.n_frames = int(self._f["position"].shape[0])
         except ShardError:
             self._f.close()
@@ -595,6 +530,15 @@ class ShardReader:
                         vehicles[key] = ds[()][sel]
         except (OSError, KeyError) as e:
             raise self._error(f"corrupt data in dataset {name!r} ({e})") from None
+        # the cheap invariants of what was read: rigid camera poses, class ids in the class table
+        frames_read = self.attrs["frame_start"] + np.arange(self.n_frames)[sel]
+        check_poses(self.path, "world_from_camera", arrays["world_from_camera"], frames_read)
+        if arrays["segmentation"] is not None:
+            try:
+                ids = [int(c["id"]) for c in json.loads(self.attrs["classes"])]
+            except (TypeError, ValueError, KeyError):
+                raise self._error("unreadable class table (attribute 'classes')") from None
+            check_class_ids(self.path, "segmentation", arrays["segmentation"], ids, frames_read)
         try:
             return ShardData(attrs=dict(self.attrs), vehicles=vehicles, extras=extras or None, body=body,
                              sensors=sensors, **arrays)

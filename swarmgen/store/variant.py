@@ -22,7 +22,7 @@ import h5py
 import numpy as np
 
 from .atomic import atomic_write
-from .shard import ShardError, _filter_kwargs, shard_name
+from .shard import ShardError, filter_kwargs, shard_name
 
 
 def variant_dir_name(corruption: str, intensity: int) -> str:
@@ -50,7 +50,7 @@ class VariantData:
 def write_variant(path: str | os.PathLike, data: VariantData, compression: str = "blosc") -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    filters = _filter_kwargs(compression)
+    filters = filter_kwargs(compression)
     with atomic_write(path) as tmp:
         with h5py.File(tmp, "w") as f:
             f.create_dataset("rgb", data=data.rgb, chunks=(1, 1) + data.rgb.shape[2:], **filters)

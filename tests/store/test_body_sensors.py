@@ -22,7 +22,7 @@ def make(body=True, sensors=True, M=53, G=4) -> ShardData:
     t = 2.0 + 0.1 * np.arange(F)                       # frames every 100 ms from 2 s
     imu = 2.0 + 0.01 * np.arange(M) - 0.005            # one sample before the first frame, none owned
     attrs = dict(format_version=FORMAT_VERSION, seed=1, shard_index=0, frame_start=0, frame_stop=F,
-                 config=json.dumps({}), classes=json.dumps([]))
+                 config=json.dumps({}), classes=json.dumps([{"id": 0, "name": "background", "color": [0, 0, 0]}]))
     return ShardData(
         rgb=np.zeros((F, N, 2, 2, 3), np.uint8), depth=np.ones((F, N, 2, 2), np.float32),
         segmentation=np.zeros((F, N, 2, 2), np.uint8), instance=np.ones((F, N, 2, 2), np.uint16),

@@ -36,7 +36,7 @@ def make_data(F=3, N=2, H=6, W=8, seed=0, frame_start=30, **attrs) -> ShardData:
     return ShardData(
         rgb=rng.integers(0, 256, (F, N, H, W, 3), dtype=np.uint8),
         depth=depth,
-        segmentation=rng.integers(0, 5, (F, N, H, W), dtype=np.uint8),
+        segmentation=rng.integers(0, 2, (F, N, H, W), dtype=np.uint8),  # ids of the class table
         instance=rng.integers(0, 65536, (F, N, H, W), dtype=np.uint16),
         position=T[..., :3, 3].copy(),
         quaternion=rng.normal(size=(F, N, 4)),
@@ -240,7 +240,63 @@ def test_missing_truncated_foreign_files(tmp_path):
     with h5py.File(tmp_path / "partial.h5", "w") as f:
         f.attrs["format_version"] = 1
         f["rgb"] = np.zeros(3)
-    assert "missing dataset 'depth'" in shard_error(tmp_path / "partial.h5")
+    assert "not a complete swarmgen shard (missing attribute 'seed')" in shard_error(tmp_path / "partial.h5")
+    partial = write_shard(tmp_path / "no-depth.h5", make_data(), "none")
+    with h5py.File(partial, "r+") as f:
+        del f["depth"]
+    assert shard_error(partial).startswith(f"{partial}: dataset 'depth': expected float32 (3, 2, 6, 8), "
+                                           "found nothing (the dataset is missing); delete it and rerun")
+
+
+@pytest.mark.parametrize("name,change,found", [
+    ("depth", lambda a: a.astype(np.float64), "float64 (3, 2, 6, 8)"),
+    ("depth", lambda a: a.astype(">f4"), "float32 big-endian (3, 2, 6, 8)"),
+    ("rgb", lambda a: a[:-1], "uint8 (2, 2, 6, 8, 3)"),
+    ("intrinsics", lambda a: np.eye(4), "float64 (4, 4)"),
+    ("segmentation", lambda a: a.astype(np.uint16), "uint16 (3, 2, 6, 8)"),
+])
+def test_dataset_against_the_spec_before_reading(tmp_path, name, change, found):
+    """Opening checks every dataset's dtype and shape against the format (the frame range
+    fixes F; the others are bound by the pose arrays): one line, expected against found."""
+    path = write_shard(tmp_path / "s.h5", make_data(), "none")
+    with h5py.File(path, "r+") as f:
+        a = change(f[name][()])
+        del f[name]
+        f[name] = a
+    want = {"depth": "float32 (3, 2, 6, 8)", "rgb": "uint8 (3, 2, H, W, 3)",  # H, W: bound by rgb itself
+            "intrinsics": "float64 (3, 3)",
+            "segmentation": "uint8 (3, 2, 6, 8)"}[name]
+    assert shard_error(path) == (f"{path}: dataset {name!r}: expected {want}, found {found}; delete it and rerun "
+                                 "`swarmgen render` with the same --out to re-create it")
+
+
+@pytest.mark.parametrize("where,value,what", [
+    ((1, 0, 0, 0), np.nan, "is not finite"),
+    ((2, 1, 0, 1), 0.5, "is not rigid"),
+    ((0, 1, 3, 2), 1.0, "has a last row other than 0 0 0 1"),
+])
+def test_read_refuses_a_pose_that_is_not_rigid(tmp_path, where, value, what):
+    """A camera pose read must be a rigid transform; the error names the global frame
+    (frame_start 30 + the local index) and the drone."""
+    path = write_shard(tmp_path / "s.h5", make_data(), "none")
+    with h5py.File(path, "r+") as f:
+        T = f["world_from_camera"][()]
+        T[where] = value
+        f["world_from_camera"][...] = T
+    msg = shard_error(path)
+    assert f"dataset 'world_from_camera': frame {30 + where[0]}, drone {where[1]}: pose {what}" in msg
+    read_shard(path, frames=[0] if where[0] else [1])  # the other frames read fine
+
+
+def test_read_refuses_class_ids_outside_the_class_table(tmp_path):
+    path = write_shard(tmp_path / "s.h5", make_data(), "none")
+    with h5py.File(path, "r+") as f:
+        s = f["segmentation"][()]
+        s[2, 1, 4, 5] = 7
+        f["segmentation"][...] = s
+    msg = shard_error(path)
+    assert "dataset 'segmentation': frame 32, drone 1: class id 7 not in the class table (ids 0, 1; 1 pixel(s)" in msg
+    assert read_shard(path, modalities=("depth",)).segmentation is None  # not read: not checked
 
 
 def test_corrupt_chunk_gives_shard_error(tmp_path):
