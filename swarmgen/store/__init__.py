@@ -46,6 +46,7 @@ from .spec import (
     dtype_text,
     pose_problems,
     shard_dims,
+    shape_text,
     shard_spec_problems,
     spec_problem,
 )
@@ -53,7 +54,7 @@ from .variant import VariantData, read_variant, variant_path, write_variant
 
 __all__ = [
     "POSE_TOL", "SPEC", "check_class_ids", "check_dataset_spec", "check_poses", "check_shard_spec", "dtype_text",
-    "pose_problems", "shard_dims", "shard_spec_problems", "spec_problem",
+    "pose_problems", "shape_text", "shard_dims", "shard_spec_problems", "spec_problem",
     "VariantData", "missing_variants", "read_variant", "record_variant", "variant_key", "variant_path",
     "write_variant",
     "BODY_SCHEMA", "COMPRESSIONS", "EXTRA_SCHEMA", "SENSOR_SCHEMA", "IMAGE_MODALITIES", "MANIFEST_NAME", "REQUIRED_ATTRS", "DatasetConflictError",

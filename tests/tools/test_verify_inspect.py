@@ -103,8 +103,9 @@ def test_nan_depth(fresh_copy):
         d[3, 5, 7] = np.nan
         d[4, 0, 0] = np.nan
         f["depth"][2] = d
-    p = _edit(fresh_copy, 1, put)
-    assert only(verify_dataset(fresh_copy), "2 pixel(s) with depth NaN (first at frame 2, drone 3)").startswith(str(p))
+    p = _edit(fresh_copy, 1, put)  # shard 1 holds frames 4..7: local frame 2 is the dataset's frame 6
+    line = only(verify_dataset(fresh_copy), "2 pixel(s) with depth NaN (first at frame 6, drone 3)")
+    assert line.startswith(str(p)) and line.endswith("[check: depth_values]")
     assert verify_dataset(fresh_copy, contents=False).ok  # checksums alone cannot see it
 
 
@@ -113,8 +114,8 @@ def test_class_id_out_of_range(fresh_copy):
         s = f["segmentation"][0]
         s[1, 2, 3] = 200
         f["segmentation"][0] = s
-    _edit(fresh_copy, 2, put)
-    only(verify_dataset(fresh_copy), "1 pixel(s) with class id not in the class table (first at frame 0, drone 1)")
+    _edit(fresh_copy, 2, put)  # shard 2's first frame is the dataset's frame 8
+    only(verify_dataset(fresh_copy), "1 pixel(s) with class id not in the class table (first at frame 8, drone 1)")
 
 
 def test_non_unit_quaternion(fresh_copy):

@@ -86,4 +86,5 @@ def test_damage_is_reported(copy, name, fn, message):
 def test_missing_truth_is_reported(copy):
     path = edit(copy, [0], lambda f: f.__delitem__("normals"))
     r = verify_dataset(copy)
-    assert any("'normals' absent" in p and str(path) in p for p in r.problems), r.text()
+    assert any(p.startswith(f"{path}: dataset 'normals': expected float16 ") and "the dataset is missing" in p
+               and p.endswith("[check: spec]") for p in r.problems), r.text()

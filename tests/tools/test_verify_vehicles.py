@@ -110,29 +110,32 @@ def test_table_in_some_shards_only(copy):
 @pytest.mark.parametrize("name", sorted(VEHICLE_SCHEMA))
 def test_missing_dataset(copy, name):
     p = edit(copy, [2], lambda f: f["vehicles"].__delitem__(name))
-    assert only(copy, f"'vehicles/{name}' absent").startswith(str(p))
+    line = only(copy, f"dataset 'vehicles/{name}': expected ")
+    assert line.startswith(str(p)) and "found nothing (the dataset is missing)" in line and "[check: spec]" in line
 
 
 def test_wrong_dtype(copy):
     edit(copy, [1], lambda f: replace(f, "heading", f["vehicles/heading"][()].astype(np.float32)))
-    only(copy, "vehicles/heading has dtype float32, expected float64")
+    V = read_shard(shard_path(copy, 0)).vehicles["instance_id"].shape[0]
+    only(copy, f"dataset 'vehicles/heading': expected float64 ({FPS}, {V}), found float32 ({FPS}, {V})")
 
 
 def test_wrong_dtype_of_ids(copy):
     edit(copy, [0], lambda f: replace(f, "instance_id", f["vehicles/instance_id"][()].astype(np.int32)))
-    only(copy, "vehicles/instance_id has dtype int32, expected uint16")
+    V = read_shard(shard_path(copy, 1)).vehicles["instance_id"].shape[0]
+    only(copy, f"dataset 'vehicles/instance_id': expected uint16 (V,), found int32 ({V},)")  # V: bound by it
 
 
 def test_per_frame_array_with_wrong_frame_count(copy):
     edit(copy, [1], lambda f: replace(f, "position", f["vehicles/position"][:1]))
     V = read_shard(shard_path(copy, 0)).vehicles["instance_id"].shape[0]
-    only(copy, f"vehicles/position has shape (1, {V}, 3), expected ({FPS}, {V}, 3)")
+    only(copy, f"dataset 'vehicles/position': expected float64 ({FPS}, {V}, 3), found float64 (1, {V}, 3)")
 
 
 def test_per_frame_array_with_wrong_vehicle_count(copy):
     edit(copy, [2], lambda f: replace(f, "velocity", f["vehicles/velocity"][:, :-1]))
     V = read_shard(shard_path(copy, 0)).vehicles["instance_id"].shape[0]
-    only(copy, f"vehicles/velocity has shape ({FPS}, {V - 1}, 3), expected ({FPS}, {V}, 3)")
+    only(copy, f"dataset 'vehicles/velocity': expected float64 ({FPS}, {V}, 3), found float64 ({FPS}, {V - 1}, 3)")
 
 
 def test_fewer_vehicles_in_one_shard(copy):
@@ -248,7 +251,9 @@ def test_parked_vehicle_moves_within_a_shard(copy):
     edit(copy, [1], put)
     with h5py.File(shard_path(copy, 1)) as f:
         k = _parked(f)
-    only(copy, f"1 parked vehicle(s) (moving = 0) change position or heading (first: vehicle {k} at frame 1")
+    # local frame 1 of shard 1 (frames 2, 3) is the dataset's frame 3
+    only(copy, f"1 parked vehicle(s) (moving = 0) change position or heading (first: vehicle {k} at frame 3, "
+         "against the first frame of shard 0)")
 
 
 def test_parked_vehicle_turned_in_a_whole_shard(copy):
