@@ -115,7 +115,7 @@ def test_class_id_out_of_range(fresh_copy):
         s[1, 2, 3] = 200
         f["segmentation"][0] = s
     _edit(fresh_copy, 2, put)  # shard 2's first frame is the dataset's frame 8
-    only(verify_dataset(fresh_copy), "1 pixel(s) with class id not in the class table (first at frame 8, drone 1)")
+    only(verify_dataset(fresh_copy), "1 pixel(s) with segmentation class id not in the class table (first at frame 8, drone 1)")
 
 
 def test_non_unit_quaternion(fresh_copy):

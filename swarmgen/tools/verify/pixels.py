@@ -32,7 +32,7 @@ def class_id_values(ctx: ShardContext, k: int, v: dict) -> Flags:
     """Every segmentation id is in the class table (attribute classes)."""
     if "class_ids" not in ctx.cache:
         ctx.cache["class_ids"] = class_ids(ctx)
-    return [("class id not in the class table", ~np.isin(v["segmentation"], ctx.cache["class_ids"]))]
+    return [("segmentation class id not in the class table", ~np.isin(v["segmentation"], ctx.cache["class_ids"]))]
 
 
 def instance_id_values(ctx: ShardContext, k: int, v: dict) -> Flags:
