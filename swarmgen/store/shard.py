@@ -412,6 +412,9 @@ class ShardReader:
             missing = [k for k in REQUIRED_ATTRS if k not in raw]
             if missing:
                 raise self._error(f"not a complete swarmgen shard (missing attribute {missing[0]!r})")
+            for key in ("seed", "shard_index", "frame_start", "frame_stop"):
+                if type(self.attrs[key]) is not int:
+                    raise self._error(f"attribute {key!r} is {self.attrs[key]!r:.40}, expected an integer")
             # every dataset's dtype and shape against the format, before any data is read
             self.dims = check_shard_spec(self.path, self._f)
             self.n_frames = int(self._f["position"].shape[0])
