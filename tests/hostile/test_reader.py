@@ -12,8 +12,6 @@
 
 from __future__ import annotations
 
-import multiprocessing
-
 import h5py
 import hdf5plugin  # noqa: F401  (blosc filter)
 import numpy as np
@@ -21,6 +19,7 @@ import pytest
 
 from swarmgen.data.reader import ViewReader  # imported before the forks: the children share it
 from swarmgen.store import ShardError, ShardReader, read_shard
+from tests.hostile.isolate import in_child
 from tests.hostile.mutations import DRONE, FRAME, IMAGE, LOCAL, MUTATIONS, normalise
 
 # a shard alone does not say which dataset it belongs to: that is the loader's and verify's
@@ -67,36 +66,26 @@ def test_store_reader_reads_the_other_frames(hostile, mutation):
 VIEWS = [m for m in MUTATIONS if m.image and m.layer in ("spec", "chunk")]
 
 
-def _read_views(path: str, name: str, frame: int, conn) -> None:
-    """In a forked child: read frame ``frame``'s views of ``name`` into a destination of
-    the format's shape and dtype; send (error type, message, destination untouched)."""
+def read_views(path: str, name: str, frame: int) -> None:
+    """Read frame ``frame``'s views of ``name`` into a destination of the format's shape
+    and dtype, as the loader does; raise ``AssertionError`` if the destination was
+    written and the read still raised (a copy made before the check)."""
     dtype, shape = IMAGE[name]
     out = np.full(shape[1:], 7, dtype)            # the loader's destination: one frame's N views, as specified
-    try:
-        with h5py.File(path, "r") as f:
+    with h5py.File(path, "r") as f:
+        try:
             ViewReader(f[name]).read(frame, None, out)
-        conn.send((None, "", bool((out == 7).all())))
-    except Exception as e:
-        conn.send((type(e).__name__, str(e), bool((out == 7).all())))
+        except ShardError as e:
+            if "expected" in str(e) and not (out == 7).all():
+                raise AssertionError(f"the destination was written before the check: {e}") from None
+            raise
 
 
 @pytest.mark.parametrize("mutation", VIEWS, ids=str)
 def test_view_reader_refuses_it_before_copying(hostile, mutation):
-    """Run in a forked process: a reader that trusts the stored sizes writes past its
-    destination (a crash, reported as such, not the end of the test session)."""
     _, path = hostile(mutation)
-    ctx = multiprocessing.get_context("fork")
-    parent, child = ctx.Pipe(duplex=False)
-    p = ctx.Process(target=_read_views, args=(str(path), mutation.dataset, LOCAL, child))
-    p.start()
-    child.close()
-    got = parent.recv() if parent.poll(60) else None
-    p.join(10)
-    assert p.exitcode == 0 and got is not None, f"the view reader crashed (exit {p.exitcode}): it wrote past its " \
-                                                "destination or failed to decode"
-    kind, msg, untouched = got
+    kind, msg = in_child(read_views, str(path), mutation.dataset, LOCAL)
     assert kind == "ShardError", f"{kind}: {msg}"
     assert str(path) in msg and f"'{mutation.dataset}'" in msg and "\n" not in msg, msg
     if mutation.layer == "spec":
         assert "expected" in msg and "found" in msg, msg
-        assert untouched, "the destination was written before the stored dtype / shape was checked"
