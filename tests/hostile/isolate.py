@@ -26,7 +26,10 @@ def in_child(fn, *args) -> tuple[str | None, str]:
     p = ctx.Process(target=_run, args=(fn, args, child))
     p.start()
     child.close()
-    got = parent.recv() if parent.poll(TIMEOUT) else None
+    try:
+        got = parent.recv() if parent.poll(TIMEOUT) else None
+    except EOFError:  # the child died before sending
+        got = None
     p.join(5)
     if p.is_alive():
         p.kill()
