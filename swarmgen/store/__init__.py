@@ -14,11 +14,11 @@ from .manifest import (
     load_manifest,
     missing_shards,
     missing_variants,
-    record_variant,
-    variant_key,
     record_shard,
+    record_variant,
     sha256_file,
     shard_frames,
+    variant_key,
     verify_shards,
 )
 from .shard import (
@@ -35,7 +35,6 @@ from .shard import (
     shard_name,
     write_shard,
 )
-
 from .spec import (
     POSE_TOL,
     SPEC,
@@ -45,8 +44,8 @@ from .spec import (
     check_shard_spec,
     dtype_text,
     pose_problems,
-    shard_dims,
     shape_text,
+    shard_dims,
     shard_spec_problems,
     spec_problem,
 )

@@ -3,10 +3,9 @@
 import h5py
 import numpy as np
 import pytest
+from test_shard import make_data
 
 from swarmgen.store import EXTRA_SCHEMA, ShardError, ShardReader, read_shard, shard_name, write_shard
-
-from test_shard import make_data
 
 F, N, H, W = 3, 2, 6, 8  # make_data's defaults
 
@@ -74,7 +73,7 @@ def test_absent_and_unknown(tmp_path):
     ("lidar_points", np.zeros((F, N), np.float32)),           # not in the schema
 ])
 def test_bad_extras_rejected(name, bad):
-    with pytest.raises(ValueError, match=f"extras"):
+    with pytest.raises(ValueError, match="extras"):
         with_extras({name: bad})
 
 

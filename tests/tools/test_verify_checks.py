@@ -12,7 +12,7 @@ import pytest
 
 from swarmgen.store import load_manifest, record_variant
 from swarmgen.tools.verify import FRAME_CHECKS, SHARD_CHECKS, VARIANT_CHECKS, Problem, verify_dataset
-from tests.tools.test_verify_inspect import _edit, shard_path
+from tests.tools.test_verify_inspect import _edit
 
 
 def test_the_registry():

@@ -187,7 +187,7 @@ def test_instance_id_of_another_class(copy):
     edit(copy, ALL, put)  # the same in every shard: only the class check can see it
     with h5py.File(shard_path(copy, 0)) as f:
         k, c = _non_vehicle_instance(f)
-    only(copy, f"1 vehicle(s) whose instance id is not of class 'vehicle' (id ", ALL)
+    only(copy, "1 vehicle(s) whose instance id is not of class 'vehicle' (id ", ALL)
     assert f"(first: vehicle 3, instance id {k} of class {c})" in verify_dataset(copy).problems[0]
 
 

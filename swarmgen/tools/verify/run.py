@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ... import FORMAT_VERSION
 from ...store import DatasetError, load_manifest
-from . import contents, physical, vehicles, variants
+from . import contents, physical, variants, vehicles
 from .context import CORRUPT_FIX, RENDER_FIX, ShardContext, VariantContext, plain
 from .files import check_file
 from .pixels import check_pixels
