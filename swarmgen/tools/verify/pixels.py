@@ -37,8 +37,11 @@ def class_id_values(ctx: ShardContext, k: int, v: dict) -> Flags:
 
 def instance_id_values(ctx: ShardContext, k: int, v: dict) -> Flags:
     """Every instance id is in the instance table (attribute instance_classes, where present)."""
-    table = ctx.json_attr("instance_classes")
-    return [] if table is None else [("instance id beyond the instance table", v["instance"] >= len(table))]
+    if "n_instances" not in ctx.cache:
+        table = ctx.json_attr("instance_classes")
+        ctx.cache["n_instances"] = None if table is None else len(table)
+    n = ctx.cache["n_instances"]
+    return [] if n is None else [("instance id beyond the instance table", v["instance"] >= n)]
 
 
 def depth_instance_agree(ctx: ShardContext, k: int, v: dict) -> Flags:
