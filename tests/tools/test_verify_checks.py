@@ -12,7 +12,7 @@ import pytest
 
 from swarmgen.store import load_manifest, record_variant
 from swarmgen.tools.verify import FRAME_CHECKS, SHARD_CHECKS, VARIANT_CHECKS, Problem, verify_dataset
-from tests.tools.test_verify_inspect import _edit
+from tests.tools.test_verify_inspect import resign_edit
 
 
 def test_the_registry():
@@ -41,7 +41,7 @@ def test_depth_instance(fresh_copy):
         k = tuple(np.argwhere(inst > 0)[0])
         d[k] = 0.0  # nothing hit, but an instance there
         f["depth"][1] = d
-    _edit(fresh_copy, 2, put)
+    resign_edit(fresh_copy, 2, put)
     only_check(fresh_copy, "depth_instance", "pixel(s) with depth == 0 differs from instance == 0 (first at frame 9,")
 
 
@@ -50,14 +50,14 @@ def test_position(fresh_copy):
         p = f["position"][()]
         p[3, 5, 2] += 0.5
         f["position"][...] = p
-    _edit(fresh_copy, 1, put)
+    resign_edit(fresh_copy, 1, put)
     only_check(fresh_copy, "position", "position disagrees with world_from_camera's translation at frame 7, drone 5")
 
 
 def test_fine_table(fresh_copy):
     def put(f):
         f.create_dataset("segmentation_fine", data=f["segmentation"][()])  # no fine_classes beside it
-    _edit(fresh_copy, 0, put)
+    resign_edit(fresh_copy, 0, put)
     only_check(fresh_copy, "fine_table", "no readable fine_classes attribute beside segmentation_fine")
 
 

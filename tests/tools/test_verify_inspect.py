@@ -85,7 +85,7 @@ def test_shard_of_another_index(fresh_copy):
     assert any(x.startswith(f"{p1}: foreign (it is shard 0") for x in problems), problems
 
 
-def _edit(root, i, fn):
+def resign_edit(root, i, fn):
     """Change shard i's arrays in place and record the new checksum (a writer bug, not damage)."""
     p = shard_path(root, i)
     with h5py.File(p, "r+") as f:
@@ -103,7 +103,7 @@ def test_nan_depth(fresh_copy):
         d[3, 5, 7] = np.nan
         d[4, 0, 0] = np.nan
         f["depth"][2] = d
-    p = _edit(fresh_copy, 1, put)  # shard 1 holds frames 4..7: local frame 2 is the dataset's frame 6
+    p = resign_edit(fresh_copy, 1, put)  # shard 1 holds frames 4..7: local frame 2 is the dataset's frame 6
     line = only(verify_dataset(fresh_copy), "2 pixel(s) with depth NaN (first at frame 6, drone 3)")
     assert line.startswith(str(p)) and line.endswith("[check: depth_values]")
     assert verify_dataset(fresh_copy, contents=False).ok  # checksums alone cannot see it
@@ -114,7 +114,7 @@ def test_class_id_out_of_range(fresh_copy):
         s = f["segmentation"][0]
         s[1, 2, 3] = 200
         f["segmentation"][0] = s
-    _edit(fresh_copy, 2, put)  # shard 2's first frame is the dataset's frame 8
+    resign_edit(fresh_copy, 2, put)  # shard 2's first frame is the dataset's frame 8
     only(verify_dataset(fresh_copy), "1 pixel(s) with segmentation class id not in the class table (first at frame 8, drone 1)")
 
 
@@ -123,7 +123,7 @@ def test_non_unit_quaternion(fresh_copy):
         q = f["quaternion"][()]
         q[1, 4] *= 1.01
         f["quaternion"][...] = q
-    _edit(fresh_copy, 0, put)
+    resign_edit(fresh_copy, 0, put)
     only(verify_dataset(fresh_copy), "1 non-unit quaternion(s) (|q| = 1.010000 at frame 1, drone 4)")
 
 
@@ -132,12 +132,12 @@ def test_quaternion_disagreeing_with_pose(fresh_copy):
         q = f["quaternion"][()]
         q[2, 0] = q[2, 0, [1, 0, 3, 2]]  # still unit, another rotation
         f["quaternion"][...] = q
-    _edit(fresh_copy, 0, put)
+    resign_edit(fresh_copy, 0, put)
     only(verify_dataset(fresh_copy), "quaternion disagrees with world_from_camera at frame 2, drone 0")
 
 
 def test_newer_format_version(fresh_copy):
-    p = _edit(fresh_copy, 0, lambda f: f.attrs.__setitem__("format_version", 99))
+    p = resign_edit(fresh_copy, 0, lambda f: f.attrs.__setitem__("format_version", 99))
     only(verify_dataset(fresh_copy), f"{p}: format_version 99 != the dataset's 1")
 
 
