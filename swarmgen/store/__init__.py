@@ -14,11 +14,11 @@ from .manifest import (
     load_manifest,
     missing_shards,
     missing_variants,
-    record_variant,
-    variant_key,
     record_shard,
+    record_variant,
     sha256_file,
     shard_frames,
+    variant_key,
     verify_shards,
 )
 from .shard import (
@@ -35,10 +35,25 @@ from .shard import (
     shard_name,
     write_shard,
 )
-
+from .spec import (
+    POSE_TOL,
+    SPEC,
+    check_class_ids,
+    check_dataset_spec,
+    check_poses,
+    check_shard_spec,
+    dtype_text,
+    pose_problems,
+    shape_text,
+    shard_dims,
+    shard_spec_problems,
+    spec_problem,
+)
 from .variant import VariantData, read_variant, variant_path, write_variant
 
 __all__ = [
+    "POSE_TOL", "SPEC", "check_class_ids", "check_dataset_spec", "check_poses", "check_shard_spec", "dtype_text",
+    "pose_problems", "shape_text", "shard_dims", "shard_spec_problems", "spec_problem",
     "VariantData", "missing_variants", "read_variant", "record_variant", "variant_key", "variant_path",
     "write_variant",
     "BODY_SCHEMA", "COMPRESSIONS", "EXTRA_SCHEMA", "SENSOR_SCHEMA", "IMAGE_MODALITIES", "MANIFEST_NAME", "REQUIRED_ATTRS", "DatasetConflictError",
