@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ...config import SwarmgenError
-from ...store import Manifest, ShardData, ShardReader, read_variant
+from ...store import Manifest, ShardData, ShardError, ShardReader, read_variant
 
 BLOCK = 8  # frames decoded at once (bounded memory whatever the shard size)
 
@@ -28,7 +28,12 @@ class Block:
 
 
 def complete_manifest(m: Manifest, directory) -> None:
-    """Refuse to export a dataset with unrendered shards or unfinished variants."""
+    """Refuse to export a dataset with unrendered shards, unfinished variants, or a shard
+    that is not what the manifest says (against the format's spec, or another dataset's).
+
+    Every shard is opened (``ShardReader`` checks each dataset's dtype and shape on open)
+    and its identity attributes compared with the manifest before anything is written,
+    so a bad file is refused with OUT untouched rather than after half an export."""
     missing = [i for i in range(m.n_shards) if i not in m.shards]
     if missing:
         raise SwarmgenError(f"{directory}: shard {missing[0]} is not rendered yet; finish the dataset "
@@ -36,6 +41,16 @@ def complete_manifest(m: Manifest, directory) -> None:
     for key, v in m.variants.items():
         if len(v["shards"]) != m.n_shards:
             raise SwarmgenError(f"{directory}: variant {key} is incomplete; rerun `swarmgen corrupt` first")
+    for i, rec in sorted(m.shards.items()):
+        path = Path(directory) / rec["file"]
+        with ShardReader(path) as r:
+            want = {"seed": m.seed, "shard_index": i, "frame_start": rec["frame_start"],
+                    "frame_stop": rec["frame_stop"]}
+            for key, value in want.items():
+                if r.attrs.get(key) != value:
+                    raise ShardError(f"{path}: attribute {key} is {r.attrs.get(key)!r}, the manifest says {value!r} "
+                                     "(a shard of another dataset?); delete it and rerun `swarmgen render` with "
+                                     "the same --out")
 
 
 def blocks(directory: str | Path, m: Manifest) -> Iterator[Block]:
