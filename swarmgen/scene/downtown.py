@@ -13,7 +13,7 @@ drives every lane of the street grid (:func:`.roads.multilane_grid_graph`).
 
 Ground-level surfaces sample one painted top-down texture by world (x, y), objects
 sample the swatch atlas, and sun shadows are baked into the ground texture, as in
-the neighbourhood (whose builder, tree and vehicle helpers this module reuses).
+every district (:mod:`.builder`, :mod:`.props`).
 
 Terrain (``terrain.relief > 0``, docs/terrain.md): the map is laid on the scene's height
 field (:func:`.terrain.scene_terrain`, a jumped copy of the generator, so the plan is the
@@ -35,16 +35,13 @@ import trimesh
 
 from ..config import SceneConfig
 from . import shapes
+from .builder import (TILE, Builder, finish_scene, grid_blocks, grid_segments, lay_ground, pave,
+                      road_lines)
 from .model import Scene
-from .neighborhood import TERRAIN_SINK, _add_vehicle, _Builder, _tree
-from .registry import register
-from .roads import SETBACK, LaneSim, finish_scene, lane_traffic, multilane_grid_graph, traffic_record
+from .props import add_tree, build_vehicle, draw_car, lane_traffic
+from .roads import SETBACK, LaneSim, multilane_grid_graph
 from .terrain import scene_terrain, terrain_tiles
 from .textures import Atlas, GroundMap
-
-#: on terrain, ground parts (tiles of a rectangle) have at most 2 * TILE^2 triangles: the
-#: per-pixel truths test a part's face planes, and a draped face is a plane of its own
-TILE = 10
 
 # ground paint (RGB)
 ASPHALT, WHITE, YELLOW = (64, 64, 68), (232, 232, 226), (226, 190, 60)
@@ -55,13 +52,15 @@ BED_DZ = 0.02  # lawn beds and parking lots above the block slab
 PANEL = 5.9  # largest wall panel side, metres (a swatch holds 6 m at TEXELS_PER_METRE)
 
 
-def _street_lines(lo: float, hi: float, block: float, road: float, rng) -> np.ndarray:
-    """Centre lines of parallel streets covering [lo, hi], jittered blocks of ~``block``."""
-    lines = [lo + road / 2 + rng.uniform(0.35, 0.7) * block]
-    while lines[-1] + road + 0.8 * block < hi - road / 2:
-        lines.append(lines[-1] + road + block * rng.uniform(0.8, 1.2))
-    lines = np.array(lines)
-    return lines[lines <= hi - road / 2]
+#: where the first street lies in from the map edge, in blocks (:func:`.builder.road_lines`)
+FIRST_STREET = (0.35, 0.7)
+
+
+def street_lines(lo: float, hi: float, block: float, road: float, rng: np.random.Generator) -> np.ndarray:
+    """Centre lines (sorted, metres) of parallel streets ``road`` wide covering [lo, hi],
+    jittered blocks of ~``block`` (:func:`.builder.road_lines`, the first street
+    :data:`FIRST_STREET` blocks in)."""
+    return road_lines(lo, hi, block, road, rng, FIRST_STREET)
 
 
 def panel_walls(length: float, width: float, z0: float, z1: float) -> trimesh.Trimesh:
@@ -151,7 +150,6 @@ def building(kind: str, length: float, width: float, height: float, rng) -> list
     return _block(L, D, 0.0, H, 0.0, 0.0, wall, roof) + _rooftop(rng, L, D, 0.0, 0.0, H + 0.5, roof, tall)
 
 
-@register("downtown")
 def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     """Build the downtown scene from ``cfg`` (``cfg.downtown``) using only ``rng``."""
     dc = cfg.downtown
@@ -161,13 +159,13 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     atlas = Atlas()
     ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
     # the height field draws from a jumped copy of rng (None when flat): the plan is the flat scene's
-    b = _Builder(cfg, atlas, ground, scene_terrain(cfg.terrain, (x_lo, y_lo, x_hi, y_hi), rng))
+    b = Builder(cfg, atlas, ground, scene_terrain(cfg.terrain, (x_lo, y_lo, x_hi, y_hi), rng))
 
     ground.fill_rect(x_lo, y_lo, x_hi, y_hi, BARE, rng, noise=0.2)
     lay_ground(b, (x_lo, y_lo, x_hi, y_hi), bare=True)
 
-    xs = _street_lines(x_lo, x_hi, dc.block[0], rw, rng)
-    ys = _street_lines(y_lo, y_hi, dc.block[1], rw, rng)
+    xs = street_lines(x_lo, x_hi, dc.block[0], rw, rng)
+    ys = street_lines(y_lo, y_hi, dc.block[1], rw, rng)
     street_grid(b, xs, ys, (x_lo, y_lo, x_hi, y_hi), dc, rng)
 
     # --- traffic in every lane of the grid (same draws whatever the traffic mode)
@@ -175,43 +173,28 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     lane_traffic(b, graph, range(len(graph.lanes)), dc.cars_per_lane_km, rng, cfg.traffic.mode, Z_ROAD,
                  dc.truck_fraction)
 
-    # --- blocks
-    xb = np.concatenate([[x_lo], xs, [x_hi]])
-    yb = np.concatenate([[y_lo], ys, [y_hi]])
+    # --- blocks (a sliver at the map edge stays bare ground)
     r_centre = 0.5 * min(W, H)
-    for i in range(len(xb) - 1):
-        for j in range(len(yb) - 1):
-            bx0 = xb[i] + (rw / 2 if i > 0 else 0)
-            bx1 = xb[i + 1] - (rw / 2 if i < len(xb) - 2 else 0)
-            by0 = yb[j] + (rw / 2 if j > 0 else 0)
-            by1 = yb[j + 1] - (rw / 2 if j < len(yb) - 2 else 0)
-            if bx1 - bx0 < 2 * sw + 4 or by1 - by0 < 2 * sw + 4:
-                continue  # a sliver at the map edge: bare ground
-            city_block(b, f"block_{i}_{j}", dc, rng, bx0, by0, bx1, by1, (0.0, 0.0), r_centre)
+    for blk in grid_blocks(xs, ys, (x_lo, y_lo, x_hi, y_hi), rw):
+        if blk.x1 - blk.x0 >= 2 * sw + 4 and blk.y1 - blk.y0 >= 2 * sw + 4:
+            city_block(b, blk.name, dc, rng, blk.x0, blk.y0, blk.x1, blk.y1, (0.0, 0.0), r_centre)
 
-    return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
-        b, lambda *a: LaneSim(graph, lw, n_lanes, *a), cfg, rng))
+    return finish_scene(b, rng, lambda *a: LaneSim(graph, lw, n_lanes, *a))
 
 
-def street_grid(b: _Builder, xs, ys, bounds, dc, rng) -> list:
+def street_grid(b: Builder, xs, ys, bounds, dc, rng) -> list:
     """The street grid's surfaces (parts ``road_<k>``, 3 cm above the ground) and paint
     (asphalt, lane marks, zebra crossings): east-west streets at ``ys`` run the map's
     full width, north-south ones at ``xs`` stop at them; ``dc.road_width`` wide.
     Returns the segments [(x0, y0, x1, y1, axis)], metres."""
-    x_lo, y_lo, x_hi, y_hi = bounds
     rw = dc.road_width
-    segments = [(x_lo, y - rw / 2, x_hi, y + rw / 2, 0) for y in ys]
-    y_cuts = np.concatenate([[y_lo], np.ravel([(y - rw / 2, y + rw / 2) for y in ys]), [y_hi]]).reshape(-1, 2)
-    segments += [(x - rw / 2, ya, x + rw / 2, yb, 1) for x in xs for ya, yb in y_cuts]
-    segments = [sg for sg in segments if sg[2] > sg[0] and sg[3] > sg[1]]
-    for k, (x0, y0, x1, y1, axis) in enumerate(segments):
-        b.ground.fill_rect(x0, y0, x1, y1, ASPHALT, rng, noise=0.1)
-        b.add_ground(f"road_{k}", "road", b.quad(x0, y0, x1, y1, Z_ROAD), "road")
+    segments = grid_segments(xs, ys, bounds, rw)
+    pave(b, segments, ASPHALT, 0.1, rng, Z_ROAD)
     _paint_marks(b.ground, segments, xs, ys, rw, dc.lane_width, dc.lanes_per_direction)
     return segments
 
 
-def city_block(b: _Builder, name, dc, rng, bx0, by0, bx1, by1, centre, r_centre) -> None:
+def city_block(b: Builder, name, dc, rng, bx0, by0, bx1, by1, centre, r_centre) -> None:
     """One downtown block inside the streets [bx0, bx1] x [by0, by1]: its raised slab
     (sidewalk rim), a plaza or lots of buildings and parking, and street trees;
     buildings are taller the closer the block is to ``centre`` (x, y) (Gaussian of
@@ -232,39 +215,7 @@ def city_block(b: _Builder, name, dc, rng, bx0, by0, bx1, by1, centre, r_centre)
 # --------------------------------------------------------------------------- terrain
 
 
-def lay_ground(b: _Builder, bounds, bare: bool) -> None:
-    """The map's bare ground (when ``bare``; class background, fine ``bare_ground``) and
-    the far fields beyond it.  Flat: one quad at z = 0 and a 6 km plane 5 cm below.
-    On terrain: tiles of at most 2 * TILE^2 triangles ``ground_<col>_<row>``
-    TERRAIN_SINK below the field, and the fields as a frame around the map only (a
-    full plane would show through the map's hollows)."""
-    x_lo, y_lo, x_hi, y_hi = bounds
-    far = 3000.0
-    if b.terrain is None:
-        if bare:
-            b.add_ground("ground", "background", shapes.quad(x_lo, y_lo, x_hi, y_hi, 0.0), "bare_ground")
-        b.add_object("fields", "background", [(shapes.quad(-far, -far, far, far, -0.05), "field", 0)])
-        return
-    if bare:
-        for (c, r), tile in terrain_tiles(b.terrain, x_lo, y_lo, x_hi, y_hi, -TERRAIN_SINK, b.cell, TILE):
-            b.add_ground(f"ground_{c}_{r}", "background", tile, "bare_ground")
-    ring = [(-far, -far, far, y_lo), (-far, y_hi, far, far), (-far, y_lo, x_lo, y_hi), (x_hi, y_lo, far, y_hi)]
-    b.add_object("fields", "background", [(shapes.quad(*r, -0.05), "field", 0) for r in ring])
-
-
-def ground_tiles(b: _Builder, name: str, cls: str, x0, y0, x1, y1, dz: float, fine: str) -> None:
-    """A ground-textured rectangle ``dz`` above the ground: one part ``name`` (flat: a
-    quad; on terrain: one draped tile when it fits in TILE x TILE cells), else parts
-    ``<name>_<col>_<row>`` of at most 2 * TILE^2 triangles."""
-    if b.terrain is None:
-        b.add_ground(name, cls, shapes.quad(x0, y0, x1, y1, dz), fine)
-        return
-    tiles = terrain_tiles(b.terrain, x0, y0, x1, y1, dz, b.cell, TILE)
-    for (c, r), tile in tiles:
-        b.add_ground(name if len(tiles) == 1 else f"{name}_{c}_{r}", cls, tile, fine)
-
-
-def _block_slab(b: _Builder, name, x0, y0, x1, y1, kerb, sw) -> None:
+def _block_slab(b: Builder, name, x0, y0, x1, y1, kerb, sw) -> None:
     """A block's raised slab, class road: flat, one box (top fine ``sidewalk``, rim
     ``kerb``); on terrain a draped slab whose top is the sidewalk frame ``sw`` wide
     (``<name>_sidewalk``) and the interior in tiles at the kerb (``<name>_sidewalk_<c>_<r>``,
@@ -321,7 +272,7 @@ def _paint_marks(ground: GroundMap, segments, xs, ys, rw, lw, n_lanes) -> None:
                 rect(s - 0.2, s + 0.2, *half, WHITE)
 
 
-def _street_trees(b: _Builder, name, dc, rng, x0, y0, x1, y1, kerb) -> None:
+def _street_trees(b: Builder, name, dc, rng, x0, y0, x1, y1, kerb) -> None:
     """Trees along the sidewalk ring, 1.3 m in from the kerb, every ``street_tree_spacing``
     metres (80 % of slots filled), kept clear of the corners."""
     inset = min(1.3, dc.sidewalk_width / 2)
@@ -333,11 +284,11 @@ def _street_trees(b: _Builder, name, dc, rng, x0, y0, x1, y1, kerb) -> None:
         for s in np.arange(5.0, length - 4.9, dc.street_tree_spacing):
             if rng.uniform() < 0.8:
                 f = s / length
-                _tree(b, f"{name}_street_tree_{k}", rng, ax + f * (bx - ax), ay + f * (by - ay), kerb, 0.7)
+                add_tree(b, f"{name}_street_tree_{k}", rng, ax + f * (bx - ax), ay + f * (by - ay), kerb, 0.7)
                 k += 1
 
 
-def _plaza(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
+def _plaza(b: Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
     """Paving with a joint grid, lawn beds and rows of trees (and the sidewalk slab under them)."""
     g = b.ground
     g.fill_rect(x0, y0, x1, y1, PAVING, rng, noise=0.05)
@@ -364,16 +315,16 @@ def _plaza(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
     for x in np.arange(x0 + 3.0, x1 - 2.9, spacing):  # tree rows along the plaza's long edges
         for y in (y0 + 2.5, y1 - 2.5):
             if w >= h:
-                _tree(b, f"{name}_tree_{k}", rng, x, y, kerb, 0.8)
+                add_tree(b, f"{name}_tree_{k}", rng, x, y, kerb, 0.8)
                 k += 1
     for y in np.arange(y0 + 3.0, y1 - 2.9, spacing):
         for x in (x0 + 2.5, x1 - 2.5):
             if w < h:
-                _tree(b, f"{name}_tree_{k}", rng, x, y, kerb, 0.8)
+                add_tree(b, f"{name}_tree_{k}", rng, x, y, kerb, 0.8)
                 k += 1
 
 
-def _lots(b: _Builder, name, dc, rng, x0, y0, x1, y1, kerb, centrality: float) -> None:
+def _lots(b: Builder, name, dc, rng, x0, y0, x1, y1, kerb, centrality: float) -> None:
     """One or two rows of lots along the block's long axis: buildings and parking lots."""
     w, h = x1 - x0, y1 - y0
     along_x = w >= h
@@ -413,7 +364,7 @@ def _lots(b: _Builder, name, dc, rng, x0, y0, x1, y1, kerb, centrality: float) -
             b.add_object(f"{lname}_{kind}", "building", b.pad(pieces, (bx0 + bx1) / 2, (by0 + by1) / 2, heading, kerb))
 
 
-def _parking(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
+def _parking(b: Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
     """A surface parking lot: asphalt, two rows of stalls facing a middle aisle, cars in ~55 %."""
     g = b.ground
     g.fill_rect(x0, y0, x1, y1, PARKING, rng, noise=0.1)
@@ -433,12 +384,11 @@ def _parking(b: _Builder, name, rng, x0, y0, x1, y1, kerb) -> None:
             else:
                 g.fill_rect(c - 2.6, s - 0.05, c + 2.6, s + 0.05, WHITE)
             if rng.uniform() < 0.55:
-                pieces = shapes.car(rng.uniform(3.9, 5.0), rng.uniform(1.7, 2.0), rng.uniform(1.4, 1.8),
-                                    int(rng.integers(9)))
+                pieces = build_vehicle("car", draw_car(rng))
                 hd = (np.pi / 2 if along_x else 0.0) + (np.pi if rng.uniform() < 0.5 else 0.0) + rng.normal(0, 0.03)
                 x, y = (s + 1.4, c) if along_x else (c, s + 1.4)
-                _add_vehicle(b, f"{name}_parked_{k}", pieces, "car", x, y, hd, kerb + BED_DZ)
+                b.add_vehicle(f"{name}_parked_{k}", pieces, "car", x, y, hd, kerb + BED_DZ)
                 k += 1
 
 
-__all__ = ["building", "city_block", "street_grid", "generate_downtown", "ground_tiles", "lay_ground", "panel_walls"]
+__all__ = ["FIRST_STREET", "building", "city_block", "generate_downtown", "panel_walls", "street_grid", "street_lines"]

@@ -4,7 +4,7 @@ The map is ``DowntownConfig.size``.  Its west half (``x < 0``) is downtown, buil
 the downtown's block code (:func:`.downtown.city_block`: plazas, lots of tall buildings
 with flat roofs and rooftop units, surface parking, street trees; buildings tallest at
 the half's centre, lowest towards the suburb); its east half is the neighbourhood's
-suburb (:mod:`.neighborhood`'s residential lots, parks and commercial blocks with its
+suburb (:mod:`.suburb`'s residential lots, parks and commercial blocks with its
 ``NeighborhoodConfig`` parameters, outskirts along the map edge).  One connected grid of
 the downtown's streets (``lanes_per_direction`` lanes each way, lane marks, zebra
 crossings) serves both: east-west streets run the map's full width, north-south streets
@@ -25,10 +25,11 @@ import numpy as np
 
 from ..config import SceneConfig
 from . import downtown as dt
+from .builder import Builder, finish_scene, grid_blocks, lay_ground
 from .model import Scene
-from .neighborhood import _Builder, suburb_block
-from .registry import register
-from .roads import LaneSim, finish_scene, lane_traffic, multilane_grid_graph, traffic_record
+from .props import lane_traffic
+from .roads import LaneSim, multilane_grid_graph
+from .suburb import suburb_block
 from .terrain import scene_terrain
 from .textures import Atlas, GroundMap
 
@@ -40,7 +41,7 @@ def street_lines(x_lo: float, x_hi: float, dc, nb, rng) -> np.ndarray:
     roads: a street more while a block of 0.8 x ``nb.block[0]`` still fits, none
     beyond ``x_hi`` less half a street (what remains east is the outskirts)."""
     rw = dc.road_width
-    west = dt._street_lines(x_lo, 0.0, dc.block[0], rw, rng)
+    west = dt.street_lines(x_lo, 0.0, dc.block[0], rw, rng)
     west = west[west <= -(rw + 0.6 * dc.block[0])]  # no sliver of a block beside the avenue
     east = [0.0]
     while east[-1] + rw + 0.8 * nb.block[0] < x_hi - rw / 2:
@@ -49,7 +50,6 @@ def street_lines(x_lo: float, x_hi: float, dc, nb, rng) -> np.ndarray:
     return np.concatenate([west, east[east <= x_hi - rw / 2]])
 
 
-@register("mixed")
 def generate_mixed(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     """Build the mixed scene from ``cfg`` (``cfg.downtown``, ``cfg.neighborhood``) using only ``rng``."""
     dc, nb = cfg.downtown, cfg.neighborhood
@@ -60,12 +60,12 @@ def generate_mixed(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
     terrain = scene_terrain(cfg.terrain, bounds, rng)
     variety = None if nb.default_variety else np.random.Generator(rng.bit_generator.jumped(2))
-    b = _Builder(cfg, atlas, ground, terrain, variety)
+    b = Builder(cfg, atlas, ground, terrain, variety)
 
     ground.fill_rect(x_lo, y_lo, x_hi, y_hi, dt.BARE, rng, noise=0.2)
-    dt.lay_ground(b, bounds, bare=True)
+    lay_ground(b, bounds, bare=True)
     xs = street_lines(x_lo, x_hi, dc, nb, rng)
-    ys = dt._street_lines(y_lo, y_hi, dc.block[1], rw, rng)
+    ys = dt.street_lines(y_lo, y_hi, dc.block[1], rw, rng)
     dt.street_grid(b, xs, ys, bounds, dc, rng)
 
     # --- traffic in every lane (same draws whatever the traffic mode): downtown's density
@@ -79,25 +79,16 @@ def generate_mixed(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                  nb.truck_fraction)
 
     # --- blocks: downtown west of the avenue, suburb east of it
-    xb = np.concatenate([[x_lo], xs, [x_hi]])
-    yb = np.concatenate([[y_lo], ys, [y_hi]])
     centre, r_centre = (x_lo / 2, 0.0), 0.5 * min(W / 2, H)
-    for i in range(len(xb) - 1):
-        for j in range(len(yb) - 1):
-            bx0 = xb[i] + (rw / 2 if i > 0 else 0)
-            bx1 = xb[i + 1] - (rw / 2 if i < len(xb) - 2 else 0)
-            by0 = yb[j] + (rw / 2 if j > 0 else 0)
-            by1 = yb[j + 1] - (rw / 2 if j < len(yb) - 2 else 0)
-            name = f"block_{i}_{j}"
-            if bx1 <= 0.0:
-                if bx1 - bx0 >= 2 * dc.sidewalk_width + 4 and by1 - by0 >= 2 * dc.sidewalk_width + 4:
-                    dt.city_block(b, name, dc, rng, bx0, by0, bx1, by1, centre, r_centre)
-                continue
-            suburb_block(b, name, nb, rng, bx0, by0, bx1, by1,
-                          edge=i == len(xb) - 2 or j == 0 or j == len(yb) - 2)
+    for blk in grid_blocks(xs, ys, bounds, rw):
+        x0, y0, x1, y1 = blk.x0, blk.y0, blk.x1, blk.y1
+        if x1 <= 0.0:
+            if x1 - x0 >= 2 * dc.sidewalk_width + 4 and y1 - y0 >= 2 * dc.sidewalk_width + 4:
+                dt.city_block(b, blk.name, dc, rng, x0, y0, x1, y1, centre, r_centre)
+            continue
+        suburb_block(b, blk.name, nb, rng, x0, y0, x1, y1, edge=blk.east or blk.south or blk.north)
 
-    return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
-        b, lambda *a: LaneSim(graph, lw, n_lanes, *a), cfg, rng))
+    return finish_scene(b, rng, lambda *a: LaneSim(graph, lw, n_lanes, *a))
 
 
 __all__ = ["generate_mixed", "street_lines"]

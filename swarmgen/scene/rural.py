@@ -42,11 +42,10 @@ import trimesh
 
 from ..config import SceneConfig
 from . import shapes
+from .builder import Builder, finish_scene, ground_tiles, lay_ground
 from .model import Scene
-from .downtown import ground_tiles, lay_ground
-from .neighborhood import _add_vehicle, _Builder, _tree, _vehicle_pieces
-from .registry import register
-from .roads import LaneSim, Path, finish_scene, lane_traffic, path_graph, traffic_record
+from .props import add_tree, lane_traffic, random_vehicle
+from .roads import LaneSim, Path, path_graph
 from .terrain import scene_terrain
 from .textures import Atlas, GroundMap, value_noise
 
@@ -219,7 +218,6 @@ def _polyline(ground: GroundMap, pts: np.ndarray, color, width_m: float) -> None
     ground.img[mask.astype(bool)] = color
 
 
-@register("rural")
 def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     """Build the rural scene from ``cfg`` (``cfg.rural``) using only ``rng``."""
     rc = cfg.rural
@@ -229,7 +227,7 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     atlas = Atlas()
     ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
     # the height field draws from a jumped copy of rng (None when flat): the plan is the flat scene's
-    b = _Builder(cfg, atlas, ground, scene_terrain(cfg.terrain, (x_lo, y_lo, x_hi, y_hi), rng))
+    b = Builder(cfg, atlas, ground, scene_terrain(cfg.terrain, (x_lo, y_lo, x_hi, y_hi), rng))
     lay_ground(b, (x_lo, y_lo, x_hi, y_hi), bare=False)  # the parcels tile the whole map
 
     nodes, roads = road_network(rc, rng)
@@ -298,11 +296,10 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     graph = path_graph(nodes, roads, rw)
     lane_traffic(b, graph, range(len(graph.lanes)), rc.cars_per_road_km / 2, rng, cfg.traffic.mode, Z_ROAD,
                  rc.truck_fraction)
-    return finish_scene(b, cfg, atlas, ground, rng, lambda: traffic_record(
-        b, lambda *a: LaneSim(graph, rw / 2, 1, *a), cfg, rng))
+    return finish_scene(b, rng, lambda *a: LaneSim(graph, rw / 2, 1, *a))
 
 
-def _crop(b: _Builder, name, rng, x0, y0, x1, y1) -> None:
+def _crop(b: Builder, name, rng, x0, y0, x1, y1) -> None:
     """A crop field: rows of random spacing (0.6-2.5 m) and direction in one of
     :data:`CROPS` colour pairs, a little value noise; fine class ``field``."""
     crop, soil = (np.array(c, np.float32) for c in CROPS[int(rng.integers(len(CROPS)))])
@@ -325,12 +322,12 @@ def _crop(b: _Builder, name, rng, x0, y0, x1, y1) -> None:
     ground_tiles(b, f"{name}_field", "background", x0, y0, x1, y1, 0.0, "field")
 
 
-def _pasture(b: _Builder, name, rng, x0, y0, x1, y1) -> None:
+def _pasture(b: Builder, name, rng, x0, y0, x1, y1) -> None:
     b.ground.fill_rect(x0, y0, x1, y1, PASTURE[int(rng.integers(len(PASTURE)))], rng, noise=0.2)
     ground_tiles(b, f"{name}_pasture", "vegetation", x0, y0, x1, y1, 0.0, "lawn")
 
 
-def _wood(b: _Builder, name, rc, rng, mask, x0, y0, x1, y1) -> None:
+def _wood(b: Builder, name, rc, rng, mask, x0, y0, x1, y1) -> None:
     """A dark meadow with a dense stand of trees in an ellipse of ``wood_radius``."""
     b.ground.fill_rect(x0, y0, x1, y1, WOOD_FLOOR, rng, noise=0.25)
     ground_tiles(b, f"{name}_floor", "vegetation", x0, y0, x1, y1, 0.0, "lawn")
@@ -345,17 +342,17 @@ def _wood(b: _Builder, name, rc, rng, mask, x0, y0, x1, y1) -> None:
         t, r = rng.uniform(0, 2 * math.pi), math.sqrt(rng.uniform())
         x, y = cx + ra * r * math.cos(t), cy + rb * r * math.sin(t)
         if mask.clear(x, y, 3.0):
-            _tree(b, f"{name}_tree_{k}", rng, x, y, 0.0, 1.2)
+            add_tree(b, f"{name}_tree_{k}", rng, x, y, 0.0, 1.2)
             k += 1
 
 
-def _tree_line(b: _Builder, name, rng, mask, a: np.ndarray, c: np.ndarray) -> None:
+def _tree_line(b: Builder, name, rng, mask, a: np.ndarray, c: np.ndarray) -> None:
     length = float(np.linalg.norm(c - a))
     k = 0
     for s in np.arange(rng.uniform(2, 6), length - 2, rng.uniform(5.0, 8.0)):
         p = a + (c - a) * (s / length) + rng.normal(0, 0.4, 2)
         if mask.clear(p[0], p[1], 3.0):
-            _tree(b, f"{name}_{k}", rng, p[0], p[1], 0.0, 1.0)
+            add_tree(b, f"{name}_{k}", rng, p[0], p[1], 0.0, 1.0)
             k += 1
 
 
@@ -382,7 +379,7 @@ def _yard_spot(rng, mask, x0, y0, x1, y1):
     return None
 
 
-def _farmstead(b: _Builder, name, rc, rng, mask, x0, y0, x1, y1, yard) -> None:
+def _farmstead(b: Builder, name, rc, rng, mask, x0, y0, x1, y1, yard) -> None:
     """A yard with a house, a barn, one or two sheds, maybe a silo, trees and a vehicle;
     the parcel around the yard is pasture (four strips, no overlap)."""
     ax, ay, bx, by = yard
@@ -431,15 +428,15 @@ def _farmstead(b: _Builder, name, rc, rng, mask, x0, y0, x1, y1, yard) -> None:
         sx, sy = at(half / 2 + 0.75, half - r - 1)
         b.add_object(f"{name}_silo", "building", b.pad(_silo(r, rng.uniform(8, 14), int(rng.integers(2))),
                                                        sx, sy, 0.0, 0.0))
-    pieces, vkind = _vehicle_pieces(rc, rng)
+    pieces, vkind = random_vehicle(rc.truck_fraction, rng)
     vx, vy = at(0.0, rng.uniform(-1, 1) * max(0.0, half - 6.0))
-    _add_vehicle(b, f"{name}_{vkind}", pieces, vkind, vx, vy, heading + np.pi / 2 + rng.normal(0, 0.03), 0.0)
+    b.add_vehicle(f"{name}_{vkind}", pieces, vkind, vx, vy, heading + np.pi / 2 + rng.normal(0, 0.03), 0.0)
     k = 0
     for _ in range(int(rng.integers(2, 6))):  # yard trees outside the yard, on its rim
         t = rng.uniform(0, 2 * math.pi)
         x, y = cx + (yw / 2 + 3) * math.cos(t), cy + (yh / 2 + 3) * math.sin(t)
         if x0 + 1 < x < x1 - 1 and y0 + 1 < y < y1 - 1 and mask.clear(x, y, 3.0):
-            _tree(b, f"{name}_tree_{k}", rng, x, y, 0.0, 1.1)
+            add_tree(b, f"{name}_tree_{k}", rng, x, y, 0.0, 1.1)
             k += 1
 
 

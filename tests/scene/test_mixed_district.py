@@ -16,7 +16,7 @@ from swarmgen.config import SceneConfig, rng_for
 from swarmgen.config.scene import DowntownConfig, TerrainConfig
 from swarmgen.flight import camera_rotation, world_from_camera
 from swarmgen.scene import build_scene
-from swarmgen.scene.registry import GENERATORS
+from swarmgen.scene.registry import generator, names
 from swarmgen.scene.terrain import scene_ground, scene_terrain
 from test_district_terrain import scene_digest  # noqa: E402
 from test_downtown import check_gltf, check_ids, check_render_against_ray_cast, check_traffic_on_road  # noqa: E402
@@ -37,7 +37,7 @@ def test_registered_and_listed():
 
     with pytest.raises(ConfigError, match="mixed"):
         build_scene(SceneConfig(generator="uptown"), rng_for(0, "scene"))
-    assert GENERATORS["mixed"] is mixed.generate_mixed
+    assert generator("mixed") is mixed.generate_mixed and "mixed" in names()
 
 
 def test_ids_and_fine_ids(scene):
