@@ -14,6 +14,7 @@ def to_trimesh_scene(scene: Scene, shadows: str = "baked"):
     texture); each node's name is the class name and its ``metadata`` holds the class
     id and the instance ids it contains.
     """
+    # the render and tools extras, loaded when a scene is exported (the scene package imports without them)
     import trimesh
     from PIL import Image
 

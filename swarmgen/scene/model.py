@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import ClassSpec, ConditionSpec
+from ..config import ClassSpec, ConditionSpec, SwarmgenError
+from ..config.scene import FINE_CLASSES
 from .traffic import Traffic
 
 
@@ -116,8 +117,6 @@ class Scene:
         """The fine class table (``config.scene.FINE_CLASSES``) as JSON-able records
         ``{"id", "name", "color", "coarse"}``, ``coarse`` = the id of its class in
         :attr:`classes` (the paper's five, whatever ids this scene gives them)."""
-        from ..config.scene import FINE_CLASSES
-
         ids = {c.name: c.id for c in self.classes}
         return [{"id": c.id, "name": c.name, "color": list(c.color), "coarse": ids[c.coarse]}
                 for c in FINE_CLASSES]
@@ -141,8 +140,6 @@ class Scene:
         order (:meth:`face_offsets`); raises SwarmgenError when a part has none."""
         missing = [p.name for p in self.parts if p.fine is None]
         if missing:
-            from ..config import SwarmgenError
-
             raise SwarmgenError(f"scene part {missing[0]!r} has no fine class ids (its generator does not label "
                                 "faces); render this scene without segmentation_fine and bev")
         return np.concatenate([p.fine for p in self.parts]).astype(np.uint8)
@@ -151,7 +148,7 @@ class Scene:
         """All parts as one trimesh mesh with per-face ``class_id`` / ``instance_id``
         in ``face_attributes`` (for ray casting and export), moving vehicles posed at
         ``time`` seconds (None: as stored, their t = 0 pose)."""
-        import trimesh
+        import trimesh  # the render extra: swarmgen[data] reads shards through this module without it
 
         offsets = np.cumsum([0] + [len(p.vertices) for p in self.parts])
         vertices = np.concatenate(self.part_vertices(time))

@@ -36,7 +36,8 @@ from .streets import organic_streets
 from .suburb import ASPHALT, BARE, LANE, Z_ROAD, suburb_block
 from .terrain import scene_terrain
 from .textures import Atlas, GroundMap
-from .traffic import IDM_S0, TrafficSim, build_road_graph
+from .lanes import build_road_graph
+from .traffic import IDM_S0, TrafficSim
 
 
 def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:

@@ -17,7 +17,8 @@ import numpy as np
 
 from . import shapes
 from .builder import Builder
-from .traffic import IDM_S0, RoadGraph
+from .lanes import RoadGraph
+from .traffic import IDM_S0
 
 
 def draw_car(rng: np.random.Generator) -> tuple:

@@ -1,6 +1,6 @@
-"""Road networks for the ``downtown`` and ``rural`` districts, on the traffic machinery
-of :mod:`.traffic` (lanes and connectors as :class:`~.traffic.Piece`, driven by
-:class:`~.traffic.TrafficSim`).
+"""Road networks for the ``downtown``, ``mixed`` and ``rural`` districts and the organic
+streets, on the traffic machinery of :mod:`.lanes` and :mod:`.traffic` (lanes and
+connectors as :class:`~.lanes.Piece`, driven by :class:`~.traffic.TrafficSim`).
 
 Conventions as in :mod:`.traffic`: world x east, y north, metres, headings radians
 counter-clockwise from +x; traffic drives on the right.
@@ -18,7 +18,7 @@ Two builders:
 * :func:`path_graph`: roads given as centre-line paths of line and arc segments
   (:class:`Path`) between nodes where they meet axis-aligned: curved two-lane roads
   whose lanes are the exact offset arcs (no polyline approximation), with the
-  two-lane crossing geometry of ``traffic._connector``; driven by :class:`LaneSim`
+  two-lane crossing geometry of :func:`.lanes.box_connector`; driven by :class:`LaneSim`
   with one lane of half the road width per direction.
 
 Both grow every crossing's box by :data:`SETBACK` along its streets (lanes stop that
@@ -37,10 +37,12 @@ import functools
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
-from .traffic import (CLEARANCE, A_LAT, Piece, RoadGraph, Segment, TrafficSim, _arc, _connector,
-                      _line, _right, segment_pose)
+from .lanes import (A_LAT, Piece, RoadGraph, Segment, arc_segment, box_connector, line_segment, right_of,
+                    segment_pose)
+from .traffic import CLEARANCE, TrafficSim
 
 AXES = tuple(np.array(a, float) for a in ((1, 0), (0, 1), (-1, 0), (0, -1)))
 
@@ -67,13 +69,13 @@ def crossing_connector(c: np.ndarray, h: float, o: float, d: np.ndarray, d2: np.
                        setback: float = SETBACK) -> Piece:
     """The connector of a multi-lane crossing centred at ``c`` (street half width ``h``,
     lane offset ``o``) from direction ``d`` into ``d2``: ``setback`` metres straight, the
-    two-lane connector geometry of :mod:`.traffic` (``_connector``, a straight, a right
+    two-lane connector geometry of :func:`.lanes.box_connector` ( a straight, a right
     turn of radius h - o, a left turn of radius h + o, or a U-turn), ``setback`` metres
     straight."""
-    conn = _connector(c, h, o, d, d2, node)
+    conn = box_connector(c, h, o, d, d2, node)
     (end,), _, _ = conn.pose(np.array([conn.length]))
-    entry = c - h * d + o * _right(d)
-    segs = (_line(entry - setback * d, d, setback),) + conn.segments + (_line(end, d2, setback),)
+    entry = c - h * d + o * right_of(d)
+    segs = (line_segment(entry - setback * d, d, setback),) + conn.segments + (line_segment(end, d2, setback),)
     return dataclasses.replace(conn, segments=segs, length=conn.length + 2 * setback)
 
 
@@ -83,7 +85,7 @@ def multilane_grid_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, fl
     (centre lines, metres; both sorted) on the map ``bounds`` = (x_lo, y_lo, x_hi, y_hi),
     each street ``2 * lanes * lane_width`` wide with ``lanes`` lanes per direction.
 
-    As :func:`~.traffic.build_road_graph`, the stubs beyond the last crossing are not
+    As :func:`~.lanes.build_road_graph`, the stubs beyond the last crossing are not
     driven.  A crossing's box is its square grown by ``setback`` on every street
     (:func:`crossing_connector`).  ``RoadGraph.road_width`` is the carriageway width;
     each lane piece's ``move`` holds its lane index (connectors: ``16 k + 4 in + out``)."""
@@ -112,8 +114,8 @@ def multilane_grid_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, fl
             for d, start_a, nf, nt in ((along, a0 + hb, n0, n1), (-along, a1 - hb, n1, n0)):
                 base = np.array([start_a, c]) if axis == 0 else np.array([c, start_a])
                 for k, o in enumerate(offsets):
-                    start = base + o * _right(d)
-                    pieces.append(Piece((_line(start, d, length),), float(length), lane=len(pieces), node=nt,
+                    start = base + o * right_of(d)
+                    pieces.append(Piece((line_segment(start, d, length),), float(length), lane=len(pieces), node=nt,
                                         move=k))
                     lane_from.append(nf)
                     lane_dir.append(d)
@@ -141,7 +143,7 @@ def swept_rectangles(lane_width: float, lanes: int, length: float, width: float,
     """Movement id ``16 k + 4 in + out`` -> (n, 4, 2) corners of the footprints (``length``
     x ``width`` metres) of a vehicle making it through a crossing of
     :func:`multilane_grid_graph` centred at the origin, every ``step`` metres from the
-    front touching the box to the rear leaving it (as :func:`~.traffic.conflict_matrix`).
+    front touching the box to the rear leaving it (as :func:`~.lanes.conflict_matrix`).
     ``moves`` limits them to the ids given."""
     h = lanes * lane_width
     boxes = {}
@@ -174,11 +176,9 @@ def multilane_conflict_matrix(lane_width: float, lanes: int, length: float, widt
     Conservative by construction: each swept area is rasterised (OpenCV, every pixel a
     rectangle touches, ``res`` metres per pixel) and grown by one pixel, and two
     movements conflict when their masks share a pixel, so every pair whose rectangles
-    intersect (the separating-axes test of :func:`~.traffic.conflict_matrix`) is marked,
+    intersect (the separating-axes test of :func:`~.lanes.conflict_matrix`) is marked,
     plus pairs closer than ~2 ``res``.  (Rasters are ~10x faster than pairwise
     separating axes for the ~30 movements of a two-lane-per-direction crossing.)"""
-    import cv2
-
     boxes = swept_rectangles(lane_width, lanes, length, width, moves, step, setback)
     n = 16 * lanes
     C = np.zeros((n, n), bool)
@@ -233,7 +233,7 @@ def offset_segment(seg: Segment, o: float) -> Segment:
     radius grows by ``o`` on a left (counter-clockwise) turn, shrinks on a right one)."""
     if seg.kind == "line":
         d = np.array(seg.direction)
-        p = np.array(seg.start) + o * _right(d)
+        p = np.array(seg.start) + o * right_of(d)
         return dataclasses.replace(seg, start=(float(p[0]), float(p[1])))
     r = seg.radius + seg.turn * o
     return dataclasses.replace(seg, radius=float(r), length=float(seg.length / seg.radius * r))
@@ -269,7 +269,7 @@ class Path:
     def straight(self, length: float) -> "Path":
         p, hd = self.end()
         if length > 1e-9:
-            self.segments.append(_line(p, (math.cos(hd), math.sin(hd)), length))
+            self.segments.append(line_segment(p, (math.cos(hd), math.sin(hd)), length))
         return self
 
     def turn(self, radius: float, angle: float) -> "Path":
@@ -280,7 +280,7 @@ class Path:
         t = 1 if angle > 0 else -1
         left = np.array([-math.sin(hd), math.cos(hd)])
         centre = p + t * radius * left
-        self.segments.append(_arc(centre, radius, p, t, abs(angle)))
+        self.segments.append(arc_segment(centre, radius, p, t, abs(angle)))
         return self
 
     @property
@@ -325,7 +325,7 @@ def path_graph(nodes: np.ndarray, roads: list[tuple[int, int, Path]], road_width
     along a world axis on a straight longer than ``road_width / 2 + setback``.  Lanes
     are the centre lines offset ``road_width / 4`` to the right (exact offset arcs),
     cut at the nodes' boxes (the crossing square grown by ``setback`` along every road,
-    :func:`crossing_connector`); exits as in :func:`~.traffic.build_road_graph` (every
+    :func:`crossing_connector`); exits as in :func:`~.lanes.build_road_graph` (every
     exit but the reverse, which is taken only where nothing else leads on).  Drive it
     with :class:`LaneSim` (one lane of ``road_width / 2``), whose conflict matrix knows
     the setback."""

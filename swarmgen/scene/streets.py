@@ -24,7 +24,7 @@ from .ribbons import (box_corners, concat, grid_faces, lattice, left_of, mesh_up
 from .roads import Path, organic_network, path_graph
 from .suburb import ASPHALT, DRIVE_DZ, DRIVEWAY, GRASS, LANE, LAWN_DZ, SIDEWALK, Z_ROAD, garage_pieces, house_extras
 from .textures import GroundMap, value_noise
-from .traffic import Piece, RoadGraph
+from .lanes import Piece, RoadGraph
 
 #: radius of a cul-de-sac's turning circle (asphalt), metres: a U-turning truck (its box
 #: swings ~6 m from the node centre on a 9 m road) stays well inside
@@ -103,7 +103,7 @@ class _Street:
 def organic_streets(b: Builder, cfg: SceneConfig, rng: np.random.Generator, bounds) -> RoadGraph | None:
     """Lay the organic street network (roads.organic_network), its lots, houses, trees
     and traffic on builder ``b`` over the map ``bounds`` (x0, y0, x1, y1) metres; returns
-    the road graph (:class:`.traffic.RoadGraph` of :func:`.roads.path_graph`; None
+    the road graph (:class:`.lanes.RoadGraph` of :func:`.roads.path_graph`; None
     without streets)."""
     nb = cfg.neighborhood
     x_lo, y_lo, x_hi, y_hi = bounds

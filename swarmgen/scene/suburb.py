@@ -129,7 +129,8 @@ def _commercial(b: Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
         else:
             b.ground.fill_rect(x - 2.7, y - 1.55, x + 2.7, y - 1.45, LANE)
         if rng.uniform() < 0.6:
-            park_vehicle(b, f"{name}_parked_{k}", nb.truck_fraction, rng, x, y, hd + rng.normal(0, 0.03), kerb + LAWN_DZ)
+            park_vehicle(b, f"{name}_parked_{k}", nb.truck_fraction, rng, x, y, hd + rng.normal(0, 0.03),
+                         kerb + LAWN_DZ)
 
 
 def _residential(b: Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
