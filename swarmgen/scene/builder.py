@@ -27,7 +27,7 @@ from ..config.scene import fine_class_id
 from . import shapes
 from .lighting import GroundBake, sun_direction
 from .model import Part, Scene
-from .terrain import Terrain, draped_grid, draped_slab, terrain_tiles
+from .terrain import Terrain, draped_grid, draped_slab, scene_terrain, terrain_tiles
 from .textures import Atlas, GroundMap
 from .traffic import VEHICLE_KINDS, Traffic
 
@@ -69,6 +69,19 @@ class Builder:
         #: (None: the paper's buildings); see docs/terrain.md
         self.terrain, self.variety = terrain, variety
         self.cell = cfg.terrain.cell
+
+    @classmethod
+    def for_map(cls, cfg: SceneConfig, bounds, rng: np.random.Generator, variety: bool = False) -> "Builder":
+        """A builder over the map ``bounds`` = (x_lo, y_lo, x_hi, y_hi) metres: a fresh
+        atlas, a ground map of ``cfg.ground_texture_resolution``, the scene's height field
+        (:func:`.terrain.scene_terrain`, None when flat) and, with ``variety``, the
+        building-variety generator.  Both draw from jumped copies of ``rng``: its own
+        stream, hence the layout, is that of the flat, default-building scene."""
+        x_lo, y_lo, x_hi, y_hi = bounds
+        ground = GroundMap(x_lo, y_lo, x_hi - x_lo, y_hi - y_lo, cfg.ground_texture_resolution)
+        terrain = scene_terrain(cfg.terrain, bounds, rng)
+        vr = np.random.Generator(rng.bit_generator.jumped(2)) if variety else None
+        return cls(cfg, Atlas(), ground, terrain, vr)
 
     # --- ground-level geometry: on the flat map exactly the original shapes, on
     # terrain the same rectangles draped over the field (heights relative to it)

@@ -35,13 +35,12 @@ import trimesh
 
 from ..config import SceneConfig
 from . import shapes
-from .builder import (TILE, Builder, finish_scene, grid_blocks, grid_segments, lay_ground, pave,
-                      road_lines)
+from .builder import TILE, Builder, finish_scene, grid_blocks, grid_segments, lay_ground, pave, road_lines
 from .model import Scene
 from .props import add_tree, build_vehicle, draw_car, lane_traffic
 from .roads import SETBACK, LaneSim, multilane_grid_graph
-from .terrain import scene_terrain, terrain_tiles
-from .textures import Atlas, GroundMap
+from .terrain import terrain_tiles
+from .textures import GroundMap
 
 # ground paint (RGB)
 ASPHALT, WHITE, YELLOW = (64, 64, 68), (232, 232, 226), (226, 190, 60)
@@ -156,10 +155,9 @@ def generate_downtown(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     W, H = dc.size
     x_lo, y_lo, x_hi, y_hi = -W / 2, -H / 2, W / 2, H / 2
     rw, sw, n_lanes, lw = dc.road_width, dc.sidewalk_width, dc.lanes_per_direction, dc.lane_width
-    atlas = Atlas()
-    ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
     # the height field draws from a jumped copy of rng (None when flat): the plan is the flat scene's
-    b = Builder(cfg, atlas, ground, scene_terrain(cfg.terrain, (x_lo, y_lo, x_hi, y_hi), rng))
+    b = Builder.for_map(cfg, (x_lo, y_lo, x_hi, y_hi), rng)
+    ground = b.ground
 
     ground.fill_rect(x_lo, y_lo, x_hi, y_hi, BARE, rng, noise=0.2)
     lay_ground(b, (x_lo, y_lo, x_hi, y_hi), bare=True)

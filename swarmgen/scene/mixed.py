@@ -30,8 +30,6 @@ from .model import Scene
 from .props import lane_traffic
 from .roads import LaneSim, multilane_grid_graph
 from .suburb import suburb_block
-from .terrain import scene_terrain
-from .textures import Atlas, GroundMap
 
 
 def street_lines(x_lo: float, x_hi: float, dc, nb, rng) -> np.ndarray:
@@ -56,13 +54,9 @@ def generate_mixed(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     W, H = dc.size
     bounds = x_lo, y_lo, x_hi, y_hi = -W / 2, -H / 2, W / 2, H / 2
     rw, n_lanes, lw = dc.road_width, dc.lanes_per_direction, dc.lane_width
-    atlas = Atlas()
-    ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
-    terrain = scene_terrain(cfg.terrain, bounds, rng)
-    variety = None if nb.default_variety else np.random.Generator(rng.bit_generator.jumped(2))
-    b = Builder(cfg, atlas, ground, terrain, variety)
+    b = Builder.for_map(cfg, bounds, rng, variety=not nb.default_variety)
 
-    ground.fill_rect(x_lo, y_lo, x_hi, y_hi, dt.BARE, rng, noise=0.2)
+    b.ground.fill_rect(x_lo, y_lo, x_hi, y_hi, dt.BARE, rng, noise=0.2)
     lay_ground(b, bounds, bare=True)
     xs = street_lines(x_lo, x_hi, dc, nb, rng)
     ys = dt.street_lines(y_lo, y_hi, dc.block[1], rw, rng)

@@ -29,14 +29,12 @@ import numpy as np
 
 from ..config import SceneConfig
 from .builder import Builder, finish_scene, grid_blocks, grid_segments, lay_ground, local_box, pave, road_lines
+from .lanes import build_road_graph
 from .model import Scene
 from .props import random_vehicle
 from .roads import LaneSim
 from .streets import organic_streets
 from .suburb import ASPHALT, BARE, LANE, Z_ROAD, suburb_block
-from .terrain import scene_terrain
-from .textures import Atlas, GroundMap
-from .lanes import build_road_graph
 from .traffic import IDM_S0, TrafficSim
 
 
@@ -46,13 +44,10 @@ def generate_neighborhood(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     W, H = nb.size
     bounds = x_lo, y_lo, x_hi, y_hi = -W / 2, -H / 2, W / 2, H / 2
     rw = nb.road_width
-    atlas = Atlas()
-    ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
     # terrain and building variety draw from jumped copies of rng: rng's own stream,
     # hence the layout, is that of the flat, default-building scene of the same seed
-    terrain = scene_terrain(cfg.terrain, bounds, rng)
-    variety = None if nb.default_variety else np.random.Generator(rng.bit_generator.jumped(2))
-    b = Builder(cfg, atlas, ground, terrain, variety)
+    b = Builder.for_map(cfg, bounds, rng, variety=not nb.default_variety)
+    ground = b.ground
 
     # bare ground over the whole map, fields beyond it (below, so the map wins)
     ground.fill_rect(x_lo, y_lo, x_hi, y_hi, BARE, rng, noise=0.25)

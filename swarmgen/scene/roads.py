@@ -40,8 +40,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .lanes import (A_LAT, Piece, RoadGraph, Segment, arc_segment, box_connector, line_segment, right_of,
-                    segment_pose)
+from .lanes import A_LAT, Piece, RoadGraph, Segment, arc_segment, box_connector, line_segment, right_of, segment_pose
 from .traffic import CLEARANCE, TrafficSim
 
 AXES = tuple(np.array(a, float) for a in ((1, 0), (0, 1), (-1, 0), (0, -1)))

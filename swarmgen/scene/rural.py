@@ -46,8 +46,7 @@ from .builder import Builder, finish_scene, ground_tiles, lay_ground
 from .model import Scene
 from .props import add_tree, lane_traffic, random_vehicle
 from .roads import LaneSim, Path, path_graph
-from .terrain import scene_terrain
-from .textures import Atlas, GroundMap, value_noise
+from .textures import GroundMap, value_noise
 
 ASPHALT, WHITE, GRAVEL = (70, 70, 72), (226, 226, 220), (150, 140, 120)
 #: crop colour pairs (crop, soil between the rows)
@@ -224,10 +223,9 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
     W, H = rc.size
     x_lo, y_lo, x_hi, y_hi = -W / 2, -H / 2, W / 2, H / 2
     rw = rc.road_width
-    atlas = Atlas()
-    ground = GroundMap(x_lo, y_lo, W, H, cfg.ground_texture_resolution)
     # the height field draws from a jumped copy of rng (None when flat): the plan is the flat scene's
-    b = Builder(cfg, atlas, ground, scene_terrain(cfg.terrain, (x_lo, y_lo, x_hi, y_hi), rng))
+    b = Builder.for_map(cfg, (x_lo, y_lo, x_hi, y_hi), rng)
+    ground = b.ground
     lay_ground(b, (x_lo, y_lo, x_hi, y_hi), bare=False)  # the parcels tile the whole map
 
     nodes, roads = road_network(rc, rng)

@@ -18,13 +18,13 @@ import numpy as np
 from ..config import SceneConfig
 from . import shapes
 from .builder import Builder, road_lines
+from .lanes import Piece, RoadGraph
 from .props import add_tree, lane_traffic, park_vehicle
 from .ribbons import (box_corners, concat, grid_faces, lattice, left_of, mesh_up, outline, raised_rect,
                       raised_ribbon, ribbon, walls)
 from .roads import Path, organic_network, path_graph
 from .suburb import ASPHALT, DRIVE_DZ, DRIVEWAY, GRASS, LANE, LAWN_DZ, SIDEWALK, Z_ROAD, garage_pieces, house_extras
 from .textures import GroundMap, value_noise
-from .lanes import Piece, RoadGraph
 
 #: radius of a cul-de-sac's turning circle (asphalt), metres: a U-turning truck (its box
 #: swings ~6 m from the node centre on a 9 m road) stays well inside
