@@ -1,6 +1,6 @@
-"""Road networks for the ``downtown`` and ``rural`` districts, on the traffic machinery
-of :mod:`.traffic` (lanes and connectors as :class:`~.traffic.Piece`, driven by
-:class:`~.traffic.TrafficSim`).
+"""Road networks for the ``downtown``, ``mixed`` and ``rural`` districts and the organic
+streets, on the traffic machinery of :mod:`.lanes` and :mod:`.traffic` (lanes and
+connectors as :class:`~.lanes.Piece`, driven by :class:`~.traffic.TrafficSim`).
 
 Conventions as in :mod:`.traffic`: world x east, y north, metres, headings radians
 counter-clockwise from +x; traffic drives on the right.
@@ -18,7 +18,7 @@ Two builders:
 * :func:`path_graph`: roads given as centre-line paths of line and arc segments
   (:class:`Path`) between nodes where they meet axis-aligned: curved two-lane roads
   whose lanes are the exact offset arcs (no polyline approximation), with the
-  two-lane crossing geometry of ``traffic._connector``; driven by :class:`LaneSim`
+  two-lane crossing geometry of :func:`.lanes.box_connector`; driven by :class:`LaneSim`
   with one lane of half the road width per direction.
 
 Both grow every crossing's box by :data:`SETBACK` along its streets (lanes stop that
@@ -37,10 +37,11 @@ import functools
 import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
-from .traffic import (CLEARANCE, A_LAT, Piece, RoadGraph, Segment, TrafficSim, _arc, _connector,
-                      _line, _right, segment_pose)
+from .lanes import A_LAT, Piece, RoadGraph, Segment, arc_segment, box_connector, line_segment, right_of, segment_pose
+from .traffic import CLEARANCE, TrafficSim
 
 AXES = tuple(np.array(a, float) for a in ((1, 0), (0, 1), (-1, 0), (0, -1)))
 
@@ -67,13 +68,13 @@ def crossing_connector(c: np.ndarray, h: float, o: float, d: np.ndarray, d2: np.
                        setback: float = SETBACK) -> Piece:
     """The connector of a multi-lane crossing centred at ``c`` (street half width ``h``,
     lane offset ``o``) from direction ``d`` into ``d2``: ``setback`` metres straight, the
-    two-lane connector geometry of :mod:`.traffic` (``_connector``, a straight, a right
+    two-lane connector geometry of :func:`.lanes.box_connector` ( a straight, a right
     turn of radius h - o, a left turn of radius h + o, or a U-turn), ``setback`` metres
     straight."""
-    conn = _connector(c, h, o, d, d2, node)
+    conn = box_connector(c, h, o, d, d2, node)
     (end,), _, _ = conn.pose(np.array([conn.length]))
-    entry = c - h * d + o * _right(d)
-    segs = (_line(entry - setback * d, d, setback),) + conn.segments + (_line(end, d2, setback),)
+    entry = c - h * d + o * right_of(d)
+    segs = (line_segment(entry - setback * d, d, setback),) + conn.segments + (line_segment(end, d2, setback),)
     return dataclasses.replace(conn, segments=segs, length=conn.length + 2 * setback)
 
 
@@ -83,7 +84,7 @@ def multilane_grid_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, fl
     (centre lines, metres; both sorted) on the map ``bounds`` = (x_lo, y_lo, x_hi, y_hi),
     each street ``2 * lanes * lane_width`` wide with ``lanes`` lanes per direction.
 
-    As :func:`~.traffic.build_road_graph`, the stubs beyond the last crossing are not
+    As :func:`~.lanes.build_road_graph`, the stubs beyond the last crossing are not
     driven.  A crossing's box is its square grown by ``setback`` on every street
     (:func:`crossing_connector`).  ``RoadGraph.road_width`` is the carriageway width;
     each lane piece's ``move`` holds its lane index (connectors: ``16 k + 4 in + out``)."""
@@ -112,8 +113,8 @@ def multilane_grid_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, fl
             for d, start_a, nf, nt in ((along, a0 + hb, n0, n1), (-along, a1 - hb, n1, n0)):
                 base = np.array([start_a, c]) if axis == 0 else np.array([c, start_a])
                 for k, o in enumerate(offsets):
-                    start = base + o * _right(d)
-                    pieces.append(Piece((_line(start, d, length),), float(length), lane=len(pieces), node=nt,
+                    start = base + o * right_of(d)
+                    pieces.append(Piece((line_segment(start, d, length),), float(length), lane=len(pieces), node=nt,
                                         move=k))
                     lane_from.append(nf)
                     lane_dir.append(d)
@@ -141,7 +142,7 @@ def swept_rectangles(lane_width: float, lanes: int, length: float, width: float,
     """Movement id ``16 k + 4 in + out`` -> (n, 4, 2) corners of the footprints (``length``
     x ``width`` metres) of a vehicle making it through a crossing of
     :func:`multilane_grid_graph` centred at the origin, every ``step`` metres from the
-    front touching the box to the rear leaving it (as :func:`~.traffic.conflict_matrix`).
+    front touching the box to the rear leaving it (as :func:`~.lanes.conflict_matrix`).
     ``moves`` limits them to the ids given."""
     h = lanes * lane_width
     boxes = {}
@@ -174,11 +175,9 @@ def multilane_conflict_matrix(lane_width: float, lanes: int, length: float, widt
     Conservative by construction: each swept area is rasterised (OpenCV, every pixel a
     rectangle touches, ``res`` metres per pixel) and grown by one pixel, and two
     movements conflict when their masks share a pixel, so every pair whose rectangles
-    intersect (the separating-axes test of :func:`~.traffic.conflict_matrix`) is marked,
+    intersect (the separating-axes test of :func:`~.lanes.conflict_matrix`) is marked,
     plus pairs closer than ~2 ``res``.  (Rasters are ~10x faster than pairwise
     separating axes for the ~30 movements of a two-lane-per-direction crossing.)"""
-    import cv2
-
     boxes = swept_rectangles(lane_width, lanes, length, width, moves, step, setback)
     n = 16 * lanes
     C = np.zeros((n, n), bool)
@@ -233,7 +232,7 @@ def offset_segment(seg: Segment, o: float) -> Segment:
     radius grows by ``o`` on a left (counter-clockwise) turn, shrinks on a right one)."""
     if seg.kind == "line":
         d = np.array(seg.direction)
-        p = np.array(seg.start) + o * _right(d)
+        p = np.array(seg.start) + o * right_of(d)
         return dataclasses.replace(seg, start=(float(p[0]), float(p[1])))
     r = seg.radius + seg.turn * o
     return dataclasses.replace(seg, radius=float(r), length=float(seg.length / seg.radius * r))
@@ -269,7 +268,7 @@ class Path:
     def straight(self, length: float) -> "Path":
         p, hd = self.end()
         if length > 1e-9:
-            self.segments.append(_line(p, (math.cos(hd), math.sin(hd)), length))
+            self.segments.append(line_segment(p, (math.cos(hd), math.sin(hd)), length))
         return self
 
     def turn(self, radius: float, angle: float) -> "Path":
@@ -280,7 +279,7 @@ class Path:
         t = 1 if angle > 0 else -1
         left = np.array([-math.sin(hd), math.cos(hd)])
         centre = p + t * radius * left
-        self.segments.append(_arc(centre, radius, p, t, abs(angle)))
+        self.segments.append(arc_segment(centre, radius, p, t, abs(angle)))
         return self
 
     @property
@@ -325,7 +324,7 @@ def path_graph(nodes: np.ndarray, roads: list[tuple[int, int, Path]], road_width
     along a world axis on a straight longer than ``road_width / 2 + setback``.  Lanes
     are the centre lines offset ``road_width / 4`` to the right (exact offset arcs),
     cut at the nodes' boxes (the crossing square grown by ``setback`` along every road,
-    :func:`crossing_connector`); exits as in :func:`~.traffic.build_road_graph` (every
+    :func:`crossing_connector`); exits as in :func:`~.lanes.build_road_graph` (every
     exit but the reverse, which is taken only where nothing else leads on).  Drive it
     with :class:`LaneSim` (one lane of ``road_width / 2``), whose conflict matrix knows
     the setback."""
@@ -572,113 +571,6 @@ def organic_network(xs: np.ndarray, ys: np.ndarray, road_width: float, rng: np.r
     return OrganicNetwork(np.array(nodes, np.float64).reshape(-1, 2), roads, count == 1)
 
 
-# --------------------------------------------------------------------------- vehicles
-
-
-def draw_vehicle(truck_fraction: float, rng: np.random.Generator) -> tuple[str, tuple]:
-    """(kind, parameters of ``shapes.truck`` / ``shapes.car``) of a random vehicle: the
-    draws of ``neighborhood._vehicle_pieces``, in its order, without building the mesh
-    (:func:`build_vehicle` does, for the vehicles that find room)."""
-    if rng.uniform() < truck_fraction:
-        return "truck", (rng.uniform(6.5, 9.5), rng.uniform(2.3, 2.6), rng.uniform(3.0, 3.8),
-                         int(rng.integers(9)), int(rng.integers(4)))
-    return "car", (rng.uniform(3.9, 5.0), rng.uniform(1.7, 2.0), rng.uniform(1.4, 1.8), int(rng.integers(9)))
-
-
-def build_vehicle(kind: str, params: tuple) -> list:
-    from . import shapes
-
-    return shapes.truck(*params) if kind == "truck" else shapes.car(*params)
-
-
-def lane_traffic(b, graph: RoadGraph, lanes, per_km: float, rng: np.random.Generator, mode: str, z: float,
-                 truck_fraction: float, name: str = "traffic") -> None:
-    """Vehicles in the lanes ``lanes`` (ids into ``graph.lanes``) of builder ``b``
-    (a ``neighborhood._Builder``): a Poisson number per lane (``per_km`` per km of lane),
-    each wholly on its lane and clear of the one ahead by the IDM jam gap, posed on the
-    lane (position and heading exact at its arc length).  Every traffic mode makes the
-    same draws, so the rest of the scene is the same; ``none`` adds nothing, ``parked``
-    adds them standing, ``moving`` marks them for the simulation (``sim`` = (lane, arc)).
-    Vehicles are drawn by :func:`draw_vehicle` (``truck_fraction`` trucks)."""
-    from .neighborhood import _add_vehicle
-    from .traffic import IDM_S0
-
-    for lane in lanes:
-        piece = graph.lanes[lane]
-        n = rng.poisson(piece.length * per_km / 1000.0)
-        arcs = np.sort(rng.uniform(0.0, piece.length, n))
-        drawn = [draw_vehicle(truck_fraction, rng) for _ in range(n)]
-        last_front = -math.inf
-        for s, (kind, params) in zip(arcs, drawn):
-            length = params[0] + 0.2  # the mesh's box is at most 0.07 m longer than the nominal length
-            s = max(s, length / 2 + 0.5)
-            if s - length / 2 < last_front + IDM_S0 or s + length / 2 > piece.length - 0.5:
-                continue
-            last_front = s + length / 2
-            if mode == "none":
-                continue
-            (xy,), (hd,), _ = piece.pose(np.array([s]))
-            _add_vehicle(b, f"{name}_{lane}_{int(s)}", build_vehicle(kind, params), kind, xy[0], xy[1], hd, z,
-                         (lane, float(s)) if mode == "moving" else None)
-
-
-def traffic_record(b, make_sim, cfg, rng: np.random.Generator):
-    """The :class:`~.traffic.Traffic` of builder ``b``'s vehicles (None without any), the
-    moving ones driven by ``make_sim(lanes, arcs, lengths, speeds, seed, dt, widths)``.
-    The simulation seed is drawn from ``rng`` last (so it changes no other draw), and
-    only when something moves; the ground is the builder's terrain, if it has one."""
-    from .traffic import VEHICLE_KINDS, Traffic
-
-    vs = b.vehicles
-    if not vs:
-        return None
-    moving = np.array([v["sim"] is not None for v in vs])
-    sim_index = np.cumsum(moving) - 1
-    sim = None
-    if moving.any():
-        seed = int(rng.integers(2**63))
-        tc = cfg.traffic
-        mv = [v for v in vs if v["sim"] is not None]
-        speed = np.random.default_rng(seed).uniform(*tc.speed_range, len(mv))
-        sim = make_sim([v["sim"][0] for v in mv], [v["sim"][1] for v in mv], [v["size"][0] for v in mv],
-                       speed, seed, tc.time_step, [v["size"][1] for v in mv])
-    part = np.array([v["part"] for v in vs], np.int64)
-    return Traffic(part_index=part,
-                   instance_id=np.array([b.parts[i].instance_id for i in part], np.uint16),
-                   class_id=np.array([b.parts[i].class_id for i in part], np.uint8),
-                   kind=np.array([VEHICLE_KINDS.index(v["kind"]) for v in vs], np.uint8),
-                   size=np.array([v["size"] for v in vs], np.float64).reshape(-1, 3),
-                   centre_local=np.array([v["centre"] for v in vs], np.float64).reshape(-1, 3),
-                   origin=np.array([v["origin"] for v in vs], np.float64).reshape(-1, 4),
-                   moving=moving, sim_index=np.where(moving, sim_index, -1), sim=sim,
-                   ground=getattr(b, "terrain", None))
-
-
-def finish_scene(b, cfg, atlas, ground, rng, make_traffic):
-    """The :class:`~.model.Scene` of builder ``b``: sun shadows of every object part
-    (moving vehicles and the far ``fields`` plane excepted) baked into the ground map
-    under the scene's condition (onto the builder's height field when it has one: the
-    bake records it, so ``terrain.scene_ground`` of the scene is the field); every
-    district ends with it.  ``make_traffic()`` is called after the textures are painted
-    (so the traffic mode changes no texture draw; it draws the simulation seed last)."""
-    from .lighting import GroundBake, sun_direction
-    from .model import Scene
-
-    condition = cfg.condition_spec()
-    sun = sun_direction(condition.sun_azimuth, condition.sun_elevation)
-    moving = {v["part"] for v in b.vehicles if v["sim"] is not None}
-    casters = [p.vertices[p.faces] for i, p in enumerate(b.parts)
-               if p.texture == "atlas" and p.name != "fields" and i not in moving]
-    bake = GroundBake(ground, np.concatenate(casters), getattr(b, "terrain", None))
-    textures = {"atlas": atlas.image(rng), "ground": ground.image()}
-    shadowed = {"ground": bake.shadowed(condition)}
-    allv = np.concatenate([p.vertices for p in b.parts if p.name != "fields"])
-    bounds = np.array([allv.min(0), allv.max(0)])
-    return Scene(tuple(b.parts), textures, cfg.classes, condition, sun, bounds, shadowed, bake=bake,
-                 traffic=make_traffic())
-
-
-__all__ = ["SETBACK", "LaneSim", "OrganicNetwork", "Path", "build_vehicle", "crossing_connector", "draw_vehicle",
-           "finish_scene", "lane_traffic",
-           "multilane_conflict_matrix", "multilane_grid_graph", "offset_segment", "organic_network", "path_graph",
-           "reverse_segment", "swept_rectangles", "traffic_record"]
+__all__ = ["SETBACK", "LaneSim", "OrganicNetwork", "Path", "crossing_connector", "multilane_conflict_matrix",
+           "multilane_grid_graph", "offset_segment", "organic_network", "path_graph", "reverse_segment",
+           "swept_rectangles"]
