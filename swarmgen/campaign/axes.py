@@ -18,8 +18,9 @@ import typing
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from ..config import ConfigError, DatasetConfig, to_dict
-from ..config.base import _convert
+from ..config import TRAFFIC_MODES, ConfigError, DatasetConfig, to_dict
+from ..config.base import convert
+from ..config.trajectory import SWARM_MODES
 
 ROOTS = ("scene", "trajectory", "render")
 
@@ -47,16 +48,12 @@ def _traffic_mode(value: Any, where: str) -> Any:
     if _is_number(value):
         raise ConfigError(f"{where}: traffic is the traffic mode (moving, parked or none), got the number "
                           f"{value!r}; vary traffic_density for cars per km of road")
-    from ..config import TRAFFIC_MODES
-
     if value not in TRAFFIC_MODES:
         raise ConfigError(f"{where}: unknown traffic mode {value!r}; valid: {', '.join(TRAFFIC_MODES)}")
     return value
 
 
 def _swarm_mode(value: Any, where: str) -> Any:
-    from ..config.trajectory import SWARM_MODES
-
     if value not in SWARM_MODES:
         raise ConfigError(f"{where}: unknown swarm mode {value!r}; valid: {', '.join(SWARM_MODES)}")
     return value
@@ -170,9 +167,9 @@ def canonical(axis: Axis, value: Any, where: str) -> Any:
         if not isinstance(value, (list, tuple)) or len(value) != len(axis.paths):
             raise ConfigError(f"{where}: {axis.name} must be a list of {len(axis.paths)} values "
                               f"or one number, got {value!r}")
-        return [to_dict(_convert(v, field_type(p), f"{where}[{i}]"))
+        return [to_dict(convert(v, field_type(p), f"{where}[{i}]"))
                 for i, (v, p) in enumerate(zip(value, axis.paths))]
-    return to_dict(_convert(value, field_type(axis.paths[0]), where))
+    return to_dict(convert(value, field_type(axis.paths[0]), where))
 
 
 def assignments(axis: Axis, value: Any) -> dict[str, Any]:

@@ -23,6 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import DatasetConfig, SwarmgenError
+from ..pipeline.pool import run_tasks
+from ..pipeline.render import ensure_shard
+from .manifest import RUNS_DIR
 
 RAY_MAX_RETRIES = 3
 LOCAL_RAY_OBJECT_STORE = 256 * 2**20  # tasks return one integer: the store stays almost empty
@@ -44,9 +47,6 @@ def shard_memory(cfg: DatasetConfig) -> int:
 
 
 def run_local(tasks: list[ShardTask], progress, workers: int | None, address: str | None) -> None:
-    from ..pipeline.pool import run_tasks
-    from ..pipeline.render import ensure_shard
-
     env = {k: os.environ[k] for k in ("SWARMGEN_GL", "EGL_PLATFORM") if k in os.environ}
     run_tasks(ensure_shard, [(t.config, t.out, t.index) for t in tasks], workers or os.cpu_count() or 1,
               progress, env, done=lambda i: progress.shard_done(tasks[i].run_id))
@@ -54,8 +54,6 @@ def run_local(tasks: list[ShardTask], progress, workers: int | None, address: st
 
 def render_shard_task(cfg: DatasetConfig, out: str, index: int) -> int:
     """The Ray task (its worker's process title reads ``ray::render_shard_task``)."""
-    from ..pipeline.render import ensure_shard
-
     return ensure_shard(cfg, out, index)
 
 
@@ -181,6 +179,4 @@ def open_executor(name: str, address: str | None = None, workers: int | None = N
 
 
 def run_dir(out: str | os.PathLike, rid: str) -> Path:
-    from .manifest import RUNS_DIR
-
     return Path(out) / RUNS_DIR / rid

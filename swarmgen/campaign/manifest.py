@@ -19,6 +19,8 @@ from pathlib import Path
 
 from .. import __version__
 from ..config import SwarmgenError
+from ..store import DatasetError, DirLock, load_manifest, missing_shards, write_text_atomic
+from ..store.manifest import first_difference
 
 CAMPAIGN_MANIFEST = "campaign.json"
 FORMAT = "swarmgen-campaign"
@@ -110,9 +112,7 @@ def check_compatible(out: Path, spec) -> None:
         return
     d = read_campaign_manifest(out)
     if d.get("base") != spec.base_identity():
-        from ..store.manifest import _first_difference
-
-        diff = _first_difference(d.get("base"), spec.base_identity()) or "base differs"
+        diff = first_difference(d.get("base"), spec.base_identity()) or "base differs"
         raise CampaignError(f"{out} holds a campaign with a different base ({diff}); run ids mean other runs "
                             "there: choose a new --out, or change only the vary: groups")
 
@@ -120,8 +120,6 @@ def check_compatible(out: Path, spec) -> None:
 def record_campaign(out: Path, spec) -> dict:
     """Create or update ``OUT/campaign.json`` with ``spec``'s runs (new ones appended);
     return the manifest.  Call :func:`check_compatible` first."""
-    from ..store import DirLock, write_text_atomic
-
     out.mkdir(parents=True, exist_ok=True)
     with DirLock(out):
         now = _now()
@@ -147,8 +145,6 @@ def load_runs(out_dir: str | os.PathLike) -> list[Run]:
     Raises :class:`~swarmgen.config.SwarmgenError` (one line) when ``out_dir`` is not a
     campaign directory.  Imports neither Ray nor torch.
     """
-    from ..store import DatasetError, load_manifest, missing_shards
-
     out = Path(out_dir)
     d = read_campaign_manifest(out)
     runs = []

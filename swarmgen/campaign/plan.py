@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 from ..config import DatasetConfig
 from . import bench_rates
+from .ids import canonical_params
 from .spec import CampaignSpec, RunSpec
 
 REF_WORKERS = 2  # the workers of one reference machine (2 cores)
@@ -171,8 +172,6 @@ def _duration(s: float) -> str:
 
 def plan_text(spec: CampaignSpec) -> str:
     """The table printed by ``swarmgen campaign plan``: one line per run, then totals."""
-    from .ids import canonical_params
-
     est = plan_campaign(spec)
     rows = [(e.run.id, canonical_params(e.run.params), f"{e.run.views}", f"{e.run.n_shards}",
              _size(e.bytes), _duration(e.seconds)) for e in est]

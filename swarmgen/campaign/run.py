@@ -61,8 +61,8 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
     uses the Ray cluster at ``address`` or a new local Ray instance with ``workers``
     CPUs (an already initialised Ray in this process is used as it is).
     """
-    from ..flight import plan_flight
     from ..config import rng_for
+    from ..flight import plan_flight
     from ..pipeline.render import check_memory, remove_claims
     from ..store import clean_stale_temps, load_manifest, missing_shards
 

@@ -40,6 +40,7 @@ from ..config import (
     require,
     to_dict,
 )
+from ..pipeline.render import identity
 from . import axes as _axes
 from .ids import canonical_params, run_id, run_seed
 
@@ -101,8 +102,6 @@ class CampaignSpec:
     def base_identity(self) -> dict:
         """What the run ids are relative to: the base config's array-deciding part
         (GL platform and the unused base seed left out) and the campaign seed."""
-        from ..pipeline.render import identity
-
         d = identity(self.base)
         d.pop("seed")
         return {"campaign_seed": self.seed, "base": d}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+from ..store import verify_shards
 from .ids import canonical_params
 from .manifest import load_runs
 
@@ -12,8 +13,6 @@ def status_text(out: str | os.PathLike, verify: bool = False) -> tuple[str, bool
     """A table of the campaign's runs (id, parameters, shards done/total, state) and
     whether every run is complete (and, with ``verify``, every shard's sha256 matches
     its run's manifest)."""
-    from ..store import verify_shards
-
     runs = load_runs(out)
     rows, problems = [], []
     for r in runs:

@@ -50,7 +50,7 @@ def _type_name(tp: Any) -> str:
     )
 
 
-def _convert(value: Any, tp: Any, where: str) -> Any:
+def convert(value: Any, tp: Any, where: str) -> Any:
     """Check ``value`` against type ``tp`` and convert (list -> tuple, int -> float)."""
     origin = typing.get_origin(tp)
     if tp is Any:
@@ -64,7 +64,7 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             if a is type(None):
                 continue
             try:
-                return _convert(value, a, where)
+                return convert(value, a, where)
             except ConfigError as e:
                 errors.append(e)
         raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
@@ -81,9 +81,9 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
                 raise ConfigError(
                     f"{where}: expected a list of {len(args)} values, got {len(value)} ({value!r})"
                 )
-            return tuple(_convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+            return tuple(convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
         inner = args[0] if args else Any
-        return tuple(_convert(v, inner, f"{where}[{i}]") for i, v in enumerate(value))
+        return tuple(convert(v, inner, f"{where}[{i}]") for i, v in enumerate(value))
     if origin is dict:
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a mapping, got {value!r}")
@@ -127,7 +127,7 @@ def from_dict(cls: type[T], data: dict, where: str = "config") -> T:
     kwargs = {}
     for name, f in fields.items():
         if name in data:
-            kwargs[name] = _convert(data[name], hints[name], f"{where}.{name}")
+            kwargs[name] = convert(data[name], hints[name], f"{where}.{name}")
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ConfigError(f"{where}: missing required key {name!r}")
     try:

@@ -158,7 +158,7 @@ def _save(directory: Path, m: Manifest) -> None:
     write_text_atomic(manifest_path(directory), m.to_json())
 
 
-def _first_difference(old: Any, new: Any, where: str = "") -> str | None:
+def first_difference(old: Any, new: Any, where: str = "") -> str | None:
     """``"key.path: old != new"`` for the first differing key of two JSON values, or None."""
     if isinstance(old, dict) and isinstance(new, dict):
         for k in sorted(set(old) | set(new), key=str):
@@ -166,13 +166,13 @@ def _first_difference(old: Any, new: Any, where: str = "") -> str | None:
             if k not in old or k not in new:
                 return f"{sub}: {'absent' if k not in old else json.dumps(old[k])} != " \
                        f"{'absent' if k not in new else json.dumps(new[k])}"
-            diff = _first_difference(old[k], new[k], sub)
+            diff = first_difference(old[k], new[k], sub)
             if diff:
                 return diff
         return None
     if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
         for i, (a, b) in enumerate(zip(old, new)):
-            diff = _first_difference(a, b, f"{where}[{i}]")
+            diff = first_difference(a, b, f"{where}[{i}]")
             if diff:
                 return diff
         return None
@@ -217,7 +217,7 @@ def init_dataset(
         old = load_manifest(directory)
         diff = None
         if old.config_hash != new.config_hash:
-            diff = _first_difference(old.config, new.config) or "config_hash differs"
+            diff = first_difference(old.config, new.config) or "config_hash differs"
         else:
             for key in Manifest.LAYOUT:
                 if getattr(old, key) != getattr(new, key):

@@ -34,6 +34,8 @@ import torch
 import torch.nn.functional as F
 
 from ..config import ConfigError, TrainConfig, to_dict
+from ..models import build_model, message_edges
+from ..store import load_manifest
 from ..store.atomic import write_text_atomic
 from . import checkpoint as ckpt
 from .distributed import Dist
@@ -155,8 +157,6 @@ def train_depth_scale(dataset, samples: int = 64) -> float:
 
 
 def build_net(cfg: TrainConfig, n_classes: int, depth_scale: float):
-    from ..models import build_model
-
     m = cfg.model
     try:
         return build_model(m.fusion, n_classes, hidden=m.hidden, heads=m.heads, out_dim=m.out_dim,
@@ -244,8 +244,6 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
     from the tensors the fusion sent), ``messages_per_frame`` (directed non-self edges of a
     frame's graph, after any CommModel losses) and ``bytes_per_frame`` = their product
     summed per frame, averaged over the frames evaluated."""
-    from ..models import message_edges
-
     net.eval()
     metrics = Metrics(n_classes, device)
     total = n = 0.0
@@ -282,8 +280,6 @@ def _all_runs(roots) -> list[Path]:
 
 
 def _data_identity(roots) -> list[dict]:
-    from ..store import load_manifest
-
     return [{"path": str(Path(r).resolve()), "config_hash": load_manifest(r).config_hash} for r in roots]
 
 

@@ -36,8 +36,11 @@ import math
 from pathlib import Path
 from typing import Callable, Sequence
 
-from ..config import ConfigError, TrainConfig
+from ..campaign import campaign_from_dict, run_campaign
+from ..config import TrainConfig
 from ..store.atomic import write_text_atomic
+from .evaluate import evaluate
+from .loop import train
 
 DEFAULT_SWEEPS = {"pose_noise": (0.0, 0.1, 0.5, 1.0), "drop": (0.0, 0.25, 0.5), "latency": (0, 1, 3)}
 #: (key in an evaluate_loader result, column label); ``per_image.x`` reads the nested dict
@@ -144,8 +147,6 @@ def plot_curves(series: dict[str, list[tuple[str, float, dict]]], path: Path, ti
 def quick_campaign(out: Path, log: Callable[[str], None] = print, frames: int = 16, drones: int = 4,
                    size: int = 32, scenes: int = 4) -> Path:
     """Render (or resume) a campaign of ``scenes`` scenes (scene seeds 0..scenes-1) into ``out``."""
-    from ..campaign import campaign_from_dict, run_campaign
-
     spec = campaign_from_dict({
         "name": "robustness", "seed": 0,
         "scene": {"neighborhood": {"size": [200.0, 200.0]}},
@@ -188,9 +189,6 @@ def reproduce_robustness(out: str | Path, data: Sequence[str | Path] | None = No
                          log: Callable[[str], None] = print) -> list[dict]:
     """Train, evaluate and aggregate every model x seed (module docstring); returns the rows
     of OUT/robustness.csv."""
-    from .evaluate import evaluate
-    from .loop import train
-
     out = Path(out)
     base = study_config(base or TrainConfig(), quick)
     sweeps = dict(DEFAULT_SWEEPS if sweeps is None else sweeps)
