@@ -7,6 +7,8 @@ from dataclasses import dataclass
 from .base import require
 
 TRAFFIC_MODES = ("moving", "parked", "none")
+#: vehicle kinds: ``Traffic.kind`` and a shard's vehicle table index into this tuple
+VEHICLE_KINDS = ("car", "truck")
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,8 @@ from .lighting import GroundBake, sun_direction
 from .model import Part, Scene
 from .terrain import Terrain, draped_grid, draped_slab, scene_terrain, terrain_tiles
 from .textures import Atlas, GroundMap
-from .traffic import VEHICLE_KINDS, Traffic
+from ..config.traffic import VEHICLE_KINDS
+from .traffic import Traffic
 
 #: fine class of an object piece by its material kind (shapes.py); vehicles name theirs
 KIND_FINE = {"wall": "wall", "roof": "roof", "flatroof": "flat_roof", "trunk": "trunk",
@@ -170,7 +171,7 @@ class Builder:
                    self.ground.uv(v[:, :2]), "ground", ids)
 
     def add_vehicle(self, name: str, pieces, kind: str, x, y, heading, z, sim=None) -> None:
-        """A vehicle part of ``kind`` (:data:`~.traffic.VEHICLE_KINDS`) at (x, y, heading),
+        """A vehicle part of ``kind`` (:data:`~swarmgen.config.traffic.VEHICLE_KINDS`) at (x, y, heading),
         ``z`` above the ground at (x, y) (level: on terrain its frame is not tilted to the
         slope), and its record for :func:`traffic_record`; ``sim`` = (lane, arc length)
         when it drives."""

@@ -308,9 +308,6 @@ class TrafficSim:
 
 # --------------------------------------------------------------------------- scene record
 
-#: vehicle kinds (``Traffic.kind``)
-VEHICLE_KINDS = ("car", "truck")
-
 
 @dataclass(eq=False)
 class Traffic:
@@ -319,7 +316,7 @@ class Traffic:
 
     part_index   : (V,) int64 index of each vehicle's part in ``Scene.parts``
     instance_id  : (V,) uint16, class_id (V,) uint8 (the part's ids)
-    kind         : (V,) uint8 index into :data:`VEHICLE_KINDS`
+    kind         : (V,) uint8 index into :data:`swarmgen.config.traffic.VEHICLE_KINDS`
     size         : (V, 3) float64 length, width, height of the oriented box, metres
     centre_local : (V, 3) float64 box centre in the vehicle frame (x forward, z up from
                    the reference point), metres

@@ -86,7 +86,7 @@ import h5py
 import numpy as np
 
 from swarmgen import FORMAT_VERSION
-from swarmgen.scene.traffic import VEHICLE_KINDS
+from swarmgen.config.traffic import VEHICLE_KINDS
 
 from .atomic import atomic_write
 from .spec import (BODY_SCHEMA, EXTRA_SCHEMA, SCHEMA, SENSOR_SCHEMA, VEHICLE_SCHEMA, ShardError, check_class_ids,

@@ -16,7 +16,8 @@ from swarmgen.scene.builder import Builder, finish_scene, grid_blocks, grid_segm
 from swarmgen.scene.lanes import build_road_graph
 from swarmgen.scene.props import add_tree, lane_traffic, park_vehicle
 from swarmgen.scene.textures import Atlas, GroundMap
-from swarmgen.scene.traffic import VEHICLE_KINDS, TrafficSim
+from swarmgen.config.traffic import VEHICLE_KINDS
+from swarmgen.scene.traffic import TrafficSim
 
 SIZE = 180.0
 BOUNDS = (-SIZE / 2, -SIZE / 2, SIZE / 2, SIZE / 2)

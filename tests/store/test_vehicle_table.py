@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
-from swarmgen.scene.traffic import VEHICLE_KINDS
+from swarmgen.config.traffic import VEHICLE_KINDS
 from swarmgen.store import read_shard, write_shard
 from swarmgen.store.shard import VEHICLE_SCHEMA
 
