@@ -23,7 +23,7 @@ def condition_views(cfg: DatasetConfig, frame: int, drone: int,
     condition of the scene's table, in table order).  The config's own overrides
     (visibility, sun position) are dropped: each condition as the table defines it."""
     from ..config import SwarmgenError
-    from .render import _close_renderers, render_shard_data
+    from .render import close_renderers, render_shard_data
 
     traj = cfg.trajectory
     if not 0 <= frame < traj.frames:
@@ -42,5 +42,5 @@ def condition_views(cfg: DatasetConfig, frame: int, drone: int,
             data = render_shard_data(one, frame)
             out.append((name, data.rgb[0, drone], json.loads(data.attrs["condition"])))
     finally:
-        _close_renderers()
+        close_renderers()
     return out

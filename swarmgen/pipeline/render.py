@@ -1,9 +1,11 @@
 """The render job: scene + flight + renderer -> HDF5 shards and a manifest.
 
-Each shard is an independent task, a pure function of (config, shard index):
-:func:`render_shard` can run in any process or on any executor, and writes its file
-atomically.  :func:`render_dataset` schedules the missing shards over local worker
-processes, shows progress and returns a summary.
+Each shard is an independent task whose arrays are a pure function of (config, shard
+index) (:func:`.shard_task.render_shard_arrays`): :func:`render_shard` can run in any
+process or on any executor, and writes its file atomically.  :func:`render_dataset`
+schedules the missing shards over local worker processes, shows progress and returns a
+summary.  Each process keeps its scene, renderer and shard arrays in :data:`SHARED`
+(:class:`.resources.ShardResources`) from one shard to the next.
 
 Concurrency: shards are claimed with a non-blocking ``flock`` on a per-shard claim
 file, so two ``swarmgen render`` commands into one directory split the work instead
@@ -13,20 +15,25 @@ of both rendering it; manifest updates take the dataset lock.
 from __future__ import annotations
 
 import fcntl
-import json
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from .. import FORMAT_VERSION, __version__
-from ..config import DatasetConfig, rng_for, to_dict, to_json
-from ..config.dataset import identity_dict
-from ..config.render import TRUTH_MODALITIES
+from ..config import DatasetConfig, SwarmgenError, rng_for
 from .pool import run_tasks
 from .progress import progress_bar
+from .resources import ShardResources
+from .truths import TRUTHS
+from .shard_task import (  # noqa: F401  (identity, physical_records, shard_config, vehicle_table: this module's API too)
+    ArrayPool,
+    frame_views,
+    identity,
+    physical_records,
+    render_shard_arrays,
+    shard_config,
+    vehicle_table,
+)
 from ..store import (
     ShardReader,
     clean_stale_temps,
@@ -41,25 +48,7 @@ from ..store import (
     write_shard,
 )
 
-_CACHE: dict = {}  # per-process: (scene key) -> scene, (render key) -> renderer
-_BUFFERS: dict = {}  # per-process: a shard's image arrays, reused shard after shard by render_shard
-
-
-def _shard_array(pool: dict | None, name: str, shape: tuple, dtype) -> np.ndarray:
-    """A (shape, dtype) array for a shard's ``name`` images: new, or with ``pool`` the
-    first ``shape[0]`` frames of the pool's array (made or grown as needed).
-
-    Reusing memory that is already mapped saves the kernel's work of faulting a fresh
-    array's pages in as the views are written (docs/render_speed.md: about 0.45 ms of
-    system time per view in a 1-worker job).  Only for callers that drop the shard's data
-    before the next shard is rendered (render_shard writes it)."""
-    if pool is None:
-        return np.empty(shape, dtype)
-    a = pool.get(name)
-    if a is None or a.dtype != np.dtype(dtype) or a.shape[1:] != tuple(shape[1:]) or a.shape[0] < shape[0]:
-        pool.pop(name, None)
-        pool[name] = a = np.empty(shape, dtype)
-    return a[:shape[0]]
+SHARED = ShardResources()  # this process's scene, renderer and shard arrays (module doc)
 
 
 @dataclass(frozen=True)
@@ -82,186 +71,38 @@ class RenderSummary:
                 f"{self.shards_total} shards complete, {self.bytes_on_disk / 1e6:.1f} MB on disk")
 
 
-def _cached(kind: str, key: tuple, make):
-    key = (kind, *key)
-    if key not in _CACHE:
-        for k in [k for k in _CACHE if k[0] == kind]:  # one per process (campaigns visit many)
-            del _CACHE[k]
-        _CACHE[key] = make()
-    return _CACHE[key]
+def job_scene(cfg: DatasetConfig):
+    """The scene of ``cfg`` as this process's render job has it (:data:`SHARED`)."""
+    return SHARED.scene(cfg)
 
 
-def _scene(cfg: DatasetConfig):
-    """The scene of ``cfg``: its geometry is built once per process and re-lit per
-    condition (``relight`` gives the same arrays as building under the condition)."""
-    from ..scene import build_scene
-    from ..scene.lighting import relight
+def close_renderers() -> None:
+    """Close this process's live job renderer (its GL context), if any."""
+    SHARED.close_renderer()
 
-    geometry = cfg.scene.without_condition()
-    base = _cached("scene-geometry", (to_json(geometry), cfg.scene_seed),
-                   lambda: build_scene(geometry, rng_for(cfg.scene_seed, "scene")))
-    return _cached("scene", (to_json(cfg.scene), cfg.scene_seed),
-                   lambda: relight(base, cfg.scene.condition_spec()))
+
+# the names some tests and benches outside this package import
+_scene, _close_renderers = job_scene, close_renderers
 
 
 def flight_ground(cfg: DatasetConfig):
     """The height field the flight needs (``trajectory.path.altitude_reference:
     terrain``: the scene's), or None when it flies above the datum."""
-    if getattr(cfg.trajectory.path, "altitude_reference", "datum") != "terrain":
-        return None
-    from ..scene.terrain import scene_ground
-
-    return scene_ground(_scene(cfg))
+    return SHARED.ground(cfg)
 
 
-def _close_renderers() -> None:
-    for k in [k for k in _CACHE if k[0] == "renderer"]:
-        _CACHE.pop(k).close()
-
-
-def _renderer(cfg: DatasetConfig):
-    from ..render import make_renderer
-
-    key = ("renderer", to_json(cfg.scene), cfg.scene_seed, to_json(cfg.trajectory.camera), to_json(cfg.render))
-    if key not in _CACHE:
-        _close_renderers()  # one live GL renderer per process
-        r = cfg.render
-        _CACHE[key] = make_renderer(r.backend, _scene(cfg), cfg.trajectory.camera, r.shadows, r.gl, r.msaa,
-                                      culling=r.culling)
-    return _CACHE[key]
-
-
-def shard_config(cfg: DatasetConfig) -> str:
-    """The config JSON a shard records: the dataset's identity (options added this
-    release left out at their defaults, so readers of earlier releases, which compare a
-    shard's scene and trajectory with the manifest's, still read it) plus the GL platform."""
-    import json as _json
-
-    d = identity_dict(to_dict(cfg))
-    d["render"]["gl"] = cfg.render.gl
-    return _json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
-
-
-def shard_attrs(cfg: DatasetConfig, index: int, start: int, stop: int) -> dict:
-    scene = _scene(cfg)
-    return {
-        "format_version": FORMAT_VERSION,
-        "seed": cfg.seed,
-        "shard_index": index,
-        "frame_start": start,
-        "frame_stop": stop,
-        "config": shard_config(cfg),
-        "classes": json.dumps(scene.class_table()),
-        "instance_classes": json.dumps(scene.instance_table().tolist()),
-        "swarmgen_version": __version__,
-        "backend": cfg.render.backend,
-        "shadows": cfg.render.shadows,
-        "condition": json.dumps(scene.condition.attrs(), sort_keys=True),
-        **({"fine_classes": json.dumps(scene.fine_table())}
-           if "segmentation_fine" in cfg.render.modalities or "bev" in cfg.render.modalities else {}),
-    }
-
-
-def render_shard_data(cfg: DatasetConfig, index: int, progress=None, buffers: dict | None = None) -> ShardData:
-    """Render shard ``index`` of the dataset described by ``cfg`` (no files touched).
-
-    A pure function of (cfg, index): the flight's random draws come from the
-    ``flight`` stream of ``cfg.seed`` and are evaluated at this shard's frames only.
-    ``buffers`` (a dict kept by the caller, e.g. :data:`_BUFFERS`) makes the image
-    arrays reuse its memory: the returned data is then only valid until the next call
-    with the same dict.
-    """
-    from ..flight import plan_flight
-    from ..render.view import render_into
-
-    traj = cfg.trajectory
-    start, stop = shard_frames(traj.frames, cfg.render.frames_per_shard, index)
-    plan = plan_flight(traj, rng_for(cfg.seed, "flight"), frames=slice(start, stop), ground=flight_ground(cfg))
-    renderer = _renderer(cfg)
-    F, N, H, W = stop - start, traj.drones, traj.camera.height, traj.camera.width
-    rgb = _shard_array(buffers, "rgb", (F, N, H, W, 3), np.uint8)
-    depth = _shard_array(buffers, "depth", (F, N, H, W), np.float32)
-    seg = _shard_array(buffers, "segmentation", (F, N, H, W), np.uint8)
-    inst = _shard_array(buffers, "instance", (F, N, H, W), np.uint16)
-    for f in range(F):
-        for d in range(N):
-            render_into(renderer, plan.world_from_camera[f, d], float(plan.times[f]),
-                        rgb[f, d], depth[f, d], seg[f, d], inst[f, d])
-        if progress is not None:
-            progress(N)
-    vehicles = vehicle_table(_scene(cfg), plan.times)
-    extras = None
-    truths = [m for m in cfg.render.modalities if m in TRUTH_MODALITIES]
-    if truths:
-        from .truths import TruthContext, compute_truths
-
-        ctx = TruthContext(cfg, _scene(cfg), start, stop, plan.times, plan.world_from_camera, plan.K,
-                           depth, seg, inst, vehicles, render_frame=lambda g: render_frame(cfg, g))
-        extras = compute_truths(truths, ctx)
-    body, sensors = physical_records(cfg, start, stop)
-    return ShardData(rgb=rgb, depth=depth, segmentation=seg, instance=inst,
-                     position=plan.positions, quaternion=plan.quaternions,
-                     world_from_camera=plan.world_from_camera, time=plan.times,
-                     frame_index=plan.frame_index.astype(np.int64), intrinsics=plan.K,
-                     attrs=shard_attrs(cfg, index, start, stop), vehicles=vehicles, extras=extras,
-                     body=body, sensors=sensors)
-
-
-def physical_records(cfg: DatasetConfig, start: int, stop: int) -> tuple[dict | None, dict | None]:
-    """The physical flight's records of frames ``start:stop`` (``store.shard.BODY_SCHEMA``,
-    ``SENSOR_SCHEMA``), or (None, None) for a kinematic flight (its shards hold neither).
-
-    ``world_from_body`` (F, N, 4, 4) is :func:`~swarmgen.flight.plan.body_poses` of the
-    whole flight, sliced (every shard computes the same whole-flight arrays, so the
-    values cannot depend on the split); ``wind`` (F, N, 3) m/s is the simulated air
-    velocity at each drone, linear in time between the physics steps bracketing the
-    frame; the sensors are :func:`~swarmgen.flight.sensors.shard_sensors` of the frames.
-    """
-    traj = cfg.trajectory
-    if traj.dynamics != "quadrotor":
-        return None, None
-    from ..flight.dynamics import flight_times, simulate
-    from ..flight.plan import body_poses, flight_seed
-    from ..flight.sensors import shard_sensors
-
-    ground = flight_ground(cfg)
-    T = body_poses(traj, rng_for(cfg.seed, "flight"), ground=ground)        # (F_all, N, 4, 4)
-    flight = simulate(traj, flight_seed(rng_for(cfg.seed, "flight")), ground=ground)
-    t = flight_times(traj)
-    dt = flight.times[1] - flight.times[0]
-    i = np.clip(np.floor(t / dt + 1e-9).astype(np.int64), 0, flight.times.size - 2)
-    u = np.clip(t / dt - i, 0.0, 1.0)[:, None, None]
-    wind = (1.0 - u) * flight.wind[i] + u * flight.wind[i + 1]
-    sensors = shard_sensors(traj, rng_for(cfg.seed, "flight"), slice(start, stop), ground=ground)
-    body = {"world_from_body": np.ascontiguousarray(T[start:stop]), "wind": np.ascontiguousarray(wind[start:stop])}
-    return body, {k: np.ascontiguousarray(v, np.float64) for k, v in sensors.items()}
+def render_shard_data(cfg: DatasetConfig, index: int, progress=None, arrays: ArrayPool | None = None,
+                      resources: ShardResources | None = None) -> ShardData:
+    """Render shard ``index`` of the dataset described by ``cfg`` (no files touched):
+    :func:`~.shard_task.render_shard_arrays` with the scene and renderer of
+    ``resources`` (default :data:`SHARED`, this process's).  ``arrays`` as there."""
+    res = SHARED if resources is None else resources
+    return render_shard_arrays(cfg, index, res.scene(cfg), res.renderer(cfg), progress, arrays)
 
 
 def render_frame(cfg: DatasetConfig, g: int):
-    """(world_from_camera (N, 4, 4), time s, depth (N, H, W), instance (N, H, W)) of the
-    dataset's global frame ``g``, rendered here: what a truth needs of a frame outside
-    its shard (flow at the shard's edges), computed rather than borrowed so shards stay
-    pure tasks (the same pixels the neighbouring shard stores)."""
-    from ..flight import plan_flight
-
-    plan = plan_flight(cfg.trajectory, rng_for(cfg.seed, "flight"), frames=slice(g, g + 1), ground=flight_ground(cfg))
-    renderer = _renderer(cfg)
-    views = [renderer.render(T, time=float(plan.times[0])) for T in plan.world_from_camera[0]]
-    return (plan.world_from_camera[0], float(plan.times[0]), np.stack([v.depth for v in views]),
-            np.stack([v.instance for v in views]))
-
-
-def vehicle_table(scene, times: np.ndarray) -> dict | None:
-    """The shard's vehicle table (``store.shard.VEHICLE_SCHEMA``) at ``times`` (F,) s,
-    or None for a scene without vehicles.  A pure function of (scene, times)."""
-    tr = scene.traffic
-    if tr is None:
-        return None
-    st = tr.states(times)
-    return {"instance_id": tr.instance_id.astype(np.uint16), "class_id": tr.class_id.astype(np.uint8),
-            "kind": tr.kind.astype(np.uint8), "moving": tr.moving.astype(np.uint8),
-            "size": tr.size.astype(np.float64), "position": st["position"],
-            "heading": st["heading"], "velocity": st["velocity"]}
+    """:func:`~.shard_task.frame_views` of global frame ``g`` with this process's job renderer."""
+    return frame_views(cfg, SHARED.renderer(cfg), g, SHARED.ground(cfg))
 
 
 def _adopt(cfg: DatasetConfig, out: Path, index: int) -> bool:
@@ -299,17 +140,15 @@ def render_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progres
             return False
         m = load_manifest(out)
         if m.config_hash != config_hash(identity(cfg)):
-            from ..config import SwarmgenError
-
             raise SwarmgenError(f"{out} holds a dataset with a different config; render_shard needs the "
                                 "config the dataset was created with")
         if index not in missing_shards(out):  # finished by someone else meanwhile
             return True
         if _adopt(cfg, out, index):  # written completely, but killed before it was recorded
             return True
-        data = render_shard_data(cfg, index, progress, buffers=_BUFFERS)
+        data = render_shard_data(cfg, index, progress, arrays=SHARED.arrays)
         path = write_shard(out / shard_name(index), data, cfg.render.compression)
-        del data  # its image arrays are _BUFFERS, the next shard's
+        del data  # its image arrays are SHARED.arrays, the next shard's
         record_shard(out, index, path)
         return True
     finally:
@@ -352,29 +191,44 @@ def remove_claims(out: str | os.PathLike) -> None:
             claim.unlink(missing_ok=True)
 
 
-def identity(cfg: DatasetConfig) -> dict:
-    """The part of the config that decides the arrays (what a rerun must match):
-    :func:`swarmgen.config.dataset.identity_dict` of it (no GL platform; no modalities
-    when they are the default)."""
-    return identity_dict(to_dict(cfg))
+def available_memory(meminfo: str = "/proc/meminfo") -> int | None:
+    """Bytes of memory a new allocation can get without swapping, or None where this
+    platform does not say.
+
+    Linux: ``MemAvailable`` of /proc/meminfo (free memory plus the page cache and
+    reclaimable slabs the kernel can drop; ``MemFree`` alone, what
+    ``sysconf(SC_AVPHYS_PAGES)`` gives, leaves out the cache, which on a machine that
+    has read a few datasets is most of the memory); kernels older than 3.14 lack the
+    field: ``MemFree + Buffers + Cached`` there.  Elsewhere ``SC_AVPHYS_PAGES`` where
+    the platform has it."""
+    try:
+        with open(meminfo, encoding="ascii") as f:
+            fields = {k.strip(): int(v.split()[0]) * 1024 for k, v in
+                      (line.split(":", 1) for line in f if ":" in line) if v.split() and v.split()[0].isdigit()}
+    except OSError:
+        fields = {}
+    if "MemAvailable" in fields:
+        return fields["MemAvailable"]
+    if "MemFree" in fields:
+        return fields["MemFree"] + fields.get("Buffers", 0) + fields.get("Cached", 0)
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 def check_memory(cfg: DatasetConfig, workers: int) -> None:
     """Refuse shard sizes that cannot fit in memory (a shard is assembled in RAM)."""
-    from ..config import SwarmgenError
-
     t = cfg.trajectory
-    from .truths import TRUTHS
-
     per_pixel = 10 + sum(TRUTHS[m].cost_bytes + 4 * (m == "normals")  # + the cached face index
                          for m in cfg.render.modalities if m in TRUTHS)
     per_view = t.camera.width * t.camera.height * per_pixel  # rgb 3 + depth 4 + seg 1 + instance 2 bytes + truths
     need = 2.2 * per_view * t.drones * min(cfg.render.frames_per_shard, t.frames) * max(1, workers)
-    have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
-    if need > 0.8 * have:
+    have = available_memory()
+    if have is not None and need > 0.8 * have:
         raise SwarmgenError(f"a shard of {cfg.render.frames_per_shard} frames x {t.drones} drones at "
                             f"{t.camera.width}x{t.camera.height} needs ~{need / 1e9:.1f} GB with {workers} "
-                            f"worker(s), {have / 1e9:.1f} GB is free; lower --frames-per-shard or --workers")
+                            f"worker(s), {have / 1e9:.1f} GB is available; lower --frames-per-shard or --workers")
 
 
 def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
@@ -388,7 +242,7 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
     # everything that can fail on bad input runs before anything is written
     check_memory(cfg, workers)
     platform = configure(cfg.render.gl)
-    _scene(cfg)  # cached for the shards this process renders
+    SHARED.scene(cfg)  # kept for the shards this process renders
     plan_flight(traj, rng_for(cfg.seed, "flight"), ground=flight_ground(cfg))
     init_dataset(out, identity(cfg), cfg.seed, traj.frames, traj.drones, cfg.render.frames_per_shard)
     todo = missing_shards(out)
@@ -410,8 +264,8 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
         done_views = bar.n
         bar.close()
         clean_stale_temps(out)  # temp files of workers stopped mid-write (Ctrl-C, kill)
-        _close_renderers()
-        _BUFFERS.clear()  # the job's shard arrays (this process's, when it rendered some)
+        SHARED.close_renderer()
+        SHARED.arrays.clear()  # the job's shard arrays (this process's, when it rendered some)
     seconds = time.perf_counter() - t0
     remove_claims(out)  # when complete, claim files are no longer needed
     m = load_manifest(out)

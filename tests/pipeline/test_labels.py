@@ -17,7 +17,7 @@ from swarmgen.config import (
 from swarmgen.config.labels import LabelConfig
 from swarmgen.flight import plan_flight
 from swarmgen.pipeline import labels
-from swarmgen.pipeline.render import shard_attrs, vehicle_table
+from swarmgen.pipeline.shard_task import shard_attrs, vehicle_table
 from swarmgen.pipeline.truths import TruthContext
 from swarmgen.scene import build_scene
 from swarmgen.store import ShardData, read_shard, write_shard
@@ -69,21 +69,12 @@ def test_labels_fit_the_schema_and_round_trip(gl_platform, tmp_path, traffic):
     data = ShardData(rgb=arr["rgb"], depth=arr["depth"], segmentation=arr["segmentation"], instance=arr["instance"],
                      position=plan.positions, quaternion=plan.quaternions, world_from_camera=plan.world_from_camera,
                      time=plan.times, frame_index=plan.frame_index.astype(np.int64), intrinsics=plan.K,
-                     attrs=_attrs(cfg), vehicles=ctx.vehicles, extras=extras)
+                     attrs=shard_attrs(cfg, ctx.scene, 0, 0, cfg.trajectory.frames), vehicles=ctx.vehicles,
+                     extras=extras)
     path = write_shard(tmp_path / "shard-00000.h5", data, "lzf")
     back = read_shard(path)
     for k, v in extras.items():
         np.testing.assert_array_equal(back.extras[k], v)
-
-
-def _attrs(cfg):
-    from swarmgen.pipeline import render as job
-
-    job._CACHE.clear()
-    try:
-        return shard_attrs(cfg, 0, 0, cfg.trajectory.frames)
-    finally:
-        job._CACHE.clear()
 
 
 def test_bev_cell_from_the_config(gl_platform):

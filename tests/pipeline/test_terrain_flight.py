@@ -21,15 +21,15 @@ def config(reference: str) -> DatasetConfig:
 
 
 def test_shards_fly_above_the_terrain(gl_platform):
-    from swarmgen.pipeline.render import _close_renderers, _scene, render_shard_data
+    from swarmgen.pipeline.render import close_renderers, job_scene, render_shard_data
     from swarmgen.scene.terrain import scene_ground
 
     try:
         above = render_shard_data(config("terrain"), 0)
         datum = render_shard_data(config("datum"), 0)
     finally:
-        _close_renderers()
-    ground = scene_ground(_scene(config("terrain")))
+        close_renderers()
+    ground = scene_ground(job_scene(config("terrain")))
     xy = datum.position[..., :2]
     np.testing.assert_allclose(above.position[..., :2], xy)
     h = ground.height(xy.reshape(-1, 2)).reshape(xy.shape[:2])
