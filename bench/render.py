@@ -30,12 +30,12 @@ same rounds; every pose is drawn at its flight frame's time, so each view also p
 the moving vehicles (``traffic.deltas`` + geom poses).  The traffic simulation over the
 flight is run before the timing (once per scene and process).
 
-Optimisations (issue 18): the configurations above render as the product does
+Optimisations: the configurations above render as the product does
 (``render.culling`` on: per-view frustum culling with the scene updated once per
 frame, both passes submitted before either is read back, decoding without
 temporaries).  One more renderer of the first configuration with culling off (the
 scene updated for every view), the passes drawn and read in turn and the plain
-decode (``decode_ids`` + ``make_view``; the renderer before these changes) is
+decode (``decode_ids`` + ``make_view``; ``bench/bench_renderer.py``'s switches) is
 measured in the same rounds (row ``culling off``), so the speed-up is a ratio of
 rates taken side by side; ``--no-baseline`` skips it.  Every array is the same
 either way (tests/render/test_culling.py, test_decode_into.py).  The render job's
@@ -73,6 +73,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.append(str(Path(__file__).resolve().parent))
+from bench_renderer import bench_renderer  # noqa: E402
 from benchlib import Report, add_common_args, alternating, draw_rate, render_rate, rotated  # noqa: E402
 
 from swarmgen.config import DatasetConfig, RenderConfig, rng_for  # noqa: E402
@@ -130,16 +131,6 @@ def _paired_cost(static, moving, poses, method: str = "render") -> float:
     return statistics.median(ratios)
 
 
-def _check_job_culling(culling: bool) -> None:
-    """The in-process job's renderer must have rendered with ``render.culling`` as asked."""
-    from swarmgen.pipeline import render as job
-
-    made = [v for k, v in job._CACHE.items() if k[0] == "renderer"]
-    if made and getattr(made[-1], "culling", culling) is not culling:
-        raise SystemExit("bench/render.py: the render job ignored render.culling (swarmgen/pipeline/render.py "
-                         "must pass culling=r.culling to make_renderer); its culling-off rows would be wrong")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--views", type=int, default=240, help="views per configuration (split into rounds)")
@@ -190,10 +181,10 @@ def main(argv=None) -> int:
             r.render(T)
         renderers["condition", name] = r
     keys = configs + [("condition", n) for n in conditions]
-    if not args.no_baseline:  # the first configuration as rendered before issue 18
-        r = make_renderer(default.backend, scene, camera, first[0], args.gl, first[1], culling=False)
-        r.overlap = False
-        r.fast_decode = False  # decode_ids + make_view into a new View, as before
+    if not args.no_baseline:  # the first configuration with the optimisations off
+        r = bench_renderer(scene, camera, first[0], args.gl, first[1], culling=False)
+        r.overlap = False  # the passes drawn and read in turn
+        r.fast_decode = False  # decode_ids + make_view into a new View
         for T in pick[:3]:
             r.render(T)
         renderers["baseline", "off"] = r
@@ -232,8 +223,6 @@ def main(argv=None) -> int:
                 jcfg = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, culling=c))
                 with tempfile.TemporaryDirectory(prefix="swarmgen-bench-render-") as tmp:
                     jobs[w, c].append(render_dataset(jcfg, tmp, workers=w, progress=False))
-                if w == 1:
-                    _check_job_culling(c)
     for r in renderers.values():
         r.close()
 

@@ -7,7 +7,7 @@ baked shadows, no MSAA.  ``--views`` poses spread evenly over the flight, split 
 ``--rounds`` chunks; each round measures every configuration on the same chunk
 (order rotated; medians over all views printed).
 
-1. Steps of one view, culling off and on (``MujocoRenderer.stages``: each step run
+1. Steps of one view, culling off and on (``BenchMujocoRenderer.stages``: each step run
    alone and waited for with ``mjr_finish``, so each is charged its own time):
    ``update`` (``mjv_updateScene``), ``cull`` (frustum test + compaction of the geom
    records), per pass (RGB; ids + depth): ``submit`` (``mjr_render``: MuJoCo's per-geom
@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.append(str(Path(__file__).resolve().parent))
+from bench_renderer import STEPS, bench_renderer  # noqa: E402
 from benchlib import Report, add_common_args, rotated  # noqa: E402
 
 from swarmgen.config import DatasetConfig, rng_for  # noqa: E402
@@ -51,8 +52,6 @@ from swarmgen.flight import plan_flight  # noqa: E402
 from swarmgen.render import make_renderer  # noqa: E402
 from swarmgen.render.mujoco_backend import draw_order, geom_records  # noqa: E402
 from swarmgen.scene import build_scene  # noqa: E402
-
-STEPS = ("update", "cull", "rgb_submit", "rgb_raster", "rgb_read", "seg_submit", "seg_raster", "seg_read")
 
 
 def _steps(r, T) -> dict[str, float]:
@@ -124,7 +123,7 @@ def main(argv=None) -> int:
     order = draw_order(scene)
     tris_of_geom = np.array([len(scene.parts[i].faces) for i in order])
 
-    rend = {c: make_renderer("mujoco", scene, camera, "baked", args.gl, 0, culling=c) for c in (False, True)}
+    rend = {c: bench_renderer(scene, camera, "baked", args.gl, 0, culling=c) for c in (False, True)}
     probe = make_renderer("mujoco", scene, camera, "baked", args.gl, 0, culling=False)  # the subset fit's
     import mujoco as mj
 
@@ -222,7 +221,7 @@ def main(argv=None) -> int:
               f"{rep.figure('readback_copy_ms', statistics.median(readback), '.2f')} ms; decoding (ids -> labels, "
               f"depth -> metres) into the caller's arrays, as render() and the render job do: "
               f"{rep.figure('decode_into_ms', statistics.median(decode_into), '.2f')} ms; the plain way into a "
-              f"new View (decode_ids + make_view, the code before): {rep.figure('decode_ms', statistics.median(decode), '.2f')} ms")
+              f"new View (decode_ids + make_view, the plain decode): {rep.figure('decode_ms', statistics.median(decode), '.2f')} ms")
     rep.print()
     rep.print("Renderer.draw as run (views/s, median of rounds):")
     mrow = []

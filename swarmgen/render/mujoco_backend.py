@@ -30,8 +30,6 @@ depth step is ~2^-24 * z (0.01 mm at 200 m) at every distance.  (pyrender's buff
 
 from __future__ import annotations
 
-from time import perf_counter as _now
-
 import numpy as np
 
 from ..config import CameraConfig
@@ -228,9 +226,6 @@ class MujocoRenderer:
             self._xpos0 = self.data.geom_xpos[self._moving_geoms].copy()  # (M, 3)
             self._xmat0 = self.data.geom_xmat[self._moving_geoms].reshape(-1, 3, 3).copy()
         self.culling = bool(culling)
-        self.overlap = True  # submit both passes, then read both (see draw)
-        self.fast_decode = True  # decode without temporaries (_decode_into; False: _decode, same arrays)
-        self.stages = None  # profiling (see draw)
         self.drawn = m.ngeom
         self._records = None  # geom_records(self._scn), found on the first view
         self._full = None  # with culling: the frame's full geom records (see draw)
@@ -324,11 +319,7 @@ class MujocoRenderer:
         """:meth:`render` into caller-owned arrays (:func:`.view.render_into`): the render
         job decodes each view straight into its shard's arrays, no View allocated."""
         self.draw(world_from_camera, time)
-        if self.fast_decode:
-            self._decode_into(rgb, depth, segmentation, instance)
-        else:  # the plain decode (benchmarks' "optimisations off")
-            v = self._decode()
-            rgb[...], depth[...], segmentation[...], instance[...] = v.rgb, v.depth, v.segmentation, v.instance
+        self._decode_into(rgb, depth, segmentation, instance)
 
     def pose_traffic(self, time: float) -> None:
         """Move the moving vehicles' geoms to their poses at ``time`` seconds."""
@@ -346,16 +337,19 @@ class MujocoRenderer:
         ``bench/render.py`` times it as the raw rasteriser cost.  ``time`` (seconds)
         poses the moving vehicles.
 
-        With :attr:`overlap` (default) both passes are submitted before either is read
-        back: each context has its own framebuffer, so Mesa rasterises the RGB pass in
-        its threads while this thread submits the id pass (same pixels as drawing and
-        reading them in turn).  :attr:`stages`, when set to a list (``bench/render_profile.py``),
-        makes the view run its steps one at a time, each waited for (``mjr_finish``),
-        and appends ``(step, perf_counter())`` after each."""
+        Both passes are submitted before either is read back: each context has its own
+        framebuffer, so Mesa rasterises the RGB pass in its threads while this thread
+        submits the id pass (the same pixels as drawing and reading them in turn)."""
+        self._update(world_from_camera, time)
+        self._cull_view(time)
+        self._submit("rgb")
+        self._submit("seg")
+        self._read("rgb")
+        self._read("seg")
+
+    def _update(self, world_from_camera: np.ndarray, time: float) -> None:
+        """Pose the camera (and, once per frame time, the scene's geoms) for one view."""
         mj, m, d = self._mj, self.model, self.data
-        clock = self.stages
-        if clock is not None:
-            clock.append(("start", _now()))
         # with culling, the scene's geoms are updated once per frame (time): the frame's
         # full records are kept and each view restores its culled subset from them after
         # moving only the camera (mjv_updateCamera, the camera part of mjv_updateScene;
@@ -377,8 +371,10 @@ class MujocoRenderer:
             self._full = None
         if self._lut is None:
             self._lut = self._scene_lut()
-        if clock is not None:
-            clock.append(("update", _now()))
+
+    def _cull_view(self, time: float) -> None:
+        """With :attr:`culling`, keep the full geom records of the frame at ``time`` (on
+        its first view) and compact the scene to this view's; sets :attr:`drawn`."""
         if self.culling:
             if self._full is None and self._records is not None:
                 n = self._scn.ngeom
@@ -389,24 +385,6 @@ class MujocoRenderer:
                 self._full_time = time
             self._cull()
         self.drawn = self._scn.ngeom
-        if clock is not None:
-            clock.append(("cull", _now()))
-            for name in ("rgb", "seg"):
-                self._submit(name)
-                clock.append((f"{name}_submit", _now()))
-                mj.mjr_finish()
-                clock.append((f"{name}_raster", _now()))
-                self._read(name)
-                clock.append((f"{name}_read", _now()))
-        elif self.overlap:
-            self._submit("rgb")
-            self._submit("seg")
-            self._read("rgb")
-            self._read("seg")
-        else:
-            for name in ("rgb", "seg"):
-                self._submit(name)
-                self._read(name)
 
     def _submit(self, name: str) -> None:
         """Issue the draw calls of pass ``name`` ("rgb" or "seg", the id + depth pass)."""

@@ -15,6 +15,8 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -26,6 +28,8 @@ from swarmgen.config import (
 )
 from swarmgen.flight import camera_rotation, intrinsics, plan_flight, world_from_camera
 from swarmgen.render.culling import gl_frustum_planes, moved_boxes, part_boxes, visible
+
+sys.path.append(str(Path(__file__).resolve().parents[2] / "bench"))  # bench_renderer
 
 FIELDS = ("rgb", "depth", "segmentation", "instance")
 
@@ -186,11 +190,18 @@ def default_scene():
 
 @pytest.fixture(scope="module")
 def default_pair(default_scene):
-    """(the renderer as before issue 18: culling off, passes drawn and read in turn;
-    the default: culling on, both passes submitted before either is read)."""
-    off, on = _pair("mujoco", default_scene, DatasetConfig().trajectory.camera)
+    """(culling off with the passes drawn and read in turn: bench/bench_renderer.py's
+    switches; the product renderer: culling on, both passes submitted before either is
+    read)."""
+    from bench_renderer import bench_renderer
+    from swarmgen.render import make_renderer
+    from swarmgen.render.mujoco_backend import MujocoRenderer
+
+    camera = DatasetConfig().trajectory.camera
+    off = bench_renderer(default_scene, camera, "baked", "auto", 0, culling=False)
+    on = make_renderer("mujoco", default_scene, camera, "baked", "auto", 0, culling=True)
     off.overlap = False
-    assert on.overlap and on.culling and not off.culling
+    assert type(on) is MujocoRenderer and on.culling and not off.culling
     yield off, on
     off.close()
     on.close()

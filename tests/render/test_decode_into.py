@@ -132,3 +132,37 @@ def test_views_of_a_frame_update_the_scene_once_and_render_the_same(gl_platform)
     # one update per run of equal times (the first view also finds the records: 2)
     runs = 1 + sum(t1 != t0 for t0, t1 in zip(times[:-1], times[1:]))
     assert counter.scene == runs + 1 and counter.camera == len(poses) - runs - 1
+
+
+def test_the_bench_switches_change_how_a_view_is_computed_never_what_it_holds(gl_platform, small_scene, small_flight):
+    """bench/bench_renderer.py: passes in turn, the plain decode and the stepwise
+    profile give the product renderer's arrays, and the profile records every step."""
+    import sys
+    from pathlib import Path
+
+    from swarmgen.render import make_renderer
+    from swarmgen.render.mujoco_backend import MujocoRenderer
+
+    sys.path.append(str(Path(__file__).resolve().parents[2] / "bench"))
+    from bench_renderer import STEPS, bench_renderer
+
+    product = make_renderer("mujoco", small_scene, CAM)
+    bench = bench_renderer(small_scene, CAM)
+    try:
+        assert type(product) is MujocoRenderer
+        assert not any(hasattr(product, a) for a in ("overlap", "fast_decode", "stages"))
+        poses = [small_flight.world_from_camera[f, d] for f in (0, 25) for d in (3, 12)]
+        for overlap, fast, profile in [(True, True, False), (False, True, False), (True, False, False),
+                                       (False, False, False), (True, True, True)]:
+            bench.overlap, bench.fast_decode = overlap, fast
+            for k, T in enumerate(poses):
+                bench.stages = [] if profile else None
+                got = bench.render(T, 0.0)
+                if profile:
+                    assert [s for s, _ in bench.stages] == ["start", *STEPS]
+                    assert all(b[1] >= a[1] for a, b in zip(bench.stages, bench.stages[1:]))
+                ref = product.render(T, 0.0)
+                _assert_equal(ref, {f: getattr(got, f) for f in FIELDS}, f"view {k} {overlap, fast, profile}")
+    finally:
+        product.close()
+        bench.close()
