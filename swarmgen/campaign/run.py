@@ -54,16 +54,20 @@ def _check_writable(out: Path) -> None:
 
 
 def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "local", workers: int | None = None,
-                 address: str | None = None, progress: bool = True) -> CampaignSummary:
+                 address: str | None = None, progress: bool = True, space_check: bool = True) -> CampaignSummary:
     """Render every missing shard of every run of ``spec`` into ``out`` (see module doc).
 
     ``executor`` ``local`` uses ``workers`` processes (default: one per CPU); ``ray``
     uses the Ray cluster at ``address`` or a new local Ray instance with ``workers``
-    CPUs (an already initialised Ray in this process is used as it is).
+    CPUs (an already initialised Ray in this process is used as it is).  Like
+    ``render_dataset``, it refuses before writing when the missing shards' estimated
+    size exceeds the free space at ``out`` (``space_check=False`` skips that), and a
+    full disk during the run stops it with ``DiskFullError`` (finished shards kept).
     """
     from ..flight import plan_flight
     from ..config import rng_for
-    from ..pipeline.render import check_memory, remove_claims
+    from ..pipeline.render import check_memory, check_space, disk_full, pending_shards, remove_claims, shard_bytes
+    from ..store.space import is_disk_full
     from ..store import clean_stale_temps, load_manifest, missing_shards
 
     out = Path(out)
@@ -87,6 +91,8 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
     for r in spec.runs:  # the flight's parameters are checked before anything is written (over flat
         # ground: a run flying above its terrain gets the scene's field in its own shard tasks)
         plan_flight(r.config.trajectory, rng_for(r.config.seed, "flight"), frames=slice(0, 1), ground=FLAT)
+    if space_check:
+        check_space([(r.config, pending_shards(r.config, run_dir(out, r.id))) for r in spec.runs], out, "the campaign")
     need = max(shard_memory(r.config) for r in spec.runs)
     prepared = False
     try:
@@ -97,7 +103,14 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
             t0 = time.perf_counter()
             try:
                 if tasks:
-                    run_tasks(tasks, bar, workers, address)
+                    try:
+                        run_tasks(tasks, bar, workers, address)
+                    except Exception as e:
+                        if not is_disk_full(e):
+                            raise
+                        left = sum(shard_bytes(r.config, i) for r in spec.runs
+                                   for i in pending_shards(r.config, run_dir(out, r.id)))
+                        raise disk_full(e, out, left, "swarmgen campaign") from None
             finally:
                 done_views = bar.n
                 bar.close()

@@ -20,6 +20,7 @@ from ..config import SwarmgenError
 from ..corrupt import check_severity, corrupt_view, get
 from .pool import run_tasks
 from .progress import progress_bar
+from ..store.space import DiskFullError, InsufficientSpaceError, free_bytes, is_disk_full, mb, stored_bytes
 from ..store import (
     clean_stale_temps,
     ShardReader,
@@ -123,25 +124,61 @@ def _context(m, data):
     return context
 
 
-def corrupt_dataset(directory: str | Path, types: list[str], intensities: list[int], workers: int = 1,
-                    progress: bool = True) -> CorruptSummary:
-    """Create every missing (type, intensity) variant of the dataset in ``directory``."""
-    directory = Path(directory)
-    validate(directory, types, intensities)
-    m = load_manifest(directory)
+def _missing(directory: Path, types: list[str], intensities: list[int]) -> dict[int, list[tuple[str, int]]]:
     todo: dict[int, list[tuple[str, int]]] = {}
     for t in types:
         for i in intensities:
             for s in missing_variants(directory, t, i):
                 todo.setdefault(s, []).append((t, i))
+    return todo
+
+
+def variant_bytes(m, todo: dict[int, list]) -> float:
+    """Estimated size on disk of the variant files ``todo`` (shard -> variants) of the
+    dataset with manifest ``m``: each view's RGB (width x height x 3 bytes) x the
+    dataset compression's stored fraction (:data:`~swarmgen.store.space.STORED_FRACTION`;
+    noise corruptions compress less than the clean views, so this is low for them)."""
+    cam = m.config.get("trajectory", {}).get("camera", {})
+    w, h = cam.get("width", 224), cam.get("height", 224)
+    compression = m.config.get("render", {}).get("compression", "blosc")
+    views = sum(len(v) * (m.shards[s]["frame_stop"] - m.shards[s]["frame_start"]) * m.n_drones
+                for s, v in todo.items())
+    return stored_bytes(views * w * h * 3, compression)
+
+
+def corrupt_dataset(directory: str | Path, types: list[str], intensities: list[int], workers: int = 1,
+                    progress: bool = True, space_check: bool = True) -> CorruptSummary:
+    """Create every missing (type, intensity) variant of the dataset in ``directory``.
+
+    Refuses before writing when the variants' estimated size (:func:`variant_bytes`)
+    exceeds the free space (``space_check=False`` skips that); a full disk during the
+    job stops it with :class:`~swarmgen.store.space.DiskFullError` (finished variant
+    files kept, no temporary file left)."""
+    directory = Path(directory)
+    validate(directory, types, intensities)
+    m = load_manifest(directory)
+    todo = _missing(directory, types, intensities)
     total = sum(len(v) * (m.shards[s]["frame_stop"] - m.shards[s]["frame_start"]) * m.n_drones
                 for s, v in todo.items())
+    if space_check:
+        need, have = variant_bytes(m, todo), free_bytes(directory)
+        if need > have:
+            raise InsufficientSpaceError(f"{directory}: the variants need ~{mb(need)} (estimated from the views' "
+                                         f"size), {mb(have)} is free; free space or give fewer --types or "
+                                         "--intensities")
 
     bar = progress_bar(total, progress)
     t0 = time.perf_counter()
     try:
         run_tasks(corrupt_shard, [(str(directory), s, v) for s, v in sorted(todo.items())], workers, bar)
         views = bar.n
+    except Exception as e:
+        if not is_disk_full(e):
+            raise
+        where = e.directory if isinstance(e, DiskFullError) else directory
+        raise DiskFullError(where, variant_bytes(load_manifest(directory), _missing(directory, types, intensities)),
+                            "free space there and rerun the same `swarmgen corrupt` command to resume "
+                            "(finished variants are kept)") from None
     finally:
         bar.close()
         clean_stale_temps(directory)

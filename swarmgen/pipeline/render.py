@@ -10,6 +10,12 @@ summary.  Each process keeps its scene, renderer and shard arrays in :data:`SHAR
 Concurrency: shards are claimed with a non-blocking ``flock`` on a per-shard claim
 file, so two ``swarmgen render`` commands into one directory split the work instead
 of both rendering it; manifest updates take the dataset lock.
+
+Disk space: before writing, the missing shards' estimated size (:func:`shard_bytes`)
+must fit in the free space (:func:`check_space`); a full disk during the job (another
+writer, an estimate too low) ends it with one :class:`~swarmgen.store.space.DiskFullError`
+(the writers in :mod:`swarmgen.store.atomic` leave no temporary file and no HDF5
+handle behind), and a rerun resumes.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from .shard_task import (  # noqa: F401  (identity, physical_records, shard_conf
     shard_config,
     vehicle_table,
 )
+from ..store.space import DiskFullError, InsufficientSpaceError, free_bytes, is_disk_full, mb, stored_bytes
 from ..store import (
     ShardReader,
     clean_stale_temps,
@@ -231,9 +238,74 @@ def check_memory(cfg: DatasetConfig, workers: int) -> None:
                             f"worker(s), {have / 1e9:.1f} GB is available; lower --frames-per-shard or --workers")
 
 
+VIEW_TABLE_BYTES = 1024  # per view: poses, times, intrinsics and vehicle rows (an upper figure)
+
+
+def shard_bytes(cfg: DatasetConfig, index: int) -> float:
+    """Estimated size on disk of shard ``index`` of ``cfg``: its views x (pixels x the
+    stored bytes per pixel of its modalities -- rgb 3 + depth 4 + segmentation 1 +
+    instance 2 + each truth's ``cost_bytes`` -- plus :data:`VIEW_TABLE_BYTES`) x the
+    compression's stored fraction (:data:`~swarmgen.store.space.STORED_FRACTION`), plus
+    a physical flight's sensor tables (stored uncompressed: IMU samples at the physics
+    rate, 6 float64 per drone and a time; GNSS fixes, 3 float64 per drone and a time)
+    over the shard's frames."""
+    t = cfg.trajectory
+    a, b = shard_frames(t.frames, cfg.render.frames_per_shard, index)
+    per_pixel = 10 + sum(TRUTHS[m].cost_bytes for m in cfg.render.modalities if m in TRUTHS)
+    raw = (b - a) * t.drones * (t.camera.width * t.camera.height * per_pixel + VIEW_TABLE_BYTES)
+    size = stored_bytes(raw, cfg.render.compression)
+    if t.dynamics == "quadrotor":
+        q = t.quadrotor
+        seconds = (b - a) * q.time_scale * t.duration / t.frames  # flight.dynamics.flight_times' frame step
+        imu = seconds * q.rate / q.sensors.imu_every
+        size += imu * (48 * t.drones + 8) + seconds * q.sensors.gnss_rate * (24 * t.drones + 8)
+    return size
+
+
+def pending_shards(cfg: DatasetConfig, out: str | os.PathLike) -> list[int]:
+    """The shards of ``cfg`` that ``out`` does not hold yet (read only; every shard when
+    ``out`` holds no dataset of ``cfg``)."""
+    n = -(-cfg.trajectory.frames // cfg.render.frames_per_shard)
+    try:
+        m = load_manifest(out)
+    except (SwarmgenError, OSError, ValueError):
+        return list(range(n))
+    if m.config_hash != config_hash(identity(cfg)):
+        return list(range(n))
+    return [i for i in range(n) if i not in m.shards]
+
+
+def check_space(jobs: list[tuple[DatasetConfig, list[int]]], out: str | os.PathLike, what: str) -> float:
+    """Refuse (:class:`~swarmgen.store.space.InsufficientSpaceError`, one line) when the
+    estimated size of the given shards (``(config, shard indices)`` pairs,
+    :func:`shard_bytes`) exceeds the free space at ``out``; returns the estimate."""
+    need = sum(shard_bytes(cfg, i) for cfg, shards in jobs for i in shards)
+    have = free_bytes(out)
+    if need > have:
+        n = sum(len(s) for _, s in jobs)
+        raise InsufficientSpaceError(f"{out}: {what} needs ~{mb(need)} for {n} shard(s) (estimated from the "
+                                     f"config), {mb(have)} is free; free space, choose another --out, or "
+                                     "render fewer frames or drones")
+    return need
+
+
+def disk_full(e: BaseException, out: Path, needed: float, command: str) -> DiskFullError:
+    """The one-line error of a job whose writes found ``out``'s disk full (``e``)."""
+    where = e.directory if isinstance(e, DiskFullError) else out
+    return DiskFullError(where, needed, f"free space there and rerun the same `{command}` command to "
+                                        "resume (finished shards are kept)")
+
+
 def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
-                   progress: bool = True) -> RenderSummary:
-    """Render every missing shard of ``cfg`` into ``out`` (resumable, see module doc)."""
+                   progress: bool = True, space_check: bool = True) -> RenderSummary:
+    """Render every missing shard of ``cfg`` into ``out`` (resumable, see module doc).
+
+    Before anything is written, the missing shards' estimated size (:func:`shard_bytes`)
+    is compared with the free space at ``out``: :class:`~swarmgen.store.space.InsufficientSpaceError`
+    if it does not fit (``space_check=False`` skips the comparison).  A write that finds
+    the disk full during the job stops it with :class:`~swarmgen.store.space.DiskFullError`
+    (the space still needed and how to resume); finished shards are kept and no temporary
+    file is left."""
     from ..flight import plan_flight
     from ..render.gl import configure
 
@@ -244,6 +316,8 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
     platform = configure(cfg.render.gl)
     SHARED.scene(cfg)  # kept for the shards this process renders
     plan_flight(traj, rng_for(cfg.seed, "flight"), ground=flight_ground(cfg))
+    if space_check:
+        check_space([(cfg, pending_shards(cfg, out))], out, "the render")
     init_dataset(out, identity(cfg), cfg.seed, traj.frames, traj.drones, cfg.render.frames_per_shard)
     todo = missing_shards(out)
     total_views = 0
@@ -260,6 +334,11 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
                 fcntl.flock(claim, fcntl.LOCK_EX)
             if i in missing_shards(out):
                 render_shard(cfg, out, i, progress=bar.update)
+    except Exception as e:
+        if not is_disk_full(e):
+            raise
+        needed = sum(shard_bytes(cfg, i) for i in pending_shards(cfg, out))
+        raise disk_full(e, out, needed, "swarmgen render") from None
     finally:
         done_views = bar.n
         bar.close()

@@ -5,6 +5,13 @@
   ``os.replace``-d onto the final name on clean exit and removed on exception.  A process
   killed mid-write leaves only the temporary file, which :func:`clean_stale_temps`
   removes later.
+* :func:`hdf5_file` -- an HDF5 file opened for writing over a file object that stops
+  at the first failed write (a full disk) instead of passing the failure to HDF5: HDF5
+  then never meets a write error, so its handles close in order and nothing is left
+  for h5py's deallocators to flush at exit; closing reports the failure as
+  :class:`~.space.DiskFullError`, and :func:`atomic_write` deletes the temporary file.
+  A write that finds the disk full anywhere in :func:`atomic_write` raises
+  :class:`~.space.DiskFullError` naming the directory, with no temporary file left.
 * :class:`DirLock` -- an exclusive advisory lock (``fcntl.flock`` on ``DIR/.swarmgen.lock``)
   so two renders into one dataset directory serialise their manifest updates.  The
   kernel drops the lock when the holder dies, so a crash never leaves it stuck.
@@ -23,6 +30,8 @@ from pathlib import Path
 from typing import Iterator
 
 from swarmgen.config.base import SwarmgenError
+
+from .space import DiskFullError, is_disk_full
 
 LOCK_NAME = ".swarmgen.lock"
 _TEMP_RE = re.compile(r"^\.(?P<final>.+)\.tmp-(?P<pid>\d+)-(?P<rand>[0-9a-f]+)(\.(?P<host>[0-9a-f]{8}))?$")
@@ -62,8 +71,9 @@ def atomic_write(final_path: str | os.PathLike, fsync: bool = True) -> Iterator[
     The body must create the file at the yielded path and close it.  On clean exit the
     file and its directory are fsynced around ``os.replace`` (atomic on POSIX: readers see
     the old file or the complete new one, never a partial one).  On any exception
-    (including KeyboardInterrupt) the temporary file is removed and the error re-raised.
-    ``fsync=False`` skips the two fsyncs, for writers of many small files that flush
+    (including KeyboardInterrupt) the temporary file is removed and the error re-raised;
+    one caused by a full disk (``ENOSPC``, ``EDQUOT``) as :class:`~.space.DiskFullError`
+    naming the directory.  ``fsync=False`` skips the two fsyncs, for writers of many small files that flush
     once at the end (the rename is still atomic).
     """
     final = Path(final_path)
@@ -77,11 +87,86 @@ def atomic_write(final_path: str | os.PathLike, fsync: bool = True) -> Iterator[
             finally:
                 os.close(fd)
         os.replace(tmp, final)
-    except BaseException:
+    except BaseException as e:
         tmp.unlink(missing_ok=True)
+        if is_disk_full(e) and not isinstance(e, DiskFullError):
+            raise DiskFullError(final.parent) from e
         raise
     if fsync:
         _fsync_dir(final.parent)
+
+
+class _StopWhenFull:
+    """A raw binary file for h5py's file-object driver whose first failed write
+    (``OSError``) is kept in :attr:`error` instead of raised; later writes and
+    truncations are dropped.  What has been written is garbage then: the caller deletes
+    the file.  Short writes are completed (HDF5's driver does not check the count)."""
+
+    def __init__(self, path: Path):
+        self._f = open(path, "w+b", buffering=0)
+        self.error: OSError | None = None
+
+    def write(self, b) -> int:
+        view = memoryview(b).cast("B")
+        if self.error is None:
+            done = 0
+            try:
+                while done < len(view):
+                    done += self._f.write(view[done:])
+            except OSError as e:
+                self.error = e
+        return len(view)
+
+    def truncate(self, size: int | None = None) -> int:
+        if self.error is None:
+            try:
+                return self._f.truncate(size)
+            except OSError as e:
+                self.error = e
+        return self._f.tell() if size is None else size
+
+    def readinto(self, b) -> int:
+        return self._f.readinto(b)
+
+    def read(self, n: int = -1) -> bytes:
+        return self._f.read(n)
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._f.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self._f.close()
+
+
+@contextmanager
+def hdf5_file(path: str | os.PathLike, **kwargs) -> Iterator:
+    """``h5py.File`` created at ``path`` (a temporary of :func:`atomic_write`), written
+    through a file object that absorbs the first failed write (see module doc); closed
+    on exit, after which a failed write raises :class:`~.space.DiskFullError` (or the
+    write's own ``OSError`` when the disk was not full).  ``kwargs`` go to ``h5py.File``."""
+    import h5py
+
+    path = Path(path)
+    raw = _StopWhenFull(path)
+    try:
+        with h5py.File(raw, "w", **kwargs) as f:
+            yield f
+    except Exception:  # the body's error, unless a write had found the disk full first
+        if raw.error is not None and is_disk_full(raw.error):
+            raise DiskFullError(path.parent) from raw.error
+        raise
+    finally:
+        raw.close()
+    if raw.error is not None:
+        if is_disk_full(raw.error):
+            raise DiskFullError(path.parent) from raw.error
+        raise raw.error
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:

@@ -90,7 +90,7 @@ from swarmgen.config.base import SwarmgenError
 
 from swarmgen.scene.traffic import VEHICLE_KINDS
 
-from .atomic import atomic_write
+from .atomic import atomic_write, hdf5_file
 from .label_schema import LABEL_SCHEMA
 
 IMAGE_MODALITIES = ("rgb", "depth", "segmentation", "instance")
@@ -393,7 +393,7 @@ def write_shard(path: str | os.PathLike, data: ShardData, compression: str = "bl
     if data.attrs["format_version"] > FORMAT_VERSION:
         raise ValueError(f"write_shard: format_version {data.attrs['format_version']} > {FORMAT_VERSION}")
     with atomic_write(path) as tmp:
-        with h5py.File(tmp, "w") as f:
+        with hdf5_file(tmp) as f:  # a full disk: DiskFullError, no temp file, HDF5 closed in order
             for name, (_, _, description) in SCHEMA.items():
                 arr = getattr(data, name)
                 if name in IMAGE_MODALITIES:

@@ -21,7 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .atomic import atomic_write
+from .atomic import atomic_write, hdf5_file
 from .shard import ShardError, _filter_kwargs, shard_name
 
 
@@ -52,7 +52,7 @@ def write_variant(path: str | os.PathLike, data: VariantData, compression: str =
     path.parent.mkdir(parents=True, exist_ok=True)
     filters = _filter_kwargs(compression)
     with atomic_write(path) as tmp:
-        with h5py.File(tmp, "w") as f:
+        with hdf5_file(tmp) as f:  # a full disk: DiskFullError, no temp file, HDF5 closed in order
             f.create_dataset("rgb", data=data.rgb, chunks=(1, 1) + data.rgb.shape[2:], **filters)
             for k, v in data.params.items():
                 f.create_dataset(k, data=np.asarray(v, np.float64))

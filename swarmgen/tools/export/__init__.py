@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ...config import SwarmgenError
+from ...store.space import DiskFullError, is_disk_full
 from .airsim import export_airsim
 from .coco import export_coco
 from .opencood import export_opencood
@@ -54,8 +55,27 @@ def export_dataset(directory: str | os.PathLike, out: str | os.PathLike, fmt: st
 
         m = load_manifest(directory)
         bar = tqdm(total=m.n_frames * m.n_drones, unit="view", desc=f"export {fmt}", delay=1.0)
+    views = 0
+
+    def count(n: int) -> None:
+        nonlocal views
+        views += n
+        if bar is not None:
+            bar.update(n)
+
     try:
-        target = FORMATS[fmt](directory, out, progress=bar.update if bar else None, **options)
+        target = FORMATS[fmt](directory, out, progress=count, **options)
+    except Exception as e:
+        if not is_disk_full(e):
+            raise
+        # the rest of the export at the size per view of what is on disk so far; before
+        # the first frame is done, the size of the dataset's shards (the same views)
+        size = sum(p.stat().st_size for p in Path(out).rglob("*") if p.is_file())
+        m = load_manifest(directory)
+        left = m.n_frames * m.n_drones - views
+        needed = size / views * left if views else sum(r["bytes"] for r in m.shards.values())
+        raise DiskFullError(out, max(needed, 0.0), "free space there and rerun the same `swarmgen export` "
+                            "command to resume (files already written are kept)") from None
     finally:
         if bar is not None:
             bar.close()
