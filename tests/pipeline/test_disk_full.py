@@ -1,4 +1,4 @@
-"""A full disk is an error, not a crash: render, corrupt and export on a small filesystem.
+"""A full disk is an error, not a crash: render, corrupt, export and campaign on a small filesystem.
 
 Each job runs through the real CLI (a subprocess) into a tmpfs of a few MB; the disk
 is filled from inside the job after its first files (``_fill_disk.py``: a ballast file
@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from swarmgen.store import load_manifest, read_shard, read_variant, verify_shards
+from tests.campaign._helpers import TINY, assert_same_campaign_arrays
 
 ROOT = Path(__file__).resolve().parents[2]
 FILL = Path(__file__).with_name("_fill_disk.py")
@@ -182,3 +183,21 @@ def test_export_on_a_full_disk_stops_cleanly_and_resumes_to_the_same_files(small
     assert got == ref and len(ref) > 20
     _, mismatch, errors = filecmp.cmpfiles(reference / "png", out, [str(p) for p in ref], shallow=False)
     assert mismatch == [] and errors == []
+
+
+def test_campaign_on_a_full_disk_stops_cleanly_and_resumes_bit_identically(small_fs, tmp_path):
+    args = ("campaign", "run", str(TINY), "--workers", "1", "--no-progress")
+    ref = tmp_path / "roomy"
+    r = cli(*args, "--out", str(ref))
+    assert r.returncode == 0, r.stderr
+    fs = small_fs(4)
+    out = fs / "c"
+    r = cli_filling(fs, "shard", 3, *args, "--out", str(out))
+    check_disk_full_line(r, out, "swarmgen campaign")
+    assert temps(fs) == []
+    assert len(list(out.glob("runs/*/shard-*.h5"))) == 3
+    (fs / "ballast").unlink()
+    r = cli(*args, "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert assert_same_campaign_arrays(ref, out) > 0
+    assert temps(fs) == []
