@@ -1,4 +1,4 @@
-"""The detection labels as render truths (issue 14): fine classes per pixel, vehicle
+"""The detection labels as render truths: fine classes per pixel, vehicle
 boxes per view, BEV maps per frame.  Registered in :mod:`.truths`' registry (imported
 there); the arrays are those of :data:`swarmgen.store.label_schema.LABEL_SCHEMA`, the
 computations in :mod:`swarmgen.render.truth` (``fine``, ``boxes``, ``bev``).

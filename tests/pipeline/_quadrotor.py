@@ -1,4 +1,4 @@
-"""A tiny rendered quadrotor dataset shared by the physical-flight tests (issue 17):
+"""A tiny rendered quadrotor dataset shared by the physical-flight tests:
 4 drones x 48 frames at 32x32 in 3 shards, 1 s of the kinematic clock = 2.9 s of
 flight (time_scale 3, a frame every 62.5 ms like the paper's 1400 frames over 90 s),
 in 4 m/s mean wind with moderate turbulence (renders in a few seconds)."""

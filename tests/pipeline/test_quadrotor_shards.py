@@ -1,4 +1,4 @@
-"""Shards of a quadrotor flight (issue 17): body pose and sensor streams stored, checked
+"""Shards of a quadrotor flight: body pose and sensor streams stored, checked
 against truths computed here from the stored arrays (read with h5py, not ShardReader);
 bit-identical for any shard split and worker count; kinematic shards hold nothing new."""
 
