@@ -212,7 +212,7 @@ def main(argv=None) -> int:
         base, trajectory=dataclasses.replace(base.trajectory, frames=args.frames),
         render=dataclasses.replace(default, shadows=first[0], msaa=first[1], gl=args.gl,
                                    frames_per_shard=max(1, args.frames // 4)))
-    workers = [1, args.workers]
+    workers = sorted({1, args.workers})  # --workers 1: the in-process job alone
     cullings = [True] if args.no_baseline else [True, False]
     jobs = {(w, c): [] for w in workers for c in cullings}
     job_raw = []
