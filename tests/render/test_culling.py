@@ -357,7 +357,7 @@ def test_a_dataset_rendered_with_and_without_culling_is_identical(tmp_path, monk
     one whose renderer does not (the renderers are made with the flag forced and
     checked, whatever the job passes)."""
     import swarmgen.render as render
-    from swarmgen.pipeline.render import _close_renderers, render_dataset
+    from swarmgen.pipeline.render import close_renderers, render_dataset
 
     made, original = [], render.make_renderer
     arrays = {}
@@ -368,9 +368,9 @@ def test_a_dataset_rendered_with_and_without_culling_is_identical(tmp_path, monk
             return made[-1]
 
         monkeypatch.setattr(render, "make_renderer", forced)
-        _close_renderers()
+        close_renderers()
         render_dataset(_small_dataset(culling), tmp_path / str(culling), progress=False)
-        _close_renderers()
+        close_renderers()
         assert made and made[-1].culling is culling
         arrays[culling] = _shard_arrays(tmp_path / str(culling))
     assert len(arrays[True]) >= 3 * 10 and arrays[True].keys() == arrays[False].keys()
@@ -380,7 +380,7 @@ def test_a_dataset_rendered_with_and_without_culling_is_identical(tmp_path, monk
 
 def test_the_render_job_passes_render_culling_to_its_renderer(tmp_path, monkeypatch):
     import swarmgen.render as render
-    from swarmgen.pipeline.render import _close_renderers, render_dataset
+    from swarmgen.pipeline.render import close_renderers, render_dataset
 
     made, original = [], render.make_renderer
 
@@ -389,9 +389,9 @@ def test_the_render_job_passes_render_culling_to_its_renderer(tmp_path, monkeypa
         return made[-1]
 
     monkeypatch.setattr(render, "make_renderer", watched)
-    _close_renderers()
+    close_renderers()
     cfg = _small_dataset(False)
     cfg = dataclasses.replace(cfg, trajectory=dataclasses.replace(cfg.trajectory, frames=2))
     render_dataset(cfg, tmp_path / "d", progress=False)
-    _close_renderers()
+    close_renderers()
     assert made and made[-1].culling is False
