@@ -15,6 +15,8 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -26,6 +28,8 @@ from swarmgen.config import (
 )
 from swarmgen.flight import camera_rotation, intrinsics, plan_flight, world_from_camera
 from swarmgen.render.culling import gl_frustum_planes, moved_boxes, part_boxes, visible
+
+sys.path.append(str(Path(__file__).resolve().parents[2] / "bench"))  # bench_renderer
 
 FIELDS = ("rgb", "depth", "segmentation", "instance")
 
@@ -186,11 +190,18 @@ def default_scene():
 
 @pytest.fixture(scope="module")
 def default_pair(default_scene):
-    """(the renderer as before issue 18: culling off, passes drawn and read in turn;
-    the default: culling on, both passes submitted before either is read)."""
-    off, on = _pair("mujoco", default_scene, DatasetConfig().trajectory.camera)
+    """(culling off with the passes drawn and read in turn: bench/bench_renderer.py's
+    switches; the product renderer: culling on, both passes submitted before either is
+    read)."""
+    from bench_renderer import bench_renderer
+    from swarmgen.render import make_renderer
+    from swarmgen.render.mujoco_backend import MujocoRenderer
+
+    camera = DatasetConfig().trajectory.camera
+    off = bench_renderer(default_scene, camera, "baked", "auto", 0, culling=False)
+    on = make_renderer("mujoco", default_scene, camera, "baked", "auto", 0, culling=True)
     off.overlap = False
-    assert on.overlap and on.culling and not off.culling
+    assert type(on) is MujocoRenderer and on.culling and not off.culling
     yield off, on
     off.close()
     on.close()
@@ -346,7 +357,7 @@ def test_a_dataset_rendered_with_and_without_culling_is_identical(tmp_path, monk
     one whose renderer does not (the renderers are made with the flag forced and
     checked, whatever the job passes)."""
     import swarmgen.render as render
-    from swarmgen.pipeline.render import _close_renderers, render_dataset
+    from swarmgen.pipeline.render import close_renderers, render_dataset
 
     made, original = [], render.make_renderer
     arrays = {}
@@ -357,9 +368,9 @@ def test_a_dataset_rendered_with_and_without_culling_is_identical(tmp_path, monk
             return made[-1]
 
         monkeypatch.setattr(render, "make_renderer", forced)
-        _close_renderers()
+        close_renderers()
         render_dataset(_small_dataset(culling), tmp_path / str(culling), progress=False)
-        _close_renderers()
+        close_renderers()
         assert made and made[-1].culling is culling
         arrays[culling] = _shard_arrays(tmp_path / str(culling))
     assert len(arrays[True]) >= 3 * 10 and arrays[True].keys() == arrays[False].keys()
@@ -369,7 +380,7 @@ def test_a_dataset_rendered_with_and_without_culling_is_identical(tmp_path, monk
 
 def test_the_render_job_passes_render_culling_to_its_renderer(tmp_path, monkeypatch):
     import swarmgen.render as render
-    from swarmgen.pipeline.render import _close_renderers, render_dataset
+    from swarmgen.pipeline.render import close_renderers, render_dataset
 
     made, original = [], render.make_renderer
 
@@ -378,9 +389,9 @@ def test_the_render_job_passes_render_culling_to_its_renderer(tmp_path, monkeypa
         return made[-1]
 
     monkeypatch.setattr(render, "make_renderer", watched)
-    _close_renderers()
+    close_renderers()
     cfg = _small_dataset(False)
     cfg = dataclasses.replace(cfg, trajectory=dataclasses.replace(cfg.trajectory, frames=2))
     render_dataset(cfg, tmp_path / "d", progress=False)
-    _close_renderers()
+    close_renderers()
     assert made and made[-1].culling is False
