@@ -30,7 +30,7 @@ from benchlib import Report, add_common_args, alternating  # noqa: E402
 
 from swarmgen.config import DatasetConfig, RenderConfig  # noqa: E402
 from swarmgen.config.render import TRUTH_MODALITIES  # noqa: E402
-from swarmgen.pipeline.render import _close_renderers, _scene, render_dataset  # noqa: E402
+from swarmgen.pipeline.render import close_renderers, job_scene, render_dataset  # noqa: E402
 from swarmgen.render.gl import configure  # noqa: E402
 
 
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
     cfg = dataclasses.replace(base, trajectory=dataclasses.replace(base.trajectory, frames=args.frames,
                                                                      drones=args.drones),
                               render=dataclasses.replace(RenderConfig(), frames_per_shard=args.frames))
-    _scene(cfg)  # built once, outside the timing (as a campaign worker reuses it)
+    job_scene(cfg)  # built once, outside the timing (as a campaign worker reuses it)
     job(cfg, ("all",))  # warm-up: renderer, shaders, traffic cache, the truths' per-scene tables
     default_mods, all_mods = RenderConfig().modalities, ("all",)
     times: dict[str, list[float]] = {"default": [], "all": [], **{m: [] for m in TRUTH_MODALITIES}}
@@ -84,7 +84,7 @@ def main(argv=None) -> int:
             times[name].append(sec)
             if name != "default":
                 ratios[name].append(sec / run["default"])
-    _close_renderers()
+    close_renderers()
     views = args.frames * args.drones
     rep.print(f"render_dataset, default scene, {args.drones} drones x {args.frames} frames "
               f"({rep.figure('views', views)} views) at "

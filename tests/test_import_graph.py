@@ -7,7 +7,10 @@ Rules the code keeps, so that each room says what it is:
 - an import inside a function of another swarmgen module is there only to load a
   heavy optional library late (torch, MuJoCo, OpenGL, matplotlib, ...: the target
   brings one that the importing module does not already load), never to dodge an
-  import cycle: a cycle means a shared part lacks a home of its own;
+  import cycle: a cycle means a shared part lacks a home of its own.  The CLI is the
+  one exception: each command imports its library module when it runs, so that a
+  core-only install runs `swarmgen verify` without the render stack and a missing
+  extra is named for the command that needs it (cli/extras.py);
 - the subpackages import one another as shared/reference/architecture.md draws;
 - a module over 600 lines says why at its top (a ``# long file:`` comment).
 """
@@ -122,6 +125,8 @@ def test_no_private_names_across_modules():
 def test_function_level_imports_only_load_heavy_libraries_late():
     bad = []
     for module in MODULES:
+        if module.startswith("swarmgen.cli"):
+            continue  # commands load their library on use (module docstring)
         for node, targets, inner in _imports(module):
             local = [t for t in targets if t in MODULES]
             if not inner or not local:

@@ -12,7 +12,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import SwarmgenError
+from ..config import SwarmgenError, rng_for
+from ..flight import plan_flight
+from ..pipeline.render import check_memory, check_space, disk_full, identity, pending_shards, remove_claims, shard_bytes
+from ..render.gl import configure
+from ..store import clean_stale_temps, init_dataset, load_manifest, missing_shards, shard_frames
+from ..store.space import is_disk_full
 from .executors import EXECUTORS, ShardTask, open_executor, run_dir, shard_memory
 from .manifest import check_compatible, record_campaign
 from .progress import CampaignProgress
@@ -64,12 +69,6 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
     size exceeds the free space at ``out`` (``space_check=False`` skips that), and a
     full disk during the run stops it with ``DiskFullError`` (finished shards kept).
     """
-    from ..config import rng_for
-    from ..flight import plan_flight
-    from ..pipeline.render import check_memory, check_space, disk_full, pending_shards, remove_claims, shard_bytes
-    from ..store.space import is_disk_full
-    from ..store import clean_stale_temps, load_manifest, missing_shards
-
     out = Path(out)
     if executor not in EXECUTORS:
         raise SwarmgenError(f"unknown executor {executor!r}; valid: {', '.join(EXECUTORS)}")
@@ -79,8 +78,6 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
     check_compatible(out, spec)
     _check_writable(out)
     if executor == "local" or not address:  # the GL platform of this machine's workers
-        from ..render.gl import configure
-
         configure(spec.base.render.gl)
     if executor == "local":
         biggest = max(spec.runs, key=lambda r: r.config.trajectory.drones * r.config.trajectory.camera.width
@@ -134,9 +131,6 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
 def _prepare(spec: CampaignSpec, out: Path) -> tuple[list[ShardTask], dict[str, int], int]:
     """Record the campaign and initialise every run's dataset; the missing shard tasks,
     the missing shards per run and their views."""
-    from ..pipeline.render import identity
-    from ..store import init_dataset, missing_shards, shard_frames
-
     record_campaign(out, spec)
     tasks: list[ShardTask] = []
     remaining: dict[str, int] = {}

@@ -13,7 +13,8 @@ import json
 
 import numpy as np
 
-from ..config import DatasetConfig
+from ..config import DatasetConfig, SwarmgenError
+from .render import close_renderers, render_shard_data
 
 
 def condition_views(cfg: DatasetConfig, frame: int, drone: int,
@@ -22,9 +23,6 @@ def condition_views(cfg: DatasetConfig, frame: int, drone: int,
     (``frame``, ``drone``) of ``cfg`` under each condition in ``names`` (default: every
     condition of the scene's table, in table order).  The config's own overrides
     (visibility, sun position) are dropped: each condition as the table defines it."""
-    from ..config import SwarmgenError
-    from .render import close_renderers, render_shard_data
-
     traj = cfg.trajectory
     if not 0 <= frame < traj.frames:
         raise SwarmgenError(f"--frame {frame}: the flight has frames 0..{traj.frames - 1}")

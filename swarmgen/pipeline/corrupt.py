@@ -16,15 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import FORMAT_VERSION, __version__
-from ..config import SwarmgenError
+from ..config import DatasetConfig, SwarmgenError, from_dict, rng_for
 from ..corrupt import check_severity, corrupt_view, get
-from .pool import run_tasks
-from .progress import progress_bar
-from ..store.space import DiskFullError, InsufficientSpaceError, free_bytes, is_disk_full, mb, stored_bytes
+from ..flight.plan import plan_at_times
 from ..store import (
-    clean_stale_temps,
     ShardReader,
     VariantData,
+    clean_stale_temps,
     load_manifest,
     missing_shards,
     missing_variants,
@@ -32,6 +30,10 @@ from ..store import (
     variant_path,
     write_variant,
 )
+from ..store.space import DiskFullError, InsufficientSpaceError, free_bytes, is_disk_full, mb, stored_bytes
+from .pool import run_tasks
+from .progress import progress_bar
+from .render import flight_ground
 
 
 @dataclass(frozen=True)
@@ -104,12 +106,7 @@ def corrupt_shard(directory: str | Path, index: int, variants: list[tuple[str, i
 def _context(m, data):
     """Per-view context for corruptions that need depth and motion: the flight is
     re-planned from the dataset's stored config at times inside each exposure."""
-    from ..config import DatasetConfig, from_dict, rng_for
-    from ..flight.plan import plan_at_times
-
     cfg = from_dict(DatasetConfig, m.config)
-    from .render import flight_ground
-
     ground = flight_ground(cfg)  # None unless the drones fly above the terrain
 
     def context(f: int, d: int) -> dict:

@@ -1,6 +1,6 @@
 """The detection labels as render truths: fine classes per pixel, vehicle
-boxes per view, BEV maps per frame.  Registered in :mod:`.truths`' registry (imported
-there); the arrays are those of :data:`swarmgen.store.label_schema.LABEL_SCHEMA`, the
+boxes per view, BEV maps per frame.  Registered in :mod:`.truth_base`'s registry (:mod:`.truths`
+imports this module); the arrays are those of :data:`swarmgen.store.label_schema.LABEL_SCHEMA`, the
 computations in :mod:`swarmgen.render.truth` (``fine``, ``boxes``, ``bev``).
 
 Per-scene tables (face lookup, vehicle meshes, the BEV rasteriser and its tile cache)
@@ -12,7 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .truths import TruthContext, register_truth
+from ..config.labels import label_config
+from ..render.truth.bev import BevRasteriser
+from ..render.truth.boxes import VehicleMeshes
+from ..render.truth.boxes import vehicle_boxes as frame_boxes
+from ..render.truth.faces import hit_faces
+from ..render.truth.fine import FineLookup
+from .truth_base import TruthContext, planes_of, register_truth
 
 _SCENE_CACHE: dict = {}
 
@@ -33,10 +39,6 @@ def fine_segmentation(ctx: TruthContext) -> dict[str, np.ndarray]:
     """segmentation_fine (F, N, H, W) uint8: the fine class of the face each pixel hit
     (:mod:`swarmgen.render.truth.fine`: per-part region tests, the face hit only for
     parts without one)."""
-    from ..render.truth.faces import hit_faces
-    from ..render.truth.fine import FineLookup
-    from .truths import planes_of
-
     lookup = scene_tables(ctx.scene, "fine", lambda: FineLookup(ctx.scene))
     out = np.zeros(ctx.instance.shape, np.uint8)
     for f in range(ctx.instance.shape[0]):
@@ -57,8 +59,6 @@ def vehicle_boxes(ctx: TruthContext) -> dict[str, np.ndarray]:
     """box2d, box2d_projected (F, N, V, 4) float32; visible_pixels, silhouette_pixels
     (F, N, V) int32; visible_fraction, truncation (F, N, V) float32 (V = 0 without
     vehicles)."""
-    from ..render.truth.boxes import VehicleMeshes, vehicle_boxes as frame_boxes
-
     F, N = ctx.instance.shape[:2]
     veh = ctx.vehicles
     V = 0 if veh is None else len(veh["instance_id"])
@@ -81,9 +81,6 @@ def vehicle_boxes(ctx: TruthContext) -> dict[str, np.ndarray]:
 def bev_maps(ctx: TruthContext) -> dict[str, np.ndarray]:
     """bev_fine (F, Y, X) uint8, bev_vehicle (F, Y, X) uint16, bev_origin (F, 2) float64:
     the window of ``render.labels`` centred on the drones' mean position."""
-    from ..config.labels import label_config
-    from ..render.truth.bev import BevRasteriser
-
     lc = label_config(ctx.cfg)
     raster = scene_tables(ctx.scene, ("bev", lc.bev_cell), lambda: BevRasteriser(ctx.scene, lc.bev_cell))
     F = len(ctx.times)

@@ -27,10 +27,25 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import DatasetConfig, SwarmgenError, rng_for
+from ..flight import plan_flight
+from ..render.gl import configure
+from ..store import (
+    ShardData,
+    ShardReader,
+    clean_stale_temps,
+    config_hash,
+    init_dataset,
+    load_manifest,
+    missing_shards,
+    record_shard,
+    shard_frames,
+    shard_name,
+    write_shard,
+)
+from ..store.space import DiskFullError, InsufficientSpaceError, free_bytes, is_disk_full, mb, stored_bytes
 from .pool import run_tasks
 from .progress import progress_bar
 from .resources import ShardResources
-from .truths import TRUTHS
 from .shard_task import (  # noqa: F401  (identity, physical_records, shard_config, vehicle_table: this module's API too)
     ArrayPool,
     frame_views,
@@ -40,20 +55,7 @@ from .shard_task import (  # noqa: F401  (identity, physical_records, shard_conf
     shard_config,
     vehicle_table,
 )
-from ..store.space import DiskFullError, InsufficientSpaceError, free_bytes, is_disk_full, mb, stored_bytes
-from ..store import (
-    ShardReader,
-    clean_stale_temps,
-    config_hash,
-    ShardData,
-    init_dataset,
-    load_manifest,
-    missing_shards,
-    record_shard,
-    shard_frames,
-    shard_name,
-    write_shard,
-)
+from .truths import TRUTHS
 
 SHARED = ShardResources()  # this process's scene, renderer and shard arrays (module doc)
 
@@ -173,8 +175,6 @@ def ensure_shard(cfg: DatasetConfig, out: str | os.PathLike, index: int, progres
     only complete (atomic rename), so a retried or duplicated call never damages it.
     The dataset must exist (``init_dataset`` with ``identity(cfg)``).
     """
-    from ..render.gl import configure
-
     configure(cfg.render.gl)
     out = Path(out)
     rendered = 0
@@ -306,9 +306,6 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
     the disk full during the job stops it with :class:`~swarmgen.store.space.DiskFullError`
     (the space still needed and how to resume); finished shards are kept and no temporary
     file is left."""
-    from ..flight import plan_flight
-    from ..render.gl import configure
-
     out = Path(out)
     traj = cfg.trajectory
     # everything that can fail on bad input runs before anything is written

@@ -13,6 +13,8 @@ equivalent renderer either way.
 from __future__ import annotations
 
 from ..config import DatasetConfig, rng_for, to_json
+from ..render import make_renderer
+from ..scene import build_scene
 from .shard_task import ArrayPool, ground_of
 
 
@@ -28,7 +30,6 @@ class ShardResources:
 
     def scene(self, cfg: DatasetConfig):
         """The scene of ``cfg`` (built once per geometry, re-lit per condition)."""
-        from ..scene import build_scene
         from ..scene.lighting import relight
 
         geometry = cfg.scene.without_condition()
@@ -50,8 +51,6 @@ class ShardResources:
     def renderer(self, cfg: DatasetConfig):
         """A live renderer of ``cfg``'s scene with its camera and render options (one GL
         renderer per process: asking for another config's closes this one)."""
-        from ..render import make_renderer
-
         key = (to_json(cfg.scene), cfg.scene_seed, to_json(cfg.trajectory.camera), to_json(cfg.render))
         if self._renderer is None or self._renderer[0] != key:
             self.close_renderer()

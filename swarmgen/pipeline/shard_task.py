@@ -19,6 +19,11 @@ from .. import FORMAT_VERSION, __version__
 from ..config import DatasetConfig, rng_for, to_dict
 from ..config.dataset import identity_dict
 from ..config.render import TRUTH_MODALITIES
+from ..flight import plan_flight
+from ..flight.dynamics import flight_times, simulate
+from ..flight.plan import body_poses, flight_seed
+from ..flight.sensors import shard_sensors
+from ..render.view import render_into
 from ..store import ShardData, shard_frames
 from .truths import TruthContext, compute_truths
 
@@ -125,10 +130,6 @@ def physical_records(cfg: DatasetConfig, start: int, stop: int, ground=None) -> 
     traj = cfg.trajectory
     if traj.dynamics != "quadrotor":
         return None, None
-    from ..flight.dynamics import flight_times, simulate
-    from ..flight.plan import body_poses, flight_seed
-    from ..flight.sensors import shard_sensors
-
     T = body_poses(traj, rng_for(cfg.seed, "flight"), ground=ground)        # (F_all, N, 4, 4)
     flight = simulate(traj, flight_seed(rng_for(cfg.seed, "flight")), ground=ground)
     t = flight_times(traj)
@@ -146,8 +147,6 @@ def frame_views(cfg: DatasetConfig, renderer, g: int, ground=None):
     dataset's global frame ``g``, rendered with ``renderer``: what a truth needs of a
     frame outside its shard (flow at the shard's edges), computed rather than borrowed
     so shards stay pure tasks (the same pixels the neighbouring shard stores)."""
-    from ..flight import plan_flight
-
     plan = plan_flight(cfg.trajectory, rng_for(cfg.seed, "flight"), frames=slice(g, g + 1), ground=ground)
     views = [renderer.render(T, time=float(plan.times[0])) for T in plan.world_from_camera[0]]
     return (plan.world_from_camera[0], float(plan.times[0]), np.stack([v.depth for v in views]),
@@ -165,9 +164,6 @@ def render_shard_arrays(cfg: DatasetConfig, index: int, scene, renderer, progres
     the number of views finished after each frame.  With ``arrays`` the image arrays
     are the pool's: the returned data is valid only until the pool's next use.
     """
-    from ..flight import plan_flight
-    from ..render.view import render_into
-
     traj = cfg.trajectory
     start, stop = shard_frames(traj.frames, cfg.render.frames_per_shard, index)
     ground = ground_of(cfg, scene)

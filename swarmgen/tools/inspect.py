@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..store import IMAGE_MODALITIES, ShardReader, load_manifest
+from ..store import BODY_SCHEMA, IMAGE_MODALITIES, ShardReader, load_manifest
 
 DEFAULT_SAMPLE = 320
 
@@ -97,8 +97,6 @@ def _flight_info(directory: Path, m) -> dict:
     """``dynamics`` and, where shards hold them, ``records`` (root arrays and groups of
     the physical flight) and ``sensors`` (samples over all recorded shards, rates in Hz)."""
     import h5py
-
-    from ..store import BODY_SCHEMA
 
     info: dict = {"dynamics": m.config["trajectory"].get("dynamics", "kinematic"), "records": []}
     counts = {"imu_samples": 0, "gnss_samples": 0}

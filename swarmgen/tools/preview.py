@@ -17,8 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .palette import (DEPTH_CMAP, colorize_count, colorize_depth, colorize_flow, colorize_normals,
-                      colorize_segmentation, depth_range)
+from .palette import (
+    DEPTH_CMAP,
+    colorize_count,
+    colorize_depth,
+    colorize_flow,
+    colorize_normals,
+    colorize_segmentation,
+    depth_range,
+)
 from .sheet import TileSheet, tile_size
 from .views import FrameViews, read_frame
 

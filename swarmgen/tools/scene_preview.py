@@ -39,6 +39,12 @@ from pathlib import Path
 import numpy as np
 
 from ..config import CameraConfig, ConfigError, SceneConfig, rng_for
+from ..flight import camera_rotation, world_from_camera
+from ..render import make_renderer
+from ..scene import build_scene
+from ..scene.registry import names
+from ..store.atomic import atomic_write
+from .palette import colorize_segmentation
 
 MAP_FOV = 20.0            # degrees, horizontal = vertical (square map)
 OBLIQUE_ALTITUDE = 50.0   # metres above the ground under the camera
@@ -54,8 +60,6 @@ SIDES = (("from south", (0.0, -1.0), 90.0), ("from east", (1.0, 0.0), 180.0),
 
 def generator_names() -> list[str]:
     """The scene registry's generator names, sorted."""
-    from ..scene.registry import names
-
     return names()
 
 
@@ -83,8 +87,6 @@ def map_pose(scene, size: int, fov: float = MAP_FOV) -> tuple[CameraConfig, np.n
     straight down over the centre of ``scene.bounds``, north up, high enough that the
     square cone of ``fov`` degrees holds the bounds' whole x, y extent at the top of the
     scene (so at every height below it)."""
-    from ..flight import camera_rotation, world_from_camera
-
     lo, hi = np.asarray(scene.bounds, np.float64)
     centre = 0.5 * (lo[:2] + hi[:2])
     half = 0.5 * float(max(hi[0] - lo[0], hi[1] - lo[1]))
@@ -113,7 +115,6 @@ def oblique_poses(scene, altitude: float = OBLIQUE_ALTITUDE, pitch: float = OBLI
     ``altitude``, top of the parts within :data:`ROOF_RADIUS` (plan view) +
     :data:`ROOF_CLEARANCE`), with h the scene's ground (0 on a flat map); yaw towards
     the centre, ``pitch`` degrees (negative = down), no roll."""
-    from ..flight import camera_rotation, world_from_camera
     from ..scene.terrain import scene_ground
 
     lo, hi = np.asarray(scene.bounds, np.float64)
@@ -214,10 +215,7 @@ def render_preview(scene, size: int = 512, view_size: tuple[int, int] = (320, 24
     """Render the pictures of a built ``scene``: the map ``size`` x ``size`` pixels, each
     oblique view ``view_size`` (width, height) pixels (the grid twice that), vehicles at
     ``time`` seconds."""
-    from ..render import make_renderer
     from ..scene.terrain import FLAT, scene_ground
-    from .palette import colorize_segmentation
-
     classes = scene.class_table()
     cam, T_map = map_pose(scene, size)
     clear = dataclasses.replace(scene, condition=dataclasses.replace(scene.condition, visibility="inf"))
@@ -316,9 +314,6 @@ def scene_preview(cfg: SceneConfig, seed: int, out: str | os.PathLike, name: str
     :func:`encode_png`)."""
     if colors is not None and not 2 <= colors <= 256:
         raise ConfigError(f"colors: a palette has 2..256 colours, got {colors}")
-    from ..scene import build_scene
-    from ..store.atomic import atomic_write
-
     t0 = _time.perf_counter()
     scene = build_scene(cfg, rng_for(seed, "scene"))
     build_s = _time.perf_counter() - t0

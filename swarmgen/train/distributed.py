@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as tdist
 
+from ..config import ConfigError
+
 
 @dataclass
 class Dist:
@@ -23,8 +25,6 @@ class Dist:
 
     @classmethod
     def from_env(cls, device: str) -> "Dist":
-        from ..config import ConfigError
-
         world = int(os.environ.get("WORLD_SIZE", "1"))
         rank = int(os.environ.get("RANK", "0"))
         local = int(os.environ.get("LOCAL_RANK", "0"))

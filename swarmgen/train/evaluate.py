@@ -26,6 +26,7 @@ import torch
 
 from ..config import ConfigError, TrainConfig
 from ..config.train import sweep_comm
+from ..tools.figures import prediction_sheet
 from . import checkpoint as ckpt
 from .loop import build_datasets, build_net, evaluate_loader, run_split
 from .metrics import Metrics
@@ -143,8 +144,6 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
 
 def _figures(kept, n: int, classes, out_dir: Path, scenario: str) -> list[str]:
     """One input / ground truth / prediction sheet per test frame (first ``n`` frames)."""
-    from ..tools.figures import prediction_sheet
-
     paths = []
     for batch, out in kept:
         for b in range(batch.num_graphs):

@@ -34,6 +34,8 @@ from ..config import (
     TrainConfig,
     TrajectoryConfig,
 )
+from ..pipeline.corrupt import corrupt_dataset
+from ..pipeline.render import render_dataset
 from ..store.atomic import write_text_atomic
 from .evaluate import evaluate
 from .loop import train
@@ -45,9 +47,6 @@ COLUMNS = ("model", "threshold", "scenario", "abs_rel", "sq_rel", "rmse", "rmse_
 def quick_dataset(out: Path, log: Callable[[str], None] = print) -> Path:
     """Render (or resume) the tiny quick-mode dataset into ``out`` (the render extra,
     imported here: training on a dataset made elsewhere does not need it)."""
-    from ..pipeline.corrupt import corrupt_dataset
-    from ..pipeline.render import render_dataset
-
     cfg = DatasetConfig(seed=0, scene=SceneConfig(neighborhood=NeighborhoodConfig(size=(240.0, 240.0))),
                         trajectory=TrajectoryConfig(drones=16, frames=64, path=PathConfig(amplitude=(60.0, 60.0)),
                                                     camera=CameraConfig(width=64, height=64)),

@@ -359,7 +359,7 @@ def test_drones_fly_above_rural_hills(gl_platform):
     a ray cast of the views."""
     from swarmgen.config import DatasetConfig, RenderConfig
     from swarmgen.flight import plan_flight
-    from swarmgen.pipeline.render import _close_renderers, _scene, render_shard_data
+    from swarmgen.pipeline.render import close_renderers, job_scene, render_shard_data
 
     N, F, H, W = 3, 2, 40, 48
     scene_cfg = replace(CONFIGS["rural"], traffic="parked")
@@ -371,7 +371,7 @@ def test_drones_fly_above_rural_hills(gl_platform):
     try:
         data = render_shard_data(cfg, 0)
     finally:
-        _close_renderers()
+        close_renderers()
     t = field_of(scene_cfg)
     datum = plan_flight(replace(traj, path=replace(traj.path, altitude_reference="datum")),
                         rng_for(SEED, "flight"))
@@ -379,7 +379,7 @@ def test_drones_fly_above_rural_hills(gl_platform):
     np.testing.assert_allclose(pos[..., :2], datum.positions[:F, :, :2], atol=1e-9)
     np.testing.assert_allclose(pos[..., 2] - t.height(pos[..., :2]), datum.positions[:F, :, 2], atol=1e-6)
     assert np.ptp(t.height(pos[..., :2])) > 1.0  # the ground under the swarm is not level
-    caster = RayCaster(_scene(cfg))
+    caster = RayCaster(job_scene(cfg))
     rows, cols = np.mgrid[0:H, 0:W]
     ok_i = ok_d = n_d = n = 0
     for f in range(F):

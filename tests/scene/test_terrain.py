@@ -326,7 +326,7 @@ def test_depth_and_ids_on_slopes_match_a_ray_cast(gl_platform, hilly):
 
 def test_normals_on_slopes_match_the_ray_cast_face_normals(gl_platform):
     from swarmgen.config import DatasetConfig, RenderConfig
-    from swarmgen.pipeline.render import _close_renderers, _scene, render_shard_data
+    from swarmgen.pipeline.render import close_renderers, job_scene, render_shard_data
 
     N, F, H, W = 3, 2, 40, 48
     traj = TrajectoryConfig(drones=N, frames=F, duration=F * 0.1, path=PathConfig(amplitude=(30.0, 30.0)),
@@ -336,8 +336,8 @@ def test_normals_on_slopes_match_the_ray_cast_face_normals(gl_platform):
     try:
         data = render_shard_data(cfg, 0)
     finally:
-        _close_renderers()
-    scene = _scene(cfg)
+        close_renderers()
+    scene = job_scene(cfg)
     caster = RayCaster(scene)
     stored = data.extras["normals"].astype(np.float64)
     rows, cols = np.mgrid[0:H, 0:W]

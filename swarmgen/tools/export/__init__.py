@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ...config import SwarmgenError
+from ...store import load_manifest
 from ...store.space import DiskFullError, is_disk_full
 from .airsim import export_airsim
 from .coco import export_coco
@@ -46,8 +47,6 @@ def export_dataset(directory: str | os.PathLike, out: str | os.PathLike, fmt: st
     if options and fmt != "airsim":
         names = ", ".join("--" + k.replace("_", "-") for k in sorted(options))
         raise SwarmgenError(f"{names}: only for --format airsim; drop it for --format {fmt}")
-    from ...store import load_manifest
-
     t0 = time.perf_counter()
     bar = None
     if progress:

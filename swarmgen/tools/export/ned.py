@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...flight import quaternion_wxyz
+
 NED_FROM_WORLD = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 FRD_FROM_CV = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
@@ -34,8 +36,6 @@ def airsim_pose(world_from_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Returns pos_ned (..., 3) metres and q_wxyz (..., 4) unit (w, x, y, z), w >= 0, with
     ``p_ned = R(q) @ p_frd + pos_ned``.
     """
-    from ...flight import quaternion_wxyz
-
     T = np.asarray(world_from_camera, np.float64)
     R = NED_FROM_WORLD @ T[..., :3, :3] @ FRD_FROM_CV.T
     return T[..., :3, 3] @ NED_FROM_WORLD.T, quaternion_wxyz(R)

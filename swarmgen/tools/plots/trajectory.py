@@ -19,7 +19,8 @@ from ...config import DatasetConfig, TrajectoryConfig, from_dict, rng_for
 from ...flight import centre_path, grid_angle
 from ...flight.control import ground_reference, slot_reference
 from ...flight.plan import flight_seed
-from ...pipeline.render import flight_ground
+from ...scene import build_scene
+from ...scene.terrain import scene_ground
 from ...store import load_manifest
 from ..preview import default_path
 from ..sheet import save_figure
@@ -185,7 +186,9 @@ def _physical(directory, m, traj: TrajectoryConfig) -> dict:
     flight = read_flight(directory)
     ground = None
     if getattr(traj.path, "altitude_reference", "datum") == "terrain":  # the scene's height field
-        ground = flight_ground(from_dict(DatasetConfig, m.config, "manifest.json config"))
+        cfg = from_dict(DatasetConfig, m.config, "manifest.json config")
+        # the render job's geometry: the scene without its condition (lighting changes no height)
+        ground = scene_ground(build_scene(cfg.scene.without_condition(), rng_for(cfg.scene_seed, "scene")))
     return {"flight": flight, "commanded": commanded_positions(flight["time"], traj, m.seed, ground)}
 
 
