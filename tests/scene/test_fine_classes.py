@@ -1,4 +1,4 @@
-"""The fine class table (issue 14): table sanity, per-face fine ids on every part, the
+"""The fine class table: table sanity, per-face fine ids on every part, the
 default scene unchanged by them, and per-pixel fine ids whose coarse class is the class
 of the part an independent ray cast (tools.raycast.TriangleCaster, face -> part ->
 class) hits at the pixel centre."""

@@ -1,4 +1,4 @@
-"""`swarmgen plot trajectory` / `plot sensors` on a quadrotor flight (issue 17), and the
+"""`swarmgen plot trajectory` / `plot sensors` on a quadrotor flight, and the
 one-line refusals on a kinematic dataset; inspect lists the flight's records."""
 
 from __future__ import annotations
