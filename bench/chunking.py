@@ -21,7 +21,6 @@ from pathlib import Path
 
 import h5py
 import hdf5plugin
-import numpy as np
 
 sys.path.append(str(Path(__file__).resolve().parent))
 from benchlib import Report, add_common_args  # noqa: E402

@@ -88,7 +88,7 @@ def main(argv=None) -> int:
         for level in range(1, 6):
             rng = np.random.default_rng(level)
             np.random.seed(level)
-            fns = {"swarmgen": lambda x: apply(name, x, level, rng), "reference": lambda x: ref(x, level)}
+            fns = {"swarmgen": lambda x: apply(name, x, level, rng), "reference": lambda x: ref(x, level)}  # noqa: B023 (timed in this iteration)
             ms = {k: [] for k in fns}
             for k in range(args.rounds):
                 for who in alternating(list(fns), k):

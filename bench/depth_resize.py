@@ -38,8 +38,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchlib import Report, add_common_args  # noqa: E402
 
-from swarmgen.config import (CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig,  # noqa: E402
-                             SceneConfig, TrajectoryConfig)
+from swarmgen.config import (  # noqa: E402
+    CameraConfig,
+    DatasetConfig,
+    RenderConfig,
+    TrajectoryConfig,
+)
 from swarmgen.store import load_manifest, read_shard  # noqa: E402
 
 
@@ -68,7 +72,8 @@ def area(depth: np.ndarray, n: int) -> np.ndarray:
 def rules(depth: np.ndarray, n: int) -> dict[str, np.ndarray]:
     import torch
 
-    from swarmgen.data import SwarmData, transforms as T
+    from swarmgen.data import SwarmData
+    from swarmgen.data import transforms as T
 
     out = {"area": area(depth, n)}
     for rule in ("nearest", "min"):
@@ -93,7 +98,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         native = render(Path(tmp) / "native", n, a.drones, a.frames)
         big = {f: render(Path(tmp) / f"x{f}", f * n, a.drones, a.frames) for f in (2, 3)}
-    truth, tseg = native["depth"], native["seg"]
+    truth = native["depth"]
     rep.print(f"depth resize rules vs a native {n}x{n} render ({a.drones} drones x {a.frames} frames, "
               f"{truth.size} pixels per rule; rendered in {time.perf_counter() - t0:.0f} s)")
     rep.print()

@@ -37,7 +37,6 @@ from swarmgen.config import CameraConfig, DatasetConfig, rng_for  # noqa: E402
 from swarmgen.flight import plan_flight  # noqa: E402
 from swarmgen.render import make_renderer  # noqa: E402
 from swarmgen.scene import build_scene  # noqa: E402
-
 from swarmgen.tools.scene_preview import generator_names  # noqa: E402
 
 # every generator of the scene registry, the paper's default first

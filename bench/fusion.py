@@ -51,8 +51,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.append(str(ROOT / "bench"))
 from benchlib import Report, add_common_args, rotated  # noqa: E402
 
-from swarmgen.data.graph import edge_features, radius_graph
-from swarmgen.models import build_model
+from swarmgen.data.graph import edge_features, radius_graph  # noqa: E402
+from swarmgen.models import build_model  # noqa: E402
 
 
 def random_poses(n: int, rng: np.random.Generator) -> np.ndarray:

@@ -22,10 +22,10 @@ import argparse
 import io
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
-import shutil
 import tarfile
 import tempfile
 import time
@@ -33,7 +33,6 @@ from pathlib import Path
 
 import h5py
 import hdf5plugin  # noqa: F401  (registers the blosc filter the shards use)
-import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -74,9 +73,9 @@ def same_data(a: Path, b: Path) -> tuple[bool, int]:
     for x, y in zip(fa, fb):
         with h5py.File(x, "r") as hx, h5py.File(y, "r") as hy:
             names = []
-            hx.visititems(lambda k, v: names.append(k) if isinstance(v, h5py.Dataset) else None)
+            hx.visititems(lambda k, v: names.append(k) if isinstance(v, h5py.Dataset) else None)  # noqa: B023
             other = []
-            hy.visititems(lambda k, v: other.append(k) if isinstance(v, h5py.Dataset) else None)
+            hy.visititems(lambda k, v: other.append(k) if isinstance(v, h5py.Dataset) else None)  # noqa: B023
             if sorted(names) != sorted(other):
                 return False, n
             for k in names:

@@ -51,14 +51,15 @@ import tempfile
 import time
 from pathlib import Path
 
-# PyG imports torch._dynamo and triton; loading triton's LLVM after Mesa's llvmpipe
-# (a render in this process) segfaults, so import it first (we also render in a
-# subprocess).
-import torch_geometric.loader  # noqa: E402,F401
 import h5py  # noqa: E402
 import hdf5plugin  # noqa: E402,F401  (blosc filter)
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+
+# PyG imports torch._dynamo and triton; loading triton's LLVM after Mesa's llvmpipe
+# (a render in this process) segfaults, so import it first (we also render in a
+# subprocess).
+import torch_geometric.loader  # noqa: E402,F401
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))

@@ -1,13 +1,13 @@
 """Typed configuration dataclasses, YAML loading and user-facing errors."""
 
 from .base import ConfigError, SwarmgenError, from_dict, load_yaml, require, to_dict, to_json
+from .conditions import DEFAULT_CONDITIONS, ConditionSpec
 from .dataset import DatasetConfig, rng_for
 from .labels import LabelConfig
 from .render import RenderConfig
-from .train import CommConfig, DataConfig, ModelConfig, TrainConfig
 from .scene import ClassSpec, NeighborhoodConfig, SceneConfig, SunConfig, TerrainConfig
-from .conditions import DEFAULT_CONDITIONS, ConditionSpec
 from .traffic import TRAFFIC_MODES, TrafficConfig
+from .train import CommConfig, DataConfig, ModelConfig, TrainConfig
 from .trajectory import (
     AttitudeConfig,
     CameraConfig,

@@ -6,7 +6,6 @@ from dataclasses import dataclass, field
 
 from .base import require
 
-
 #: what the path's altitude is measured from (PathConfig.altitude_reference)
 ALTITUDE_REFERENCES = ("datum", "terrain")
 

@@ -84,11 +84,11 @@ def build_model(cfg: TrajectoryConfig):
     import mujoco
 
     q = cfg.quadrotor
-    I = " ".join(repr(float(v)) for v in q.inertia)
+    inertia = " ".join(repr(float(v)) for v in q.inertia)
     bodies, sensors = [], []
     for i in range(cfg.drones):
         bodies.append(f'<body name="d{i}"><freejoint/><inertial pos="0 0 0" mass="{q.mass!r}" '
-                      f'diaginertia="{I}"/><site name="c{i}"/></body>')
+                      f'diaginertia="{inertia}"/><site name="c{i}"/></body>')
         sensors.append(f'<gyro site="c{i}"/><accelerometer site="c{i}"/>')
     xml = (f'<mujoco><option timestep="{1.0 / q.rate!r}" integrator="Euler" gravity="0 0 -9.81">'
            '<flag contact="disable"/></option>'

@@ -34,10 +34,10 @@ import numpy as np
 
 from ..config import CameraConfig
 from ..scene import Scene
-from .decode import decode_ids, focal_length
-from .gl import preload_bundled_llvm
 from .atmosphere import atmosphere_for
 from .culling import gl_frustum_planes, moved_boxes, part_boxes, visible
+from .decode import decode_ids, focal_length
+from .gl import preload_bundled_llvm
 from .view import View, make_view
 
 

@@ -24,12 +24,12 @@ import numpy as np
 
 from ..config import SceneConfig
 from ..config.scene import fine_class_id
+from ..config.traffic import VEHICLE_KINDS
 from . import shapes
 from .lighting import GroundBake, sun_direction
 from .model import Part, Scene
 from .terrain import Terrain, draped_grid, draped_slab, scene_terrain, terrain_tiles
 from .textures import Atlas, GroundMap
-from ..config.traffic import VEHICLE_KINDS
 from .traffic import Traffic
 
 #: fine class of an object piece by its material kind (shapes.py); vehicles name theirs

@@ -237,7 +237,7 @@ def _paint_marks(ground: GroundMap, segments, xs, ys, rw, lw, n_lanes) -> None:
         c = (y0 + y1) / 2 if axis == 0 else (x0 + x1) / 2
         cross = xs if axis == 0 else ys
 
-        def rect(s0, s1, t0, t1, color):
+        def rect(s0, s1, t0, t1, color, axis=axis, c=c):  # this street's axis and centre
             if axis == 0:
                 ground.fill_rect(s0, c + t0, s1, c + t1, color)
             else:

@@ -198,7 +198,7 @@ def build_road_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float,
     lane_from: list[int] = []
     lane_dir: list[np.ndarray] = []
     roads = [(0, float(y), np.sort(xs), x_lo, x_hi) for y in ys] + [(1, float(x), np.sort(ys), y_lo, y_hi) for x in xs]
-    for axis, c, cuts, lo, hi in roads:
+    for axis, c, cuts, _lo, _hi in roads:
         keys = []
         for i, a in enumerate(cuts):  # crossings are shared by the two roads
             ix = i if axis == 0 else int(np.flatnonzero(xs == c)[0])
@@ -207,7 +207,7 @@ def build_road_graph(xs: np.ndarray, ys: np.ndarray, bounds: tuple[float, float,
         chain = sorted(keys, key=lambda kv: kv[1])
         ids = [node(k, (a, c) if axis == 0 else (c, a)) for k, a in chain]
         along = np.array([1.0, 0.0]) if axis == 0 else np.array([0.0, 1.0])
-        for (k0, a0), (k1, a1), n0, n1 in zip(chain[:-1], chain[1:], ids[:-1], ids[1:]):
+        for (_, a0), (_, a1), n0, n1 in zip(chain[:-1], chain[1:], ids[:-1], ids[1:]):
             length = a1 - a0 - 2 * h
             if length <= 0:
                 continue

@@ -267,7 +267,7 @@ def generate_rural(cfg: SceneConfig, rng: np.random.Generator) -> Scene:
                 _tree_line(b, f"parcel_{i}_treeline_{side}", rng, mask, np.array(a), np.array(c))
 
     # --- roads: painted asphalt with edge lines and a dashed centre line, strips above the land
-    for k, (n0, n1, path) in enumerate(roads):
+    for k, (_, _, path) in enumerate(roads):
         skip = rw / 2 if k == 2 else 0.0  # the cross road starts at the loop's edge (no overlap)
         strip, edges = _road_strip(path, rw, Z_ROAD, skip) if b.terrain is None else \
             _draped_road(b.terrain, path, rw, Z_ROAD, skip)

@@ -20,8 +20,19 @@ from . import shapes
 from .builder import Builder, road_lines
 from .lanes import Piece, RoadGraph
 from .props import add_tree, lane_traffic, park_vehicle
-from .ribbons import (box_corners, concat, grid_faces, lattice, left_of, mesh_up, outline, raised_rect,
-                      raised_ribbon, ribbon, walls)
+from .ribbons import (
+    box_corners,
+    concat,
+    grid_faces,
+    lattice,
+    left_of,
+    mesh_up,
+    outline,
+    raised_rect,
+    raised_ribbon,
+    ribbon,
+    walls,
+)
 from .roads import Path, organic_network, path_graph
 from .suburb import ASPHALT, DRIVE_DZ, DRIVEWAY, GRASS, LANE, LAWN_DZ, SIDEWALK, Z_ROAD, garage_pieces, house_extras
 from .textures import GroundMap, value_noise

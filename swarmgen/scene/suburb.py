@@ -147,7 +147,7 @@ def _residential(b: Builder, name, nb, rng, x0, y0, x1, y1, kerb) -> None:
     for origin, adir, bdir in rows:
         o, ad, bd = np.array(origin), np.array(adir, float), np.array(bdir, float)
 
-        def world(a, bb):
+        def world(a, bb, o=o, ad=ad, bd=bd):  # this block's frame
             return o + a * ad + bb * bd
 
         edges = [0.0]

@@ -90,7 +90,7 @@ class TrafficSim:
         self.v0 = [float(x) for x in speed]
         V = len(self.length)
         self._rngs = [np.random.default_rng(q) for q in np.random.SeedSequence(seed).spawn(V)]
-        self.routes = [_Route(graph.lanes[int(l)]) for l in lane]
+        self.routes = [_Route(graph.lanes[int(k)]) for k in lane]
         self._s = [float(x) for x in s0]
         self._v = list(self.v0)
         self._kf = [0] * V  # route piece of each front / rear

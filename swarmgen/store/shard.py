@@ -89,8 +89,17 @@ from swarmgen import FORMAT_VERSION
 from swarmgen.config.traffic import VEHICLE_KINDS
 
 from .atomic import atomic_write, hdf5_file
-from .spec import (BODY_SCHEMA, EXTRA_SCHEMA, SCHEMA, SENSOR_SCHEMA, VEHICLE_SCHEMA, ShardError, check_class_ids,
-                   check_poses, check_shard_spec)
+from .spec import (
+    BODY_SCHEMA,
+    EXTRA_SCHEMA,
+    SCHEMA,
+    SENSOR_SCHEMA,
+    VEHICLE_SCHEMA,
+    ShardError,
+    check_class_ids,
+    check_poses,
+    check_shard_spec,
+)
 
 IMAGE_MODALITIES = ("rgb", "depth", "segmentation", "instance")
 COMPRESSIONS = ("none", "lzf", "gzip", "blosc")

@@ -146,9 +146,9 @@ def export_coco(directory: str | os.PathLike, out: str | os.PathLike, progress=N
             boxes = _boxes3d(b.data.vehicles, k)
             for d in range(m.n_drones):
                 name = image_file(d, int(f))
-                put(target, "images/" + name, lambda: png_bytes(b.data.rgb[k, d]))
+                put(target, "images/" + name, lambda: png_bytes(b.data.rgb[k, d]))  # noqa: B023 (put calls it now)
                 for key, rgb in b.variants.items():
-                    put(target, f"variants/{key.replace('/', '-')}/{name}", lambda: png_bytes(rgb[k, d]))
+                    put(target, f"variants/{key.replace('/', '-')}/{name}", lambda: png_bytes(rgb[k, d]))  # noqa: B023
                 iid = image_id(f, d, m.n_drones)
                 images.append({"id": iid, "file_name": name, "width": width, "height": height,
                                "drone": d, "frame": int(f), "time": float(b.data.time[k]),

@@ -166,7 +166,7 @@ def export_opencood(directory: str | os.PathLike, out: str | os.PathLike, progre
         for k, f in enumerate(b.frames):
             for d in range(m.n_drones):
                 stem = f"{scenario}/{d:0{width}d}/{int(f):06d}"
-                put(target, stem + "_camera0.png", lambda: png_bytes(b.data.rgb[k, d]))
+                put(target, stem + "_camera0.png", lambda: png_bytes(b.data.rgb[k, d]))  # noqa: B023 (put calls it now)
                 if target.has(stem + ".yaml"):
                     target.skipped += 1
                     continue
