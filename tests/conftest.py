@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from swarmgen.render.gl import GLError, configure
+from tests.support import needs
 
 try:
     GL_PLATFORM, GL_ERROR = configure("auto"), None
@@ -22,7 +23,7 @@ except GLError as exc:  # no EGL and no OSMesa on this machine
 def gl_platform() -> str:
     """The chosen GL platform (``egl`` / ``osmesa``); skips when none works."""
     if GL_PLATFORM is None:
-        pytest.skip(f"no offscreen OpenGL: {GL_ERROR}")
+        pytest.skip(needs("offscreen OpenGL (EGL or OSMesa)", GL_ERROR))
     return GL_PLATFORM
 
 

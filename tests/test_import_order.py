@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.support import needs
+
 ROOT = Path(__file__).resolve().parents[1]
 
 _RENDER_THEN_IMPORT = textwrap.dedent("""
@@ -84,9 +86,9 @@ def test_torch_geometric_after_in_process_render(platform):
     from swarmgen.render.gl import probe
 
     if not _has("torch_geometric"):
-        pytest.skip("torch_geometric is not installed (the [data] extra)")
+        pytest.skip(needs("torch_geometric", "pip install 'swarmgen[data]'"))
     if probe(platform) is None:
-        pytest.skip(f"{platform} is not available on this machine")
+        pytest.skip(needs(platform, "this machine's Mesa offers no such offscreen platform"))
     out = _run(_RENDER_THEN_IMPORT, platform)
     assert out.returncode == 0, f"exit {out.returncode}: {out.stderr[-3000:]}"
     assert out.stdout.split()[0] == "ok", out.stdout
@@ -97,10 +99,10 @@ def test_gl_opened_before_the_first_renderer_warns_instead_of_crashing():
     from swarmgen.render.gl import LLVM_BUNDLES, _package_file, probe
 
     if not any(_package_file(pkg, rel) for pkg, rel in LLVM_BUNDLES):
-        pytest.skip("no LLVM-bundling package (triton) is installed: nothing to preload")
+        pytest.skip(needs("an LLVM-bundling package (triton)", "none is installed, so there is nothing to preload"))
     platform = "egl" if probe("egl") else "osmesa" if probe("osmesa") else None
     if platform is None:
-        pytest.skip("no offscreen OpenGL on this machine")
+        pytest.skip(needs("offscreen OpenGL (EGL or OSMesa)", "neither loads on this machine"))
     out = _run(_GL_BEFORE_SWARMGEN, env_extra={"MUJOCO_GL": platform, "PYOPENGL_PLATFORM": platform})
     assert out.returncode == 0, f"exit {out.returncode}: {out.stderr[-3000:]}"
     assert "warned:" in out.stdout and "torch_geometric" in out.stdout

@@ -21,12 +21,13 @@ import h5py
 import numpy as np
 import pytest
 
+from tests.support import makefile_var
 from tests.tools._data import small_config
 
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
-TORCH = "torch==2.13.0"  # the CPU build that lies on this machine's disk (a plain `torch` is a CUDA download)
+TORCH = f"torch=={makefile_var('TORCH')}"  # the build `make install` installs (the Makefile pins it once)
 ABSENT = ("mujoco", "OpenGL", "trimesh", "matplotlib", "pyrender", "torchvision")
 FPS = small_config().render.frames_per_shard
 

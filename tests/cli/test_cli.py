@@ -10,16 +10,14 @@ from pathlib import Path
 import pytest
 
 from swarmgen.cli.main import main
+from tests.support import run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def run_main(capsys, *argv):
-    try:
-        rc = main(list(argv))
-    except SystemExit as e:  # argparse errors
-        rc = e.code
-    return rc, capsys.readouterr().err
+    rc, _, err = run_cli(capsys, *argv)
+    return rc, err
 
 
 def one_line_error(err: str) -> str:

@@ -4,19 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from swarmgen.cli.main import main
 from swarmgen.config import SceneConfig
+from tests.support import run_cli as run_main
 
 NAMES = list(SceneConfig().condition_table())
-
-
-def run_main(capsys, *argv):
-    try:
-        rc = main(list(argv))
-    except SystemExit as e:  # argparse errors
-        rc = e.code
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 def one_line(err: str) -> str:

@@ -7,16 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from swarmgen.cli.main import main
-
-
-def run_main(capsys, *argv):
-    try:
-        rc = main(list(argv))
-    except SystemExit as e:  # argparse errors
-        rc = e.code
-    out = capsys.readouterr()
-    return rc, out.out, out.err
+from tests.support import run_cli as run_main
 
 
 def one_line(err: str) -> str:

@@ -10,19 +10,10 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
-from swarmgen.cli.main import main
+from tests.support import run_cli as run
 from tests.tools import _data
 
 dataset, fresh_copy = _data.dataset, _data.fresh_copy  # the tools tests' fixtures
-
-
-def run(capsys, *argv):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:
-        rc = e.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 @pytest.mark.parametrize("argv,suffix", [

@@ -15,8 +15,9 @@ from swarmgen.flight.control import slot_reference
 from swarmgen.flight.dynamics import _simulate, build_model, motor_response, quat_to_matrix
 from swarmgen.flight.formation import formation_positions, grid_angle, grid_offsets, grid_shape
 from swarmgen.flight.path import centre_path
+from tests.support import requires_module
 
-mujoco = pytest.importorskip("mujoco")
+mujoco = requires_module("mujoco", "the quadrotor physics is MuJoCo's: pip install 'swarmgen[render]'")
 G = 9.81
 NO_DRAG = dict(drag_linear=(0.0, 0.0, 0.0), drag_quadratic=(0.0, 0.0, 0.0))
 

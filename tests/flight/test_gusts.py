@@ -7,6 +7,7 @@ import pytest
 from swarmgen.config import ConfigError, TrajectoryConfig, from_dict
 from swarmgen.config.trajectory import QuadrotorConfig, WindConfig
 from swarmgen.flight.wind import mean_wind, wind_field
+from tests.support import requires_module
 
 U = 6.0
 
@@ -71,7 +72,7 @@ def test_shear_profiles():
     np.testing.assert_array_equal(mean_wind(WindConfig(mean=(3.0, 0, 0)), 50.0), [3.0, 0.0, 0.0])
 
 
-mujoco = pytest.importorskip("mujoco")
+mujoco = requires_module("mujoco", "the quadrotor physics is MuJoCo's: pip install 'swarmgen[render]'")
 
 
 def test_tracking_error_under_gusts():

@@ -10,8 +10,9 @@ from swarmgen.flight import plan_flight
 from swarmgen.flight.control import ground_reference, slot_reference
 from swarmgen.flight.plan import body_poses
 from swarmgen.scene.terrain import FLAT, Terrain
+from tests.support import requires_module
 
-mujoco = pytest.importorskip("mujoco")
+mujoco = requires_module("mujoco", "the quadrotor physics is MuJoCo's: pip install 'swarmgen[render]'")
 
 # a 20 m hill and a 10 m hollow under the figure-8 (slopes up to ~0.35)
 HILLS = Terrain(centres=np.array([[40.0, 30.0], [-50.0, -40.0]]), sigma=np.array([35.0, 30.0]),

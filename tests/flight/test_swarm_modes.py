@@ -16,6 +16,7 @@ from swarmgen.flight.control import slot_reference
 from swarmgen.flight.path import centre_path, centre_velocity
 from swarmgen.flight.plan import plan_at_times
 from swarmgen.flight.swarm import swarm_reference
+from tests.support import requires_module
 
 IND = TrajectoryConfig(drones=12, swarm=SwarmConfig(mode="independent"))
 LF = TrajectoryConfig(drones=9, swarm=SwarmConfig(mode="leader_follower", lag=1.5))
@@ -143,7 +144,7 @@ def test_leader_follower_separation_check():
     assert "\n" not in str(e.value)
 
 
-mujoco = pytest.importorskip("mujoco")
+mujoco = requires_module("mujoco", "the quadrotor physics is MuJoCo's: pip install 'swarmgen[render]'")
 
 
 @pytest.mark.parametrize("mode", ["independent", "leader_follower"])

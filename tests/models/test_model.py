@@ -13,6 +13,7 @@ from torchvision.models import mobilenet_v2
 
 from swarmgen.models import IDENTITY_EDGE, ModelOutput, build_model, fusion_names
 from tests.models._graphs import batch_graphs, complete, sparse_with_isolated
+from tests.support import requires
 
 
 def inputs(graphs, size=64, seed=0):
@@ -96,7 +97,7 @@ def test_cpu_bf16_autocast_forward_and_backward(name):
 
 
 @pytest.mark.gpu
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@requires(torch.cuda.is_available(), "a CUDA device", "none is visible to torch on this machine")
 @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
 @pytest.mark.parametrize("name", fusion_names())
 def test_cuda_autocast_forward_and_backward(name, dtype):

@@ -21,40 +21,13 @@ import pytest
 
 from swarmgen.config import CameraConfig
 from swarmgen.flight import camera_rotation, intrinsics, pixel_rays, world_from_camera
-from swarmgen.tools.raycast import TriangleCaster, interior_mask
+from swarmgen.tools.raycast import interior_mask
+from tests.support import RayCaster, needs
+from tests.support import depth_tolerance as _tolerance
 
 ROOT = Path(__file__).resolve().parents[2]
 BACKENDS = ("mujoco", "pyrender")
 CAM = CameraConfig(width=96, height=96)
-
-# Depth tolerance: pyrender reads a 24-bit fixed-point depth buffer, one step of
-# which is dz ~ z^2 / (near * 2^24), i.e. 0.3 mm at 50 m and 5 mm at 200 m; MuJoCo
-# rasterises reversed z into a 32-bit float buffer (~2^-24 * z, far finer; see
-# swarmgen.render.mujoco_backend), and float32 vertices / matrices add ~1e-5
-# relative to both.  1 cm + 0.1 % of depth is >= 10x the coarser (pyrender's) out to
-# ~300 m yet catches a half-pixel shift of the principal point (a ground pixel's
-# depth changes by several % per pixel in these oblique views).
-ABS_TOL, REL_TOL = 0.01, 1e-3
-
-
-def _tolerance(depth):
-    return ABS_TOL + REL_TOL * depth
-
-
-class RayCaster(TriangleCaster):
-    """Nearest hit of rays on all scene triangles (two-sided), in float64; one
-    bounding box per scene part."""
-
-    def __init__(self, scene, chunk: int = 128, time: float | None = None):
-        mesh = scene.merged(time)  # moving vehicles posed at ``time`` (None: t = 0)
-        counts = np.array([len(p.faces) for p in scene.parts])  # merged() keeps part order
-        verts = scene.part_vertices(time)
-        super().__init__(np.asarray(mesh.triangles, np.float64), np.cumsum(counts) - counts, counts,
-                         np.array([v.min(0) for v in verts]) - 1e-3, np.array([v.max(0) for v in verts]) + 1e-3,
-                         chunk)
-        self.class_id = np.asarray(mesh.face_attributes["class_id"])
-        self.instance_id = np.asarray(mesh.face_attributes["instance_id"])
-
 
 @pytest.fixture(scope="module")
 def poses(small_flight):
@@ -241,7 +214,7 @@ def test_pyrender_osmesa_does_not_leak(tmp_path):
     from swarmgen.render.gl import probe
 
     if probe("osmesa") is None:
-        pytest.skip("OSMesa is not available on this machine")
+        pytest.skip(needs("OSMesa", "libosmesa6 (the Makefile's system packages) does not load here"))
     env = {k: v for k, v in os.environ.items()
            if k not in ("SWARMGEN_GL", "MUJOCO_GL", "PYOPENGL_PLATFORM")}
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])

@@ -1,18 +1,18 @@
 """Conditions in the renderers: RGB changes, geometry never; the atmosphere is
 Koschmieder's law on each pixel's ray distance, recoverable from the stored data;
-clear_noon renders exactly what the renderers rendered before conditions existed."""
+clear_noon is the sun key's light in clear air, and re-lighting a scene to it renders
+the scene built under it."""
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from swarmgen.config import CameraConfig, SceneConfig
+from swarmgen.config import CameraConfig, SceneConfig, SunConfig
 from swarmgen.flight import camera_rotation, intrinsics, pixel_rays, world_from_camera
 from swarmgen.render.atmosphere import apply_atmosphere, ray_length_factor
 from swarmgen.scene.lighting import relight
@@ -141,43 +141,35 @@ def test_the_relation_is_recovered_from_stored_data(gl_platform, tmp_path):
         assert near.mean() > 0.3 and np.abs(lit - c.rgb)[near].max() <= 0.5 / 0.2 + 1e-3
 
 
-# sha256[:16] of the arrays of a tiny render (seed 3, 200 m map, 4 drones x 3 frames at
-# 96x72) made with the code before conditions existed (commit 0ee5b1a), on llvmpipe
-# (LLVM 15.0.6) / Mesa 22.3.6: clear_noon must reproduce them bit for bit
-GOLDEN = {
-    ("mujoco", "baked"): {"rgb": "5a53c601e6235c5c", "depth": "9180c85ffaef5913",
-                          "segmentation": "366f9e98fdd02bdd", "instance": "3d503f5eb3bdb1f7"},
-    ("pyrender", "baked"): {"rgb": "594e0f1c8465debb", "depth": "0282e72ed03135bc"},
-    # shadows: map changed on purpose in e0fde1b: MuJoCo's shadow map used to cover
-    # 2 x 2 m at the origin and its shadows were black (0ee5b1a gave rgb e5f5bae9b8a46bdb,
-    # which the commit before e0fde1b still reproduced). Its shadows are now checked
-    # against a ray cast towards the sun (test_shadow_map.py); this hash, of the render
-    # at e0fde1b, pins that clear_noon still adds nothing to the map mode.
-    ("mujoco", "map"): {"rgb": "975bc54df234f445"},
-}
-GOLDEN_GL = ("llvmpipe (LLVM 15.0.6", "Mesa 22.3.6")
+def test_clear_noon_is_the_light_of_the_sun_key_in_clear_air():
+    """A scene file without conditions (its ``sun:`` key at the SunConfig defaults) is lit
+    by clear_noon: the same sun and ambient, white light, no atmosphere."""
+    c, sun = SceneConfig().condition_spec(), SunConfig()
+    assert c.name == "clear_noon"
+    assert (c.sun_azimuth, c.sun_elevation, c.sun_intensity, c.ambient) == (
+        sun.azimuth, sun.elevation, sun.intensity, sun.ambient)
+    assert c.sun_color == c.ambient_color == (1.0, 1.0, 1.0) and c.sun_shadows
+    assert c.visibility == "inf" and c.beta == 0.0
 
 
-@pytest.mark.parametrize("backend,shadows", list(GOLDEN))
-def test_clear_noon_is_bit_identical_to_the_render_before_conditions(gl_platform, backend, shadows):
-    from swarmgen.config import (DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig,
-                                 TrajectoryConfig)
-    from swarmgen.pipeline.render import _close_renderers, render_shard_data
+@pytest.mark.parametrize("backend,shadows", [("mujoco", "baked"), ("pyrender", "baked"), ("mujoco", "map")])
+def test_clear_noon_relit_from_another_condition_renders_the_scene_built_under_it(
+        gl_platform, small_scene, poses, rendered, backend, shadows):
+    """Bit for bit on this machine (the job builds the geometry once and re-lights it per
+    condition): a scene built under clear_noon and the same scene lit foggy, then lit
+    clear_noon again, render the same four arrays; no atmosphere pass is left behind."""
+    from swarmgen.render import make_renderer
 
-    cfg = DatasetConfig(seed=3, scene=SceneConfig(neighborhood=NeighborhoodConfig(size=(200.0, 200.0))),
-                        trajectory=TrajectoryConfig(drones=4, frames=3, path=PathConfig(amplitude=(40.0, 40.0)),
-                                                    camera=CameraConfig(width=96, height=72)),
-                        render=RenderConfig(backend=backend, shadows=shadows, frames_per_shard=3))
-    assert cfg.scene.condition_spec().name == "clear_noon"
-    try:
-        d = render_shard_data(cfg, 0)
-        from OpenGL import GL
-
-        gl = (GL.glGetString(GL.GL_RENDERER) or b"").decode() + " " + (GL.glGetString(GL.GL_VERSION) or b"").decode()
-    finally:
-        _close_renderers()
-    if not all(s in gl for s in GOLDEN_GL):
-        pytest.skip(f"golden hashes were made on {' / '.join(GOLDEN_GL)}; this GL is {gl}")
-    got = {k: hashlib.sha256(np.ascontiguousarray(getattr(d, k)).tobytes()).hexdigest()[:16]
-           for k in GOLDEN[backend, shadows]}
-    assert got == GOLDEN[backend, shadows]
+    foggy = relight(small_scene, TABLE["foggy"])
+    back = relight(foggy, TABLE["clear_noon"])
+    assert back is not small_scene and back.condition == small_scene.condition
+    if shadows == "baked":
+        want = rendered[backend, "clear_noon"]
+    else:
+        with make_renderer(backend, small_scene, CAM, shadows) as r:
+            want = [r.render(T) for T in poses]
+    with make_renderer(backend, back, CAM, shadows) as r:
+        got = [r.render(T) for T in poses]
+    for g, w in zip(got, want):
+        for k in ("rgb", "depth", "segmentation", "instance"):
+            np.testing.assert_array_equal(getattr(g, k), getattr(w, k), err_msg=k)

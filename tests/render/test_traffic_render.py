@@ -9,7 +9,7 @@ import pytest
 
 from swarmgen.config import CameraConfig, NeighborhoodConfig, SceneConfig
 from swarmgen.flight import camera_rotation, intrinsics, pixel_rays, world_from_camera
-from test_backends import RayCaster, _tolerance  # noqa: E402  (tests/render is on sys.path)
+from tests.support import RayCaster, depth_tolerance
 
 BACKENDS = ("mujoco", "pyrender")
 CAM = CameraConfig(width=80, height=80)
@@ -85,7 +85,7 @@ def test_moving_vehicles_match_ray_cast_at_frame_time(gl_platform, moving_scene,
         # the moving vehicles' own pixels: labels and depth as the posed ray cast
         assert np.mean(v.instance[on_vehicle] == inst[on_vehicle]) >= 0.95, (backend, t)
         err = np.abs(v.depth[on_vehicle].astype(np.float64) - depth[on_vehicle])
-        assert np.median(err) < 0.01 and np.mean(err <= _tolerance(depth[on_vehicle])) >= 0.9
+        assert np.median(err) < 0.01 and np.mean(err <= depth_tolerance(depth[on_vehicle])) >= 0.9
     assert n_moving_px > 300  # the views do see moving vehicles
 
 

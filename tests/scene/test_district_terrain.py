@@ -11,7 +11,6 @@ glTF loader, and the pipeline's cameras against the field.
 
 from __future__ import annotations
 
-import hashlib
 import re
 import time
 from dataclasses import replace
@@ -26,6 +25,7 @@ from swarmgen.flight import camera_rotation, intrinsics, pixel_rays, world_from_
 from swarmgen.scene import build_scene
 from swarmgen.scene.terrain import scene_ground, scene_terrain
 from swarmgen.tools.raycast import interior_mask
+from tests.support import scene_digest
 from test_downtown import TIMES, RayCaster, check_gltf, check_render_against_ray_cast, check_traffic_on_road  # noqa: E402
 from test_terrain import _caster, _down  # noqa: E402
 
@@ -35,27 +35,6 @@ ROOT = Path(__file__).resolve().parents[2]
 #: recorded from the flat-only generators (commit 2f197d4) before terrain reached them
 FLAT_DIGESTS = {"downtown": "660eb32ac347fe223c97ce7c20572740273add78f7c6635c310c4d68c2747844",
                 "rural": "555d0efe660222f5e38cbc24695783304ad6ebd04ce3aa7a0a42d9a4b7feef3b"}
-
-
-def scene_digest(s) -> str:
-    """sha256 over every part (name, ids, vertices, faces, uv, fine ids, texture key),
-    the textures with their baked shadows, the bounds and the vehicle states at 0 and 9.7 s."""
-    h = hashlib.sha256()
-    for p in s.parts:
-        h.update(p.name.encode())
-        h.update(np.int64([p.class_id, p.instance_id]).tobytes())
-        for a in (p.vertices, p.faces, p.uv, p.fine):
-            h.update(np.ascontiguousarray(a).tobytes())
-        h.update(p.texture.encode())
-    for k in sorted(s.textures):
-        h.update(s.textures[k].tobytes())
-        h.update(s.shadowed_textures.get(k, np.zeros(0)).tobytes())
-    h.update(s.bounds.tobytes())
-    if s.traffic is not None:
-        st = s.traffic.states([0.0, 9.7])
-        for k in sorted(st):
-            h.update(st[k].tobytes())
-    return h.hexdigest()
 
 
 @pytest.mark.parametrize("generator, terrain", [

@@ -21,6 +21,7 @@ from swarmgen.config.scene import DEFAULT_CLASSES, FINE_CLASSES, DowntownConfig,
 from swarmgen.flight import camera_rotation, intrinsics, pixel_rays, world_from_camera
 from swarmgen.scene import build_scene
 from swarmgen.tools.raycast import TriangleCaster, interior_mask
+from tests.support import scene_digest as digest
 
 ROOT = Path(__file__).resolve().parents[2]
 # a small map with more plazas and parking lots than the default, so that one seed shows every kind
@@ -191,25 +192,6 @@ def check_gltf(scene):
     assert sum(len(g.faces) for g in loaded.geometry.values()) == scene.n_triangles
     names = {c.name for c in scene.classes}
     assert {n.split("_")[0] for n in loaded.geometry} <= names
-
-
-def digest(s) -> str:
-    import hashlib
-
-    h = hashlib.sha256()
-    for p in s.parts:
-        h.update(p.name.encode())
-        h.update(np.int64([p.class_id, p.instance_id]).tobytes())
-        for a in (p.vertices, p.faces, p.uv, p.fine):
-            h.update(np.ascontiguousarray(a).tobytes())
-    for k in sorted(s.textures):
-        h.update(s.textures[k].tobytes())
-        h.update(s.shadowed_textures.get(k, np.zeros(0)).tobytes())
-    if s.traffic is not None:
-        st = s.traffic.states([0.0, 9.7])
-        for k in sorted(st):
-            h.update(st[k].tobytes())
-    return h.hexdigest()
 
 
 def check_modes_share_the_rest(cfg, seed=0):

@@ -22,6 +22,7 @@ from pycocotools import mask as mask_utils  # the `test` and `tools` extras inst
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 from tests.tools._data import LEVELS, TYPES, F, N
+from tests.support import run_cli
 
 # pycocotools' own decoder under NumPy 2 (not ours)
 pytestmark = pytest.mark.filterwarnings("ignore:__array__ implementation doesn't accept a copy keyword")
@@ -177,25 +178,6 @@ def test_foreign_out_is_refused(dataset, other_dataset, exported, tmp_path):
 
 # --- through the CLI (`swarmgen export DIR --format coco --out OUT`)
 
-def run_cli(capsys, *argv):
-    from swarmgen.cli.main import main
-
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:
-        rc = e.code
-    out, err = capsys.readouterr()
-    return rc, out, err
-
-
-def registered(fmt):
-    from swarmgen.tools.export import FORMATS
-
-    return fmt in FORMATS
-
-
-@pytest.mark.skipif(not registered("coco"), reason="--format coco is not registered in "
-                    "swarmgen.tools.export.FORMATS yet (swarmgen/tools/export/__init__.py)")
 def test_cli_export_coco(dataset, other_dataset, tmp_path, capsys):
     out = tmp_path / "c"
     rc, text, err = run_cli(capsys, "export", dataset, "--format", "coco", "--out", out, "--no-progress")
@@ -209,8 +191,6 @@ def test_cli_export_coco(dataset, other_dataset, tmp_path, capsys):
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "another dataset, format" in err
 
 
-@pytest.mark.skipif(not (registered("coco") and registered("opencood")), reason="--format coco / opencood are not "
-                    "registered in swarmgen.tools.export.FORMATS yet (swarmgen/tools/export/__init__.py)")
 def test_cli_bad_format_lists_the_valid_ones(dataset, tmp_path, capsys):
     rc, text, err = run_cli(capsys, "export", dataset, "--format", "kitti", "--out", tmp_path / "o")
     assert rc == 2 and len(err.strip().splitlines()) == 1

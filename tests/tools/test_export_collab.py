@@ -297,23 +297,11 @@ def test_foreign_out_is_refused(moving, tmp_path):
     assert "\n" not in str(e.value) and sorted(p.name for p in junk.iterdir()) == ["notes.txt"]
 
 
-def _registered():
-    from swarmgen.tools.export import FORMATS
-
-    return "opencood" in FORMATS
-
-
-@pytest.mark.skipif(not _registered(), reason="--format opencood is not registered in "
-                    "swarmgen.tools.export.FORMATS yet (swarmgen/tools/export/__init__.py)")
 def test_cli_export_opencood(moving, tmp_path, capsys):
-    from swarmgen.cli.main import main
+    from tests.support import run_cli
 
     def run(*argv):
-        try:
-            rc = main([str(a) for a in argv])
-        except SystemExit as e:
-            rc = e.code
-        return (rc, *capsys.readouterr())
+        return run_cli(capsys, *argv)
 
     rc, text, err = run("export", moving, "--format", "opencood", "--out", tmp_path / "o", "--no-progress")
     assert rc == 0 and "(opencood)" in text, err

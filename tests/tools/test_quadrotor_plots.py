@@ -9,17 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from swarmgen.cli.main import main
 from tests.pipeline._quadrotor import F, N, kinematic_dataset, quad_dataset  # noqa: F401
-
-
-def run(capsys, *argv):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:
-        rc = e.code
-    out, err = capsys.readouterr()
-    return rc, out, err
+from tests.support import run_cli as run
 
 
 def test_plot_trajectory_of_a_quadrotor_flight(quad_dataset, kinematic_dataset, tmp_path, capsys):
