@@ -61,11 +61,11 @@ def test_default_parked_traffic_stands_still_and_renders_what_a_ray_cast_sees(gl
                 face = np.where(hit.ravel(), face, 0)
                 seg = np.where(hit.ravel(), caster.class_id[face], 0).reshape(rows.shape)
                 inst = np.where(hit.ravel(), caster.instance_id[face], 0).reshape(rows.shape)
-                assert np.mean(d.segmentation[f, k][hit] == seg[hit]) >= 0.98
-                assert np.mean(d.instance[f, k][hit] == inst[hit]) >= 0.98
+                assert np.mean(d.segmentation[f, k][hit] == seg[hit]) >= 0.99
+                assert np.mean(d.instance[f, k][hit] == inst[hit]) >= 0.99
                 m = interior_mask(depth, hit)
                 err = np.abs(d.depth[f, k][m].astype(np.float64) - depth[m])
-                assert np.mean(err <= depth_tolerance(depth[m])) >= 0.98
+                assert np.mean(err <= depth_tolerance(depth[m])) >= 0.99
                 hits, interior = hits + hit.sum(), interior + m.sum()
     assert interior > 0.3 * hits > 0  # the checks saw plenty of planar ground and roofs
 

@@ -14,7 +14,7 @@ from swarmgen.config.trajectory import FormationConfig
 from swarmgen.flight import intrinsics, pixel_rays, plan_flight, project
 from swarmgen.render.truth import bits_dtype, covisibility
 from swarmgen.scene import build_scene
-from tests.render.test_backends import RayCaster
+from tests.support import RayCaster
 
 CAM = CameraConfig(width=40, height=32)
 

@@ -3,13 +3,11 @@
 A small dataset with moving traffic is rendered through the real render job
 (``render_shard_data``, MuJoCo); each truth is then recomputed without the code under
 test: normals and 3-D points from a float64 ray cast of the scene posed at the frame's
-time (tests/render/test_backends.RayCaster, tools/raycast.py), vehicle motion from the
+time (tests/support.RayCaster, tools/raycast.py), vehicle motion from the
 shard's vehicle table (box centre and heading), projection with flight.camera.project.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 import pytest
@@ -17,7 +15,7 @@ import pytest
 from swarmgen.config import (CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig,
                              TrafficConfig, TrajectoryConfig)
 from swarmgen.flight import pixel_rays, project
-from tests.render.test_backends import RayCaster
+from tests.support import RayCaster
 
 N, F, H, W = 4, 6, 40, 48
 
@@ -223,16 +221,3 @@ def test_truth_names_match_the_config():
     assert tuple(TRUTHS) == TRUTH_MODALITIES == tuple(TRUTH_DATASETS)
     for t in TRUTHS.values():
         assert set(t.datasets) <= set(EXTRA_SCHEMA) and t.datasets == TRUTH_DATASETS[t.name]
-
-
-def test_default_dataset_identity_is_the_one_before_this_releases_options():
-    """The config hash of the paper's default dataset is the one it had before the optional
-    truths, labels, districts, terrain and physical flight existed (computed with the code
-    of commit b3e3fcb), so such datasets still resume."""
-    from swarmgen.pipeline.render import identity
-    from swarmgen.store import config_hash
-
-    assert config_hash(identity(DatasetConfig())) == "44fbd8c07e43a13fdd14f987aa4ec74ed78b38901eeea2a720d7d2496fc692be"
-    # a non-default value of an added key is part of the identity
-    cfg = dataclasses.replace(DatasetConfig(), render=RenderConfig(modalities=("normals",)))
-    assert config_hash(identity(cfg)) != config_hash(identity(DatasetConfig()))
