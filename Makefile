@@ -10,7 +10,10 @@ DEMO_OUT ?= data/demo
 TORCH ?= 2.14.1
 TORCHVISION ?= 0.29.1
 
-.PHONY: install system demo test bench clean-demo docs
+# pytest workers of `make test` / `make test-fast` (pytest-xdist; 0: one process, no xdist)
+TEST_WORKERS ?= 2
+
+.PHONY: install system demo lint test test-fast bench clean-demo docs
 
 install: $(VENV)/.stamp-python
 
@@ -45,8 +48,17 @@ demo: install
 	$(VENV)/bin/swarmgen render --drones 16 --frames 60 --workers 2 --out $(DEMO_OUT)
 	@echo "demo dataset: $(abspath $(DEMO_OUT)) (manifest.json + shard-*.h5)"
 
-test: install
-	$(VENV)/bin/pytest -q
+# ruff (configured in pyproject.toml [tool.ruff]) over the package, tests, bench and docs hooks
+lint: install
+	$(VENV)/bin/ruff check .
+
+# The whole suite, lint first (what CI runs: .ci/run)
+test: lint
+	$(VENV)/bin/pytest -q -n $(TEST_WORKERS)
+
+# The edit loop: everything but the tests marked slow (pyproject.toml: markers)
+test-fast: install
+	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) -m "not slow"
 
 bench: install
 	$(PY) bench/run_all.py

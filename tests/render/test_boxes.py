@@ -154,8 +154,25 @@ def test_projected_box_corners(scene, frames, labels):
     np.testing.assert_allclose(got, want, rtol=0.02, atol=2.0)
 
 
+@pytest.fixture(scope="module")
+def silhouette_cast(scene):
+    """(f, n, v, rays) -> the rays that hit vehicle ``v`` (its own triangles at frame
+    ``f``'s time) from view ``n``: a float64 ray cast, done once for both methods."""
+    meshes, memo = VehicleMeshes(scene), {}
+
+    def cast(f, n, v, o, d):
+        if (f, n, v) not in memo:
+            tv = meshes.at(TIMES[f])[meshes.vehicle == v]
+            lo, hi = tv.reshape(-1, 3).min(0) - 1e-3, tv.reshape(-1, 3).max(0) + 1e-3
+            dist, _ = TriangleCaster(tv, [0], [len(tv)], lo[None], hi[None], chunk=2048).cast(o, d)
+            memo[f, n, v] = np.isfinite(dist)
+        return memo[f, n, v]
+
+    return cast
+
+
 @pytest.mark.parametrize("method", ["pieces", "triangles"])
-def test_silhouettes_against_a_ray_cast(scene, frames, labels, method):
+def test_silhouettes_against_a_ray_cast(scene, frames, labels, silhouette_cast, method):
     """Silhouette pixels (in the image and in the window around it) equal a ray cast of
     the vehicle's own triangles, posed at the frame's time, through every pixel centre;
     the visible pixels lie inside it (the renderer may take a silhouette-edge tie).
@@ -171,14 +188,10 @@ def test_silhouettes_against_a_ray_cast(scene, frames, labels, method):
     inside = ((rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)).ravel()
     pairs = truncated = outside_px = visible_px = 0
     for f, ((T, inst), lab) in enumerate(zip(frames, out)):
-        tri = meshes.at(TIMES[f])
         for n in range(len(T)):
             o, d, _ = pixel_rays(K, T[n], rows.ravel(), cols.ravel())
             for v in np.flatnonzero(lab["silhouette_pixels"][n] + lab["visible_pixels"][n] > 0):
-                tv = tri[meshes.vehicle == v]
-                lo, hi = tv.reshape(-1, 3).min(0) - 1e-3, tv.reshape(-1, 3).max(0) + 1e-3
-                dist, _ = TriangleCaster(tv, [0], [len(tv)], lo[None], hi[None]).cast(o, d)
-                sil = np.isfinite(dist)
+                sil = silhouette_cast(f, n, v, o, d)
                 assert lab["silhouette_pixels"][n, v] == int((sil & inside).sum()), (f, n, v)
                 want_trunc = 1.0 - (sil & inside).sum() / sil.sum()
                 np.testing.assert_allclose(lab["truncation"][n, v], want_trunc, atol=1e-6)

@@ -30,13 +30,13 @@ def poses(small_flight):
 
 @pytest.fixture(scope="module")
 def rendered(gl_platform, small_scene, poses):
-    """{(backend, condition name): [View per pose]}; also each condition in clear air
-    (``name + "/clear"``: the same light, visibility inf)."""
+    """{(backend, condition name): [View per pose]}; also each condition with an
+    atmosphere in clear air (``name + "/clear"``: the same light, visibility inf)."""
     from swarmgen.render import make_renderer
 
     out = {}
     specs = dict(TABLE)
-    specs.update({f"{n}/clear": dataclasses.replace(c, visibility="inf") for n, c in TABLE.items()})
+    specs.update({f"{n}/clear": dataclasses.replace(c, visibility="inf") for n, c in TABLE.items() if c.beta > 0})
     for backend in BACKENDS:
         for name, spec in specs.items():
             with make_renderer(backend, relight(small_scene, spec), CAM) as r:
