@@ -52,13 +52,15 @@ demo: install
 lint: install
 	$(VENV)/bin/ruff check .
 
-# The whole suite, lint first (what CI runs: .ci/run)
+# The whole suite, lint first (what CI runs: .ci/run): in parallel, then the tests that
+# budget CPU time alone (markers: pyproject.toml; which tests: tests/conftest.py)
 test: lint
-	$(VENV)/bin/pytest -q -n $(TEST_WORKERS)
+	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) -m "not serial"
+	$(VENV)/bin/pytest -q -m serial
 
-# The edit loop: everything but the tests marked slow (pyproject.toml: markers)
+# The edit loop: everything but the tests marked slow or serial
 test-fast: install
-	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) -m "not slow"
+	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) -m "not slow and not serial"
 
 bench: install
 	$(PY) bench/run_all.py

@@ -7,7 +7,10 @@ offscreen GL works at all, ``GL_ERROR`` says why and GL tests skip with it.
 The ``slow`` marker (``make test-fast`` leaves those tests out, ``make test`` runs them)
 is also given here, by name, to the tests in :data:`SLOW`: the longest ones of
 ``pytest --durations``, each of which takes seconds to a minute and a half (a job in
-subprocesses, a physical flight, a rendered dataset, a training run).
+subprocesses, a physical flight, a rendered dataset, a training run).  The ``serial``
+marker goes to the tests in :data:`SERIAL`, whose assertions budget the CPU time of
+the code they run: ``make test`` runs them on their own, after the parallel part, so
+that no other test of the suite competes with them for the cores.
 """
 
 from __future__ import annotations
@@ -26,28 +29,19 @@ except GLError as exc:  # no EGL and no OSMesa on this machine
     GL_PLATFORM, GL_ERROR = None, str(exc)
 
 
-#: {test module: test functions (all their parameters)} marked ``slow``.
+#: {test module: test functions (all their parameters), or ("*",): the whole module}
+#: marked ``slow``.
 SLOW: dict[str, tuple[str, ...]] = {
     "tests/campaign/test_ray.py": (
         "test_a_worker_killed_mid_task_is_retried_and_every_shard_is_intact",
         "test_ctrl_c_stops_a_ray_campaign_in_one_line_and_a_rerun_finishes_it",
         "test_ray_executor_gives_the_arrays_of_the_local_executor",
     ),
-    "tests/campaign/test_run.py": (
-        "test_killed_campaign_resumes_rendering_only_what_is_missing",
-    ),
-    "tests/cli/test_conditions_cli.py": (
-        "test_plot_conditions_of_a_scene",
-    ),
-    "tests/cli/test_scene_preview_cli.py": (
-        "test_the_command_prints_the_paths_and_one_summary_line",
-    ),
-    "tests/cli/test_tools_cli.py": (
-        "test_picture_commands_print_the_path",
-    ),
-    "tests/corrupt/test_extra_corruptions.py": (
-        "test_random_statistics_match_reference",
-    ),
+    "tests/campaign/test_run.py": ("*",),
+    "tests/cli/test_conditions_cli.py": ("test_plot_conditions_of_a_scene",),
+    "tests/cli/test_scene_preview_cli.py": ("test_the_command_prints_the_paths_and_one_summary_line",),
+    "tests/cli/test_tools_cli.py": ("test_picture_commands_print_the_path",),
+    "tests/corrupt/test_extra_corruptions.py": ("test_random_statistics_match_reference",),
     "tests/data/test_campaign_dataset.py": (
         "test_all_runs_are_served_with_their_parameters",
         "test_the_trainer_takes_a_campaign_directory",
@@ -61,9 +55,7 @@ SLOW: dict[str, tuple[str, ...]] = {
         "test_stored_variants_and_on_the_fly_give_equal_pixels",
         "test_workers_give_the_same_samples",
     ),
-    "tests/data/test_flight_loader.py": (
-        "test_default_output_is_unchanged_and_body_is_opt_in",
-    ),
+    "tests/data/test_flight_loader.py": ("test_default_output_is_unchanged_and_body_is_opt_in",),
     "tests/data/test_labels.py": (
         "test_different_vehicle_counts_pad_or_say_so",
         "test_fine_classes_are_the_stored_fine_ids_and_their_table",
@@ -86,21 +78,11 @@ SLOW: dict[str, tuple[str, ...]] = {
         "test_slicing_and_determinism_across_processes",
         "test_tracking_calm_and_windy_and_body_z_along_specific_force",
     ),
-    "tests/flight/test_gusts.py": (
-        "test_tracking_error_under_gusts",
-    ),
-    "tests/flight/test_quadrotor_terrain.py": (
-        "test_flight_keeps_its_height_above_the_ground",
-    ),
-    "tests/flight/test_swarm_modes.py": (
-        "test_quadrotor_flies_the_swarm_modes",
-    ),
-    "tests/pipeline/test_labels.py": (
-        "test_labels_fit_the_schema_and_round_trip",
-    ),
-    "tests/pipeline/test_quadrotor_shards.py": (
-        "test_bit_identical_for_any_shard_split_and_worker_count",
-    ),
+    "tests/flight/test_gusts.py": ("test_tracking_error_under_gusts",),
+    "tests/flight/test_quadrotor_terrain.py": ("test_flight_keeps_its_height_above_the_ground",),
+    "tests/flight/test_swarm_modes.py": ("test_quadrotor_flies_the_swarm_modes",),
+    "tests/pipeline/test_labels.py": ("test_labels_fit_the_schema_and_round_trip",),
+    "tests/pipeline/test_quadrotor_shards.py": ("test_bit_identical_for_any_shard_split_and_worker_count",),
     "tests/pipeline/test_render_job.py": (
         "test_ctrl_c_with_workers_is_one_line_and_resumable",
         "test_killed_render_resumes_and_renders_only_what_is_missing",
@@ -108,83 +90,89 @@ SLOW: dict[str, tuple[str, ...]] = {
         "test_two_renders_into_one_directory_at_once",
     ),
     "tests/pipeline/test_traffic_job.py": (
+        "test_moving_frames_identical_for_any_shard_split_and_workers",
         "test_speed_range_flag",
     ),
     "tests/render/test_backends.py": (
         "test_pyrender_osmesa_does_not_leak",
         "test_ray_cast_sees_varied_content",
     ),
-    "tests/render/test_boxes.py": (
-        "test_silhouettes_against_a_ray_cast",
-    ),
-    "tests/render/test_culling.py": (
-        "test_default_shard_views_are_identical_and_culled",
-        "test_downtown_views_are_identical",
-        "test_shadow_maps_msaa_and_atmosphere_are_identical",
-    ),
-    "tests/render/test_render_conditions.py": (
-        "test_conditions_change_rgb_never_depth_classes_or_instances",
-    ),
-    "tests/render/test_truth_arrays.py": (
-        "test_same_arrays_for_any_shard_split_and_worker_count",
-    ),
+    "tests/render/test_boxes.py": ("test_silhouettes_against_a_ray_cast",),
+    "tests/render/test_culling.py": ("*",),
+    "tests/render/test_render_conditions.py": ("test_conditions_change_rgb_never_depth_classes_or_instances",),
+    "tests/render/test_truth_arrays.py": ("test_same_arrays_for_any_shard_split_and_worker_count",),
     "tests/scene/test_building_variety.py": (
         "test_defaults_keep_the_paper_scene",
         "test_deterministic_and_same_layout",
+        "test_varied_swatches_differ",
     ),
     "tests/scene/test_district_terrain.py": (
-        "test_build_time_at_the_default_map",
         "test_depth_and_ids_on_slopes_and_under_tall_buildings",
         "test_deterministic_per_seed",
+        "test_drones_fly_above_rural_hills",
         "test_flat_districts_unchanged",
+        "test_ground_parts_are_a_few_hundred_triangles",
         "test_plan_is_the_flat_scenes",
     ),
-    "tests/scene/test_mixed_district.py": (
-        "test_build_time_at_the_default_map",
-        "test_depth_and_ids_match_a_ray_cast",
+    "tests/scene/test_downtown.py": (
+        "test_depth_and_ids_under_tall_buildings",
+        "test_same_seed_same_scene_other_seed_other",
+        "test_traffic_modes_share_the_rest",
+    ),
+    "tests/scene/test_fine_classes.py": ("test_default_scene_unchanged",),
+    "tests/scene/test_mixed_district.py": ("test_depth_and_ids_match_a_ray_cast",),
+    "tests/scene/test_organic_streets.py": (
+        "test_default_is_the_grid_and_the_papers_scene_is_unchanged",
+        "test_on_terrain_depth_and_ids_against_ray_cast",
+        "test_same_seed_same_scene_other_seed_other",
+    ),
+    "tests/scene/test_rural.py": (
+        "test_depth_and_ids_against_ray_cast",
+        "test_same_seed_same_scene_other_seed_other",
+        "test_traffic_modes_share_the_rest",
     ),
     "tests/scene/test_terrain.py": (
-        "test_build_time_at_the_default_map",
         "test_depth_and_ids_on_slopes_match_a_ray_cast",
         "test_deterministic_per_seed_and_the_layout_of_the_flat_scene",
         "test_flat_by_default_and_default_scene_unchanged",
     ),
-    "tests/test_import_order.py": (
-        "test_torch_geometric_after_in_process_render",
-    ),
-    "tests/test_install.py": (
-        "test_a_data_only_environment_reads_the_dataset",
-    ),
-    "tests/tools/test_docs_quickstart.py": (
-        "test_every_quickstart_command_runs",
-    ),
-    "tests/train/test_loop.py": (
-        "test_a_few_steps_reduce_the_loss_on_a_rendered_batch",
-        "test_eval_counts_every_valid_test_pixel_and_the_baselines",
-        "test_quick_table1_end_to_end_in_a_fresh_process",
-        "test_resume_continues_exactly",
-        "test_table1_runs_every_cell_and_writes_md_and_csv",
-        "test_torchrun_two_cpu_processes_ddp",
-    ),
-    "tests/train/test_robustness.py": (
-        "test_reproduce_robustness_aggregates_seeds_and_resumes",
-    ),
+    "tests/test_import_order.py": ("test_torch_geometric_after_in_process_render",),
+    "tests/test_install.py": ("test_a_data_only_environment_reads_the_dataset",),
+    "tests/tools/test_docs_quickstart.py": ("test_every_quickstart_command_runs",),
+    "tests/train/test_loop.py": ("*",),
+    "tests/train/test_robustness.py": ("*",),
 }
 
 
+#: {test module: test functions} marked ``serial`` (CPU-time budgets).
+SERIAL: dict[str, tuple[str, ...]] = {
+    "tests/scene/test_terrain.py": ("test_build_time_at_the_default_map",),
+    "tests/scene/test_district_terrain.py": ("test_build_time_at_the_default_map",),
+    "tests/scene/test_organic_streets.py": ("test_build_time_at_the_default_map",),
+    "tests/scene/test_mixed_district.py": ("test_build_time_at_the_default_map",),
+}
+
+
+def _names(table: dict[str, tuple[str, ...]]) -> set[str]:
+    return {mod if names == ("*",) else f"{mod}::{name}" for mod, names in table.items() for name in names}
+
+
 def pytest_collection_modifyitems(config, items):
-    slow = {f"{mod}::{name}" for mod, names in SLOW.items() for name in names}
+    marks = [(_names(SLOW), pytest.mark.slow), (_names(SERIAL), pytest.mark.serial)]
     seen, files = set(), set()
     for item in items:
         base = item.nodeid.split("[", 1)[0]
-        files.add(base.split("::", 1)[0])
-        if base in slow:
-            item.add_marker(pytest.mark.slow)
-            seen.add(base)
-    stale = sorted(n for n in slow - seen if n.split("::", 1)[0] in files)
+        module = base.split("::", 1)[0]
+        files.add(module)
+        for names, mark in marks:
+            for key in (base, module):
+                if key in names:
+                    item.add_marker(mark)
+                    seen.add(key)
+    stale = sorted(n for names, _ in marks for n in names - seen if n.split("::", 1)[0] in files)
     whole_files = not any("::" in a for a in config.args) and not config.getoption("-k")
     if stale and whole_files:
-        warnings.warn(f"tests/conftest.py SLOW names tests that do not exist: {', '.join(stale)}", stacklevel=1)
+        warnings.warn(f"tests/conftest.py SLOW / SERIAL name tests that do not exist: {', '.join(stale)}", stacklevel=1)
 
 
 @pytest.fixture(scope="session")
