@@ -21,11 +21,14 @@ the same order; the loaders get the list as their ``sampler``):
 * ``decode``: the loader's floor: the same arrays decoded by ``swarmgen.data.reader.
   ViewReader`` (compressed chunk bytes -> c-blosc -> a reused buffer), nothing else;
 * ``loader``: ``SwarmLoader(SwarmDataset(root, split="all", modalities=("rgb", "depth",
-  "segmentation"), dtype=...), batch_size=4, sampler=frames)`` (graph built with the
-  default radius) with ``num_workers``
-  0, 1, 2 (persistent workers), for ``dtype="float"`` (normalised float32 images) and
-  ``dtype="uint8"`` (normalise on the device); plus PyG's own ``DataLoader`` over the
-  same dataset (it re-collates the samples) for comparison;
+  "segmentation"), transform=chain), batch_size=4, sampler=frames)`` with ``num_workers``
+  0, 1, 2 (persistent workers), for the ``float`` chain ``[Normalize, LongLabels,
+  RadiusGraph(25), PoseFeatures]`` (normalised float32 images) and the ``uint8`` chain
+  ``[RadiusGraph(25), PoseFeatures]`` (stored bytes; normalise on the device); plus
+  PyG's own ``DataLoader`` over the same dataset (it re-collates the samples) for
+  comparison;
+* ``unchecked``: the uint8 loader, 0 workers, with the per-sample invariant checks
+  (finite rigid poses, class ids in the table) switched off: their cost;
 * ``--step-ms S`` (default 25): the uint8 loaders again with a consumer that sleeps S
   ms per batch, standing in for a training step that waits on a GPU: what workers buy
   when the main process is not free to load.
@@ -66,11 +69,27 @@ sys.path.insert(0, str(ROOT))
 sys.path.append(str(ROOT / "bench"))
 from benchlib import Report, add_common_args, rotated  # noqa: E402
 
-from swarmgen.data import SwarmDataset, SwarmLoader  # noqa: E402
+from swarmgen.data import SwarmDataset, SwarmLoader, transforms as T  # noqa: E402
 from swarmgen.data.reader import ViewReader  # noqa: E402
 from swarmgen.store import load_manifest  # noqa: E402
 
 MODALITIES = ("rgb", "depth", "segmentation")
+
+
+def chain(dtype: str) -> T.Compose:
+    """The bench's transform chains: ``float`` (normalised images, int64 labels) or ``uint8``."""
+    graph = [T.RadiusGraph(25.0), T.PoseFeatures()]
+    return T.Compose(([T.Normalize(), T.LongLabels()] if dtype == "float" else []) + graph)
+
+
+class Unchecked(SwarmDataset):
+    """SwarmDataset without the per-sample invariant checks (to price them)."""
+
+    def _check_poses(self, *args) -> None:
+        pass
+
+    def _check_classes(self, *args) -> None:
+        pass
 
 
 def ensure_data(args) -> tuple[Path, Path | None]:
@@ -143,8 +162,9 @@ class Decode(Raw):
 
 class Loader:
     def __init__(self, root: Path, frames: list[int], dtype: str, workers: int, batch_size: int,
-                 kind: str = "swarm", step_ms: float = 0.0):
-        self.ds = SwarmDataset(root, split="all", modalities=MODALITIES, dtype=dtype)
+                 kind: str = "swarm", step_ms: float = 0.0, checks: bool = True):
+        self.ds = (SwarmDataset if checks else Unchecked)(root, split="all", modalities=MODALITIES,
+                                                          transform=chain(dtype))
         n = load_manifest(root).n_frames
         if len(self.ds) != n:
             raise SystemExit(f"{root}: split='all' has {len(self.ds)} samples, the manifest {n} frames")
@@ -158,7 +178,7 @@ class Loader:
         n = 0
         for batch in self.loader:
             n += batch.num_graphs
-            assert batch.images.shape[0] == batch.num_graphs * self.n_drones
+            assert batch.rgb.shape[0] == batch.num_graphs * self.n_drones
             assert batch.edge_index.shape[0] == 2
             if self.step:
                 time.sleep(self.step)
@@ -200,6 +220,7 @@ def main(argv=None) -> int:
             for w in args.workers:
                 runs[("loader", dtype, w)] = Loader(root, frames, dtype, w, args.batch_size)
         runs[("pyg", "uint8", 0)] = Loader(root, frames, "uint8", 0, args.batch_size, kind="pyg")
+        runs[("unchecked", "uint8", 0)] = Loader(root, frames, "uint8", 0, args.batch_size, checks=False)
         if args.step_ms > 0:
             for w in args.workers:
                 runs[("step", "uint8", w)] = Loader(root, frames, "uint8", w, args.batch_size,
@@ -227,6 +248,7 @@ def main(argv=None) -> int:
                     "decode": "chunk decode only (ViewReader), 1 process",
                     "loader": "SwarmDataset + SwarmLoader",
                     "pyg": "SwarmDataset + torch_geometric DataLoader",
+                    "unchecked": "SwarmLoader without per-sample checks",
                     "step": f"SwarmLoader, consumer busy {args.step_ms:g} ms/batch"}[key[0]]
             name = "_".join(str(k) for k in key if k != "-")
             lo, hi = min(times[key]), max(times[key])
@@ -242,6 +264,9 @@ def main(argv=None) -> int:
             rep.print(f"\n(busy-consumer rows: the ceiling is {args.batch_size} / {args.step_ms:g} ms = "
                       f"{rep.figure('step_ceiling', args.batch_size / args.step_ms * 1000, '.0f')} samples/s, "
                       "reached only if loading overlaps the step)")
+        checks = rate[("unchecked", "uint8", 0)] / rate[("loader", "uint8", 0)] - 1.0
+        rep.print(f"per-sample checks (poses, class ids) cost "
+                  f"{rep.figure('checks_cost_pct', 100 * checks, '.1f')} % of the uint8 0-worker rate")
         rep.figure("samples", args.samples)
         rep.figure("rounds", args.rounds)
         rep.save(args.json)

@@ -4,9 +4,10 @@
 
 Checks out ``--base`` into a temporary git worktree, then alternates rounds of the same
 measurement between that tree and the working tree (each round a fresh process, so
-both pay the same warm-up): ``SwarmDataset(DATASET, split="all", ...)`` through the
-keyword API both revisions share, ``__getitems__`` of batches of 4 frames in a fixed
-order, ``num_workers=0``.  Prints seconds per batch (median of rounds) per mode and
+both pay the same warm-up): ``SwarmDataset(DATASET, split="all", ...)`` with the same
+work at each revision (its keyword arguments where the revision has them, else the
+equivalent transform chain), ``__getitems__`` of batches of 4 frames in a fixed
+order, collated into a PyG ``Batch`` as ``SwarmLoader`` does, ``num_workers=0``.  Prints seconds per batch (median of rounds) per mode and
 the ratio new / base.  Used for the reader + transforms refactor (docs/benchmarks.md).
 """
 
@@ -27,23 +28,32 @@ from benchlib import Report, add_common_args  # noqa: E402
 
 # run inside each tree: prints {mode: seconds per batch}
 INNER = r"""
-import json, sys, time
+import inspect, json, sys, time
 import numpy as np
 import torch_geometric.loader  # noqa: F401
-from swarmgen.data import SwarmDataset
+from swarmgen.data import SwarmDataset, collate
 root, batches, bs = sys.argv[1], int(sys.argv[2]), 4
-modes = {"uint8 (trainer)": dict(dtype="uint8"), "float": dict(), "uint8 112x112": dict(dtype="uint8", size=(112, 112))}
+keywords = "dtype" in inspect.signature(SwarmDataset.__init__).parameters
+if keywords:
+    modes = {"uint8 (trainer)": dict(dtype="uint8"), "float": dict(),
+             "uint8 112x112": dict(dtype="uint8", size=(112, 112))}
+else:
+    from swarmgen.data import transforms as T
+    graph = [T.RadiusGraph(25.0), T.PoseFeatures()]
+    modes = {"uint8 (trainer)": dict(transform=T.Compose(graph)),
+             "float": dict(transform=T.Compose([T.Normalize(), T.LongLabels()] + graph)),
+             "uint8 112x112": dict(transform=T.Compose([T.Resize((112, 112))] + graph))}
 out = {}
 for name, kw in modes.items():
     ds = SwarmDataset(root, split="all", **kw)
     order = np.random.default_rng(0).permutation(len(ds))
-    ds.__getitems__(list(order[:bs]))  # open files, warm caches
+    collate(ds.__getitems__(list(order[:bs])))  # open files, warm caches
     t = time.perf_counter()
     for b in range(batches):
         idx = [int(i) for i in order[(b * bs) % len(ds):][:bs]]
         if len(idx) < bs:
             idx = [int(i) for i in order[:bs]]
-        ds.__getitems__(idx)
+        collate(ds.__getitems__(idx))
     out[name] = (time.perf_counter() - t) / batches
 print(json.dumps(out))
 """

@@ -1,87 +1,36 @@
-"""Batches of swarm frames built in place: one PyG ``Batch``, no collation copy.
+"""Batches of swarm frames with PyG's public API, without copying the images.
 
-PyG's ``Batch.from_data_list`` concatenates every node tensor of B samples into new
-memory (~30 MB per batch of 4 uint8 frames of 16 drones, ~80 MB in float), and a
-DataLoader worker then copies the result again into shared memory to hand it over.
-:class:`SwarmDataset.__getitems__ <swarmgen.data.SwarmDataset.__getitems__>` instead
-decodes the images of all B frames straight into batch-sized buffers (in shared memory
-when it runs in a worker, so the hand-over is a file descriptor, as for torch's
-``default_collate``), collates only the small per-frame tensors with PyG, and attaches
-the buffers with the slice bookkeeping PyG would have computed.  The result is a
-genuine ``torch_geometric.data.Batch`` (``get_example``, ``to_data_list``, ``.to()``),
-equal to ``Batch.from_data_list`` of the single samples (tested).
+The reader decodes the node tensors of all B frames of a batch into batch-sized buffers
+(``rgb`` (B*N, 3, H, W), ``depth`` ...) and hands out each frame's rows as views.
+``Batch.from_data_list`` would concatenate those views into new memory (~30 MB per
+batch of 4 uint8 frames of 16 drones).  :func:`collate` instead recognises a key whose
+frames are consecutive rows of one tensor, lets ``Batch.from_data_list`` record the
+frames' row counts from zero-width stand-ins (``(n, 0)`` tensors: nothing to copy),
+and then sets the whole tensor on the batch (``batch[key] = tensor``).  The result is
+the batch ``Batch.from_data_list`` of the frames gives (``get_example``,
+``to_data_list``, ``.to()``; tested), built only with public PyG calls.
 
-:class:`SwarmLoader` is ``torch.utils.data.DataLoader`` with :func:`collate`, which
-passes such a batch through.  PyG's own ``DataLoader`` also works with the dataset (its
-collater sees a sequence of ``Data`` and re-collates them), only slower.
+Across processes: a DataLoader worker pickles what its ``collate_fn`` returns, and
+torch sends every tensor's storage as its own file descriptor, through a connection to
+the worker's resource-sharer thread (file_descriptor sharing).  A PyG ``Batch`` holds ~60
+tensors (its keys and their slice records), ~60 such round trips per batch, each
+waiting for the worker's busy thread.  So in a worker :class:`SwarmLoader` collates
+and returns a :class:`Packed` batch: the same ``Batch``, its big tensors sent as their
+(shared) storages and every small tensor copied into one shared byte arena, a few
+descriptors per batch; the main process only unpickles it.
 """
 
 from __future__ import annotations
 
+import copy
+import io
 import math
-from collections.abc import Sequence
+import pickle
 
 import torch
-import torch_geometric
 from torch_geometric.data import Batch, Data
 
-# Batch bookkeeping written here (and only here): ``Batch._slice_dict`` / ``_inc_dict``,
-# the per-key slices and increments that ``Batch.from_data_list`` records and that
-# ``get_example`` / ``to_data_list`` read back.  PyG has no public API to attach a
-# pre-batched tensor, so these private attributes are written directly; the versions
-# below are the ones tested (tests/data/test_batching_contract.py fails loudly when a
-# PyG release records them differently).  pyproject.toml pins the same range.
-PYG_TESTED = ((2, 5), (2, 9))  # [min, max) of torch_geometric major.minor
-
-
-def _pyg_version() -> tuple[int, int]:
-    major, minor = torch_geometric.__version__.split(".")[:2]
-    return int(major), int(minor)
-
-
-def check_pyg() -> None:
-    """Raise if the installed PyG is outside the tested range or keeps its batch
-    bookkeeping elsewhere (so a change never corrupts batches silently)."""
-    lo, hi = PYG_TESTED
-    v = _pyg_version()
-    if not lo <= v < hi:
-        raise RuntimeError(f"torch_geometric {torch_geometric.__version__} is untested with swarmgen's in-place "
-                           f"batches (tested: >={lo[0]}.{lo[1]},<{hi[0]}.{hi[1]}); install a tested version")
-    probe = Batch.from_data_list([Data(x=torch.zeros(2, 1), num_nodes=2)])
-    if not (isinstance(getattr(probe, "_slice_dict", None), dict) and isinstance(getattr(probe, "_inc_dict", None), dict)
-            and "x" in probe._slice_dict and "x" in probe._inc_dict):
-        raise RuntimeError(f"torch_geometric {torch_geometric.__version__} no longer records Batch._slice_dict/"
-                           "_inc_dict; swarmgen's in-place batches need updating")
-
-
-_checked = False
-
-
-def drop_batch_key(data, key: str) -> None:
-    """Remove ``key`` from a frame or a batch (its bookkeeping too, for a batch)."""
-    if key in data:
-        del data[key]
-    if isinstance(data, Batch):
-        data._slice_dict.pop(key, None)
-        data._inc_dict.pop(key, None)
-
-
-def key_slices(batch: Batch, key: str) -> torch.Tensor:
-    """(B + 1,) where each frame's part of ``key`` starts and ends in ``batch``."""
-    return batch._slice_dict[key]
-
-
-def set_batch_key(batch: Batch, key: str, value: torch.Tensor, slices: torch.Tensor, inc: torch.Tensor) -> None:
-    """Attach ``value`` to ``batch`` as PyG's collation would have.
-
-    value  : the concatenation of every frame's tensor along its cat dimension
-    slices : (B + 1,) int64, frame b's part is ``value[slices[b]:slices[b + 1]]``
-    inc    : (B,) int64, what collation added to frame b's values (node offsets for
-             ``edge_index``, zeros for features)
-    """
-    batch[key] = value
-    batch._slice_dict[key] = slices
-    batch._inc_dict[key] = inc
+ALIGN = 64  # bytes: start of each tensor in an arena (SIMD loads, any dtype's alignment)
 
 
 def empty(shape: tuple[int, ...], dtype: torch.dtype, shared: bool) -> torch.Tensor:
@@ -98,83 +47,158 @@ def in_worker() -> bool:
     return torch.utils.data.get_worker_info() is not None
 
 
-def assemble(small: list[Data], nodes: dict[str, torch.Tensor]) -> Batch:
-    """One ``Batch`` from per-frame ``small`` graphs plus pre-batched node tensors.
-
-    small : B ``Data`` objects with ``num_nodes`` set, holding every key except ``nodes``
-    nodes : {key: (sum of num_nodes, ...) tensor}, frame b's rows at ``ptr[b]:ptr[b+1]``
-    """
-    global _checked
-    if not _checked:
-        check_pyg()
-        _checked = True
-    batch = Batch.from_data_list(small)
-    slices = batch.ptr.clone()
-    zeros = torch.zeros(len(small), dtype=torch.int64)  # node-level keys are never incremented
-    for key, value in nodes.items():
-        if value.shape[0] != int(slices[-1]):
-            raise ValueError(f"{key}: {value.shape[0]} rows for {int(slices[-1])} nodes")
-        set_batch_key(batch, key, value, slices, zeros)
-    return batch
+def arena(specs: list[tuple[tuple[int, ...], torch.dtype]], shared: bool) -> list[torch.Tensor]:
+    """Uninitialised tensors of ``specs`` [(shape, dtype)] carved from one byte buffer
+    (one storage: one file descriptor when it crosses processes)."""
+    sizes = [math.prod(s) * torch.empty(0, dtype=d).element_size() for s, d in specs]
+    starts, total = [], 0
+    for n in sizes:
+        starts.append(total)
+        total += -(-n // ALIGN) * ALIGN
+    buf = empty((max(total, 1),), torch.uint8, shared)
+    return [buf[a:a + n].view(d).view(s) for a, n, (s, d) in zip(starts, sizes, specs)]
 
 
-def complete_bookkeeping(batch: Batch) -> None:
-    """Record the slices of tensors a transform added to ``batch`` without them: a
-    tensor with one row per node is node-level (frame b's rows at ``ptr[b]:ptr[b+1]``,
-    never incremented).  Anything else a batched transform must record itself
-    (:func:`set_batch_key`)."""
-    n = int(batch.ptr[-1])
-    for key in list(batch.keys()):
-        if key in batch._slice_dict or key in ("batch", "ptr", "num_nodes"):
+def _rows_of_one_tensor(values: list[torch.Tensor]) -> torch.Tensor | None:
+    """The tensor whose consecutive row blocks ``values`` are (same storage, dtype,
+    strides, trailing shape; each block starting where the previous one ends), or None."""
+    first = values[0]
+    if first.dim() == 0 or first.numel() == 0:
+        return None
+    ptr, stride, tail = first.untyped_storage().data_ptr(), first.stride(), first.shape[1:]
+    offset = first.storage_offset()
+    rows = 0
+    for v in values:
+        if (v.dtype != first.dtype or v.stride() != stride or v.shape[1:] != tail or v.device != first.device
+                or v.untyped_storage().data_ptr() != ptr or v.storage_offset() != offset + rows * stride[0]):
+            return None
+        rows += v.shape[0]
+    return first.as_strided((rows,) + tuple(tail), stride, offset)
+
+
+def collate(frames) -> Batch:
+    """One ``Batch`` of ``frames`` (a sequence of ``Data``), equal to
+    ``Batch.from_data_list(frames)``; node tensors that are consecutive rows of one
+    tensor (the reader's batch buffers) are set as that tensor instead of copied."""
+    frames = list(frames)
+    if not frames:
+        raise ValueError("no frames: a batch needs at least one")
+    joined: dict[str, torch.Tensor] = {}
+    first = frames[0]
+    for key, value in first.items():
+        if not torch.is_tensor(value) or first.__cat_dim__(key, value) != 0 or first.__inc__(key, value) != 0:
             continue
-        value = batch[key]
-        if torch.is_tensor(value) and value.dim() > 0 and value.shape[0] == n:
-            set_batch_key(batch, key, value, batch.ptr.clone(), torch.zeros(batch.num_graphs, dtype=torch.int64))
-        else:
-            raise ValueError(f"a transform added {key!r} to a batch without its slices; record them with "
-                             "swarmgen.data.batching.set_batch_key")
+        if not all(key in d and torch.is_tensor(d[key]) for d in frames):
+            continue
+        whole = _rows_of_one_tensor([d[key] for d in frames])
+        if whole is not None:
+            joined[key] = whole
+    if joined:
+        stand_ins = []
+        for d in frames:
+            s = copy.copy(d)  # shallow: the frame itself keeps its tensors
+            for key in joined:
+                s[key] = torch.empty((d[key].shape[0], 0), dtype=d[key].dtype)
+            stand_ins.append(s)
+        batch = Batch.from_data_list(stand_ins)
+        for key, value in joined.items():
+            batch[key] = value
+        return batch
+    return Batch.from_data_list(frames)
 
 
-def frame_slices(batch) -> list[tuple[int, int]]:
-    """[(first row, end row)] of each frame's nodes in a batch."""
-    ptr = batch.ptr.tolist()
-    return list(zip(ptr[:-1], ptr[1:]))
+class Packed:
+    """A batch as it crosses from a DataLoader worker to the main process.
 
+    The ``Batch`` is pickled with Python's ``persistent_id`` hook, which takes every
+    tensor out of the pickle: tensors of 64 KiB or more travel as they are (the
+    reader's buffers, already in shared memory; one descriptor per storage, however
+    many tensors view it), every smaller one is copied into one shared byte arena.
+    So a batch costs a few descriptors instead of one per tensor (see the module
+    docstring); ``unpack()`` gives the ``Batch`` back, its tensors views of those."""
 
-class Prebatched(Sequence):
-    """What ``__getitems__`` returns: a finished ``Batch`` that still reads as the
-    sequence of its frames (so any collate function that expects ``Data`` items works)."""
+    BIG = 1 << 16  # bytes
 
     def __init__(self, batch: Batch):
-        self.batch = batch
+        tensors: list[torch.Tensor] = []
 
-    def __len__(self) -> int:
-        return self.batch.num_graphs
+        class _Pickler(pickle.Pickler):
+            def persistent_id(self, obj):
+                if torch.is_tensor(obj):
+                    tensors.append(obj)
+                    return len(tensors) - 1
+                return None
 
-    def __getitem__(self, i):
-        if isinstance(i, slice):
-            return [self.batch.get_example(j) for j in range(len(self))[i]]
-        if not -len(self) <= i < len(self):
-            raise IndexError(i)
-        return self.batch.get_example(i % len(self))
+        out = io.BytesIO()
+        _Pickler(out, protocol=pickle.HIGHEST_PROTOCOL).dump(batch)
+        self.pickled = out.getvalue()
+        small = [i for i, t in enumerate(tensors) if t.numel() * t.element_size() < self.BIG]
+        slots = arena([(tuple(tensors[i].shape), tensors[i].dtype) for i in small], in_worker())
+        for i, slot in zip(small, slots):
+            slot.copy_(tensors[i])
+            tensors[i] = slot
+        self.tensors = tensors
+
+    def __getstate__(self):
+        # each storage once, tensors as (storage, offset, shape, stride, dtype)
+        bases, index, meta = [], {}, []
+        for t in self.tensors:
+            st = t.untyped_storage()
+            if st.data_ptr() not in index:
+                index[st.data_ptr()] = len(bases)
+                bases.append(torch.empty(0, dtype=torch.uint8).set_(st, 0, (st.nbytes(),)))
+            meta.append((index[st.data_ptr()], t.storage_offset(), tuple(t.shape), t.stride(), t.dtype))
+        return {"pickled": self.pickled, "bases": bases, "meta": meta}
+
+    def __setstate__(self, state):
+        bases = state["bases"]
+        self.pickled = state["pickled"]
+        self.tensors = [torch.empty(0, dtype=dtype).set_(bases[i].untyped_storage(), offset, shape, stride)
+                        for i, offset, shape, stride, dtype in state["meta"]]
+
+    def unpack(self) -> Batch:
+        tensors = self.tensors
+
+        class _Unpickler(pickle.Unpickler):
+            def persistent_load(self, pid):
+                return tensors[pid]
+
+        return _Unpickler(io.BytesIO(self.pickled)).load()
 
 
-def collate(items) -> Batch:
-    """``collate_fn`` for :class:`SwarmLoader`: a prebatched batch as is, else PyG's."""
-    if isinstance(items, Prebatched):
-        return items.batch
-    return Batch.from_data_list(list(items))
+def _worker_collate(frames) -> Packed | Batch:
+    batch = collate(frames)
+    return Packed(batch) if in_worker() else batch
+
+
+def _worker_init(user_init):
+    def init(worker_id: int) -> None:
+        # one thread per worker: the workers are the parallelism (torch already sets its
+        # own pool to 1 in a worker; OpenCV would start one thread per core)
+        import cv2
+
+        cv2.setNumThreads(1)
+        if user_init is not None:
+            user_init(worker_id)
+    return init
 
 
 class SwarmLoader(torch.utils.data.DataLoader):
-    """``torch.utils.data.DataLoader`` that yields PyG ``Batch`` graphs built in place.
+    """``torch.utils.data.DataLoader`` that yields PyG ``Batch`` graphs (:func:`collate`).
 
     Same arguments as torch's DataLoader (``batch_size``, ``shuffle``, ``sampler`` e.g.
-    ``DistributedSampler``, ``num_workers``, ``persistent_workers``, ...); ``collate_fn``
-    is fixed.
+    ``DistributedSampler``, ``num_workers``, ``persistent_workers``, ``worker_init_fn``,
+    ...); ``collate_fn`` is fixed.  Workers hand batches over as :class:`Packed` (a few
+    shared-memory descriptors per batch) and run single-threaded.
     """
 
     def __init__(self, dataset, batch_size: int = 1, shuffle: bool = False, **kwargs):
         if "collate_fn" in kwargs:
             raise TypeError("SwarmLoader fixes collate_fn; use torch.utils.data.DataLoader for your own")
-        super().__init__(dataset, batch_size=batch_size, shuffle=shuffle, collate_fn=collate, **kwargs)
+        if kwargs.get("num_workers", 0) > 0:
+            kwargs["worker_init_fn"] = _worker_init(kwargs.get("worker_init_fn"))
+        super().__init__(dataset, batch_size=batch_size, shuffle=shuffle, collate_fn=_worker_collate, **kwargs)
+
+    def __iter__(self):
+        for item in super().__iter__():
+            yield item.unpack() if isinstance(item, Packed) else item

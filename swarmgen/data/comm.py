@@ -2,8 +2,8 @@
 
     from swarmgen.data import CommModel, SwarmDataset
     comm = CommModel(xyz_std=0.2, rpy_std=0.2, latency=2, drop=0.1)
-    ds = SwarmDataset("data/nh16", split="test", threshold=25.0, comm=comm)
-    # or in a chain: [..., T.RadiusGraph(25.0), comm, T.PoseFeatures(scale=25.0)]
+    ds = SwarmDataset("data/nh16", split="test",
+                      transform=T.Compose([T.RadiusGraph(25.0), comm, T.PoseFeatures(scale=25.0)]))
 
 Every drone localises itself with error and broadcasts its observation and its pose
 estimate; a neighbour receives the message ``latency`` frames later, or not at all.
@@ -55,8 +55,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .batching import drop_batch_key, set_batch_key
-from .transforms import BaseTransform, ReadRequest, _is_batch
+from ..config import ConfigError
+from .transforms import BaseTransform
 
 _MASK = np.uint64(0xFFFFFFFFFFFFFFFF)
 POSITION_ERRORS = ("gaussian", "gnss")
@@ -112,8 +112,6 @@ class CommModel(BaseTransform):
     position_error: str = "gaussian"
 
     def __post_init__(self):
-        from ..config import ConfigError
-
         def need(ok, msg):
             if not ok:
                 raise ConfigError(f"CommModel: {msg}")
@@ -181,68 +179,51 @@ class CommModel(BaseTransform):
             u = hash_uniform(key[:, 0], key[:, 1], key[:, 2], block, src, dst, 3)
         return u >= p
 
-    # --- transform hooks ------------------------------------------------------------------
-    def plan(self, request: ReadRequest) -> None:
-        k = self.latency_frames(request.frame_period)
-        request.comm_frame = request.frame - k
-        request.comm_images = self.latency > 0 or self.latency_ms is not None
-        n_flight = request.n_flight
-        t = request.frame * request.frame_period
-        request.extras["comm_noise"] = self.pose_noise(request.frame, t, request.drones, n_flight, request.epoch,
-                                                       request.seed)
-        tk = max(request.comm_frame, 0)
-        request.extras["comm_noise_sent"] = self.pose_noise(tk, tk * request.frame_period, request.drones, n_flight,
-                                                            request.epoch, request.seed)
-        request.extras["comm_key"] = np.array([[self.seed, request.seed, request.epoch]], np.int64)
+    # --- the transform ------------------------------------------------------------------
+    # SwarmDataset reads what the drones sent when the chain holds a CommModel: the
+    # frame t - latency_frames(frame period) (``comm_frame``), its true poses
+    # (``pose_sent``), views (``rgb_comm``, with a latency) and GNSS errors, and the
+    # frame's stream (``comm_stream`` = dataset seed, epoch, flight drone count;
+    # ``frame_period``) from which every draw below is made.
+    def reads_views(self) -> bool:
+        """Whether neighbours receive views of an earlier frame (``rgb_comm``)."""
+        return self.latency > 0 or self.latency_ms is not None
 
     def forward(self, data):
-        from ..config import ConfigError
-
         if "edge_index" not in data:
             raise ConfigError("CommModel drops edges: put a graph transform (T.RadiusGraph, T.KNNGraph, "
                               "T.CompleteGraph) before it")
-        if "comm_noise" not in data:
-            raise ConfigError("CommModel works inside SwarmDataset (its plan() draws before reading)")
-        noise, sent_noise = data.comm_noise, data.comm_noise_sent
+        if "comm_stream" not in data or "pose_sent" not in data:
+            raise ConfigError("CommModel works inside SwarmDataset (it reads what the drones sent)")
+        stream, epoch, n_flight = (int(v) for v in data.comm_stream.reshape(-1)[:3])
+        period = float(data.frame_period[0])
+        frame, sent = int(data.frame[0]), int(data.comm_frame[0])
+        drones = data.drone.numpy()
+        noise = torch.from_numpy(self.pose_noise(frame, frame * period, drones, n_flight, epoch, stream))
+        tk = max(sent, 0)
+        sent_noise = torch.from_numpy(self.pose_noise(tk, tk * period, drones, n_flight, epoch, stream))
         if self.position_error == "gnss":
             if "gnss_error" not in data or "gnss_error_sent" not in data:
                 raise ConfigError("CommModel(position_error='gnss') needs the loader's 'gnss' modality "
                                   "(SwarmDataset reads it for this model: use the model inside SwarmDataset)")
-            noise, sent_noise = noise.clone(), sent_noise.clone()
             noise[:, 3:] += data.gnss_error.to(noise.dtype)
             sent_noise[:, 3:] += data.gnss_error_sent.to(noise.dtype)
         data.pose_est = _apply(data.pose, noise)
         data.pose_comm = _apply(data.pose_sent, sent_noise)
-        ei = data.edge_index.numpy()
-        src, dst = ei
-        if _is_batch(data):
-            graph = data.batch.numpy()[dst]
-        else:
-            graph = np.zeros(len(dst), np.int64)
-        frame = data.frame.numpy()[graph]
-        sent = data.comm_frame.numpy()[graph]
-        key = data.comm_key.numpy().reshape(-1, 3)[graph]
-        drone = data.drone.numpy()
+        src, dst = data.edge_index.numpy()
+        key = np.broadcast_to(np.array([[self.seed, stream, epoch]], np.int64), (len(src), 3))
         pos = data.position.double().numpy()
         dist = np.linalg.norm(pos[src] - pos[dst], axis=1)
-        ok = self.delivered(key, frame, drone[src], drone[dst], dist)
+        ok = self.delivered(key, np.full(len(src), frame), drones[src], drones[dst], dist)
         ok &= sent >= 0
         ok |= src == dst  # a drone never loses its own observation
         keep = torch.from_numpy(ok)
-        if _is_batch(data):
-            counts = np.bincount(graph[ok], minlength=data.num_graphs) if ok.any() else np.zeros(data.num_graphs,
-                                                                                                int)
-            slices = torch.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int64))
-            set_batch_key(data, "edge_index", data.edge_index[:, keep], slices, data.ptr[:-1].clone())
-            if "edge_weight" in data:  # e.g. OverlapGraph's weights: one per kept edge
-                set_batch_key(data, "edge_weight", data.edge_weight[keep], slices.clone(),
-                              torch.zeros(data.num_graphs, dtype=torch.int64))
-        else:
-            data.edge_index = data.edge_index[:, keep]
-            if "edge_weight" in data:
-                data.edge_weight = data.edge_weight[keep]
-        for name in ("comm_noise", "comm_noise_sent", "comm_key", "pose_sent", "gnss_error_sent"):
-            drop_batch_key(data, name)
+        data.edge_index = data.edge_index[:, keep]
+        if "edge_weight" in data:  # e.g. OverlapGraph's weights: one per kept edge
+            data.edge_weight = data.edge_weight[keep]
+        for name in ("comm_stream", "frame_period", "pose_sent", "gnss_error_sent"):
+            if name in data:
+                del data[name]
         return data
 
     def _args(self) -> str:

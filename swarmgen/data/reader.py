@@ -1,11 +1,22 @@
-"""Whole views of one shard array, decoded straight into the caller's buffer.
+"""Shard files as the loader reads them: opened once per process, every dataset checked
+against the store's spec before a byte is copied, whole views decoded straight into the
+caller's buffer.
+
+:class:`ShardFiles` opens each HDF5 file once per process (DataLoader workers
+included), checks its identity attributes against the manifest, and checks every dataset
+it hands out against :data:`swarmgen.store.SCHEMA` (and ``EXTRA_SCHEMA``,
+``BODY_SCHEMA``, ``VEHICLE_SCHEMA``, ``SENSOR_SCHEMA``): dtype (byte order included) and
+shape with the shard's F, N, H, W.  A mismatch is one :class:`swarmgen.store.ShardError`
+naming the file, the dataset and expected vs found, so a damaged or foreign file never
+reaches an index or a copy.
 
 h5py reads a blosc-compressed chunk by running HDF5's filter pipeline into a chunk
 buffer and then scattering it into a new NumPy array, which the loader would copy a
 third time into its batch.  Shards store one view per chunk (``(1, 1, H, W[, C])``, see
 docs/format.md), so a view *is* a chunk: :class:`ViewReader` fetches the compressed
 bytes with ``read_direct_chunk`` and lets c-blosc (python-blosc, the library HDF5's
-blosc filter wraps) decompress them into the destination slot.  HDF5 has no API that
+blosc filter wraps) decompress them into the destination slot, after checking the
+chunk header's size and the slot's ``nbytes`` against the view.  HDF5 has no API that
 decodes a filtered chunk into caller memory, hence this small module.  Any other
 layout or filter (``--compression none|lzf|gzip``, frame-sized chunks, a chunk the
 filter skipped) takes h5py's ``read_direct`` into the same buffer, so the result is
@@ -14,8 +25,16 @@ the same bytes either way (tests compare the two paths).
 
 from __future__ import annotations
 
+import json
+import os
+from pathlib import Path
+
 import h5py
 import numpy as np
+
+from ..config.dataset import identity_dict
+from ..store import BODY_SCHEMA, EXTRA_SCHEMA, SENSOR_SCHEMA, ShardError
+from ..store.shard import SCHEMA, VEHICLE_SCHEMA
 
 BLOSC_FILTER = 32001  # the registered HDF5 filter id of blosc (hdf5plugin / hdf5-blosc)
 
@@ -37,6 +56,7 @@ class ViewReader:
 
     def __init__(self, dset: h5py.Dataset):
         self.dset = dset
+        self.where = f"{dset.file.filename}: dataset {dset.name.lstrip('/')!r}"
         self.view_shape = tuple(dset.shape[2:])
         self.view_bytes = int(np.prod(self.view_shape)) * dset.dtype.itemsize
         chunks = dset.chunks
@@ -61,6 +81,19 @@ class ViewReader:
         out : (n, H, W[, C]) array of the dataset's dtype, C-contiguous
             Destination (a slice of a batch buffer).
         """
+        n = self.dset.shape[1] if drones is None else len(drones)
+        want = (n,) + self.view_shape
+        if (out.dtype != self.dset.dtype or tuple(out.shape) != want
+                or out.nbytes != n * self.view_bytes):  # checked before any byte is copied
+            raise ShardError(f"{self.where}: expected a destination of {_dtype_name(self.dset.dtype)} "
+                             f"{want} ({n * self.view_bytes} bytes), found {_dtype_name(out.dtype)} "
+                             f"{tuple(out.shape)} ({out.nbytes} bytes)")
+        bad_drones = drones is not None and len(drones) and not (0 <= int(np.min(drones))
+                                                                 and int(np.max(drones)) < self.dset.shape[1])
+        if not 0 <= frame < self.dset.shape[0] or bad_drones:
+            shown = "all" if drones is None else [int(x) for x in drones]
+            raise ShardError(f"{self.where}: expected frame < {self.dset.shape[0]} and drones < "
+                             f"{self.dset.shape[1]}, found frame {frame}, drones {shown}")
         if not self.direct:
             if drones is None:
                 self.dset.read_direct(out, np.s_[frame])
@@ -80,9 +113,145 @@ class ViewReader:
             # first, so a damaged file raises instead of writing past the buffer
             nbytes, cbytes, _ = blosc.get_cbuffer_sizes(raw)
             if nbytes != self.view_bytes or cbytes != len(raw) or not dest.flags.c_contiguous:
-                raise OSError(f"chunk ({frame}, {n}) of {self.dset.name} is damaged "
-                              f"(header says {nbytes} bytes, view has {self.view_bytes})")
+                raise ShardError(f"{self.where}: chunk ({frame}, {n}) is damaged: expected {self.view_bytes} "
+                                 f"bytes, found a header of {nbytes} ({cbytes} compressed, {len(raw)} stored)")
             try:
                 blosc.decompress_ptr(raw, dest.ctypes.data)
             except Exception as e:  # python-blosc raises its own error type (an Exception)
-                raise OSError(f"chunk ({frame}, {n}) of {self.dset.name} is damaged ({e})") from None
+                raise ShardError(f"{self.where}: chunk ({frame}, {n}) is damaged ({e})") from None
+
+
+def _dtype_name(dt: np.dtype) -> str:
+    return dt.name + (" big-endian" if dt.byteorder == ">" else "")
+
+
+def spec(name: str) -> tuple[tuple[np.dtype, ...], tuple]:
+    """(allowed dtypes, shape template) of shard dataset ``name`` in the store's spec."""
+    if name in SCHEMA:
+        return (SCHEMA[name][0],), SCHEMA[name][1]
+    if name in EXTRA_SCHEMA:
+        return EXTRA_SCHEMA[name][0], EXTRA_SCHEMA[name][1]
+    if name in BODY_SCHEMA:
+        return (BODY_SCHEMA[name][0],), BODY_SCHEMA[name][1]
+    group, _, leaf = name.partition("/")
+    table = {"vehicles": VEHICLE_SCHEMA, "sensors": SENSOR_SCHEMA}.get(group, {})
+    if leaf in table:
+        return (table[leaf][0],), table[leaf][1]
+    raise KeyError(f"{name!r} is not a shard dataset of the store's spec")
+
+
+def check_dataset(path, name: str, dset, dims: dict) -> None:
+    """``dset`` (an h5py dataset of shard ``path``) has the spec's dtype and shape, with
+    symbols bound in ``dims`` (F, N, H, W, and V, Y, X once known); ShardError naming
+    the file, the dataset and expected vs found otherwise.  Symbols not in ``dims`` are
+    bound by this dataset (and stored in ``dims`` for the next)."""
+    if not isinstance(dset, h5py.Dataset):
+        raise ShardError(f"{path}: dataset {name!r}: expected an HDF5 dataset, found "
+                         f"{'nothing' if dset is None else type(dset).__name__}; delete it and rerun the command "
+                         "that makes it")
+    dtypes, template = spec(name)
+    local = dict(dims)
+    shape = tuple(dset.shape)
+    ok = dset.dtype in dtypes and len(shape) == len(template)
+    if ok:
+        for sym, n in zip(template, shape):
+            want = local.setdefault(sym, n) if isinstance(sym, str) else sym
+            ok &= n == want
+    if not ok:
+        bound = ", ".join(f"{k} = {v}" for k, v in dims.items() if k in template)
+        raise ShardError(f"{path}: dataset {name!r}: expected {'/'.join(_dtype_name(d) for d in dtypes)} "
+                         f"({', '.join(str(dims.get(t, t)) if t != 'F' else 'F' for t in template)}), found "
+                         f"{_dtype_name(dset.dtype)} {shape}"
+                         + (f" ({bound} in this shard)" if bound else "")
+                         + "; delete it and rerun the command that makes it")
+    dims.update({k: v for k, v in local.items() if k not in dims})
+
+
+class ShardFiles:
+    """The HDF5 files a dataset reads, opened once per process; datasets checked once.
+
+    ``dims(path)`` gives the symbols of a file's shape templates (F, N, H, W, ...),
+    usually bound from the manifest before the file is opened."""
+
+    def __init__(self, dims):
+        self.dims = dims
+        self._reset(None)
+
+    def _reset(self, pid) -> None:
+        self._files: dict[str, h5py.File] = {}
+        self._checked: dict[str, dict] = {}
+        self._readers: dict[tuple[str, str], ViewReader] = {}
+        self.cache: dict[str, dict] = {}  # per file: small arrays read once (poses, labels, ...)
+        self._pid = pid
+
+    def __getstate__(self):
+        return {"dims": self.dims}  # handles never cross processes
+
+    def __setstate__(self, state):
+        self.dims = state["dims"]
+        self._reset(None)
+
+    def file(self, path: Path, expect: dict | None = None) -> h5py.File:
+        """Open ``path`` once per process; ``expect`` = attributes it must have."""
+        if self._pid != os.getpid():  # a fresh (worker) process: never share HDF5 handles
+            self._reset(os.getpid())
+        key = str(path)
+        if key not in self._files:
+            import hdf5plugin  # noqa: F401  (registers the blosc filter; heavy, only where files are read)
+
+            try:
+                f = h5py.File(path, "r")
+            except FileNotFoundError:
+                raise ShardError(f"{path}: missing; rerun the command that makes it "
+                                 "(`swarmgen render --out DIR` / `swarmgen corrupt DIR`)") from None
+            except OSError:
+                raise ShardError(f"{path}: not a readable HDF5 file (truncated or foreign); delete it "
+                                 "and rerun the command that makes it") from None
+            for k, v in (expect or {}).items():
+                if k == "config":  # compare what decides the arrays: seed, scene, trajectory
+                    try:
+                        cfg = identity_dict(json.loads(f.attrs.get("config", "{}")))  # the manifest's form
+                    except (ValueError, AttributeError, KeyError, TypeError):
+                        cfg = {}
+                    got = {n: cfg.get(n) for n in v}
+                else:
+                    got = f.attrs.get(k)
+                    got = got.item() if hasattr(got, "item") else got
+                if got != v:
+                    f.close()
+                    what = k if k == "config" else f"{k} = {got!r}, expected {v!r}"
+                    raise ShardError(f"{path}: belongs to another dataset or shard ({what} differs); "
+                                     "delete it and rerun the command that makes it")
+            self._files[key] = f
+            self._checked[key] = dict(self.dims(path))
+            self.cache[key] = {}
+        return self._files[key]
+
+    def has(self, path: Path, name: str) -> bool:
+        return isinstance(self.file(path).get(name), h5py.Dataset)
+
+    def dataset(self, path: Path, name: str, expect: dict | None = None) -> h5py.Dataset:
+        """Dataset ``name`` of ``path``, checked against the spec (once per process)."""
+        f = self.file(path, expect)
+        dims = self._checked[str(path)]
+        marker = "checked/" + name
+        if marker not in dims:
+            check_dataset(path, name, f.get(name), dims)
+            dims[marker] = True
+        return f[name]
+
+    def array(self, path: Path, name: str, expect: dict | None = None) -> np.ndarray:
+        """The whole (small) dataset ``name`` of ``path`` as an array, checked first."""
+        dset = self.dataset(path, name, expect)
+        try:
+            return dset[()]
+        except (OSError, ValueError) as e:
+            raise ShardError(f"{path}: dataset {name!r}: unreadable ({e}); delete it and rerun the command "
+                             "that makes it") from None
+
+    def views(self, path: Path, name: str, expect: dict | None = None) -> ViewReader:
+        """A :class:`ViewReader` of image dataset ``name`` of ``path``, checked first."""
+        key = (str(path), name)
+        if self._pid != os.getpid() or key not in self._readers:
+            self._readers[key] = ViewReader(self.dataset(path, name, expect))
+        return self._readers[key]

@@ -5,9 +5,7 @@ tensors have N first, so PyG's ``Batch`` concatenates B frames into one graph of
 nodes).  Transforms (swarmgen.data.transforms) change dtypes and sizes and add keys:
 
     rgb               (N, 3, H, W)  uint8 (a channels-last view of the stored H x W x 3
-                                    bytes); float32 after ``Normalize``.  Also readable
-                                    as ``images`` (the name before 0.2; an alias, not a
-                                    second tensor)
+                                    bytes); float32 after ``Normalize``
     depth             (N, 1, H, W)  float32 metres, 0 where invalid
     depth_valid       (N, 1, H, W)  bool: a rendered surface (and within ``DepthCap``)
     segmentation      (N, H, W)     uint8 class ids; int64 after ``LongLabels``
@@ -106,31 +104,64 @@ added by the graph transforms:
 
 from __future__ import annotations
 
+import torch
 from torch_geometric.data import Data
+
+from .transforms import IMAGENET_MEAN, IMAGENET_STD
+
+# the per-frame (V, ...) keys of the boxes (a Batch stacks them as (B*V, ...); frame_stack)
+VEHICLE_KEYS = ("vehicle_id", "vehicle_class", "vehicle_moving", "vehicle_valid", "box3d", "vehicle_velocity")
+# keys with one entry (or map) per frame, not one row per drone; every other key is node-level
+FRAME_KEYS = frozenset(("frame", "time", "source", "num_vehicles", "bev", "bev_vehicle", "bev_origin", "bev_cell",
+                        "comm_frame", "comm_stream") + VEHICLE_KEYS)
 
 
 class SwarmData(Data):
-    """A ``torch_geometric.data.Data`` with the ``images`` alias of ``rgb``.
+    """One frame of the swarm: a ``torch_geometric.data.Data`` with the keys above."""
 
-    Batches of it (``Batch.from_data_list``, the loader's in-place batches) inherit the
-    alias, so code written for the ``images`` key keeps working."""
 
-    ALIASES = {"images": "rgb"}
+def normalize(images: torch.Tensor, mean=IMAGENET_MEAN, std=IMAGENET_STD) -> torch.Tensor:
+    """uint8 (..., 3, H, W) -> float32 normalised, on whatever device ``images`` is."""
+    m = torch.tensor(mean, device=images.device, dtype=torch.float32).view(3, 1, 1) * 255.0
+    s = torch.tensor(std, device=images.device, dtype=torch.float32).view(3, 1, 1) * 255.0
+    return (images.float() - m) / s
 
-    def __getitem__(self, key):
-        return super().__getitem__(self.ALIASES.get(key, key) if isinstance(key, str) else key)
 
-    def __setitem__(self, key, value):
-        super().__setitem__(self.ALIASES.get(key, key) if isinstance(key, str) else key, value)
+def attention_mask(batch) -> torch.Tensor:
+    """(B, N, N) bool dense mask of a batched graph: mask[b, i, j] = j sends to i."""
+    from torch_geometric.utils import to_dense_adj
 
-    def __contains__(self, key) -> bool:
-        return super().__contains__(self.ALIASES.get(key, key) if isinstance(key, str) else key)
+    adj = to_dense_adj(batch.edge_index, batch.batch)  # adj[b, src, dst]
+    return adj.transpose(1, 2).bool()
 
-    @property
-    def images(self):
-        """The ``rgb`` tensor (alias kept for code written before the key was ``rgb``)."""
-        return self["rgb"]
 
-    @images.setter
-    def images(self, value):
-        self["rgb"] = value
+def overlap_matrices(data) -> torch.Tensor:
+    """(B, N, N) float32 per-frame overlap of a batch (B = 1 for one frame):
+    ``[b, i, j]`` = fraction of drone i's valid pixels that drone j sees, from the
+    ``overlap`` key's (B*N, N) node rows; ``[b] * attention_mask(batch)[b]`` weighs
+    attention by it."""
+    ov = data.overlap
+    return ov.reshape(-1, ov.shape[1], ov.shape[1])
+
+
+def frame_stack(data, key: str, per_frame: int | None = None) -> torch.Tensor:
+    """(B, K, ...) of a per-frame key that a Batch stacks as (B*K, ...) rows (B = 1 for
+    one frame): ``bev``/``bev_vehicle`` (B*Y, X) -> (B, Y, X), the vehicle keys
+    ``box3d`` (B*V, 7), ``vehicle_velocity``, ``vehicle_id``, ... -> (B, V, ...).
+    ``per_frame`` = K; default: from ``num_vehicles`` for the vehicle keys, from
+    ``bev_origin`` (one row per frame) for the BEV maps."""
+    x = data[key]
+    if per_frame is None:
+        if key in VEHICLE_KEYS:
+            n = data.num_vehicles
+            per_frame = int(n[0]) if len(n) else 0
+        else:
+            per_frame = x.shape[0] // data.bev_origin.shape[0]
+    b = data.bev_origin.shape[0] if key not in VEHICLE_KEYS else len(data.num_vehicles)
+    return x.reshape((b, per_frame) + tuple(x.shape[1:]))
+
+
+def bev_maps(data, key: str = "bev") -> torch.Tensor:
+    """(B, Y, X) BEV maps of a frame or batch (``bev``: class ids in the dataset's table,
+    ``bev_vehicle``: instance ids); the Batch holds them as (B*Y, X) rows."""
+    return frame_stack(data, key)

@@ -13,86 +13,44 @@
     #   T.OverlapGraph(0.2)              # j -> i where j sees >= 20 % of i's view, edge_weight = that share
 
 A transform is a callable ``t(data) -> data`` on one frame (a :class:`SwarmData`, keys
-in swarmgen/data/sample.py).  Every transform in this module also accepts a ``Batch``
-of frames (node rows of all frames concatenated, ``batch.ptr`` marking each frame) and
-gives what transforming each frame and collating would give (tested), so the loader
-applies the chain once per batch to buffers it decoded in place
-(``SwarmDataset.__getitems__``).  A callable that is not a :class:`BaseTransform` (or
-sets ``batched = False``) works too; the loader then applies it frame by frame and
-collates with PyG, which costs a copy of every image.
+in swarmgen/data/sample.py), as in PyG; what is *read* (files, frames, drones,
+modalities, corrupted views) is decided by :class:`SwarmDataset
+<swarmgen.data.SwarmDataset>`'s arguments before any transform runs.
 
-Two hooks:
-
-- ``forward(data)``: after reading (above).
-- ``plan(request)``: before reading; it may change *what* is read for a frame.
-  :class:`Corrupt` uses it to pick each drone's corrupted variant, which the reader
-  takes from ``swarmgen corrupt``'s files or computes with the same function (see
-  ``SwarmDataset(variants=)``); later transforms (a communication model's latency) can
-  ask for views of earlier frames the same way.
+``rowwise = True`` marks a transform whose result on the rows of several frames
+stacked as one ``Data`` is the stack of its results per frame (it touches node-level
+keys only, row by row: ``Normalize``, ``LongLabels``, ``DepthCap``, ``Resize``).  The
+loader applies the leading row-wise transforms of a chain once to the stacked rows of
+a batch (one allocation per key instead of one per frame), the rest frame by frame.
+``requires`` names modalities the transform reads (the dataset reads them even when
+``modalities=`` does not name them).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import cv2
 import numpy as np
 import torch
-from torch_geometric.data import Batch
 
-from .batching import drop_batch_key, empty, frame_slices, in_worker, key_slices, set_batch_key
+from ..config import ConfigError
+from .batching import empty, in_worker
 from .graph import EDGE_DIM, edge_features, knn_graph, overlap_graph, overlap_weights, radius_graph
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
-@dataclass
-class ReadRequest:
-    """What the reader will read for one frame; ``plan`` hooks may change it.
-
-    frame, source : frame index in dataset ``source`` (an index of ``SwarmDataset.roots``)
-    seed          : that dataset's seed (the stream that keeps campaign runs independent)
-    epoch         : the epoch set by ``SwarmDataset.set_epoch``
-    drones        : (N,) int64 drone indices of the flight that make up the sample
-    corruption    : (N,) int64 index into ``corruption_types`` (-1 = clean view)
-    intensity     : (N,) int64 1..5 (0 = clean)
-    frame_period  : seconds between frames of that flight; n_flight: its drone count
-    comm_frame    : the frame whose observations and poses neighbours receive (CommModel;
-                    None = no communication model); comm_images: read them (rgb_comm)
-    extras        : {key: array} attached to the sample as read (node-level: N rows)
-    """
-
-    frame: int
-    source: int
-    seed: int
-    epoch: int
-    drones: np.ndarray
-    corruption: np.ndarray = field(default=None)
-    intensity: np.ndarray = field(default=None)
-    frame_period: float = 0.0
-    n_flight: int = 0
-    comm_frame: int | None = None
-    comm_images: bool = False
-    extras: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        n = len(self.drones)
-        if self.corruption is None:
-            self.corruption = np.full(n, -1, np.int64)
-        if self.intensity is None:
-            self.intensity = np.zeros(n, np.int64)
-
-
 class BaseTransform:
-    """Base class: implement ``forward`` (for a frame and for a Batch), optionally ``plan``.
+    """Base class: implement ``forward(data) -> data`` on one frame.
 
     ``requires``: modalities the transform reads (SwarmDataset reads them even when
-    ``modalities=`` does not name them, e.g. ``"overlap"`` for :class:`OverlapGraph`)."""
+    ``modalities=`` does not name them, e.g. ``"overlap"`` for :class:`OverlapGraph`);
+    ``rowwise``: see the module docstring."""
 
-    batched = True  # forward() accepts a Batch of frames
+    rowwise = False
     requires: tuple[str, ...] = ()
 
     def __call__(self, data):
@@ -100,9 +58,6 @@ class BaseTransform:
 
     def forward(self, data):
         raise NotImplementedError
-
-    def plan(self, request: ReadRequest) -> None:
-        """Change what is read for one frame (default: nothing)."""
 
     def _args(self) -> str:
         return ""
@@ -112,19 +67,17 @@ class BaseTransform:
 
 
 class Compose(BaseTransform):
-    """Applies ``transforms`` in order (their ``plan`` hooks too)."""
+    """Applies ``transforms`` in order."""
 
     def __init__(self, transforms: Sequence[Callable]):
         self.transforms = [t for t in transforms if t is not None]
         for t in self.transforms:
             if not callable(t):
-                from ..config import ConfigError
-
                 raise ConfigError(f"transform {t!r} is not callable; pass transforms such as T.Resize((112, 112))")
 
     @property
-    def batched(self) -> bool:
-        return all(getattr(t, "batched", False) and isinstance(t, BaseTransform) for t in self.transforms)
+    def rowwise(self) -> bool:
+        return all(getattr(t, "rowwise", False) for t in self.transforms)
 
     @property
     def requires(self) -> tuple[str, ...]:
@@ -137,11 +90,6 @@ class Compose(BaseTransform):
         for t in self.transforms:
             data = t(data)
         return data
-
-    def plan(self, request: ReadRequest) -> None:
-        for t in self.transforms:
-            if hasattr(t, "plan"):
-                t.plan(request)
 
     def __iter__(self):
         return iter(self.transforms)
@@ -156,44 +104,9 @@ class Compose(BaseTransform):
         return f"Compose([\n{inner}\n])"
 
 
-def _is_batch(data) -> bool:
-    return isinstance(data, Batch)
-
-
 def _alloc(shape, dtype: torch.dtype) -> torch.Tensor:
     """A new buffer, in shared memory inside a DataLoader worker (no hand-over copy)."""
     return empty(tuple(shape), dtype, in_worker())
-
-
-# --- corruption --------------------------------------------------------------------------
-
-class Corrupt(BaseTransform):
-    """Corrupt some drones' RGB views by ``policy`` (``TrainPolicy`` / ``EvalPolicy``).
-
-    The assignment is the policy's pure function of (policy seed, epoch, frame, dataset
-    seed), made in ``plan`` before reading; the reader then reads each assigned view's
-    stored variant (``swarmgen corrupt``) or computes it with the same function
-    (``SwarmDataset(variants=...)``), and ``forward`` leaves the sample as read:
-    ``corruption`` / ``intensity`` say what each drone got.  Corruptions apply to the
-    views at their stored size, before any other transform."""
-
-    def __init__(self, policy):
-        from ..corrupt import get as get_corruption
-
-        self.policy = policy
-        self.types = tuple(policy.types)
-        for t in self.types:
-            get_corruption(t)  # an unknown name is a ConfigError naming the valid ones
-
-    def plan(self, request: ReadRequest) -> None:
-        kind, level = self.policy.assign(len(request.drones), request.frame, request.epoch, request.seed)
-        request.corruption, request.intensity = kind, level
-
-    def forward(self, data):
-        return data
-
-    def _args(self) -> str:
-        return repr(self.policy)
 
 
 # --- depth -------------------------------------------------------------------------------
@@ -201,10 +114,10 @@ class Corrupt(BaseTransform):
 class DepthCap(BaseTransform):
     """Depth beyond ``max_depth`` metres becomes invalid (0, ``depth_valid`` False)."""
 
+    rowwise = True
+
     def __init__(self, max_depth: float):
         if not max_depth > 0:
-            from ..config import ConfigError
-
             raise ConfigError(f"depth_cap must be > 0 metres, got {max_depth}")
         self.max_depth = float(max_depth)
 
@@ -280,6 +193,8 @@ class Resize(BaseTransform):
       scene and stay as they are.
     """
 
+    rowwise = True
+
     IMAGE_KEYS = ("rgb", "rgb_comm")
     LABEL_KEYS = ("segmentation", "instance", "covisibility")
     # (R, C, H, W) truths sampled like the labels; the flows' (du, dv) are also rescaled
@@ -288,8 +203,6 @@ class Resize(BaseTransform):
     BOX_KEYS = ("box2d", "box2d_projected")
 
     def __init__(self, size: tuple[int, int], depth: str = "nearest"):
-        from ..config import ConfigError
-
         if len(size) != 2 or not all(int(s) >= 1 for s in size):
             raise ConfigError(f"size must be (height, width) in pixels >= 1, got {size!r}")
         if depth not in DEPTH_RULES:
@@ -404,6 +317,8 @@ class Normalize(BaseTransform):
     default), keeping the channels-last memory layout.  To normalise on the GPU instead,
     leave it out and call :func:`swarmgen.data.normalize` on the device."""
 
+    rowwise = True
+
     def __init__(self, mean=IMAGENET_MEAN, std=IMAGENET_STD):
         self.mean, self.std = tuple(float(m) for m in mean), tuple(float(s) for s in std)
         self._mean = torch.tensor(self.mean, dtype=torch.float32) * 255.0
@@ -431,6 +346,8 @@ class Normalize(BaseTransform):
 class LongLabels(BaseTransform):
     """Class ids as int64 (what ``cross_entropy`` takes); ``keys`` default segmentation."""
 
+    rowwise = True
+
     def __init__(self, keys: Sequence[str] = ("segmentation",)):
         self.keys = tuple(keys)
 
@@ -451,7 +368,7 @@ class _Graph(BaseTransform):
     (flow j -> i, see graph.py); removes the features of a previous graph."""
 
     def node_input(self, data) -> np.ndarray:
-        """(rows, ...) per-node input of :meth:`edges` (all frames' rows of a batch)."""
+        """(N, ...) per-node input of :meth:`edges`."""
         return data.position.double().numpy()
 
     def edges(self, x: np.ndarray) -> np.ndarray:
@@ -459,20 +376,10 @@ class _Graph(BaseTransform):
         raise NotImplementedError
 
     def forward(self, data):
-        x = self.node_input(data)
         for key in ("edge_attr", "edge_weight"):  # stale features of a previous graph
-            drop_batch_key(data, key)
-        if not _is_batch(data):
-            data.edge_index = torch.from_numpy(self.edges(x))
-            return data
-        parts, counts = [], []
-        for a, b in frame_slices(data):
-            ei = self.edges(x[a:b]) + a
-            parts.append(ei)
-            counts.append(ei.shape[1])
-        ei = torch.from_numpy(np.concatenate(parts, axis=1) if parts else np.zeros((2, 0), np.int64))
-        slices = torch.from_numpy(np.concatenate([[0], np.cumsum(counts)]).astype(np.int64))
-        set_batch_key(data, "edge_index", ei, slices, data.ptr[:-1].clone())
+            if key in data:
+                del data[key]
+        data.edge_index = torch.from_numpy(self.edges(self.node_input(data)))
         return data
 
 
@@ -482,8 +389,6 @@ class RadiusGraph(_Graph):
 
     def __init__(self, r: float, loop: bool = False):
         if not r > 0:
-            from ..config import ConfigError
-
             raise ConfigError(f"graph radius must be > 0 metres (inf = complete), got {r}")
         self.r, self.loop = float(r), bool(loop)
 
@@ -509,8 +414,6 @@ class KNNGraph(_Graph):
 
     def __init__(self, k: int, loop: bool = False):
         if int(k) < 1:
-            from ..config import ConfigError
-
             raise ConfigError(f"k must be >= 1, got {k}")
         self.k, self.loop = int(k), bool(loop)
 
@@ -523,26 +426,15 @@ class KNNGraph(_Graph):
 
 def _need_overlap(data, who: str) -> np.ndarray:
     if "overlap" not in data:
-        from ..config import ConfigError
-
         raise ConfigError(f"{who} needs the 'overlap' key: read it with SwarmDataset(modalities=(..., 'overlap')) "
                           "from a dataset rendered with `swarmgen render --modalities covisibility`")
     return data.overlap.numpy()
 
 
 def _set_overlap_weights(data) -> None:
-    """``edge_weight`` (E,) float32 = overlap[i, j] of each edge j -> i.  ``overlap`` has
-    one row per node (global in a batch) and its frame's drones as columns, so a batch's
-    source index is taken relative to its frame's first node."""
+    """``edge_weight`` (E,) float32 = overlap[i, j] of each edge j -> i."""
     ov = _need_overlap(data, "an overlap edge weight")
-    src, dst = data.edge_index.numpy()
-    if _is_batch(data):
-        start = data.ptr.numpy()[data.batch.numpy()[dst]]
-        w = torch.from_numpy(overlap_weights(ov, np.stack([src - start, dst])))
-        set_batch_key(data, "edge_weight", w, key_slices(data, "edge_index").clone(),
-                      torch.zeros(data.num_graphs, dtype=torch.int64))
-    else:
-        data.edge_weight = torch.from_numpy(overlap_weights(ov, np.stack([src, dst])))
+    data.edge_weight = torch.from_numpy(overlap_weights(ov, data.edge_index.numpy()))
 
 
 class OverlapGraph(_Graph):
@@ -556,8 +448,6 @@ class OverlapGraph(_Graph):
 
     def __init__(self, threshold: float, loop: bool = False):
         if not 0.0 <= threshold <= 1.0:
-            from ..config import ConfigError
-
             raise ConfigError(f"overlap graph threshold is a fraction of a view in [0, 1], got {threshold}")
         self.threshold, self.loop = float(threshold), bool(loop)
 
@@ -586,8 +476,6 @@ class OverlapWeight(BaseTransform):
 
     def forward(self, data):
         if "edge_index" not in data:
-            from ..config import ConfigError
-
             raise ConfigError("OverlapWeight weighs edges: put a graph transform (T.RadiusGraph, T.KNNGraph, "
                               "T.CompleteGraph, T.OverlapGraph) before it")
         _set_overlap_weights(data)
@@ -601,19 +489,15 @@ class PoseFeatures(BaseTransform):
     The rotation entries are unit-scale; translations are metres, tens of them apart in
     a swarm.  ``scale`` (metres) brings them to the same order: the graph's radius is
     the natural choice (every edge then has |t| / scale <= 1), and the trainer uses it
-    (``data.pose_scale``).  ``scale=None`` keeps metres (the features before 0.2)."""
+    (``data.pose_scale``).  ``scale=None`` keeps metres."""
 
     def __init__(self, scale: float | None = None):
         if scale is not None and not (scale > 0 and math.isfinite(scale)):
-            from ..config import ConfigError
-
             raise ConfigError(f"pose feature scale must be a finite number of metres > 0 or None, got {scale}")
         self.scale = None if scale is None else float(scale)
 
     def forward(self, data):
         if "edge_index" not in data:
-            from ..config import ConfigError
-
             raise ConfigError("PoseFeatures needs edge_index: put a graph transform (T.RadiusGraph, T.KNNGraph, "
                               "T.CompleteGraph) before it")
         if "pose_comm" in data:  # what the drones know (CommModel): sender's message in receiver's estimate
@@ -624,18 +508,12 @@ class PoseFeatures(BaseTransform):
         if self.scale is not None:
             feats[:, :3] /= self.scale
             feats[:, 9] /= self.scale
-        attr = torch.from_numpy(feats)
-        if _is_batch(data):
-            slices = key_slices(data, "edge_index")
-            set_batch_key(data, "edge_attr", attr, slices.clone(), torch.zeros(data.num_graphs, dtype=torch.int64))
-        else:
-            data.edge_attr = attr
+        data.edge_attr = torch.from_numpy(feats)
         return data
 
     def _args(self) -> str:
         return "" if self.scale is None else f"scale={self.scale:g}"
 
 
-__all__ = ["BaseTransform", "Compose", "CompleteGraph", "Corrupt", "DEPTH_RULES", "DepthCap", "EDGE_DIM",
-           "KNNGraph", "LongLabels", "Normalize", "OverlapGraph", "OverlapWeight", "PoseFeatures", "RadiusGraph",
-           "ReadRequest", "Resize"]
+__all__ = ["BaseTransform", "Compose", "CompleteGraph", "DEPTH_RULES", "DepthCap", "EDGE_DIM", "KNNGraph",
+           "LongLabels", "Normalize", "OverlapGraph", "OverlapWeight", "PoseFeatures", "RadiusGraph", "Resize"]

@@ -97,15 +97,16 @@ def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train
     the device; :func:`run_split` for which runs serve which split).  ``policy``
     overrides the corruption policy of non-train splits; without rgb in ``modalities``
     no split is corrupted.  ``comm`` (CommConfig or CommModel) replaces ``data.comm``."""
-    from ..data import SwarmDataset, TrainPolicy
+    from ..data import SwarmDataset, TrainPolicy, transforms as T
 
     d = cfg.data
     plan = run_split(cfg, roots)
-    common = dict(block=d.block, gap=d.gap, split_seed=cfg.seed, size=d.size,
-                  depth_cap=d.depth_cap, graph="radius",
-                  threshold=math.inf if d.threshold is None else d.threshold, variants=d.variants,
-                  dtype="uint8", modalities=tuple(modalities), pose_scale=pose_scale(cfg),
-                  comm=comm_model(cfg, comm), classes=d.classes)
+    chain = T.Compose([T.DepthCap(d.depth_cap) if d.depth_cap is not None else None,
+                       T.Resize(d.size) if d.size is not None else None,
+                       T.RadiusGraph(math.inf if d.threshold is None else d.threshold),
+                       comm_model(cfg, comm), T.PoseFeatures(pose_scale(cfg))])
+    common = dict(block=d.block, gap=d.gap, split_seed=cfg.seed, variants=d.variants,
+                  modalities=tuple(modalities), classes=d.classes, transform=chain)
     out = {}
     for split in splits:
         corruption = (TrainPolicy(types=d.corruption_types, levels=d.corruption_levels,
