@@ -171,32 +171,19 @@ def _worker_collate(frames) -> Packed | Batch:
     return Packed(batch) if in_worker() else batch
 
 
-def _worker_init(user_init):
-    def init(worker_id: int) -> None:
-        # one thread per worker: the workers are the parallelism (torch already sets its
-        # own pool to 1 in a worker; OpenCV would start one thread per core)
-        import cv2
-
-        cv2.setNumThreads(1)
-        if user_init is not None:
-            user_init(worker_id)
-    return init
-
-
 class SwarmLoader(torch.utils.data.DataLoader):
     """``torch.utils.data.DataLoader`` that yields PyG ``Batch`` graphs (:func:`collate`).
 
     Same arguments as torch's DataLoader (``batch_size``, ``shuffle``, ``sampler`` e.g.
     ``DistributedSampler``, ``num_workers``, ``persistent_workers``, ``worker_init_fn``,
     ...); ``collate_fn`` is fixed.  Workers hand batches over as :class:`Packed` (a few
-    shared-memory descriptors per batch) and run single-threaded.
+    shared-memory descriptors per batch); torch runs each worker's own thread pool at
+    one thread, and the reader's c-blosc decodes on one thread.
     """
 
     def __init__(self, dataset, batch_size: int = 1, shuffle: bool = False, **kwargs):
         if "collate_fn" in kwargs:
             raise TypeError("SwarmLoader fixes collate_fn; use torch.utils.data.DataLoader for your own")
-        if kwargs.get("num_workers", 0) > 0:
-            kwargs["worker_init_fn"] = _worker_init(kwargs.get("worker_init_fn"))
         super().__init__(dataset, batch_size=batch_size, shuffle=shuffle, collate_fn=_worker_collate, **kwargs)
 
     def __iter__(self):

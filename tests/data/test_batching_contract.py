@@ -1,73 +1,84 @@
-"""The one place swarmgen writes PyG's private Batch bookkeeping (batching.set_batch_key)
-stays true to what PyG itself records: fails loudly when a PyG release changes it."""
+"""collate builds the batch PyG's Batch.from_data_list builds, with public PyG calls only,
+and without copying node tensors that are consecutive rows of one buffer; a worker's
+Packed batch unpickles to the same batch."""
 
 from __future__ import annotations
 
-import re
-import tomllib
+import ast
+import pickle
 from pathlib import Path
 
-import pytest
 import torch
-import torch_geometric
 from torch_geometric.data import Batch, Data
 
-from swarmgen.data import batching
-from swarmgen.data.batching import PYG_TESTED, assemble, check_pyg, set_batch_key
+from swarmgen.data import collate
+from swarmgen.data.batching import Packed, arena
 
 
-def frames():
+def frames(shared_rows: bool):
     g = torch.Generator().manual_seed(0)
-    out = []
-    for n, e in ((3, 4), (5, 7), (2, 1)):
-        out.append(Data(num_nodes=n, x=torch.rand(n, 2, generator=g), pose=torch.rand(n, 4, 4, generator=g),
+    counts = (3, 5, 2)
+    x = torch.rand(sum(counts), 2, 4, 4, generator=g)
+    out, r0 = [], 0
+    for n, e in zip(counts, (4, 7, 1)):
+        xs = x[r0:r0 + n] if shared_rows else x[r0:r0 + n].clone()
+        out.append(Data(num_nodes=n, x=xs, pose=torch.rand(n, 4, 4, generator=g),
                         edge_index=torch.randint(0, n, (2, e), generator=g), edge_attr=torch.rand(e, 10, generator=g),
                         frame=torch.tensor([len(out)])))
-    return out
+        r0 += n
+    return out, x
 
 
-def test_installed_pyg_is_in_the_tested_range_and_records_what_we_write():
-    check_pyg()
-    major, minor = map(int, torch_geometric.__version__.split(".")[:2])
-    assert PYG_TESTED[0] <= (major, minor) < PYG_TESTED[1]
-    data = frames()
-    ref = Batch.from_data_list(data)
-    # rebuild the batch the way the loader does: small keys collated, the rest attached
-    small = [Data(num_nodes=d.num_nodes, frame=d.frame) for d in data]
-    got = assemble(small, {"x": torch.cat([d.x for d in data]), "pose": torch.cat([d.pose for d in data])})
-    counts = [d.edge_index.shape[1] for d in data]
-    slices = torch.tensor([0] + list(torch.tensor(counts).cumsum(0)))
-    ei = torch.cat([d.edge_index + int(ref.ptr[b]) for b, d in enumerate(data)], 1)
-    set_batch_key(got, "edge_index", ei, slices, ref.ptr[:-1].clone())
-    set_batch_key(got, "edge_attr", torch.cat([d.edge_attr for d in data]), slices.clone(), torch.zeros(3, dtype=torch.long))
-    assert set(got._slice_dict) == set(ref._slice_dict) and set(got._inc_dict) == set(ref._inc_dict)
-    for k in ref._slice_dict:
-        torch.testing.assert_close(got._slice_dict[k], ref._slice_dict[k], msg=k)
-        torch.testing.assert_close(got._inc_dict[k], ref._inc_dict[k], msg=k)
-    for b in range(3):  # PyG's own readers of the bookkeeping give the frames back
-        a, r = got.get_example(b), ref.get_example(b)
-        for k in r.keys():
-            torch.testing.assert_close(a[k], r[k], msg=k)
-    assert [d.num_nodes for d in got.to_data_list()] == [3, 5, 2]
+def same(a, b) -> None:
+    assert set(a.keys()) == set(b.keys())
+    for k in b.keys():
+        if torch.is_tensor(b[k]):
+            torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=k)
+        else:
+            assert a[k] == b[k], k
 
 
-def test_pyproject_pins_the_tested_range():
-    spec = tomllib.loads((Path(__file__).parents[2] / "pyproject.toml").read_text())
-    deps = spec["project"]["optional-dependencies"]["data"]
-    pin = next(d for d in deps if d.startswith("torch_geometric"))
-    lo, hi = PYG_TESTED
-    assert re.fullmatch(rf"torch_geometric>={lo[0]}\.{lo[1]},<{hi[0]}\.{hi[1]}", pin), pin
+def test_collate_equals_from_data_list_and_keeps_the_buffer():
+    for shared in (True, False):
+        data, x = frames(shared)
+        ref = Batch.from_data_list([d.clone() for d in data])
+        got = collate(data)
+        same(got, ref)
+        assert (got.x.data_ptr() == x.data_ptr()) == shared  # rows of one buffer: no copy
+        for b in range(3):  # PyG's own readers of the batch give the frames back
+            same(got.get_example(b), ref.get_example(b))
+        assert [d.num_nodes for d in got.to_data_list()] == [3, 5, 2]
 
 
-def test_an_untested_pyg_is_refused(monkeypatch):
-    monkeypatch.setattr(torch_geometric, "__version__", "3.0.0")
-    with pytest.raises(RuntimeError, match="untested"):
-        check_pyg()
-    monkeypatch.setattr(torch_geometric, "__version__", "2.8.1")
+def test_rows_out_of_order_or_with_gaps_are_copied():
+    data, x = frames(True)
+    swapped = [data[1], data[0], data[2]]
+    got = collate(swapped)
+    assert got.x.data_ptr() != x.data_ptr()
+    same(got, Batch.from_data_list([d.clone() for d in swapped]))
 
-    def from_data_list(data_list, *a, **kw):  # a PyG that keeps the bookkeeping elsewhere
-        return Data(x=torch.cat([d.x for d in data_list]))
 
-    monkeypatch.setattr(batching.Batch, "from_data_list", staticmethod(from_data_list))
-    with pytest.raises(RuntimeError, match="no longer records"):
-        check_pyg()
+def test_a_packed_batch_unpickles_to_the_same_batch_with_few_storages():
+    data, _ = frames(True)
+    batch = collate(data)
+    packed = Packed(batch)
+    storages = {t.untyped_storage().data_ptr() for t in packed.tensors}
+    assert len(storages) <= 2  # the buffer (x >= 64 KiB? no: all small here) and the arena
+    same(pickle.loads(pickle.dumps(packed)).unpack(), batch)
+
+
+def test_arena_tensors_are_aligned_views_of_one_storage():
+    a, b, c = arena([((3, 5), torch.uint8), ((2, 2), torch.float64), ((7,), torch.int64)], shared=False)
+    assert len({t.untyped_storage().data_ptr() for t in (a, b, c)}) == 1
+    assert all(t.data_ptr() % 64 == 0 for t in (a, b, c))
+    b.fill_(1.5)
+    c.fill_(-1)
+    assert float(b.sum()) == 6.0 and int(c.sum()) == -7
+
+
+def test_swarmgen_data_touches_no_private_pyg_attribute():
+    pkg = Path(__file__).parents[2] / "swarmgen" / "data"
+    for path in pkg.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Attribute) and node.attr in ("_slice_dict", "_inc_dict", "_store", "_num_graphs"):
+                raise AssertionError(f"{path.name}:{node.lineno} uses PyG's private {node.attr}")

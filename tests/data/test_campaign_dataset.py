@@ -15,6 +15,9 @@ from swarmgen.campaign import load_campaign, load_runs, run_campaign
 from swarmgen.config import ConfigError
 from swarmgen.data import SwarmDataset, SwarmLoader
 from swarmgen.store import ShardError
+from swarmgen.data import collate
+
+from tests.data._chain import chain
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -29,30 +32,30 @@ def camp(tmp_path_factory) -> Path:
 
 def test_all_runs_are_served_with_their_parameters(camp):
     runs = load_runs(camp)
-    ds = SwarmDataset(camp, split="all", dtype="uint8")
+    ds = SwarmDataset(camp, split="all", transform=chain(dtype="uint8"))
     assert len(ds.roots) == len(runs) == 4 and len(ds) == sum(r.n_frames for r in runs)
     assert [p["run"] for p in ds.run_params] == [r.id for r in runs]
     for i in range(len(ds)):
         s = ds[i]
         run = runs[int(s.source)]
         assert s.num_nodes == run.params["drones"] == ds.run_params[int(s.source)]["drones"]
-        alone = SwarmDataset(run.path, dtype="uint8", frames=[int(s.frame)])[0]
-        torch.testing.assert_close(s.images, alone.images, rtol=0, atol=0)
+        alone = SwarmDataset(run.path, frames=[int(s.frame)], transform=chain(dtype="uint8"))[0]
+        torch.testing.assert_close(s.rgb, alone.rgb, rtol=0, atol=0)
         torch.testing.assert_close(s.edge_attr, alone.edge_attr, rtol=0, atol=0)
 
 
 def test_runs_with_different_drone_counts_batch_into_one_graph(camp):
-    ds = SwarmDataset(camp, split="all")
+    ds = SwarmDataset(camp, split="all", transform=chain())
     three = next(i for i in range(len(ds)) if ds.run_params[ds.index[i][0]]["drones"] == 3)
     four = next(i for i in range(len(ds)) if ds.run_params[ds.index[i][0]]["drones"] == 4)
     samples = [ds[three], ds[four]]
-    for batch in (ds.__getitems__([three, four]).batch, next(iter(SwarmLoader(ds, batch_size=2,
+    for batch in (collate(ds.__getitems__([three, four])), next(iter(SwarmLoader(ds, batch_size=2,
                                                                              sampler=[three, four])))):
-        assert batch.ptr.tolist() == [0, 3, 7] and batch.images.shape[0] == 7
+        assert batch.ptr.tolist() == [0, 3, 7] and batch.rgb.shape[0] == 7
         want = torch.cat([samples[0].edge_index, samples[1].edge_index + 3], 1)
         torch.testing.assert_close(batch.edge_index, want)
         ref = Batch.from_data_list(samples)
-        torch.testing.assert_close(batch.images, ref.images, rtol=0, atol=0)
+        torch.testing.assert_close(batch.rgb, ref.rgb, rtol=0, atol=0)
         torch.testing.assert_close(batch.depth, ref.depth, rtol=0, atol=0)
 
 
@@ -64,22 +67,22 @@ def test_runs_with_different_drone_counts_batch_into_one_graph(camp):
 ])
 def test_where_filters_runs_by_parameters(camp, where, keep):
     runs = load_runs(camp)
-    ds = SwarmDataset(camp, split="all", where=where)
+    ds = SwarmDataset(camp, split="all", where=where, transform=chain())
     assert [p["run"] for p in ds.run_params] == [r.id for r in runs if keep(r.params)]
 
 
 def test_bad_filters_are_one_line_errors(camp, tmp_path):
     with pytest.raises(ConfigError, match="no run parameter 'altitude'.*drones, scene_seed"):
-        SwarmDataset(camp, where={"altitude": 50})
+        SwarmDataset(camp, where={"altitude": 50}, transform=chain())
     with pytest.raises(ConfigError, match="matches none of the 4 runs"):
-        SwarmDataset(camp, where={"drones": 99})
+        SwarmDataset(camp, where={"drones": 99}, transform=chain())
     with pytest.raises(ConfigError, match="single dataset"):
-        SwarmDataset(load_runs(camp)[0].path, where={"drones": 3})
+        SwarmDataset(load_runs(camp)[0].path, where={"drones": 3}, transform=chain())
 
 
 def test_split_by_runs_holds_out_whole_flights(camp):
     fr = (0.5, 0.25, 0.25)
-    parts = {s: SwarmDataset(camp, split=s, split_by="runs", fractions=fr) for s in ("train", "val", "test")}
+    parts = {s: SwarmDataset(camp, split=s, split_by="runs", fractions=fr, transform=chain()) for s in ("train", "val", "test")}
     used = {s: {ds.run_params[src]["run"] for src, _ in ds.index} for s, ds in parts.items()}
     assert [len(used[s]) for s in ("train", "val", "test")] == [2, 1, 1]
     assert not (used["train"] & used["val"]) and not (used["train"] & used["test"]) and not (used["val"] & used["test"])
@@ -95,8 +98,8 @@ def test_an_unfinished_run_is_refused_naming_it(camp, tmp_path):
     run = load_runs(copy)[2]
     next(run.path.glob("shard-*.h5")).unlink()
     with pytest.raises(ShardError, match=f"campaign run {run.id} is not finished.*swarmgen campaign run"):
-        SwarmDataset(copy)
-    ok = SwarmDataset(copy, split="all", where={"drones": [d for d in (3, 4) if d != run.params["drones"]]})
+        SwarmDataset(copy, transform=chain())
+    ok = SwarmDataset(copy, split="all", where={"drones": [d for d in (3, 4) if d != run.params["drones"]]}, transform=chain())
     assert run.id not in {p["run"] for p in ok.run_params}
 
 

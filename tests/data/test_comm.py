@@ -17,6 +17,9 @@ from swarmgen.data import transforms as T
 from swarmgen.data.comm import hash_uniform
 from swarmgen.pipeline.render import render_dataset
 from tests.data.test_dataset import ALL, F, N, batches_equal, config
+from swarmgen.data import collate
+
+from tests.data._chain import chain
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +48,8 @@ def test_pose_errors_have_the_configured_statistics():
 
 def test_communicated_poses_are_the_true_ones_with_that_error(root):
     m = CommModel(xyz_std=0.5, rpy_std=3.0, seed=4)
-    ds = SwarmDataset(root, split="all", threshold=1e3, comm=m, modalities=("segmentation",))
-    raw = SwarmDataset(root, split="all", threshold=1e3, modalities=("segmentation",))
+    ds = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(threshold=1e3, comm=m))
+    raw = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(threshold=1e3))
     errs, angles = [], []
     for i in range(F):
         s, r = ds[i], raw[i]
@@ -70,7 +73,7 @@ def test_communicated_poses_are_the_true_ones_with_that_error(root):
         np.testing.assert_allclose(s.edge_attr[e, 3:6].numpy(), rel[:3, 0], atol=1e-5)
         np.testing.assert_allclose(s.edge_attr[e, 6:9].numpy(), rel[:3, 1], atol=1e-5)
     # a perfect link gives today's features
-    perfect = SwarmDataset(root, split="all", threshold=1e3, comm=CommModel(), modalities=("segmentation",))[5]
+    perfect = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(threshold=1e3, comm=CommModel()))[5]
     np.testing.assert_allclose(perfect.edge_attr.numpy(), edge_features(perfect.pose.double().numpy(),
                                                                         perfect.edge_index.numpy()), atol=1e-5)
 
@@ -78,13 +81,10 @@ def test_communicated_poses_are_the_true_ones_with_that_error(root):
 @pytest.mark.parametrize("k", [1, 3])
 def test_latency_delivers_exactly_the_observation_of_frame_t_minus_k(root, k):
     pol = TrainPolicy(seed=5)
-    ds = SwarmDataset(root, split="all", threshold=1e3, comm=CommModel(latency=k), corruption=pol, dtype="uint8",
-                      modalities=("rgb",))
-    plain = SwarmDataset(root, split="all", threshold=1e3, corruption=pol, dtype="uint8", modalities=("rgb",))
-    est = SwarmDataset(root, split="all", threshold=1e3, comm=CommModel(xyz_std=0.2), modalities=("rgb",),
-                       dtype="uint8")
-    noisy = SwarmDataset(root, split="all", threshold=1e3, comm=CommModel(xyz_std=0.2, latency=k),
-                         modalities=("rgb",), dtype="uint8")
+    ds = SwarmDataset(root, split="all", corruption=pol, modalities=("rgb",), transform=chain(threshold=1e3, comm=CommModel(latency=k), dtype="uint8"))
+    plain = SwarmDataset(root, split="all", corruption=pol, modalities=("rgb",), transform=chain(threshold=1e3, dtype="uint8"))
+    est = SwarmDataset(root, split="all", modalities=("rgb",), transform=chain(threshold=1e3, comm=CommModel(xyz_std=0.2), dtype="uint8"))
+    noisy = SwarmDataset(root, split="all", modalities=("rgb",), transform=chain(threshold=1e3, comm=CommModel(xyz_std=0.2, latency=k), dtype="uint8"))
     for t in (k, k + 4, F - 1):
         s = ds[t]
         assert int(s.comm_frame) == t - k
@@ -97,14 +97,13 @@ def test_latency_delivers_exactly_the_observation_of_frame_t_minus_k(root, k):
     for t in range(k):
         s = ds[t]
         assert int(s.comm_frame) == -1 and s.edge_index.shape[1] == 0
-    loops = SwarmDataset(root, split="all", threshold=1e3, self_loops=True, comm=CommModel(latency=k),
-                         modalities=("rgb",))[0]
+    loops = SwarmDataset(root, split="all", modalities=("rgb",), transform=chain(threshold=1e3, self_loops=True, comm=CommModel(latency=k)))[0]
     assert loops.edge_index.shape[1] == N and bool((loops.edge_index[0] == loops.edge_index[1]).all())
 
 
 def test_latency_in_milliseconds_is_rounded_at_the_frame_rate(root):
     # the test flight: 24 frames over 30 s -> 1.25 s per frame
-    ds = SwarmDataset(root, split="all", comm=CommModel(latency_ms=2600.0), modalities=("segmentation",))
+    ds = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(comm=CommModel(latency_ms=2600.0)))
     assert int(ds[10].comm_frame) == 8
 
 
@@ -121,8 +120,7 @@ def count_edges(ds, epochs=(0,)):
 @pytest.mark.parametrize("burst", [None, 4])
 def test_drop_rate_matches_within_sampling_error(root, burst):
     p = 0.3
-    ds = SwarmDataset(root, split="all", threshold=1e3, comm=CommModel(drop=p, burst=burst, seed=1),
-                      modalities=("segmentation",))
+    ds = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(threshold=1e3, comm=CommModel(drop=p, burst=burst, seed=1)))
     kept, total = count_edges(ds, epochs=range(6))
     rate = 1 - kept / total
     # bursts correlate losses over 4 frames: fewer independent draws
@@ -140,9 +138,8 @@ def test_drop_rate_matches_within_sampling_error(root, burst):
 
 
 def test_range_loss_drops_far_links_more(root):
-    ds = SwarmDataset(root, split="all", threshold=1e3, comm=CommModel(range_loss=(12.0, 1.0)),
-                      modalities=("segmentation",))
-    raw = SwarmDataset(root, split="all", threshold=1e3, modalities=("segmentation",))
+    ds = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(threshold=1e3, comm=CommModel(range_loss=(12.0, 1.0))))
+    raw = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(threshold=1e3))
     near = far = near_kept = far_kept = 0
     for i in range(F):
         s, r = ds[i], raw[i]
@@ -162,10 +159,9 @@ def test_range_loss_drops_far_links_more(root):
 
 def test_draws_are_pure_functions_equal_across_paths_and_workers_and_new_each_epoch(root):
     m = CommModel(xyz_std=0.2, rpy_std=0.5, drop=0.25, latency=1)
-    ds = SwarmDataset(root, split="all", threshold=20.0, comm=m, corruption=TrainPolicy(seed=2), modalities=ALL,
-                      dtype="uint8")
+    ds = SwarmDataset(root, split="all", corruption=TrainPolicy(seed=2), modalities=ALL, transform=chain(threshold=20.0, comm=m, dtype="uint8"))
     idx = [7, 2, 19, 11]
-    got = ds.__getitems__(idx).batch
+    got = collate(ds.__getitems__(idx))
     ref = Batch.from_data_list([ds[i] for i in idx])
     batches_equal(got, ref)
     for k in ref._slice_dict:
@@ -183,8 +179,8 @@ def test_draws_are_pure_functions_equal_across_paths_and_workers_and_new_each_ep
     for i in range(F):
         torch.testing.assert_close(ds[i].edge_index, e0[i])
     # a drone subset sees the same link decisions and errors for the drones it keeps
-    sub = SwarmDataset(root, split="all", threshold=20.0, comm=m, drones=[1, 3, 4], modalities=("segmentation",))
-    full = SwarmDataset(root, split="all", threshold=20.0, comm=m, modalities=("segmentation",))
+    sub = SwarmDataset(root, split="all", drones=[1, 3, 4], modalities=("segmentation",), transform=chain(threshold=20.0, comm=m))
+    full = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(threshold=20.0, comm=m))
     for i in (3, 9):
         s, f = sub[i], full[i]
         torch.testing.assert_close(s.pose_est, f.pose_est[[1, 3, 4]])
@@ -213,6 +209,6 @@ def test_bad_settings_and_places_are_errors(root):
     with pytest.raises(ConfigError, match="put a graph transform"):
         SwarmDataset(root, split="all", transform=T.Compose([CommModel(), T.PoseFeatures()]))[0]
     with pytest.raises(ConfigError, match="CommModel"):
-        SwarmDataset(root, split="all", comm="lossy")
-    text = repr(SwarmDataset(root, split="all", comm=CommModel(drop=0.5), corruption=EvalPolicy("partial")))
+        SwarmDataset(root, split="all", transform=chain(comm="lossy"))
+    text = repr(SwarmDataset(root, split="all", corruption=EvalPolicy("partial"), transform=chain(comm=CommModel(drop=0.5))))
     assert "CommModel(drop=0.5)" in text

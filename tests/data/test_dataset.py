@@ -30,6 +30,9 @@ from swarmgen.flight.camera import intrinsics
 from swarmgen.pipeline.corrupt import corrupt_dataset
 from swarmgen.pipeline.render import render_dataset
 from swarmgen.store import ShardError, load_manifest, read_shard, read_variant, variant_path
+from swarmgen.data import collate
+
+from tests.data._chain import chain
 
 N, F, FPS, H, W = 6, 24, 4, 40, 48  # drones, frames, frames per shard, pixels
 TYPES, LEVELS = ("mb", "mb+sn"), (1, 3, 5)
@@ -110,7 +113,7 @@ def batches_equal(a, b, skip=()):
 # --- round trip ------------------------------------------------------------------------
 
 def test_round_trip_float_mode(root, stored):
-    ds = SwarmDataset(root, split="all", modalities=ALL)
+    ds = SwarmDataset(root, split="all", modalities=ALL, transform=chain())
     assert len(ds) == F
     keys = {"rgb", "depth", "depth_valid", "segmentation", "instance", "pose", "position", "quaternion",
             "intrinsics", "corruption", "intensity", "drone", "edge_index", "edge_attr", "frame", "time",
@@ -120,8 +123,8 @@ def test_round_trip_float_mode(root, stored):
         assert set(s.keys()) - {"num_nodes"} == keys and s.num_nodes == N
         f = int(s.frame)
         assert f == i == stored["frame_index"][i]
-        assert s.images.dtype == torch.float32 and s.images.shape == (N, 3, H, W)
-        x = denorm(s.images)
+        assert s.rgb.dtype == torch.float32 and s.rgb.shape == (N, 3, H, W)
+        x = denorm(s.rgb)
         np.testing.assert_allclose(x, stored["rgb"][f], atol=2e-3, rtol=0)
         np.testing.assert_array_equal(np.rint(x).astype(np.uint8), stored["rgb"][f])
         assert s.depth.dtype == torch.float32 and s.depth.shape == (N, 1, H, W)
@@ -141,17 +144,17 @@ def test_round_trip_float_mode(root, stored):
 
 
 def test_uint8_mode_is_the_stored_bytes_and_normalize_gives_the_float_mode(root, stored):
-    u8 = SwarmDataset(root, split="all", dtype="uint8")
-    fl = SwarmDataset(root, split="all")
+    u8 = SwarmDataset(root, split="all", transform=chain(dtype="uint8"))
+    fl = SwarmDataset(root, split="all", transform=chain())
     mean, std = (0.5, 0.4, 0.3), (0.2, 0.25, 0.3)
-    custom = SwarmDataset(root, split="all", mean=mean, std=std)
+    custom = SwarmDataset(root, split="all", transform=chain(mean=mean, std=std))
     for i in (0, 7, 23):
         a = u8[i]
-        np.testing.assert_array_equal(hwc(a.images), stored["rgb"][i])
-        torch.testing.assert_close(normalize(a.images), fl[i].images, rtol=0, atol=1e-5)
-        c = custom[i].images
+        np.testing.assert_array_equal(hwc(a.rgb), stored["rgb"][i])
+        torch.testing.assert_close(normalize(a.rgb), fl[i].rgb, rtol=0, atol=1e-5)
+        c = custom[i].rgb
         np.testing.assert_allclose(denorm(c, mean, std), stored["rgb"][i], atol=2e-3, rtol=0)
-        torch.testing.assert_close(normalize(a.images, mean, std), c, rtol=0, atol=1e-5)
+        torch.testing.assert_close(normalize(a.rgb, mean, std), c, rtol=0, atol=1e-5)
 
 
 # --- graphs and batching ------------------------------------------------------------------
@@ -174,13 +177,13 @@ def test_sample_graph_is_built_from_the_stored_poses(root, stored, kw):
 
 
 def test_batches_are_block_diagonal_and_the_dense_mask_matches(root):
-    ds = SwarmDataset(root, split="all", threshold=12.0)
+    ds = SwarmDataset(root, split="all", transform=chain(threshold=12.0))
     batches = list(DataLoader(ds, batch_size=4, shuffle=False))
     assert len(batches) == F // 4
     for bi, batch in enumerate(batches):
         samples = [ds[4 * bi + b] for b in range(4)]
-        assert batch.num_graphs == 4 and batch.images.shape == (4 * N, 3, H, W)
-        assert_block_diagonal(batch, samples, N, keys=("edge_attr", "images"))
+        assert batch.num_graphs == 4 and batch.rgb.shape == (4 * N, 3, H, W)
+        assert_block_diagonal(batch, samples, N, keys=("edge_attr", "rgb"))
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(dtype="uint8", modalities=ALL),
@@ -209,23 +212,23 @@ def test_batches_built_in_place_equal_pyg_collation_of_the_samples(root, kw):
 
 @pytest.mark.parametrize("workers", [0, 2])
 def test_swarm_loader_equals_pyg_loader(root, workers):
-    ds = SwarmDataset(root, split="all", corruption=TrainPolicy(seed=4), modalities=ALL, dtype="uint8")
+    ds = SwarmDataset(root, split="all", corruption=TrainPolicy(seed=4), modalities=ALL, transform=chain(dtype="uint8"))
     ref = list(DataLoader(ds, batch_size=5, num_workers=0))
     got = list(SwarmLoader(ds, batch_size=5, num_workers=workers))
     assert len(ref) == len(got) == -(-F // 5)
     for a, b in zip(ref, got):
         batches_equal(a, b)
-        assert b.images.shape[1] == 3 and b.images.is_contiguous(memory_format=torch.channels_last)
+        assert b.rgb.shape[1] == 3 and b.rgb.is_contiguous(memory_format=torch.channels_last)
     with pytest.raises(TypeError, match="collate_fn"):
         SwarmLoader(ds, collate_fn=list)
 
 
 def test_a_batch_of_two_resolutions_is_an_error_until_size_is_given(root, hires):
-    ds = SwarmDataset([root, hires], split="all")
+    ds = SwarmDataset([root, hires], split="all", transform=chain())
     with pytest.raises(ConfigError, match="different resolutions.*size="):
         ds.__getitems__([0, F])
-    same = SwarmDataset([root, hires], split="all", size=(H, W))
-    assert same.__getitems__([0, F]).batch.images.shape == (2 * N, 3, H, W)
+    same = SwarmDataset([root, hires], split="all", transform=chain(size=(H, W)))
+    assert collate(same.__getitems__([0, F])).rgb.shape == (2 * N, 3, H, W)
 
 
 # --- splits -----------------------------------------------------------------------------
@@ -233,7 +236,7 @@ def test_a_batch_of_two_resolutions_is_an_error_until_size_is_given(root, hires)
 def test_dataset_splits_are_disjoint_leak_free_and_overridable(root):
     frames = {}
     for split in ("train", "val", "test"):
-        ds = SwarmDataset(root, split=split, block=4, gap=1, modalities=("segmentation",))
+        ds = SwarmDataset(root, split=split, block=4, gap=1, modalities=("segmentation",), transform=chain())
         frames[split] = [int(ds[i].frame) for i in range(len(ds))]
         np.testing.assert_array_equal(frames[split], block_splits(F, block=4, gap=1)[split])
         assert frames[split], split
@@ -243,25 +246,25 @@ def test_dataset_splits_are_disjoint_leak_free_and_overridable(root):
                 near = {f + d for f in frames[b] for d in (-1, 0, 1)}
                 assert not near & set(frames[a]), (a, b)
     # deterministic and overridable
-    again = SwarmDataset(root, split="val", block=4, gap=1)
+    again = SwarmDataset(root, split="val", block=4, gap=1, transform=chain())
     assert [f for _, f in again.index] == frames["val"]
-    other = SwarmDataset(root, split="val", block=4, gap=1, split_seed=9)
+    other = SwarmDataset(root, split="val", block=4, gap=1, split_seed=9, transform=chain())
     assert [f for _, f in other.index] == block_splits(F, block=4, gap=1, seed=9)["val"].tolist()
-    half = SwarmDataset(root, split="test", block=4, gap=1, fractions=(0.5, 0.0, 0.5))
+    half = SwarmDataset(root, split="test", block=4, gap=1, fractions=(0.5, 0.0, 0.5), transform=chain())
     assert [f for _, f in half.index] == block_splits(F, (0.5, 0.0, 0.5), 4, 1)["test"].tolist()
     chosen = [3, 17, 4, 20]
-    ds = SwarmDataset(root, frames=chosen)
+    ds = SwarmDataset(root, frames=chosen, transform=chain())
     assert [int(ds[i].frame) for i in range(len(ds))] == chosen
-    assert len(SwarmDataset(root, split="all")) == F
+    assert len(SwarmDataset(root, split="all", transform=chain())) == F
 
 
 def test_split_by_whole_datasets(root, hires):
-    ds = SwarmDataset([root, hires], split="all", modalities=("segmentation",))
+    ds = SwarmDataset([root, hires], split="all", modalities=("segmentation",), transform=chain())
     assert len(ds) == 2 * F
     a, b = ds[3], ds[F + 3]
     assert (int(a.source), int(a.frame)) == (0, 3) and (int(b.source), int(b.frame)) == (1, 3)
     assert a.segmentation.shape == (N, H, W) and b.segmentation.shape == (N, 3 * H, 3 * W)
-    alone = SwarmDataset(hires, split="all", modalities=("segmentation",))[3]
+    alone = SwarmDataset(hires, split="all", modalities=("segmentation",), transform=chain())[3]
     assert int(alone.source) == 0
     batches_equal(b, alone, skip=("source",))
 
@@ -270,7 +273,7 @@ def test_split_by_whole_datasets(root, hires):
 
 def test_train_policy_in_the_dataset(root, stored, variants):
     pol = TrainPolicy(types=TYPES, levels=LEVELS, seed=2)
-    ds = SwarmDataset(root, split="all", corruption=pol, dtype="uint8")
+    ds = SwarmDataset(root, split="all", corruption=pol, transform=chain(dtype="uint8"))
     seen = {}
     for epoch in (0, 1):
         ds.set_epoch(epoch)
@@ -279,7 +282,7 @@ def test_train_policy_in_the_dataset(root, stored, variants):
             kind, level = pol.assign(N, i, epoch, SEED)
             np.testing.assert_array_equal(s.corruption.numpy(), kind)
             np.testing.assert_array_equal(s.intensity.numpy(), level)
-            img = hwc(s.images)
+            img = hwc(s.rgb)
             for d in range(N):
                 if kind[d] < 0:
                     np.testing.assert_array_equal(img[d], stored["rgb"][i, d])
@@ -296,9 +299,8 @@ def test_train_policy_in_the_dataset(root, stored, variants):
 
 @pytest.mark.parametrize("policy", [TrainPolicy(seed=0), EvalPolicy("partial", seed=1), EvalPolicy("full", seed=1)])
 def test_stored_variants_and_on_the_fly_give_equal_pixels(root, policy):
-    a = SwarmDataset(root, split="all", corruption=policy, dtype="uint8", modalities=("rgb",))
-    b = SwarmDataset(root, split="all", corruption=policy, dtype="uint8", modalities=("rgb",),
-                     variants="on_the_fly")
+    a = SwarmDataset(root, split="all", corruption=policy, modalities=("rgb",), transform=chain(dtype="uint8"))
+    b = SwarmDataset(root, split="all", corruption=policy, modalities=("rgb",), variants="on_the_fly", transform=chain(dtype="uint8"))
     corrupted = 0
     for epoch in (0, 1, 2):
         a.set_epoch(epoch)
@@ -306,7 +308,7 @@ def test_stored_variants_and_on_the_fly_give_equal_pixels(root, policy):
         for i in range(F):
             x, y = a[i], b[i]
             np.testing.assert_array_equal(x.corruption.numpy(), y.corruption.numpy())
-            torch.testing.assert_close(x.images, y.images, rtol=0, atol=0)
+            torch.testing.assert_close(x.rgb, y.rgb, rtol=0, atol=0)
             corrupted += int((x.corruption >= 0).sum())
     assert corrupted > 0
 
@@ -314,7 +316,7 @@ def test_stored_variants_and_on_the_fly_give_equal_pixels(root, policy):
 def test_eval_policy_in_the_dataset(root):
     for scenario, m in (("none", 0), ("partial", round(N / 3)), ("full", N)):
         pol = EvalPolicy(scenario, seed=7)
-        ds = SwarmDataset(root, split="all", corruption=pol, modalities=("rgb",))
+        ds = SwarmDataset(root, split="all", corruption=pol, modalities=("rgb",), transform=chain())
         first = [ds[i].corruption.clone() for i in range(F)]
         ds.set_epoch(5)  # epoch-independent
         for i in range(F):
@@ -327,26 +329,24 @@ def test_eval_policy_in_the_dataset(root):
 
 def test_a_missing_stored_variant_is_an_error_naming_it(root, tmp_path):
     # a level that was never stored: every sample needs it, none falls back to clean
-    ds = SwarmDataset(root, split="all", corruption=EvalPolicy("full", types=("mb",), levels=(2,)),
-                      variants="stored")
+    ds = SwarmDataset(root, split="all", corruption=EvalPolicy("full", types=("mb",), levels=(2,)), variants="stored", transform=chain())
     for i in range(0, F, 5):
         with pytest.raises(ShardError) as e:
             ds[i]
         assert str(variant_path(root, "mb", 2, i // FPS)) in str(e.value)
-    ds = SwarmDataset(root, split="all", corruption=EvalPolicy("full", types=("sn",), levels=(1,)),
-                      variants="stored")
+    ds = SwarmDataset(root, split="all", corruption=EvalPolicy("full", types=("sn",), levels=(1,)), variants="stored", transform=chain())
     with pytest.raises(ShardError, match=str(variant_path(root, "sn", 1, 0))):
         ds[0]
     # a recorded variant whose file is gone
     d = shutil.copytree(root, tmp_path / "d")
     gone = variant_path(d, "mb", 3, 2)
     gone.unlink()
-    ds = SwarmDataset(d, split="all", corruption=EvalPolicy("full", types=("mb",), levels=(3,)), variants="stored")
+    ds = SwarmDataset(d, split="all", corruption=EvalPolicy("full", types=("mb",), levels=(3,)), variants="stored", transform=chain())
     ds[0]  # other shards still load
     with pytest.raises(ShardError, match=str(gone)):
         ds[2 * FPS + 1]
     # the training policy too: some sample of some epoch needs the missing file
-    ds = SwarmDataset(d, split="all", corruption=TrainPolicy(types=("mb",), levels=(3,)), variants="stored")
+    ds = SwarmDataset(d, split="all", corruption=TrainPolicy(types=("mb",), levels=(3,)), variants="stored", transform=chain())
     errors = 0
     for epoch in range(4):
         ds.set_epoch(epoch)
@@ -363,7 +363,7 @@ def test_a_missing_stored_variant_is_an_error_naming_it(root, tmp_path):
 # --- workers, persistent workers, DistributedSampler ------------------------------------
 
 def test_workers_give_the_same_samples(root):
-    ds = SwarmDataset(root, split="all", corruption=TrainPolicy(seed=4), modalities=ALL)
+    ds = SwarmDataset(root, split="all", corruption=TrainPolicy(seed=4), modalities=ALL, transform=chain())
     ds[0]  # the parent holds open HDF5 handles before the workers start
     ref = list(DataLoader(ds, batch_size=3, num_workers=0))
     got = list(DataLoader(ds, batch_size=3, num_workers=2))
@@ -377,7 +377,7 @@ def test_epochs_reach_persistent_workers(root, context):
     pol = TrainPolicy(seed=6)
 
     def run(num_workers, **kw):
-        ds = SwarmDataset(root, split="all", corruption=pol, dtype="uint8", modalities=("rgb",))
+        ds = SwarmDataset(root, split="all", corruption=pol, modalities=("rgb",), transform=chain(dtype="uint8"))
         loader = DataLoader(ds, batch_size=4, num_workers=num_workers, **kw)
         out = []
         for epoch in (0, 1):
@@ -401,7 +401,7 @@ def test_epochs_reach_persistent_workers(root, context):
 
 def test_distributed_sampler_covers_each_index_once(root):
     from torch.utils.data.distributed import DistributedSampler
-    ds = SwarmDataset(root, split="all", modalities=("segmentation",))
+    ds = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain())
     for epoch in (0, 1):
         parts = []
         for rank in (0, 1):
@@ -461,7 +461,7 @@ def test_unreadable_file_gives_an_error_naming_it(root, hires, tmp_path, damage)
         shutil.copy(hires / "shard-00001.h5", victim)
     elif damage == "wrong_shard":  # a valid shard of this dataset, holding other frames
         shutil.copy(d / "shard-00002.h5", victim)
-    ds = SwarmDataset(d, split="all", corruption=policy, modalities=ALL)
+    ds = SwarmDataset(d, split="all", corruption=policy, modalities=ALL, transform=chain())
     ds[0]  # the rest of the dataset still loads
     with pytest.raises(ShardError) as e:
         ds[frame]
@@ -471,14 +471,14 @@ def test_unreadable_file_gives_an_error_naming_it(root, hires, tmp_path, damage)
 # --- options ----------------------------------------------------------------------------
 
 def test_modality_subsets(root, stored):
-    only_depth = SwarmDataset(root, split="all", modalities=("depth",))[5]
-    assert "images" not in only_depth and "segmentation" not in only_depth and "instance" not in only_depth
+    only_depth = SwarmDataset(root, split="all", modalities=("depth",), transform=chain())[5]
+    assert "rgb" not in only_depth and "segmentation" not in only_depth and "instance" not in only_depth
     np.testing.assert_array_equal(only_depth.depth[:, 0].numpy(), stored["depth"][5])
-    only_rgb = SwarmDataset(root, split="all", modalities=("rgb",), dtype="uint8")[5]
+    only_rgb = SwarmDataset(root, split="all", modalities=("rgb",), transform=chain(dtype="uint8"))[5]
     assert "depth" not in only_rgb and "depth_valid" not in only_rgb and "segmentation" not in only_rgb
-    np.testing.assert_array_equal(hwc(only_rgb.images), stored["rgb"][5])
-    seg = SwarmDataset(root, split="all", modalities=("segmentation", "instance"))[5]
-    assert "images" not in seg and "depth" not in seg
+    np.testing.assert_array_equal(hwc(only_rgb.rgb), stored["rgb"][5])
+    seg = SwarmDataset(root, split="all", modalities=("segmentation", "instance"), transform=chain())[5]
+    assert "rgb" not in seg and "depth" not in seg
     np.testing.assert_array_equal(seg.instance.numpy(), stored["instance"][5])
     # the graph and the poses come with every subset
     np.testing.assert_array_equal(seg.edge_index.numpy(), only_rgb.edge_index.numpy())
@@ -487,11 +487,11 @@ def test_modality_subsets(root, stored):
 def test_resize_to_a_native_resolution_matches_a_native_render(root, hires, stored):
     """Resizing 144x120 to 48x40 gives what rendering at 48x40 gives: the same K,
     labels on the same pixels, depth and RGB close."""
-    ds = SwarmDataset(hires, split="all", size=(H, W), modalities=ALL, dtype="uint8")
+    ds = SwarmDataset(hires, split="all", modalities=ALL, transform=chain(size=(H, W), dtype="uint8"))
     agree_seg = agree_inst = agree_valid = 0.0
     for i in range(0, F, 4):
         s = ds[i]
-        assert s.images.shape == (N, 3, H, W) and s.segmentation.shape == (N, H, W)
+        assert s.rgb.shape == (N, 3, H, W) and s.segmentation.shape == (N, H, W)
         np.testing.assert_allclose(s.intrinsics[0].numpy(), stored["K"], atol=1e-5)
         agree_seg += (s.segmentation.numpy() == stored["segmentation"][i]).mean()
         agree_inst += (s.instance.numpy() == stored["instance"][i]).mean()
@@ -500,7 +500,7 @@ def test_resize_to_a_native_resolution_matches_a_native_render(root, hires, stor
         both = valid & (stored["depth"][i] > 0)
         rel = np.abs(s.depth[:, 0].numpy()[both] / stored["depth"][i][both] - 1)
         assert np.median(rel) < 0.01
-        diff = np.abs(hwc(s.images).astype(float) - stored["rgb"][i])
+        diff = np.abs(hwc(s.rgb).astype(float) - stored["rgb"][i])
         assert diff.mean() < 8, diff.mean()
     n = len(range(0, F, 4))
     assert agree_valid / n > 0.98
@@ -513,12 +513,12 @@ def test_resize_to_a_native_resolution_matches_a_native_render(root, hires, stor
 @pytest.mark.parametrize("size", [(20, 24), (80, 96), (30, 64), (13, 16)])
 def test_resize_keeps_label_classes_and_intrinsics_project_right(root, stored, size):
     h, w = size
-    ds = SwarmDataset(root, split="all", size=size, modalities=ALL)
+    ds = SwarmDataset(root, split="all", modalities=ALL, transform=chain(size=size))
     sx, sy = w / W, h / H
     rng = np.random.default_rng(0)
     for i in (0, 13):
         s = ds[i]
-        assert s.images.shape == (N, 3, h, w) and s.images.dtype == torch.float32
+        assert s.rgb.shape == (N, 3, h, w) and s.rgb.dtype == torch.float32
         assert s.depth.shape == s.depth_valid.shape == (N, 1, h, w)
         assert s.segmentation.shape == s.instance.shape == (N, h, w) and s.segmentation.dtype == torch.int64
         for d in range(N):
@@ -538,7 +538,7 @@ def test_resize_keeps_label_classes_and_intrinsics_project_right(root, stored, s
 
 
 def test_resized_depth_averages_only_valid_pixels(root, stored):
-    ds = SwarmDataset(root, split="all", size=(H // 2, W // 2), modalities=("depth",))
+    ds = SwarmDataset(root, split="all", modalities=("depth",), transform=chain(size=(H // 2, W // 2)))
     mixed = 0
     for i in (5, 7, 8):  # frames that see some sky (depth 0)
         s = ds[i]
@@ -557,20 +557,20 @@ def test_resized_depth_averages_only_valid_pixels(root, stored):
 
 
 def test_stride(root):
-    ds = SwarmDataset(root, split="all", stride=5, modalities=("segmentation",))
+    ds = SwarmDataset(root, split="all", stride=5, modalities=("segmentation",), transform=chain())
     assert [int(ds[i].frame) for i in range(len(ds))] == [0, 5, 10, 15, 20]
-    tr = SwarmDataset(root, split="train", block=4, gap=1, stride=2)
+    tr = SwarmDataset(root, split="train", block=4, gap=1, stride=2, transform=chain())
     assert [f for _, f in tr.index] == block_splits(F, block=4, gap=1)["train"][::2].tolist()
 
 
 def test_drone_subset(root, stored, variants):
     sub = [4, 1, 3]
     pol = EvalPolicy("partial", seed=2)
-    ds = SwarmDataset(root, split="all", drones=sub, threshold=12.0, corruption=pol, dtype="uint8", modalities=ALL)
+    ds = SwarmDataset(root, split="all", drones=sub, corruption=pol, modalities=ALL, transform=chain(threshold=12.0, dtype="uint8"))
     edges = 0
     for i in range(F):
         s = ds[i]
-        assert s.num_nodes == 3 and s.images.shape == (3, 3, H, W)
+        assert s.num_nodes == 3 and s.rgb.shape == (3, 3, H, W)
         np.testing.assert_array_equal(s.drone.numpy(), sub)
         np.testing.assert_array_equal(s.pose.numpy(), stored["world_from_camera"][i, sub].astype(np.float32))
         np.testing.assert_array_equal(s.depth[:, 0].numpy(), stored["depth"][i, sub])
@@ -584,14 +584,14 @@ def test_drone_subset(root, stored, variants):
         for n, d in enumerate(sub):  # corrupted views are those of the flight's drone d
             k = int(s.corruption[n])
             ref = stored["rgb"][i, d] if k < 0 else variants[(TYPES[k], int(s.intensity[n]))][i, d]
-            np.testing.assert_array_equal(hwc(s.images)[n], ref)
+            np.testing.assert_array_equal(hwc(s.rgb)[n], ref)
     assert edges > 0  # drones 4 and 3 are 9 m apart
-    assert SwarmDataset(root, split="all", drones=[2], modalities=("rgb",))[0].edge_index.shape == (2, 0)
+    assert SwarmDataset(root, split="all", drones=[2], modalities=("rgb",), transform=chain())[0].edge_index.shape == (2, 0)
 
 
 def test_depth_cap(root, stored):
     cap = float(np.median(stored["depth"][stored["depth"] > 0]))
-    ds = SwarmDataset(root, split="all", depth_cap=cap, modalities=("depth",))
+    ds = SwarmDataset(root, split="all", modalities=("depth",), transform=chain(depth_cap=cap))
     for i in (1, 20):
         s = ds[i]
         ref = stored["depth"][i]

@@ -11,6 +11,7 @@ from swarmgen.config import ConfigError
 from swarmgen.data import CommModel, SwarmDataset
 from swarmgen.store import load_manifest
 from tests.pipeline._quadrotor import F, FPS, N, kinematic_dataset, quad_dataset  # noqa: F401
+from tests.data._chain import chain
 
 
 def raw(root) -> dict:
@@ -34,12 +35,12 @@ def manual_gnss_error(d: dict, frame: int) -> np.ndarray:
 
 
 def test_default_output_is_unchanged_and_body_is_opt_in(quad_dataset, kinematic_dataset):
-    q = SwarmDataset(quad_dataset, split="all", modalities=("rgb",))
-    k = SwarmDataset(kinematic_dataset, split="all", modalities=("rgb",))
+    q = SwarmDataset(quad_dataset, split="all", modalities=("rgb",), transform=chain())
+    k = SwarmDataset(kinematic_dataset, split="all", modalities=("rgb",), transform=chain())
     assert sorted(q[3].keys()) == sorted(k[3].keys())
     assert "body_pose" not in q[3] and "gnss_error" not in q[3]
     d = raw(quad_dataset)
-    ds = SwarmDataset(quad_dataset, split="all", modalities=("rgb", "body"), drones=[3, 1])
+    ds = SwarmDataset(quad_dataset, split="all", modalities=("rgb", "body"), drones=[3, 1], transform=chain())
     frame = FPS + 5                       # inside shard 1
     i = [f for _, f in ds.index].index(frame)
     x = ds[i]
@@ -56,7 +57,7 @@ def test_default_output_is_unchanged_and_body_is_opt_in(quad_dataset, kinematic_
 
 def test_sensors_of_a_frame_window(quad_dataset):
     d = raw(quad_dataset)
-    ds = SwarmDataset(quad_dataset, split="all", modalities=("rgb",), drones=[2, 0])
+    ds = SwarmDataset(quad_dataset, split="all", modalities=("rgb",), drones=[2, 0], transform=chain())
     for frame in (0, FPS - 1, FPS, F - 1):        # shard ends, shard starts, the flight's last frame
         i = [f for _, f in ds.index].index(frame)
         s = ds.sensors(i)
@@ -73,7 +74,7 @@ def test_sensors_of_a_frame_window(quad_dataset):
 def test_comm_model_takes_the_stored_gnss_error(quad_dataset):
     d = raw(quad_dataset)
     comm = CommModel(position_error="gnss", latency=2)
-    ds = SwarmDataset(quad_dataset, split="all", modalities=("rgb",), threshold=1e9, comm=comm)
+    ds = SwarmDataset(quad_dataset, split="all", modalities=("rgb",), transform=chain(threshold=1e9, comm=comm))
     assert "gnss" in ds.modalities
     for frame in (2, FPS, FPS + 1, FPS + 7, F - 1):
         i = [f for _, f in ds.index].index(frame)
@@ -95,7 +96,7 @@ def test_comm_model_takes_the_stored_gnss_error(quad_dataset):
         np.testing.assert_allclose(batch.pose_est[rows].double().numpy()[:, :3, 3] - d["world_from_camera"][g, :, :3, 3],
                                    manual_gnss_error(d, g), atol=2e-5)
     # the Gaussian model is untouched: position error from xyz_std, not the GNSS
-    g = SwarmDataset(quad_dataset, split="all", modalities=("rgb",), threshold=1e9, comm=CommModel(xyz_std=0.5))
+    g = SwarmDataset(quad_dataset, split="all", modalities=("rgb",), transform=chain(threshold=1e9, comm=CommModel(xyz_std=0.5)))
     e = g[5].pose_est.double().numpy()[:, :3, 3] - d["world_from_camera"][5, :, :3, 3]
     assert not np.allclose(e, manual_gnss_error(d, 5), atol=1e-3) and "gnss_error" not in g[5]
 
@@ -104,7 +105,7 @@ def test_gnss_error_statistics(quad_dataset):
     from tests.pipeline._quadrotor import quad_config
 
     d = raw(quad_dataset)
-    ds = SwarmDataset(quad_dataset, split="all", modalities=("rgb",))
+    ds = SwarmDataset(quad_dataset, split="all", modalities=("rgb",), transform=chain())
     err = np.stack([ds.gnss_error(0, f) for f in range(F)])            # (F, N, 3)
     sigma = np.asarray(quad_config().trajectory.quadrotor.sensors.gnss_sigma)
     gt = d["gnss_time"]

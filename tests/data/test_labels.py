@@ -17,9 +17,12 @@ from torch_geometric.data import Batch
 
 from swarmgen.config import ConfigError
 from swarmgen.data import SwarmDataset, SwarmLoader, transforms as T
-from swarmgen.data.dataset import bev_maps, frame_stack
+from swarmgen.data import bev_maps, frame_stack
 from swarmgen.pipeline.render import render_dataset
 from tests.data._labels import BEV, F, H, N, W, config, stored
+from swarmgen.data import collate
+
+from tests.data._chain import chain
 
 BOXES_N = ("box2d", "box2d_projected", "box_visible", "visible_pixels", "silhouette_pixels", "visible_fraction",
            "truncation")
@@ -250,7 +253,7 @@ CHAINS = {
 def test_a_batch_equals_its_frames(root, st, name, classes):
     ds = SwarmDataset(root, split="all", modalities=("rgb", "segmentation", "boxes", "bev"), classes=classes,
                       transform=T.Compose(CHAINS[name]))
-    got = ds.__getitems__(IDX).batch
+    got = collate(ds.__getitems__(IDX))
     ref = Batch.from_data_list([ds[i] for i in IDX])
     same(got, ref)
     assert got._slice_dict.keys() == ref._slice_dict.keys()
@@ -271,8 +274,7 @@ def test_a_batch_equals_its_frames(root, st, name, classes):
 
 
 def test_workers_give_the_same_batches(root):
-    ds = SwarmDataset(root, split="all", modalities=("rgb", "segmentation", "boxes", "bev"), classes="fine",
-                      size=(20, 24), dtype="uint8")
+    ds = SwarmDataset(root, split="all", modalities=("rgb", "segmentation", "boxes", "bev"), classes="fine", transform=chain(size=(20, 24), dtype="uint8"))
     n = 0
     for a, b in zip(SwarmLoader(ds, batch_size=3, num_workers=2), SwarmLoader(ds, batch_size=3)):
         same(a, b)
@@ -303,19 +305,19 @@ def test_different_vehicle_counts_pad_or_say_so(root, other, st):
     assert (s.truncation[:, V:] == 1).all() and (s.visible_fraction[:, V:] == 0).all()
     np.testing.assert_array_equal(s.visible_pixels[:, :V].numpy(), st["visible_pixels"][0])
     with pytest.raises(ConfigError, match=f"has {max(V, V2)} vehicles, more than pad_vehicles=1"):
-        SwarmDataset([root, other], split="all", modalities=("boxes",), pad_vehicles=1)
+        SwarmDataset([root, other], split="all", modalities=("boxes",), pad_vehicles=1, transform=chain())
 
 
 # --- what the dataset says, errors -------------------------------------------------------------
 
 def test_repr_lists_the_labels(root):
-    text = repr(SwarmDataset(root, split="all", modalities=("rgb", "boxes", "bev"), classes="fine"))
+    text = repr(SwarmDataset(root, split="all", modalities=("rgb", "boxes", "bev"), classes="fine", transform=chain()))
     V, (Y, X) = stored(root)["box2d"].shape[2], BEV.bev_shape
     for part in ("modalities: rgb, boxes, bev", "stored truths: none", "stored labels: segmentation_fine, boxes, bev",
                  "classes: fine, 17 (none,",
                  "box2d, box2d_projected", f"V = {V}", f"{Y}x{X} cells", "bev_origin"):
         assert part in text, (part, text)
-    assert "classes: coarse, 5 (background, building, road, vegetation, vehicle)" in repr(SwarmDataset(root))
+    assert "classes: coarse, 5 (background, building, road, vegetation, vehicle)" in repr(SwarmDataset(root, transform=chain()))
 
 
 def one_line(excinfo) -> str:
@@ -327,22 +329,22 @@ def one_line(excinfo) -> str:
 def test_labels_a_dataset_lacks_name_the_render_option(plain):
     with pytest.raises(ConfigError, match="rendered without fine classes.*`swarmgen render --modalities "
                                           "segmentation_fine`.*classes='coarse'") as e:
-        SwarmDataset(plain, split="all", classes="fine")
+        SwarmDataset(plain, split="all", classes="fine", transform=chain())
     one_line(e)
     for modality in ("boxes", "bev"):
         with pytest.raises(ConfigError, match=f"rendered without '{modality}'.*`swarmgen render --modalities "
                                               f"{modality}`") as e:
-            SwarmDataset(plain, split="all", modalities=("rgb", modality))
+            SwarmDataset(plain, split="all", modalities=("rgb", modality), transform=chain())
         one_line(e)
     with pytest.raises(ConfigError, match="classes must be 'coarse' .* or 'fine'.*got 'paper'") as e:
-        SwarmDataset(plain, split="all", classes="paper")
+        SwarmDataset(plain, split="all", classes="paper", transform=chain())
     one_line(e)
     with pytest.raises(ConfigError, match="pad_vehicles must be a vehicle count"):
-        SwarmDataset(plain, split="all", pad_vehicles=-1)
+        SwarmDataset(plain, split="all", pad_vehicles=-1, transform=chain())
     with pytest.raises(ConfigError, match="max_vehicles counts the boxes"):
-        SwarmDataset(plain, split="all").max_vehicles
+        SwarmDataset(plain, split="all", transform=chain()).max_vehicles
     with pytest.raises(ConfigError, match="unknown modality 'box'; valid: .*boxes, bev"):
-        SwarmDataset(plain, modalities=("box",))
+        SwarmDataset(plain, modalities=("box",), transform=chain())
 
 
 def test_a_shard_without_the_labels_says_so_when_read(root, tmp_path):

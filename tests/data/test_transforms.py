@@ -16,11 +16,14 @@ from torch_geometric.data import Batch
 
 from swarmgen.config import ConfigError
 from swarmgen.data import (
-    EvalPolicy, SwarmData, SwarmDataset, SwarmLoader, TrainPolicy, default_transform, edge_features, knn_graph,
+    CommModel, EvalPolicy, SwarmData, SwarmDataset, SwarmLoader, TrainPolicy, edge_features, knn_graph,
     radius_graph, transforms as T,
 )
 from swarmgen.pipeline.render import render_dataset
 from tests.data.test_dataset import ALL, F, FPS, H, N, W, batches_equal, config
+from swarmgen.data import collate
+
+from tests.data._chain import chain
 
 IDX = [7, 2, 19, 11]
 
@@ -34,16 +37,15 @@ def root(tmp_path_factory):
 
 def assert_same_batch(got: Batch, ref: Batch) -> None:
     batches_equal(got, ref)
-    assert got._slice_dict.keys() == ref._slice_dict.keys()
-    for k in ref._slice_dict:
-        torch.testing.assert_close(got._slice_dict[k], ref._slice_dict[k], msg=k)
-        torch.testing.assert_close(got._inc_dict[k], ref._inc_dict[k], msg=k)
+    assert got.num_graphs == ref.num_graphs
+    for b in range(ref.num_graphs):  # PyG's own readers of the batch give the same frames back
+        batches_equal(got.get_example(b), ref.get_example(b))
 
 
 CHAINS = {
     "radius+scaled": [T.Normalize(), T.LongLabels(), T.RadiusGraph(12.0), T.PoseFeatures(scale=12.0)],
     "knn+resize": [T.Resize((20, 24)), T.KNNGraph(2, loop=True), T.PoseFeatures()],
-    "complete+cap+min": [T.Corrupt(TrainPolicy(seed=1)), T.DepthCap(40.0), T.Resize((13, 16), depth="min"),
+    "complete+cap+min": [T.DepthCap(40.0), T.Resize((13, 16), depth="min"),
                          T.Normalize((0.5, 0.5, 0.5), (0.2, 0.2, 0.2)), T.CompleteGraph(), T.PoseFeatures(30.0)],
     "upscale": [T.Resize((80, 100)), T.LongLabels(("segmentation", "instance")), T.RadiusGraph(math.inf)],
     "no graph": [T.Resize((20, 24))],
@@ -52,8 +54,9 @@ CHAINS = {
 
 @pytest.mark.parametrize("name", sorted(CHAINS))
 def test_a_chain_on_the_batch_equals_the_chain_per_frame(root, name):
-    ds = SwarmDataset(root, split="all", modalities=ALL, variants="on_the_fly", transform=T.Compose(CHAINS[name]))
-    got = ds.__getitems__(IDX).batch
+    ds = SwarmDataset(root, split="all", modalities=ALL, variants="on_the_fly", transform=T.Compose(CHAINS[name]),
+                      corruption=TrainPolicy(seed=1) if name == "complete+cap+min" else None)
+    got = collate(ds.__getitems__(IDX))
     ref = Batch.from_data_list([ds[i] for i in IDX])
     assert_same_batch(got, ref)
     for b, i in enumerate(IDX):
@@ -66,8 +69,7 @@ def test_a_plain_callable_runs_frame_by_frame_with_the_same_result(root):
         return data
 
     ds = SwarmDataset(root, split="all", transform=T.Compose([T.RadiusGraph(12.0), flip, T.PoseFeatures()]))
-    assert not ds._batched
-    got = ds.__getitems__(IDX).batch
+    got = collate(ds.__getitems__(IDX))
     ref = Batch.from_data_list([ds[i] for i in IDX])
     assert_same_batch(got, ref)
     plain = SwarmDataset(root, split="all", transform=T.Compose([T.RadiusGraph(12.0), T.PoseFeatures()]))
@@ -77,19 +79,16 @@ def test_a_plain_callable_runs_frame_by_frame_with_the_same_result(root):
         batches_equal(a, b)
 
 
-@pytest.mark.parametrize("kw", [{}, dict(threshold=12.0, dtype="uint8"), dict(graph="knn", k=3, self_loops=True),
-                                dict(graph="complete", size=(20, 24), depth_cap=50.0, pose_scale=25.0),
-                                dict(corruption=EvalPolicy("partial"), mean=(0.5, 0.5, 0.5), std=(0.25,) * 3)])
-def test_the_convenience_keywords_are_their_explicit_chain(root, kw):
-    a = SwarmDataset(root, split="all", modalities=ALL, **kw)
-    b = SwarmDataset(root, split="all", modalities=ALL, transform=default_transform(**kw))
-    assert repr(a.transform) == repr(b.transform)
-    batches_equal(a.__getitems__(IDX).batch, b.__getitems__(IDX).batch)
-    # what the chain holds, step by step
-    steps = [type(t).__name__ for t in a.transform]
-    assert steps[-1] == "PoseFeatures"
-    assert ("Normalize" in steps) == (kw.get("dtype", "float") == "float")
-    assert ("Resize" in steps) == ("size" in kw) and ("Corrupt" in steps) == ("corruption" in kw)
+@pytest.mark.parametrize("kw", [dict(threshold=12.0), dict(dtype="uint8"), dict(size=(20, 24)), dict(comm=None)])
+def test_transform_keywords_are_not_reader_arguments(root, kw):
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        SwarmDataset(root, split="all", **kw)
+
+
+def test_without_a_transform_a_sample_is_what_was_read(root):
+    s = SwarmDataset(root, split="all")[3]
+    assert s.rgb.dtype == torch.uint8 and s.segmentation.dtype == torch.uint8
+    assert "edge_index" not in s and "images" not in s
 
 
 def test_the_default_graph_and_features_are_the_stored_poses(root):
@@ -107,8 +106,8 @@ def test_the_default_graph_and_features_are_the_stored_poses(root):
 
 def test_scaled_pose_features_are_within_one_for_a_radius_graph(root):
     r = 25.0
-    ds = SwarmDataset(root, split="all", modalities=("segmentation",), threshold=r, pose_scale=r)
-    raw = SwarmDataset(root, split="all", modalities=("segmentation",), threshold=r)
+    ds = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(threshold=r, pose_scale=r))
+    raw = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(threshold=r))
     for i in (0, 9, 23):
         s, m = ds[i], raw[i]
         assert s.edge_attr.shape[0] > 0
@@ -188,7 +187,7 @@ def test_resize_options_are_checked():
 # --- what the dataset object says --------------------------------------------------------
 
 def test_repr_classes_and_names(root):
-    ds = SwarmDataset(root, split="all", drones=[0, 2], threshold=12.0)
+    ds = SwarmDataset(root, split="all", drones=[0, 2], transform=chain(threshold=12.0))
     text = repr(ds)
     for part in (str(root), "split: all (24 of 24 frames)", "drones: 2 of 6", "stored size: 40x48",
                  "modalities: rgb, depth, segmentation", "variants: auto", "RadiusGraph(r=12)", "Normalize()"):
@@ -197,47 +196,47 @@ def test_repr_classes_and_names(root):
     assert ds.class_names == ["background", "building", "road", "vegetation", "vehicle"]
     assert [c["id"] for c in ds.classes] == list(range(5))
     s = ds[0]
-    assert "rgb" in s and "images" in s and s.images is s.rgb and s["images"] is s.rgb
-    assert "frames=" in repr(SwarmDataset(root, frames=[1, 2]))
+    assert "rgb" in s and "images" not in s
+    assert "frames=" in repr(SwarmDataset(root, frames=[1, 2], transform=chain()))
 
 
 def test_conflicting_options_are_errors(root):
     with pytest.raises(ConfigError, match="frames= picks the frames itself"):
-        SwarmDataset(root, split="val", frames=[1, 2])
-    with pytest.raises(ConfigError, match="either transform= or the convenience keywords \\(threshold\\)"):
-        SwarmDataset(root, transform=T.Compose([T.RadiusGraph(5.0)]), threshold=5.0)
-    with pytest.raises(ConfigError, match="more than one T.Corrupt"):
-        SwarmDataset(root, transform=T.Compose([T.Corrupt(TrainPolicy()), T.Corrupt(EvalPolicy("full"))]))
+        SwarmDataset(root, split="val", frames=[1, 2], transform=chain())
+    with pytest.raises(ConfigError, match="more than one CommModel"):
+        SwarmDataset(root, transform=T.Compose([T.RadiusGraph(5.0), CommModel(), CommModel(drop=0.5)]))
+    with pytest.raises(ConfigError, match="corruption must be a TrainPolicy or EvalPolicy"):
+        SwarmDataset(root, corruption="full")
     with pytest.raises(ConfigError, match="the images are 'rgb'"):
-        SwarmDataset(root, modalities=("images",))
+        SwarmDataset(root, modalities=("images",), transform=chain())
     with pytest.raises(ConfigError, match="put a graph transform"):
         SwarmDataset(root, split="all", transform=T.Compose([T.PoseFeatures()]))[0]
     with pytest.raises(TypeError, match="unexpected keyword argument 'treshold'"):
-        SwarmDataset(root, treshold=5.0)
+        SwarmDataset(root, treshold=5.0, transform=chain())
 
 
 def test_an_empty_split_says_so(root):
     with pytest.warns(UserWarning, match=r"'val' split of .* is empty \(24 frames in blocks of 50"):
-        ds = SwarmDataset(root, split="val")
+        ds = SwarmDataset(root, split="val", transform=chain())
     assert len(ds) == 0
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert len(SwarmDataset(root, split="val", block=4, gap=1)) > 0
+        assert len(SwarmDataset(root, split="val", block=4, gap=1, transform=chain())) > 0
 
 
 def test_auto_variants_compute_what_is_not_stored(root):
     pol = EvalPolicy("full", types=("mb",), levels=(3,))
-    auto = SwarmDataset(root, split="all", corruption=pol, dtype="uint8", modalities=("rgb",))
-    fly = SwarmDataset(root, split="all", corruption=pol, dtype="uint8", modalities=("rgb",), variants="on_the_fly")
+    auto = SwarmDataset(root, split="all", corruption=pol, modalities=("rgb",), transform=chain(dtype="uint8"))
+    fly = SwarmDataset(root, split="all", corruption=pol, modalities=("rgb",), variants="on_the_fly", transform=chain(dtype="uint8"))
     assert auto.variants == "auto"
     for i in (0, FPS + 1, F - 1):
         torch.testing.assert_close(auto[i].rgb, fly[i].rgb, rtol=0, atol=0)
     from swarmgen.store import ShardError
 
     with pytest.raises(ShardError, match="not stored"):
-        SwarmDataset(root, split="all", corruption=pol, variants="stored")[0]
+        SwarmDataset(root, split="all", corruption=pol, variants="stored", transform=chain())[0]
 
 
 def test_frame_sizes_are_reported(root):
-    s = SwarmDataset(root, split="all", modalities=ALL, dtype="uint8")[0]
+    s = SwarmDataset(root, split="all", modalities=ALL, transform=chain(dtype="uint8"))[0]
     assert s.rgb.shape == (N, 3, H, W) and s.segmentation.dtype == torch.uint8

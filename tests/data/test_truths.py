@@ -19,11 +19,14 @@ from swarmgen.config import ConfigError
 from swarmgen.data import (
     CommModel, SwarmDataset, SwarmLoader, default_transform, overlap_matrices, radius_graph, transforms as T,
 )
-from swarmgen.data.dataset import flight_bits_to_sample
+from swarmgen.data.frames import flight_bits_to_sample
 from swarmgen.pipeline.render import render_dataset
 from tests.data._truths import F, FPS, H, N, W, add_truths, config, copy_of
 from tests.data.test_dataset import batches_equal
 from tests.data.test_transforms import assert_same_batch
+from swarmgen.data import collate
+
+from tests.data._chain import chain
 
 TRUTHS = ("normals", "flow", "covisibility", "overlap")
 IMAGES = ("rgb", "depth", "segmentation", "instance")
@@ -199,8 +202,7 @@ def test_resized_flow_still_lands_where_the_point_projects(root):
 
 @pytest.mark.parametrize("threshold,loop", [(0.6, False), (0.8, True), (0.0, False), (1.0, False)])
 def test_overlap_graph_is_a_threshold_of_the_stored_matrix(root, tr, threshold, loop):
-    ds = SwarmDataset(root, split="all", modalities=("rgb",), dtype="uint8", graph="overlap",
-                      threshold=threshold, self_loops=loop)
+    ds = SwarmDataset(root, split="all", modalities=("rgb",), transform=chain(dtype="uint8", graph="overlap", threshold=threshold, self_loops=loop))
     assert "overlap" in ds.modalities  # read because the graph needs it
     for f in range(F):
         s = ds[f]
@@ -235,12 +237,12 @@ def test_overlap_weight_on_a_radius_graph_is_the_matrix_entry(root, tr):
 def test_a_new_graph_drops_the_old_weights(root):
     ds = SwarmDataset(root, split="all", transform=T.Compose([T.OverlapGraph(0.5), T.KNNGraph(2)]))
     assert "edge_weight" not in ds[0]
-    assert "edge_weight" not in ds.__getitems__(IDX).batch
+    assert "edge_weight" not in collate(ds.__getitems__(IDX))
 
 
 def test_overlap_in_a_batch_is_rows_per_node(root, tr):
     ds = SwarmDataset(root, split="all", modalities=("overlap",), transform=T.Compose([]))
-    b = ds.__getitems__(IDX).batch
+    b = collate(ds.__getitems__(IDX))
     assert b.overlap.shape == (len(IDX) * N, N)
     m = overlap_matrices(b)
     assert m.shape == (len(IDX), N, N)
@@ -257,7 +259,7 @@ CHAINS = {
     "upscale+weights": [T.Resize((50, 60)), T.LongLabels(("segmentation", "covisibility")),
                         T.RadiusGraph(math.inf), T.OverlapWeight()],
     "min depth+loops": [T.Resize((13, 16), depth="min"), T.OverlapGraph(0.8, loop=True), T.OverlapWeight()],
-    "comm": default_transform(graph="overlap", threshold=0.5, comm=CommModel(drop=0.3, seed=2)).transforms,
+    "comm": chain(graph="overlap", threshold=0.5, comm=CommModel(drop=0.3, seed=2)).transforms,
     # the comm model drops links after the overlap graph: the weights must follow the kept edges
     "overlap graph then comm": [T.OverlapGraph(0.5), CommModel(drop=0.3, seed=2), T.PoseFeatures()],
 }
@@ -266,7 +268,7 @@ CHAINS = {
 @pytest.mark.parametrize("name", sorted(CHAINS))
 def test_a_chain_on_the_batch_equals_the_chain_per_frame(root, name):
     ds = SwarmDataset(root, split="all", modalities=IMAGES + TRUTHS, transform=T.Compose(CHAINS[name]))
-    got = ds.__getitems__(IDX).batch
+    got = collate(ds.__getitems__(IDX))
     ref = Batch.from_data_list([ds[i] for i in IDX])
     assert_same_batch(got, ref)
     for b, i in enumerate(IDX):
@@ -280,7 +282,7 @@ def test_a_chain_on_the_batch_equals_the_chain_per_frame(root, name):
 
 
 def test_workers_give_the_same_batches(root):
-    ds = SwarmDataset(root, split="all", modalities=TRUTHS, size=(20, 24), graph="overlap", threshold=0.6)
+    ds = SwarmDataset(root, split="all", modalities=TRUTHS, transform=chain(size=(20, 24), graph="overlap", threshold=0.6))
     for a, b in zip(SwarmLoader(ds, batch_size=3, num_workers=2), SwarmLoader(ds, batch_size=3)):
         batches_equal(a, b)
 
@@ -288,32 +290,31 @@ def test_workers_give_the_same_batches(root):
 # --- what the dataset says, and errors --------------------------------------------------------
 
 def test_repr_lists_the_truths(root, plain):
-    text = repr(SwarmDataset(root, split="all", modalities=("rgb", "flow", "overlap"), graph="overlap",
-                             threshold=0.3))
+    text = repr(SwarmDataset(root, split="all", modalities=("rgb", "flow", "overlap"), transform=chain(graph="overlap", threshold=0.3)))
     for part in ("modalities: rgb, flow, overlap", "stored truths: normals, flow, covisibility, overlap",
                  "OverlapGraph(threshold=0.3)"):
         assert part in text, (part, text)
-    assert "stored truths: none" in repr(SwarmDataset(plain, split="all"))
+    assert "stored truths: none" in repr(SwarmDataset(plain, split="all", transform=chain()))
 
 
 @pytest.mark.parametrize("modality,option", [("normals", "normals"), ("flow", "flow"),
                                              ("covisibility", "covisibility"), ("overlap", "covisibility")])
 def test_a_truth_the_dataset_lacks_names_the_render_option(plain, modality, option):
     with pytest.raises(ConfigError, match=f"rendered without '{modality}'.*`swarmgen render --modalities {option}`"):
-        SwarmDataset(plain, split="all", modalities=("rgb", modality))
+        SwarmDataset(plain, split="all", modalities=("rgb", modality), transform=chain())
     with pytest.raises(ConfigError, match="--modalities covisibility"):
-        SwarmDataset(plain, split="all", graph="overlap", threshold=0.2)
+        SwarmDataset(plain, split="all", transform=chain(graph="overlap", threshold=0.2))
 
 
 def test_a_shard_without_the_truth_says_so_when_read(plain, tmp_path):
     root = copy_of(plain, tmp_path / "partial")
     add_truths(root, names=("normals", "overlap"), skip_shards=(1,))
-    ds = SwarmDataset(root, split="all", modalities=("normals",), graph="overlap", threshold=0.5)
+    ds = SwarmDataset(root, split="all", modalities=("normals",), transform=chain(graph="overlap", threshold=0.5))
     assert ds[0].normals.shape == (N, 3, H, W)
     with pytest.raises(ConfigError, match="shard-00001.h5: rendered without 'normals'.*--modalities normals"):
         ds[FPS]
     with pytest.raises(ConfigError, match="rendered without 'flow'"):
-        SwarmDataset(root, split="all", modalities=("flow",))
+        SwarmDataset(root, split="all", modalities=("flow",), transform=chain())
 
 
 def test_overlap_needs_one_drone_count_per_batch(root, tmp_path):
@@ -321,8 +322,8 @@ def test_overlap_needs_one_drone_count_per_batch(root, tmp_path):
     render_dataset(config(drones=4), small, progress=False)
     add_truths(small)
     ds = SwarmDataset([root, small], split="all", modalities=("rgb", "overlap"), transform=T.Compose([]))
-    assert ds.__getitems__([0, 1]).batch.overlap.shape == (2 * N, N)
-    assert ds.__getitems__([F, F + 1]).batch.overlap.shape == (8, 4)
+    assert collate(ds.__getitems__([0, 1])).overlap.shape == (2 * N, N)
+    assert collate(ds.__getitems__([F, F + 1])).overlap.shape == (8, 4)
     with pytest.raises(ConfigError, match="frames of 4 and 6 drones in one batch .* 'overlap'"):
         ds.__getitems__([0, F])
     with pytest.raises(ConfigError, match="frames of 4 and 6 drones"):  # a per-frame chain too
@@ -336,9 +337,9 @@ def test_overlap_needs_one_drone_count_per_batch(root, tmp_path):
 
 def test_bad_options_are_one_line_errors(root):
     with pytest.raises(ConfigError, match="unknown modality 'normal'; valid: .*normals, flow, covisibility, overlap"):
-        SwarmDataset(root, modalities=("normal",))
+        SwarmDataset(root, modalities=("normal",), transform=chain())
     with pytest.raises(ConfigError, match="graph='overlap' needs threshold="):
-        SwarmDataset(root, split="all", graph="overlap")
+        SwarmDataset(root, split="all", transform=chain(graph="overlap"))
     with pytest.raises(ConfigError, match="fraction of a view in \\[0, 1\\]"):
         T.OverlapGraph(25.0)
     with pytest.raises(ConfigError, match="OverlapGraph needs the 'overlap' key"):
@@ -394,7 +395,7 @@ def test_a_real_render_is_served_as_stored(rendered):
 def test_a_real_render_resizes_and_batches_like_its_frames(rendered):
     chain = [T.Resize((20, 24)), T.OverlapGraph(0.5), T.PoseFeatures()]
     ds = SwarmDataset(rendered, split="all", modalities=ALL_REAL, transform=T.Compose(chain))
-    got = ds.__getitems__([3, 0, 2]).batch
+    got = collate(ds.__getitems__([3, 0, 2]))
     assert_same_batch(got, Batch.from_data_list([ds[i] for i in (3, 0, 2)]))
     # static flow-valid pixels: the scaled flow from the pixel's source centre lands where the
     # point projects into frame t + 1 with the rescaled intrinsics
