@@ -22,7 +22,6 @@ descriptors per batch; the main process only unpickles it.
 
 from __future__ import annotations
 
-import copy
 import io
 import math
 import pickle
@@ -85,22 +84,28 @@ def collate(frames) -> Batch:
         raise ValueError("no frames: a batch needs at least one")
     joined: dict[str, torch.Tensor] = {}
     first = frames[0]
-    for key, value in first.items():
+    stores = [d.to_dict() for d in frames]  # plain dicts: PyG's item access is slow in a loop
+    for key, value in stores[0].items():
         if not torch.is_tensor(value) or first.__cat_dim__(key, value) != 0 or first.__inc__(key, value) != 0:
             continue
-        if not all(key in d and torch.is_tensor(d[key]) for d in frames):
+        values = [st.get(key) for st in stores]
+        if not all(torch.is_tensor(v) for v in values):
             continue
-        whole = _rows_of_one_tensor([d[key] for d in frames])
+        whole = _rows_of_one_tensor(values)
         if whole is not None:
             joined[key] = whole
     if joined:
-        stand_ins = []
-        for d in frames:
-            s = copy.copy(d)  # shallow: the frame itself keeps its tensors
-            for key in joined:
-                s[key] = torch.empty((d[key].shape[0], 0), dtype=d[key].dtype)
-            stand_ins.append(s)
-        batch = Batch.from_data_list(stand_ins)
+        # the frames lend themselves as the stand-ins for the call (fewer PyG item writes
+        # than new Data objects) and get their tensors back
+        try:
+            for d, st in zip(frames, stores):
+                for key in joined:
+                    d[key] = torch.empty((st[key].shape[0], 0), dtype=st[key].dtype)
+            batch = Batch.from_data_list(frames)
+        finally:
+            for d, st in zip(frames, stores):
+                for key in joined:
+                    d[key] = st[key]
         for key, value in joined.items():
             batch[key] = value
         return batch

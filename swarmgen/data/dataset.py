@@ -462,19 +462,17 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
             if "bev" in self.modalities:
                 self._check_bev(requests)
         small, nodes = self._read(requests)
-        rows = sum(len(r.drones) for r in requests)
-        # the node-level keys of all frames as one Data for the leading row-wise transforms
-        node_keys = [k for k in small[0].keys() if k not in FRAME_KEYS and torch.is_tensor(small[0][k])]
-        stacked = SwarmData(num_nodes=rows, **nodes,
-                            **{k: torch.cat([d[k] for d in small]) if len(small) > 1 else small[0][k]
-                               for k in node_keys})
-        stacked = self._head(stacked)
+        small = [d.to_dict() for d in small]  # plain dicts: PyG's item access is slow in a loop
+        counts = [int(d.pop("num_nodes")) for d in small]
+        if len(self._head):  # the node-level keys of all frames as one Data for the row-wise transforms
+            node_keys = [k for k, v in small[0].items() if k not in FRAME_KEYS and torch.is_tensor(v)]
+            stacked = SwarmData(num_nodes=sum(counts), **nodes,
+                                **{k: torch.cat([d.pop(k) for d in small]) for k in node_keys})
+            nodes = {k: v for k, v in self._head(stacked).to_dict().items() if torch.is_tensor(v)}
         out, r0 = [], 0
-        for d in small:
-            n = int(d.num_nodes)
-            frame = SwarmData(num_nodes=n, **{k: d[k] for k in d.keys() if k in FRAME_KEYS},
-                              **{k: v[r0:r0 + n] for k, v in stacked.items() if torch.is_tensor(v)})
-            out.append(self._tail(frame))
+        for d, n in zip(small, counts):
+            d.update((k, v[r0:r0 + n]) for k, v in nodes.items())
+            out.append(self._tail(SwarmData(num_nodes=n, **d)))
             r0 += n
         if len(out) > 1:
             self._check_sizes(out)

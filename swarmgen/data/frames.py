@@ -299,10 +299,16 @@ class FrameReader:
                "visible_fraction": views("visible_fraction", 0, np.float32),
                "truncation": views("truncation", 1, np.float32)}
         out["box_visible"] = out["visible_pixels"] > 0
+        classes = self._vehicle_classes(a)
+        if classes.size and int(classes.max()) > self._max_class_id:
+            k = int(np.argmax(classes))
+            raise ShardError(f"{path}: vehicle table: vehicle {k} has class id {int(classes[k])}, outside the class "
+                             f"table (ids 0..{self._max_class_id}); delete the shard and rerun `swarmgen render` "
+                             "with the options that made it")
         box3d = np.concatenate([a["vehicles/position"][local], a["vehicles/size"],
                                 a["vehicles/heading"][local][:, None]], 1)
         out.update(vehicle_id=rows(a["vehicles/instance_id"], 0, np.int64),
-                   vehicle_class=rows(self._vehicle_classes(a), -1, np.int64),
+                   vehicle_class=rows(classes, -1, np.int64),
                    vehicle_moving=rows(a["vehicles/moving"] > 0, False, bool),
                    vehicle_valid=rows(np.ones(V, bool), False, bool),
                    box3d=rows(box3d.reshape(V, 7), np.nan, np.float32),

@@ -57,7 +57,8 @@ class ViewReader:
     def __init__(self, dset: h5py.Dataset):
         self.dset = dset
         self.where = f"{dset.file.filename}: dataset {dset.name.lstrip('/')!r}"
-        self.view_shape = tuple(dset.shape[2:])
+        self.shape = tuple(dset.shape)  # (h5py asks HDF5 on every .shape)
+        self.view_shape = self.shape[2:]
         self.view_bytes = int(np.prod(self.view_shape)) * dset.dtype.itemsize
         chunks = dset.chunks
         self.direct = (chunks is not None and chunks[:2] == (1, 1) and tuple(chunks[2:]) == self.view_shape
@@ -81,7 +82,7 @@ class ViewReader:
         out : (n, H, W[, C]) array of the dataset's dtype, C-contiguous
             Destination (a slice of a batch buffer).
         """
-        n = self.dset.shape[1] if drones is None else len(drones)
+        n = self.shape[1] if drones is None else len(drones)
         want = (n,) + self.view_shape
         if (out.dtype != self.dset.dtype or tuple(out.shape) != want
                 or out.nbytes != n * self.view_bytes):  # checked before any byte is copied
@@ -89,11 +90,11 @@ class ViewReader:
                              f"{want} ({n * self.view_bytes} bytes), found {_dtype_name(out.dtype)} "
                              f"{tuple(out.shape)} ({out.nbytes} bytes)")
         bad_drones = drones is not None and len(drones) and not (0 <= int(np.min(drones))
-                                                                 and int(np.max(drones)) < self.dset.shape[1])
-        if not 0 <= frame < self.dset.shape[0] or bad_drones:
+                                                                 and int(np.max(drones)) < self.shape[1])
+        if not 0 <= frame < self.shape[0] or bad_drones:
             shown = "all" if drones is None else [int(x) for x in drones]
-            raise ShardError(f"{self.where}: expected frame < {self.dset.shape[0]} and drones < "
-                             f"{self.dset.shape[1]}, found frame {frame}, drones {shown}")
+            raise ShardError(f"{self.where}: expected frame < {self.shape[0]} and drones < "
+                             f"{self.shape[1]}, found frame {frame}, drones {shown}")
         if not self.direct:
             if drones is None:
                 self.dset.read_direct(out, np.s_[frame])
@@ -101,7 +102,7 @@ class ViewReader:
                 for i, n in enumerate(drones):
                     self.dset.read_direct(out, np.s_[frame, int(n)], np.s_[i])
             return
-        order = range(self.dset.shape[1]) if drones is None else drones
+        order = range(self.shape[1]) if drones is None else drones
         dsid, blosc = self.dset.id, self._blosc
         for i, n in enumerate(order):
             mask, raw = dsid.read_direct_chunk((frame, int(n)) + self._zeros)

@@ -17,7 +17,7 @@ from torch_geometric.data import Batch
 
 from swarmgen.config import ConfigError
 from swarmgen.data import (
-    CommModel, SwarmDataset, SwarmLoader, default_transform, overlap_matrices, radius_graph, transforms as T,
+    CommModel, SwarmDataset, SwarmLoader, overlap_matrices, radius_graph, transforms as T,
 )
 from swarmgen.data.frames import flight_bits_to_sample
 from swarmgen.pipeline.render import render_dataset
