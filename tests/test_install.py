@@ -39,14 +39,14 @@ from swarmgen.data import EvalPolicy, SwarmDataset, SwarmLoader
 root, out, index = sys.argv[1], sys.argv[2], int(sys.argv[3])
 present = [m for m in sys.argv[4].split(",") if importlib.util.find_spec(m) is not None]
 policy = EvalPolicy("full", types=("mb+sn",), levels=(1,))
-clean = SwarmDataset(root, split="all", dtype="uint8")
-stored = SwarmDataset(root, split="all", dtype="uint8", corruption=policy, variants="stored")
-computed = SwarmDataset(root, split="all", dtype="uint8", corruption=policy, variants="on_the_fly")
+clean = SwarmDataset(root, split="all")
+stored = SwarmDataset(root, split="all", corruption=policy, variants="stored")
+computed = SwarmDataset(root, split="all", corruption=policy, variants="on_the_fly")
 s, v, c = clean[index], stored[index], computed[index]
 batch = next(iter(SwarmLoader(clean, batch_size=2)))
-np.savez(out, images=s.images.numpy(), segmentation=s.segmentation.numpy(), depth=s.depth.numpy(),
-         frame=s.frame.numpy(), drone=s.drone.numpy(), stored=v.images.numpy(), computed=c.images.numpy(),
-         batch_images=batch.images.numpy(), batch_graphs=np.asarray(batch.num_graphs))
+np.savez(out, images=s.rgb.numpy(), segmentation=s.segmentation.numpy(), depth=s.depth.numpy(),
+         frame=s.frame.numpy(), drone=s.drone.numpy(), stored=v.rgb.numpy(), computed=c.rgb.numpy(),
+         batch_images=batch.rgb.numpy(), batch_graphs=np.asarray(batch.num_graphs))
 print(json.dumps({"package": swarmgen.__file__, "present": present, "frames": len(clean)}))
 """
 

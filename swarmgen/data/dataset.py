@@ -454,6 +454,10 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
         if not indices:
             raise ValueError("no indices: a batch needs at least one frame")
         requests = [self._request(i) for i in indices]
+        if len({self._stored_size(r.source) for r in requests}) > 1:  # one read per stored size
+            out = [f for i in indices for f in self.__getitems__([i])]
+            self._check_sizes(out)
+            return out
         if len(indices) > 1:
             if "overlap" in self.modalities:
                 self._check_counts([len(r.drones) for r in requests])

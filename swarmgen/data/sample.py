@@ -113,7 +113,7 @@ from .transforms import IMAGENET_MEAN, IMAGENET_STD
 VEHICLE_KEYS = ("vehicle_id", "vehicle_class", "vehicle_moving", "vehicle_valid", "box3d", "vehicle_velocity")
 # keys with one entry (or map) per frame, not one row per drone; every other key is node-level
 FRAME_KEYS = frozenset(("frame", "time", "source", "num_vehicles", "bev", "bev_vehicle", "bev_origin", "bev_cell",
-                        "comm_frame", "comm_stream") + VEHICLE_KEYS)
+                        "comm_frame", "comm_stream", "frame_period") + VEHICLE_KEYS)
 
 
 class SwarmData(Data):

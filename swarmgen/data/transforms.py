@@ -447,7 +447,7 @@ class OverlapGraph(_Graph):
     requires = ("overlap",)
 
     def __init__(self, threshold: float, loop: bool = False):
-        if not 0.0 <= threshold <= 1.0:
+        if not isinstance(threshold, (int, float)) or not 0.0 <= threshold <= 1.0:
             raise ConfigError(f"overlap graph threshold is a fraction of a view in [0, 1], got {threshold}")
         self.threshold, self.loop = float(threshold), bool(loop)
 

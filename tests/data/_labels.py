@@ -1,4 +1,4 @@
-"""Test fixtures for the detection labels (issue 14) in the loader: tiny datasets rendered
+"""Test fixtures for the detection labels in the loader: tiny datasets rendered
 with ``swarmgen render --modalities segmentation_fine,boxes,bev`` and moving traffic, and
 the stored arrays read back with the store's own reader (ShardReader), which the loader
 tests compare the served samples against."""

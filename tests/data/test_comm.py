@@ -164,9 +164,8 @@ def test_draws_are_pure_functions_equal_across_paths_and_workers_and_new_each_ep
     got = collate(ds.__getitems__(idx))
     ref = Batch.from_data_list([ds[i] for i in idx])
     batches_equal(got, ref)
-    for k in ref._slice_dict:
-        torch.testing.assert_close(got._slice_dict[k], ref._slice_dict[k], msg=k)
-        torch.testing.assert_close(got._inc_dict[k], ref._inc_dict[k], msg=k)
+    for b in range(len(idx)):
+        batches_equal(got.get_example(b), ref.get_example(b))
     a = list(SwarmLoader(ds, batch_size=4, num_workers=0))
     b = list(SwarmLoader(ds, batch_size=4, num_workers=2))
     for x, y in zip(a, b):
@@ -208,7 +207,7 @@ def test_bad_settings_and_places_are_errors(root):
             CommModel(**kw)
     with pytest.raises(ConfigError, match="put a graph transform"):
         SwarmDataset(root, split="all", transform=T.Compose([CommModel(), T.PoseFeatures()]))[0]
-    with pytest.raises(ConfigError, match="CommModel"):
+    with pytest.raises(ConfigError, match="'lossy' is not callable"):
         SwarmDataset(root, split="all", transform=chain(comm="lossy"))
     text = repr(SwarmDataset(root, split="all", corruption=EvalPolicy("partial"), transform=chain(comm=CommModel(drop=0.5))))
     assert "CommModel(drop=0.5)" in text

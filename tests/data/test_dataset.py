@@ -162,7 +162,7 @@ def test_uint8_mode_is_the_stored_bytes_and_normalize_gives_the_float_mode(root,
 @pytest.mark.parametrize("kw", [{}, {"threshold": 12.0}, {"threshold": 12.0, "self_loops": True},
                                 {"graph": "knn", "k": 2}, {"threshold": float("inf")}])
 def test_sample_graph_is_built_from_the_stored_poses(root, stored, kw):
-    ds = SwarmDataset(root, split="all", modalities=("segmentation",), **kw)
+    ds = SwarmDataset(root, split="all", modalities=("segmentation",), transform=chain(**kw))
     for i in (0, 11, 23):
         s = ds[i]
         p, T = stored["position"][i], stored["world_from_camera"][i]
@@ -186,28 +186,23 @@ def test_batches_are_block_diagonal_and_the_dense_mask_matches(root):
         assert_block_diagonal(batch, samples, N, keys=("edge_attr", "rgb"))
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(dtype="uint8", modalities=ALL),
-                                dict(drones=[5, 1, 3], corruption=TrainPolicy(seed=2), depth_cap=60.0),
-                                dict(size=(20, 24), modalities=ALL, corruption=EvalPolicy("partial"))])
-def test_batches_built_in_place_equal_pyg_collation_of_the_samples(root, kw):
+@pytest.mark.parametrize("reader, kw", [({}, {}), (dict(modalities=ALL), dict(dtype="uint8")),
+                                        (dict(drones=[5, 1, 3], corruption=TrainPolicy(seed=2)), dict(depth_cap=60.0)),
+                                        (dict(modalities=ALL, corruption=EvalPolicy("partial")), dict(size=(20, 24)))])
+def test_batches_of_the_loader_equal_pyg_collation_of_the_samples(root, reader, kw):
     from torch_geometric.data import Batch
 
-    ds = SwarmDataset(root, split="all", **kw)
+    ds = SwarmDataset(root, split="all", transform=chain(**kw), **reader)
     idx = [7, 2, 19, 11]
-    got = ds.__getitems__(idx)
+    frames = ds.__getitems__(idx)
+    got = collate(frames)
     ref = Batch.from_data_list([ds[i] for i in idx])
-    batches_equal(got.batch, ref)
-    assert got.batch._slice_dict.keys() == ref._slice_dict.keys()
-    for k in ref._slice_dict:
-        torch.testing.assert_close(got.batch._slice_dict[k], ref._slice_dict[k], msg=k)
-        torch.testing.assert_close(got.batch._inc_dict[k], ref._inc_dict[k], msg=k)
-    # the batch splits back into the samples, and reads as a sequence of them
-    assert len(got) == 4
+    batches_equal(got, ref)
+    assert got.rgb.data_ptr() == frames[0].rgb.data_ptr()  # the batch buffer itself, not a copy
+    # the batch splits back into the samples
     for b, i in enumerate(idx):
-        batches_equal(got.batch.get_example(b), ds[i])
-        batches_equal(got[b - 4], ds[i])
-    with pytest.raises(IndexError):
-        got[4]
+        batches_equal(got.get_example(b), ds[i])
+        batches_equal(frames[b], ds[i])
 
 
 @pytest.mark.parametrize("workers", [0, 2])
@@ -225,7 +220,7 @@ def test_swarm_loader_equals_pyg_loader(root, workers):
 
 def test_a_batch_of_two_resolutions_is_an_error_until_size_is_given(root, hires):
     ds = SwarmDataset([root, hires], split="all", transform=chain())
-    with pytest.raises(ConfigError, match="different resolutions.*size="):
+    with pytest.raises(ConfigError, match=r"different resolutions.*T\.Resize"):
         ds.__getitems__([0, F])
     same = SwarmDataset([root, hires], split="all", transform=chain(size=(H, W)))
     assert collate(same.__getitems__([0, F])).rgb.shape == (2 * N, 3, H, W)
@@ -602,8 +597,8 @@ def test_depth_cap(root, stored):
         assert s.depth.max() <= cap
 
 
-@pytest.mark.parametrize("kw", [{"modalities": ("rgb", "normals")}, {"split": "dev"}, {"graph": "delaunay"},
-                                {"variants": "cache"}, {"dtype": "half"}, {"drones": [0, N]},
+@pytest.mark.parametrize("kw", [{"modalities": ("rgb", "normals")}, {"split": "dev"}, {"corruption": "full"},
+                                {"variants": "cache"}, {"transform": 3}, {"drones": [0, N]},
                                 {"corruption": EvalPolicy("full", types=("no-such",))}, {"stride": 0},
                                 {"frames": [0, F]}, {"frames": [-1]}])
 def test_bad_options_are_config_errors(root, kw):

@@ -1,4 +1,4 @@
-"""The loader's physical-flight records (issue 17): modalities body / gnss, ds.body /
+"""The loader's physical-flight records: modalities body / gnss, ds.body /
 ds.sensors, and CommModel(position_error="gnss") against the stored arrays read with h5py."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from swarmgen.config import ConfigError
-from swarmgen.data import CommModel, SwarmDataset
+from swarmgen.data import CommModel, SwarmDataset, collate
 from swarmgen.store import load_manifest
 from tests.pipeline._quadrotor import F, FPS, N, kinematic_dataset, quad_dataset  # noqa: F401
 from tests.data._chain import chain
@@ -49,8 +49,7 @@ def test_default_output_is_unchanged_and_body_is_opt_in(quad_dataset, kinematic_
     b = ds.body(i)
     assert b["world_from_body"].dtype == np.float64
     np.testing.assert_array_equal(b["world_from_body"], d["world_from_body"][frame, [3, 1]])
-    batch = ds.__getitems__([i, i + 1])
-    batch = getattr(batch, "batch", batch)
+    batch = collate(ds.__getitems__([i, i + 1]))
     np.testing.assert_array_equal(batch.body_pose.numpy(), d["world_from_body"][[frame, frame + 1]][:, [3, 1]]
                                   .reshape(-1, 4, 4).astype(np.float32))
 
@@ -89,8 +88,7 @@ def test_comm_model_takes_the_stored_gnss_error(quad_dataset):
         np.testing.assert_allclose(comm_pose[:, :3, 3] - d["world_from_camera"][frame - 2, :, :3, 3], sent, atol=2e-5)
     # a batch: the same errors as frame by frame
     idx = [[f for _, f in ds.index].index(g) for g in (FPS - 1, FPS, FPS + 1)]
-    batch = ds.__getitems__(idx)
-    batch = getattr(batch, "batch", batch)
+    batch = collate(ds.__getitems__(idx))
     for b, g in enumerate((FPS - 1, FPS, FPS + 1)):
         rows = slice(b * N, (b + 1) * N)
         np.testing.assert_allclose(batch.pose_est[rows].double().numpy()[:, :3, 3] - d["world_from_camera"][g, :, :3, 3],
@@ -120,7 +118,8 @@ def test_errors_are_one_line_and_say_how(quad_dataset, kinematic_dataset):
         CommModel(position_error="gnss", xyz_std=0.1)
     with pytest.raises(ConfigError, match="position_error must be one of"):
         CommModel(position_error="rtk")
-    for kwargs in ({"modalities": ("rgb", "body")}, {"modalities": ("rgb",), "comm": CommModel(position_error="gnss")}):
+    for kwargs in ({"modalities": ("rgb", "body")},
+                   {"modalities": ("rgb",), "transform": chain(comm=CommModel(position_error="gnss"))}):
         with pytest.raises(ConfigError, match="--dynamics quadrotor") as e:
             SwarmDataset(kinematic_dataset, split="all", **kwargs)
         assert "\n" not in str(e.value)

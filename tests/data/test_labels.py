@@ -1,4 +1,4 @@
-"""The loader's detection labels (issue 14): ``classes="fine"`` serves the fine ids and
+"""The loader's detection labels: ``classes="fine"`` serves the fine ids and
 their table, ``boxes`` the per-view 2-D boxes / occlusion / truncation and the frame's
 3-D boxes from the vehicle table, ``bev`` the top-down maps.  Served values are compared
 with the stored arrays read by the store's own reader (tests/data/_labels.py); 2-D boxes
@@ -294,9 +294,9 @@ def test_different_vehicle_counts_pad_or_say_so(root, other, st):
     n = max(V, V2) + 2
     pad = SwarmDataset([root, other], split="all", modalities=("boxes",), pad_vehicles=n,
                        transform=T.Compose([T.Resize((20, 24))]))
-    got = pad.__getitems__([0, F, 1])
+    got = collate(pad.__getitems__([0, F, 1]))
     ref = Batch.from_data_list([pad[i] for i in (0, F, 1)])
-    same(got.batch, ref)
+    same(got, ref)
     s = pad[0]
     assert s.box2d.shape == (N, n, 4) and s.num_vehicles.tolist() == [n]
     np.testing.assert_array_equal(s.vehicle_valid.numpy(), np.arange(n) < V)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from swarmgen.data.reader import ViewReader
+from swarmgen.store import ShardError
 
 F, N, H, W = 3, 5, 12, 16
 
@@ -78,12 +79,12 @@ def test_a_chunk_whose_header_claims_more_bytes_raises(tmp_path):
     with h5py.File(path, "r") as f:
         r = ViewReader(f["segmentation"])
         out = np.zeros((N, H, W), np.uint8)
-        with pytest.raises(OSError, match=r"chunk \(1, 3\).*damaged"):
+        with pytest.raises(ShardError, match=r"chunk \(1, 3\).*damaged"):
             r.read(1, None, out)
         r.read(0, None, out)  # other frames still read
 
 
-def test_a_chunk_with_a_damaged_body_raises_oserror(tmp_path):
+def test_a_chunk_with_a_damaged_body_raises_a_shard_error(tmp_path):
     path = tmp_path / "s.h5"
     data = write(path, "blosc")
     with h5py.File(path, "r+") as f:
@@ -97,7 +98,7 @@ def test_a_chunk_with_a_damaged_body_raises_oserror(tmp_path):
         out = np.zeros((N, H, W), np.float32)
         try:
             ViewReader(f["depth"]).read(2, None, out)
-        except OSError as e:
-            assert "chunk (2, 1)" in str(e)
+        except ShardError as e:
+            assert "chunk (2, 1)" in str(e) and str(path) in str(e) and "'depth'" in str(e)
         else:  # lz4 may decode garbage without noticing: then the bytes must differ
             assert not np.array_equal(out[1], data["depth"][2, 1])

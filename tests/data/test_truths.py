@@ -1,4 +1,4 @@
-"""The loader's optional per-view truths (issue 13): normals, flow, covisibility, overlap
+"""The loader's optional per-view truths: normals, flow, covisibility, overlap
 are served as stored (shapes, dtypes, drone subsets), Resize samples them with the
 labels' rule and scales flow vectors, the overlap graph and edge weights are a direct
 threshold / lookup of the stored matrix, a batch equals its frames, and asking for a
@@ -330,16 +330,16 @@ def test_overlap_needs_one_drone_count_per_batch(root, tmp_path):
         SwarmDataset([root, small], split="all", modalities=("overlap",),
                      transform=T.Compose([lambda d: d])).__getitems__([0, F])
     # without overlap the mixed swarm batches as before, covisibility included (one dtype)
-    b = SwarmDataset([root, small], split="all", modalities=("covisibility",),
-                     transform=T.Compose([])).__getitems__([0, F]).batch
+    b = collate(SwarmDataset([root, small], split="all", modalities=("covisibility",),
+                             transform=T.Compose([])).__getitems__([0, F]))
     assert b.covisibility.shape == (N + 4, H, W) and b.covisibility.dtype == torch.int64
 
 
 def test_bad_options_are_one_line_errors(root):
     with pytest.raises(ConfigError, match="unknown modality 'normal'; valid: .*normals, flow, covisibility, overlap"):
         SwarmDataset(root, modalities=("normal",), transform=chain())
-    with pytest.raises(ConfigError, match="graph='overlap' needs threshold="):
-        SwarmDataset(root, split="all", transform=chain(graph="overlap"))
+    with pytest.raises(ConfigError, match=r"fraction of a view in \[0, 1\], got None"):
+        T.OverlapGraph(None)
     with pytest.raises(ConfigError, match="fraction of a view in \\[0, 1\\]"):
         T.OverlapGraph(25.0)
     with pytest.raises(ConfigError, match="OverlapGraph needs the 'overlap' key"):
