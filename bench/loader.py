@@ -70,7 +70,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.append(str(ROOT / "bench"))
 from benchlib import Report, add_common_args, rotated  # noqa: E402
 
-from swarmgen.data import SwarmDataset, SwarmLoader, transforms as T  # noqa: E402
+from swarmgen.data import SwarmDataset, SwarmLoader  # noqa: E402
+from swarmgen.data import transforms as T  # noqa: E402
 from swarmgen.data.reader import ViewReader  # noqa: E402
 from swarmgen.store import load_manifest  # noqa: E402
 

@@ -184,7 +184,7 @@ def test_nothing_imports_the_cli():
 
 def test_long_files_say_why():
     bad = []
-    for module, path in MODULES.items():
+    for _module, path in MODULES.items():
         lines = path.read_text().splitlines()
         if len(lines) > MAX_LINES and not any(line.startswith("# long file:") for line in lines[:40]):
             bad.append(f"{path.relative_to(PACKAGE.parent)}: {len(lines)} lines and no '# long file:' reason")

@@ -10,8 +10,16 @@ from . import transforms
 from .batching import SwarmLoader, collate
 from .comm import CommModel
 from .dataset import SwarmDataset
-from .graph import (EDGE_DIM, dense_mask, edge_features, knn_graph, overlap_graph, overlap_weights, radius_graph,
-                    relative_poses)
+from .graph import (
+                    EDGE_DIM,
+                    dense_mask,
+                    edge_features,
+                    knn_graph,
+                    overlap_graph,
+                    overlap_weights,
+                    radius_graph,
+                    relative_poses,
+)
 from .policy import SCENARIOS, EvalPolicy, TrainPolicy
 from .sample import SwarmData, attention_mask, bev_maps, frame_stack, normalize, overlap_matrices
 from .splits import block_splits

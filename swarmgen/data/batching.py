@@ -27,7 +27,7 @@ import math
 import pickle
 
 import torch
-from torch_geometric.data import Batch, Data
+from torch_geometric.data import Batch
 
 ALIGN = 64  # bytes: start of each tensor in an arena (SIMD loads, any dtype's alignment)
 

@@ -399,13 +399,13 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
                  f"(of {', '.join(t for t in TRUTHS if t not in LABELS)})",
                  f"stored labels: {', '.join(self.labels) or 'none'} (of {', '.join(LABELS)})",
                  f"classes: {self.class_table}, {self.num_classes} ({', '.join(self.class_names)})",
-                 *([f"boxes: box2d, box2d_projected, box_visible, visible_pixels, silhouette_pixels, "
-                    f"visible_fraction, truncation (N, V, ...); vehicle_id, vehicle_class, vehicle_moving, "
-                    f"vehicle_valid, box3d, vehicle_velocity (V, ...); V = "
+                 *(["boxes: box2d, box2d_projected, box_visible, visible_pixels, silhouette_pixels, "
+                    "visible_fraction, truncation (N, V, ...); vehicle_id, vehicle_class, vehicle_moving, "
+                    "vehicle_valid, box3d, vehicle_velocity (V, ...); V = "
                     + "/".join(map(str, sorted(set(self._vehicle_counts))))
                     + (f", padded to {self.pad_vehicles}" if self.pad_vehicles is not None else "")]
                    if "boxes" in self.modalities else []),
-                 *([f"bev: bev (classes), bev_vehicle (Y, X) of "
+                 *(["bev: bev (classes), bev_vehicle (Y, X) of "
                     + ", ".join(f"{y}x{x}" for y, x in sorted({self._bev_shape(s) for s in range(len(self.roots))}))
                     + " cells, bev_origin, bev_cell"] if "bev" in self.modalities else []),
                  f"variants: {self.variants}",
@@ -430,7 +430,7 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
             self._dims_of = {}
             for s, (root, m) in enumerate(zip(self.roots, self.manifests)):
                 h, w = self._stored_size(s)
-                for i, rec in m.shards.items():
+                for _i, rec in m.shards.items():
                     dims = {"F": int(rec["frame_stop"]) - int(rec["frame_start"]), "N": int(m.n_drones),
                             "H": h, "W": w}
                     if self._vehicle_counts is not None:

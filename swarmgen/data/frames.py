@@ -21,7 +21,8 @@ import torch
 
 from ..config import ConfigError
 from ..config.labels import LabelConfig
-from ..corrupt import corrupt_view, get as get_corruption
+from ..corrupt import corrupt_view
+from ..corrupt import get as get_corruption
 from ..store import BODY_SCHEMA, SENSOR_SCHEMA, ShardError, variant_path
 from ..store.shard import sensor_window
 from .batching import arena, in_worker

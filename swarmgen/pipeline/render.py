@@ -90,9 +90,6 @@ def close_renderers() -> None:
     SHARED.close_renderer()
 
 
-# the names some tests and benches outside this package import
-_scene, _close_renderers = job_scene, close_renderers
-
 
 def flight_ground(cfg: DatasetConfig):
     """The height field the flight needs (``trajectory.path.altitude_reference:

@@ -99,7 +99,8 @@ def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train
     the device; :func:`run_split` for which runs serve which split).  ``policy``
     overrides the corruption policy of non-train splits; without rgb in ``modalities``
     no split is corrupted.  ``comm`` (CommConfig or CommModel) replaces ``data.comm``."""
-    from ..data import SwarmDataset, TrainPolicy, transforms as T
+    from ..data import SwarmDataset, TrainPolicy
+    from ..data import transforms as T
 
     d = cfg.data
     plan = run_split(cfg, roots)

@@ -19,7 +19,6 @@ import yaml
 from swarmgen.campaign import load_runs, run_campaign
 from swarmgen.campaign.executors import _connect
 from swarmgen.store import verify_shards
-
 from tests.campaign._helpers import ROOT, TINY, assert_same_campaign_arrays
 
 

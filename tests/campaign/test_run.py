@@ -23,7 +23,6 @@ from swarmgen.cli.main import main
 from swarmgen.config import SwarmgenError
 from swarmgen.pipeline.render import identity, render_shard_data
 from swarmgen.store import load_manifest, read_shard, verify_shards
-
 from tests.campaign._helpers import ROOT, TINY, assert_same_campaign_arrays
 
 TINY_DICT = yaml.safe_load(TINY.read_text())

@@ -14,10 +14,22 @@ import pytest
 from swarmgen.campaign import bench_rates, campaign_from_dict, load_campaign, plan_text, run_id, run_seed
 from swarmgen.campaign.ids import canonical_params
 from swarmgen.campaign.plan import (
-    REFERENCE, WORKER_START_SECONDS, benchmarked_job, calibrate, campaign_seconds, estimate_run, plan_campaign,
+    REFERENCE,
+    WORKER_START_SECONDS,
+    benchmarked_job,
+    calibrate,
+    campaign_seconds,
+    estimate_run,
+    plan_campaign,
 )
 from swarmgen.config import (
-    CameraConfig, ConfigError, DatasetConfig, NeighborhoodConfig, RenderConfig, SceneConfig, TrajectoryConfig,
+    CameraConfig,
+    ConfigError,
+    DatasetConfig,
+    NeighborhoodConfig,
+    RenderConfig,
+    SceneConfig,
+    TrajectoryConfig,
     load_yaml,
 )
 

@@ -10,7 +10,13 @@ from pathlib import Path
 import numpy as np
 
 from swarmgen.config import (
-    CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig, TrajectoryConfig,
+    CameraConfig,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrajectoryConfig,
 )
 from swarmgen.config.labels import LabelConfig
 from swarmgen.store import ShardReader, load_manifest

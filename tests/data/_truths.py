@@ -24,7 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from swarmgen.config import (
-    CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig, TrajectoryConfig,
+    CameraConfig,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrajectoryConfig,
 )
 from swarmgen.store import load_manifest, read_shard, write_shard
 from swarmgen.store.manifest import record_shard

@@ -6,17 +6,14 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 from torch_geometric.data import Batch
 
 from swarmgen.campaign import load_campaign, load_runs, run_campaign
 from swarmgen.config import ConfigError
-from swarmgen.data import SwarmDataset, SwarmLoader
+from swarmgen.data import SwarmDataset, SwarmLoader, collate
 from swarmgen.store import ShardError
-from swarmgen.data import collate
-
 from tests.data._chain import chain
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -105,7 +102,8 @@ def test_an_unfinished_run_is_refused_naming_it(camp, tmp_path):
 
 def test_the_trainer_takes_a_campaign_directory(camp, tmp_path):
     from swarmgen.config import DataConfig, ModelConfig, TrainConfig
-    from swarmgen.train import checkpoint as ckpt, train
+    from swarmgen.train import checkpoint as ckpt
+    from swarmgen.train import train
 
     cfg = TrainConfig(epochs=1, batch_size=2, max_steps_per_epoch=1, max_val_batches=1,
                       data=DataConfig(size=(32, 32), block=1, gap=0),

@@ -12,14 +12,21 @@ from scipy.spatial.transform import Rotation
 from torch_geometric.data import Batch
 
 from swarmgen.config import ConfigError
-from swarmgen.data import CommModel, EvalPolicy, SwarmDataset, SwarmLoader, TrainPolicy, edge_features, radius_graph
+from swarmgen.data import (
+    CommModel,
+    EvalPolicy,
+    SwarmDataset,
+    SwarmLoader,
+    TrainPolicy,
+    collate,
+    edge_features,
+    radius_graph,
+)
 from swarmgen.data import transforms as T
 from swarmgen.data.comm import hash_uniform
 from swarmgen.pipeline.render import render_dataset
-from tests.data.test_dataset import ALL, F, N, batches_equal, config
-from swarmgen.data import collate
-
 from tests.data._chain import chain
+from tests.data.test_dataset import ALL, F, N, batches_equal, config
 
 
 @pytest.fixture(scope="module")

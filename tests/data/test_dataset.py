@@ -5,8 +5,6 @@ drones, depth_cap)."""
 
 from __future__ import annotations
 
-from tests.data._batching import assert_block_diagonal
-
 import os
 import shutil
 from pathlib import Path
@@ -18,20 +16,35 @@ import torch
 from torch_geometric.loader import DataLoader
 
 from swarmgen.config import (
-    CameraConfig, ConfigError, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig,
+    CameraConfig,
+    ConfigError,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
     TrajectoryConfig,
 )
 from swarmgen.corrupt import corrupt_view
 from swarmgen.data import (
-    IMAGENET_MEAN, IMAGENET_STD, EvalPolicy, SwarmDataset, SwarmLoader, TrainPolicy, block_splits,
-    edge_features, knn_graph, normalize, radius_graph,
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    EvalPolicy,
+    SwarmDataset,
+    SwarmLoader,
+    TrainPolicy,
+    block_splits,
+    collate,
+    edge_features,
+    knn_graph,
+    normalize,
+    radius_graph,
 )
 from swarmgen.flight.camera import intrinsics
 from swarmgen.pipeline.corrupt import corrupt_dataset
 from swarmgen.pipeline.render import render_dataset
 from swarmgen.store import ShardError, load_manifest, read_shard, read_variant, variant_path
-from swarmgen.data import collate
-
+from tests.data._batching import assert_block_diagonal
 from tests.data._chain import chain
 
 N, F, FPS, H, W = 6, 24, 4, 40, 48  # drones, frames, frames per shard, pixels

@@ -10,8 +10,8 @@ import pytest
 from swarmgen.config import ConfigError
 from swarmgen.data import CommModel, SwarmDataset, collate
 from swarmgen.store import load_manifest
-from tests.pipeline._quadrotor import F, FPS, N, kinematic_dataset, quad_dataset  # noqa: F401
 from tests.data._chain import chain
+from tests.pipeline._quadrotor import FPS, F, N, kinematic_dataset, quad_dataset  # noqa: F401
 
 
 def raw(root) -> dict:

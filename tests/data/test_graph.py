@@ -4,8 +4,6 @@ PyG batching offsets with the dense attention mask."""
 
 from __future__ import annotations
 
-from tests.data._batching import assert_block_diagonal
-
 import itertools
 
 import numpy as np
@@ -16,6 +14,7 @@ from torch_geometric.data import Batch, Data
 from torch_geometric.loader import DataLoader
 
 from swarmgen.data import EDGE_DIM, attention_mask, dense_mask, edge_features, knn_graph, radius_graph
+from tests.data._batching import assert_block_diagonal
 
 # Five drones at integer coordinates: pair distances are exact (3-4-5 triangles), so
 # a pair lying exactly on a threshold (25 m) is decided without rounding.

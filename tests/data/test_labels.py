@@ -16,13 +16,11 @@ import torch
 from torch_geometric.data import Batch
 
 from swarmgen.config import ConfigError
-from swarmgen.data import SwarmDataset, SwarmLoader, transforms as T
-from swarmgen.data import bev_maps, frame_stack
+from swarmgen.data import SwarmDataset, SwarmLoader, bev_maps, collate, frame_stack
+from swarmgen.data import transforms as T
 from swarmgen.pipeline.render import render_dataset
-from tests.data._labels import BEV, F, H, N, W, config, stored
-from swarmgen.data import collate
-
 from tests.data._chain import chain
+from tests.data._labels import BEV, F, H, N, W, config, stored
 
 BOXES_N = ("box2d", "box2d_projected", "box_visible", "visible_pixels", "silhouette_pixels", "visible_fraction",
            "truncation")
@@ -286,7 +284,7 @@ def test_different_vehicle_counts_pad_or_say_so(root, other, st):
     both = SwarmDataset([root, other], split="all", modalities=("boxes",), transform=RAW)
     V, V2 = both._vehicle_counts
     assert V != V2 and both.max_vehicles == max(V, V2)
-    with pytest.raises(ConfigError, match=f"vehicles in one batch .*pad_vehicles=ds.max_vehicles"):
+    with pytest.raises(ConfigError, match="vehicles in one batch .*pad_vehicles=ds.max_vehicles"):
         both.__getitems__([0, F])
     with pytest.raises(ConfigError, match="vehicles in one batch"):
         SwarmDataset([root, other], split="all", modalities=("boxes",),
@@ -342,7 +340,7 @@ def test_labels_a_dataset_lacks_name_the_render_option(plain):
     with pytest.raises(ConfigError, match="pad_vehicles must be a vehicle count"):
         SwarmDataset(plain, split="all", pad_vehicles=-1, transform=chain())
     with pytest.raises(ConfigError, match="max_vehicles counts the boxes"):
-        SwarmDataset(plain, split="all", transform=chain()).max_vehicles
+        _ = SwarmDataset(plain, split="all", transform=chain()).max_vehicles
     with pytest.raises(ConfigError, match="unknown modality 'box'; valid: .*boxes, bev"):
         SwarmDataset(plain, modalities=("box",), transform=chain())
 

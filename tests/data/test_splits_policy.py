@@ -124,8 +124,8 @@ def test_train_policy_changes_with_epoch_and_is_reproducible():
     code = ("from swarmgen.data import TrainPolicy; import sys; k, l = TrainPolicy(seed=1).assign(16, 37, 3); "
             "sys.stdout.write(repr((k.tolist(), l.tolist())))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    k, l = pol.assign(16, 37, 3)
-    assert out == repr((k.tolist(), l.tolist()))
+    k, lab = pol.assign(16, 37, 3)
+    assert out == repr((k.tolist(), lab.tolist()))
 
 
 @pytest.mark.parametrize("n", [3, 4, 6, 16])

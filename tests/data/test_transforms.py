@@ -16,14 +16,21 @@ from torch_geometric.data import Batch
 
 from swarmgen.config import ConfigError
 from swarmgen.data import (
-    CommModel, EvalPolicy, SwarmData, SwarmDataset, SwarmLoader, TrainPolicy, edge_features, knn_graph,
-    radius_graph, transforms as T,
+    CommModel,
+    EvalPolicy,
+    SwarmData,
+    SwarmDataset,
+    SwarmLoader,
+    TrainPolicy,
+    collate,
+    edge_features,
+    knn_graph,
+    radius_graph,
 )
+from swarmgen.data import transforms as T
 from swarmgen.pipeline.render import render_dataset
-from tests.data.test_dataset import ALL, F, FPS, H, N, W, batches_equal, config
-from swarmgen.data import collate
-
 from tests.data._chain import chain
+from tests.data.test_dataset import ALL, FPS, F, H, N, W, batches_equal, config
 
 IDX = [7, 2, 19, 11]
 

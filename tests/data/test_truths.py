@@ -17,16 +17,20 @@ from torch_geometric.data import Batch
 
 from swarmgen.config import ConfigError
 from swarmgen.data import (
-    CommModel, SwarmDataset, SwarmLoader, overlap_matrices, radius_graph, transforms as T,
+    CommModel,
+    SwarmDataset,
+    SwarmLoader,
+    collate,
+    overlap_matrices,
+    radius_graph,
 )
+from swarmgen.data import transforms as T
 from swarmgen.data.frames import flight_bits_to_sample
 from swarmgen.pipeline.render import render_dataset
-from tests.data._truths import F, FPS, H, N, W, add_truths, config, copy_of
+from tests.data._chain import chain
+from tests.data._truths import FPS, F, H, N, W, add_truths, config, copy_of
 from tests.data.test_dataset import batches_equal
 from tests.data.test_transforms import assert_same_batch
-from swarmgen.data import collate
-
-from tests.data._chain import chain
 
 TRUTHS = ("normals", "flow", "covisibility", "overlap")
 IMAGES = ("rgb", "depth", "segmentation", "instance")

@@ -1,8 +1,7 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from swarmgen.flight import (camera_rotation, intrinsics, pixel_rays, project, quaternion_wxyz,
-                             world_from_camera)
+from swarmgen.flight import camera_rotation, intrinsics, pixel_rays, project, quaternion_wxyz, world_from_camera
 
 K = intrinsics(224, 224, 90.0)
 

@@ -2,8 +2,7 @@ import numpy as np
 import pytest
 
 from swarmgen.config import FormationConfig, PathConfig
-from swarmgen.flight import (centre_path, formation_positions, grid_angle, grid_index,
-                             grid_offsets, grid_shape)
+from swarmgen.flight import centre_path, formation_positions, grid_angle, grid_index, grid_offsets, grid_shape
 
 
 @pytest.mark.parametrize("n, shape", [(1, (1, 1)), (2, (1, 2)), (4, (2, 2)), (5, (2, 3)),

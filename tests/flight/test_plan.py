@@ -4,8 +4,15 @@ from pathlib import Path
 import numpy as np
 
 from swarmgen.config import AttitudeConfig, JitterConfig, TrajectoryConfig, load_yaml
-from swarmgen.flight import (FlightPlan, camera_rotation, centre_path, centre_velocity,
-                             plan_flight, project, quaternion_wxyz)
+from swarmgen.flight import (
+    FlightPlan,
+    camera_rotation,
+    centre_path,
+    centre_velocity,
+    plan_flight,
+    project,
+    quaternion_wxyz,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 CFG = TrajectoryConfig(frames=300)

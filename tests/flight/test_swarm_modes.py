@@ -107,11 +107,11 @@ def _slot_truth(tau, cfg):
     psi = np.arctan2(v[:, 1], v[:, 0])
     cols = int(np.ceil(np.sqrt(cfg.drones)))
     i = np.arange(cfg.drones)
-    f, l = -(i // cols) * cfg.formation.spacing[1], -(i % cols) * cfg.formation.spacing[0]
+    f, left = -(i // cols) * cfg.formation.spacing[1], -(i % cols) * cfg.formation.spacing[0]
     c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
     out = np.repeat(p[:, None], cfg.drones, 1)
-    out[..., 0] += c * f - s * l
-    out[..., 1] += s * f + c * l
+    out[..., 0] += c * f - s * left
+    out[..., 1] += s * f + c * left
     return out
 
 

@@ -12,7 +12,14 @@ import numpy as np
 import pytest
 
 from swarmgen.config import (
-    CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig, TrajectoryConfig, rng_for,
+    CameraConfig,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrajectoryConfig,
+    rng_for,
 )
 from swarmgen.config.labels import LabelConfig
 from swarmgen.flight import plan_flight

@@ -16,7 +16,7 @@ from swarmgen.pipeline.render import render_dataset
 from swarmgen.store import load_manifest, record_shard
 from swarmgen.store.shard import SCHEMA, ShardReader
 from swarmgen.tools.verify import verify_dataset
-from tests.pipeline._quadrotor import F, FPS, N, kinematic_dataset, quad_config, quad_dataset  # noqa: F401
+from tests.pipeline._quadrotor import FPS, F, N, kinematic_dataset, quad_config, quad_dataset  # noqa: F401
 
 G = 9.81
 ROOT = ("time", "position", "world_from_camera", "world_from_body", "wind", "rgb", "depth")

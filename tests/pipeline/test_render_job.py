@@ -14,11 +14,17 @@ from pathlib import Path
 import numpy as np
 
 from swarmgen.config import (
-    CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig,
-    TrajectoryConfig, from_dict,
+    CameraConfig,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrajectoryConfig,
+    from_dict,
+    rng_for,
 )
 from swarmgen.flight import plan_flight
-from swarmgen.config import rng_for
 from swarmgen.pipeline.render import render_dataset, render_shard_data
 from swarmgen.store import load_manifest, read_shard, shard_name, verify_shards
 

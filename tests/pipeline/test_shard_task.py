@@ -15,7 +15,14 @@ import numpy as np
 import pytest
 
 from swarmgen.config import (
-    CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig, TrajectoryConfig, rng_for,
+    CameraConfig,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrajectoryConfig,
+    rng_for,
 )
 from swarmgen.flight import plan_flight
 from swarmgen.pipeline.shard_task import ArrayPool, render_shard_arrays

@@ -39,8 +39,8 @@ def test_shards_fly_above_the_terrain(gl_platform):
 
 def test_a_terrain_flight_needs_its_ground_and_flat_ground_is_the_datum_flight():
     """(The campaign's up-front check plans such runs over flat ground.)"""
-    from swarmgen.flight import plan_flight as plan
     from swarmgen.config import SwarmgenError, rng_for
+    from swarmgen.flight import plan_flight as plan
     from swarmgen.scene.terrain import FLAT
 
     cfg = config("terrain")

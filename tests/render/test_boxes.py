@@ -211,7 +211,7 @@ def test_silhouettes_against_a_ray_cast(scene, frames, labels, silhouette_cast, 
 def test_unseen_vehicles_are_kept_with_visibility_zero(scene, frames, labels):
     _, veh, out = labels
     V = len(veh["instance_id"])
-    for (T, inst), lab in zip(frames, out):
+    for (T, _inst), lab in zip(frames, out):
         assert lab["box2d"].shape[1] == V  # every vehicle has its row
         sky = len(T) - 1  # the view up into the sky sees no vehicle
         assert np.all(lab["visible_pixels"][sky] == 0) and np.all(lab["silhouette_pixels"][sky] == 0)
@@ -227,13 +227,13 @@ def test_unseen_vehicles_are_kept_with_visibility_zero(scene, frames, labels):
 def test_a_frame_whose_views_show_no_piece_of_some_rank(gl_platform):
     """Regression: parked traffic, seed 11, two frames rendered with boxes failed when one
     piece rank (e.g. the wheels) had no piece in any view; now it gives a table per vehicle."""
-    from swarmgen.pipeline.render import _close_renderers, render_shard_data
+    from swarmgen.pipeline.render import close_renderers, render_shard_data
     from tests.data._labels import config
 
     try:
         data = render_shard_data(config(traffic="parked", frames=2, seed=11, modalities=("boxes",)), 0)
     finally:
-        _close_renderers()
+        close_renderers()
     V = len(data.vehicles["instance_id"])
     assert V > 0 and data.extras["box2d"].shape[2] == V
     vis = data.extras["visible_pixels"]

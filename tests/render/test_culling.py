@@ -23,8 +23,14 @@ import numpy as np
 import pytest
 
 from swarmgen.config import (
-    CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig,
-    TrajectoryConfig, rng_for,
+    CameraConfig,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrajectoryConfig,
+    rng_for,
 )
 from swarmgen.flight import camera_rotation, intrinsics, plan_flight, world_from_camera
 from swarmgen.render.culling import gl_frustum_planes, moved_boxes, part_boxes, visible
@@ -71,7 +77,7 @@ def test_visible_agrees_with_the_corner_test_without_margin_and_is_a_superset_wi
     c, half = _random_boxes(rng, 4000)
     corners = _corners(c, half)
     n_out = 0
-    for k in range(12):
+    for _k in range(12):
         R = camera_rotation(rng.uniform(0, 360), rng.uniform(-89, 0), rng.uniform(-20, 20))
         T = world_from_camera(rng.uniform([-100, -100, 5], [100, 100, 80]), R)
         outside = _outside_by_corners(T, K, w, h, near, far, corners)
@@ -194,6 +200,7 @@ def default_pair(default_scene):
     switches; the product renderer: culling on, both passes submitted before either is
     read)."""
     from bench_renderer import bench_renderer
+
     from swarmgen.render import make_renderer
     from swarmgen.render.mujoco_backend import MujocoRenderer
 
@@ -327,7 +334,7 @@ def _shard_arrays(root):
     out = {}
     for path in sorted(root.rglob("*.h5")):
         with h5py.File(path, "r") as f:
-            def grab(name, obj, rel=path.relative_to(root)):
+            def grab(name, obj, rel=path.relative_to(root)):  # noqa: B008 (this file's path, bound now)
                 if isinstance(obj, h5py.Dataset):
                     out[f"{rel}:{name}"] = obj[()]
             f.visititems(grab)

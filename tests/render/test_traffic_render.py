@@ -75,7 +75,7 @@ def test_moving_vehicles_match_ray_cast_at_frame_time(gl_platform, moving_scene,
         # render out of time order: a renderer keeps no state between frames
         views = {i: r.render(shots[i][1], time=shots[i][0]) for i in reversed(range(len(shots)))}
     n_moving_px = 0
-    for i, (t, T) in enumerate(shots):
+    for i, (t, _T) in enumerate(shots):
         depth, hit, cls, inst = truths[i]
         v = views[i]
         on_vehicle = hit & np.isin(inst, list(moving_ids))
@@ -93,7 +93,7 @@ def test_ray_cast_at_time_zero_differs(moving_scene, shots, truths):
     """The check above is not vacuous: at t = 0 the vehicles stand elsewhere."""
     tr = moving_scene.traffic
     same = total = 0
-    for (t, T), (_, hit, _, inst) in list(zip(shots, truths))[3:]:
+    for (_t, T), (_, hit, _, inst) in list(zip(shots, truths))[3:]:
         _, _, _, inst0 = _truth(moving_scene, None, T)
         on = hit & np.isin(inst, tr.instance_id[tr.moving])
         same, total = same + np.sum(inst0[on] == inst[on]), total + on.sum()

@@ -12,8 +12,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmgen.config import (CameraConfig, DatasetConfig, NeighborhoodConfig, PathConfig, RenderConfig, SceneConfig,
-                             TrafficConfig, TrajectoryConfig)
+from swarmgen.config import (
+    CameraConfig,
+    DatasetConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrafficConfig,
+    TrajectoryConfig,
+)
 from swarmgen.flight import pixel_rays, project
 from tests.support import RayCaster
 
@@ -31,14 +39,14 @@ def config(fps: int = F, modalities=("all",)) -> DatasetConfig:
 
 @pytest.fixture(scope="module")
 def shard(gl_platform):
-    from swarmgen.pipeline.render import _close_renderers, _scene, render_shard_data
+    from swarmgen.pipeline.render import close_renderers, job_scene, render_shard_data
 
     cfg = config()
     try:
         data = render_shard_data(cfg, 0)
     finally:
-        _close_renderers()
-    return cfg, _scene(cfg), data
+        close_renderers()
+    return cfg, job_scene(cfg), data
 
 
 def ray_cast(scene, data, f):
@@ -75,7 +83,7 @@ def test_normals_equal_the_ray_cast_face_normals(shard):
     ok = total = 0
     errors = []
     for f in (0, F - 1):
-        for d, (X, n, inst) in enumerate(ray_cast(scene, data, f)):
+        for d, (_X, n, inst) in enumerate(ray_cast(scene, data, f)):
             same = (inst == data.instance[f, d].ravel()) & (inst > 0)
             R = data.world_from_camera[f, d, :3, :3]
             want = n[same] @ R                      # camera frame: R^T n

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from swarmgen.config import NeighborhoodConfig, SceneConfig, rng_for
+from swarmgen.config.traffic import VEHICLE_KINDS
 from swarmgen.scene import GENERATORS, build_scene, generator, names, register
 from swarmgen.scene.builder import Builder, finish_scene, grid_blocks, grid_segments, lay_ground, pave, road_lines
 from swarmgen.scene.lanes import build_road_graph
 from swarmgen.scene.props import add_tree, lane_traffic, park_vehicle
 from swarmgen.scene.textures import Atlas, GroundMap
-from swarmgen.config.traffic import VEHICLE_KINDS
 from swarmgen.scene.traffic import TrafficSim
 
 SIZE = 180.0

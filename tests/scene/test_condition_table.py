@@ -10,8 +10,15 @@ import numpy as np
 import pytest
 
 from swarmgen.config import (
-    DEFAULT_CONDITIONS, ConditionSpec, ConfigError, NeighborhoodConfig, SceneConfig, SunConfig, from_dict,
-    rng_for, to_json,
+    DEFAULT_CONDITIONS,
+    ConditionSpec,
+    ConfigError,
+    NeighborhoodConfig,
+    SceneConfig,
+    SunConfig,
+    from_dict,
+    rng_for,
+    to_json,
 )
 from swarmgen.scene import build_scene
 from swarmgen.scene.lighting import relight, sun_direction

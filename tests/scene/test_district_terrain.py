@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_downtown import TIMES, RayCaster, check_gltf, check_render_against_ray_cast, check_traffic_on_road  # noqa: E402
+from test_terrain import _caster, _down  # noqa: E402
 
 from swarmgen.config import CameraConfig, PathConfig, SceneConfig, TrajectoryConfig, load_yaml, rng_for
 from swarmgen.config.scene import DowntownConfig, RuralConfig, TerrainConfig
@@ -26,8 +28,6 @@ from swarmgen.scene import build_scene
 from swarmgen.scene.terrain import scene_ground, scene_terrain
 from swarmgen.tools.raycast import interior_mask
 from tests.support import scene_digest
-from test_downtown import TIMES, RayCaster, check_gltf, check_render_against_ray_cast, check_traffic_on_road  # noqa: E402
-from test_terrain import _caster, _down  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 

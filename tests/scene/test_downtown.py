@@ -296,8 +296,8 @@ def test_conflict_matrix_covers_separating_axes():
     """Every pair of movements whose swept rectangles intersect (pairwise separating
     axes, traffic._any_overlap) is a conflict; one lane per direction also covers the
     two-lane lanes.conflict_matrix."""
-    from swarmgen.scene.roads import multilane_conflict_matrix, swept_rectangles
     from swarmgen.scene.lanes import _any_overlap, conflict_matrix
+    from swarmgen.scene.roads import multilane_conflict_matrix, swept_rectangles
 
     C = multilane_conflict_matrix(3.5, 2, 10.1, 3.2)
     boxes = swept_rectangles(3.5, 2, 10.1, 3.2)

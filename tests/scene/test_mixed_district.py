@@ -11,6 +11,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from test_district_terrain import scene_digest  # noqa: E402
+from test_downtown import check_gltf, check_ids, check_render_against_ray_cast, check_traffic_on_road  # noqa: E402
 
 from swarmgen.config import SceneConfig, rng_for
 from swarmgen.config.scene import DowntownConfig, TerrainConfig
@@ -18,8 +20,6 @@ from swarmgen.flight import camera_rotation, world_from_camera
 from swarmgen.scene import build_scene
 from swarmgen.scene.registry import generator, names
 from swarmgen.scene.terrain import scene_ground, scene_terrain
-from test_district_terrain import scene_digest  # noqa: E402
-from test_downtown import check_gltf, check_ids, check_render_against_ray_cast, check_traffic_on_road  # noqa: E402
 
 CFG = SceneConfig(generator="mixed", traffic="moving", downtown=DowntownConfig(size=(360.0, 300.0)))
 HILLY = replace(CFG, terrain=TerrainConfig(relief=16.0, scale=90.0))

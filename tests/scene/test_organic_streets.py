@@ -19,14 +19,22 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from test_downtown import (  # noqa: E402
+    RayCaster,
+    check_gltf,
+    check_ids,
+    check_modes_share_the_rest,
+    check_no_overlap,
+    check_render_against_ray_cast,
+    check_traffic_on_road,
+    digest,
+    ground_under,
+)
 
 from swarmgen.config import ConfigError, NeighborhoodConfig, SceneConfig, from_dict, load_yaml, rng_for
 from swarmgen.config.scene import TerrainConfig, fine_class_id
 from swarmgen.flight import camera_rotation, world_from_camera
 from swarmgen.scene import build_scene
-from test_downtown import (RayCaster, check_gltf, check_ids, check_modes_share_the_rest,  # noqa: E402
-                           check_no_overlap, check_render_against_ray_cast, check_traffic_on_road, digest,
-                           ground_under)
 
 ROOT = Path(__file__).resolve().parents[2]
 NB = NeighborhoodConfig(size=(300.0, 300.0), streets="organic", cars_per_road_km=40.0)

@@ -12,13 +12,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_downtown import (  # noqa: E402
+    check_gltf,
+    check_ids,
+    check_modes_share_the_rest,
+    check_no_overlap,
+    check_render_against_ray_cast,
+    check_traffic_on_road,
+    digest,
+    ground_under,
+)
 
 from swarmgen.config import ConfigError, SceneConfig, from_dict, load_yaml, rng_for
 from swarmgen.config.scene import RuralConfig, fine_class_id
 from swarmgen.flight import camera_rotation, world_from_camera
 from swarmgen.scene import build_scene
-from test_downtown import (check_gltf, check_ids, check_modes_share_the_rest, check_no_overlap,  # noqa: E402
-                           check_render_against_ray_cast, check_traffic_on_road, digest, ground_under)
 
 ROOT = Path(__file__).resolve().parents[2]
 CFG = SceneConfig(generator="rural", rural=RuralConfig(cars_per_road_km=16.0), traffic="moving")

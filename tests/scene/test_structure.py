@@ -70,7 +70,7 @@ def test_no_private_attribute_of_another_module(path):
     """``module._name`` where ``module`` was imported from swarmgen (``from . import x``)."""
     tree, imports = _imports(path)
     aliases = set()
-    for node, mod, names, _ in imports:
+    for node, mod, _names, _ in imports:
         if not mod.startswith("swarmgen"):
             continue
         if isinstance(node, ast.ImportFrom):

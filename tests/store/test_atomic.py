@@ -1,9 +1,9 @@
 """atomic_write / write_text_atomic / clean_stale_temps / DirLock."""
 
 import os
-import sys
 import signal
 import subprocess
+import sys
 import textwrap
 import time
 from pathlib import Path

@@ -102,7 +102,7 @@ def test_is_disk_full_follows_the_chain():
         try:
             raise full
         except OSError:
-            raise RuntimeError("Can't decrement id ref count")
+            raise RuntimeError("Can't decrement id ref count") from None
     except RuntimeError as chained:
         assert is_disk_full(chained)
     assert is_disk_full(OSError(errno.EDQUOT, "Disk quota exceeded"))

@@ -12,8 +12,18 @@ ROOT = Path(__file__).resolve().parents[2]
 from swarmgen import FORMAT_VERSION, __version__  # noqa: E402
 from swarmgen.config import SwarmgenError  # noqa: E402
 from swarmgen.store import (  # noqa: E402
-    DatasetConflictError, DatasetError, Manifest, config_hash, init_dataset, load_manifest, missing_shards,
-    record_shard, sha256_file, shard_frames, shard_name, verify_shards,
+    DatasetConflictError,
+    DatasetError,
+    Manifest,
+    config_hash,
+    init_dataset,
+    load_manifest,
+    missing_shards,
+    record_shard,
+    sha256_file,
+    shard_frames,
+    shard_name,
+    verify_shards,
 )
 
 CONFIG = {"render": {"width": 64, "height": 48, "fov": 90.0}, "scene": {"classes": ["sky", "drone"]}, "seed": 7}

@@ -3,8 +3,8 @@
 import dataclasses
 import json
 import os
-import sys
 import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -17,7 +17,14 @@ ROOT = Path(__file__).resolve().parents[2]
 from swarmgen import FORMAT_VERSION  # noqa: E402
 from swarmgen.config import SwarmgenError  # noqa: E402
 from swarmgen.store import (  # noqa: E402
-    COMPRESSIONS, IMAGE_MODALITIES, ShardData, ShardError, ShardReader, read_shard, shard_name, write_shard,
+    COMPRESSIONS,
+    IMAGE_MODALITIES,
+    ShardData,
+    ShardError,
+    ShardReader,
+    read_shard,
+    shard_name,
+    write_shard,
 )
 
 ARRAYS = [f.name for f in dataclasses.fields(ShardData) if f.name not in ("attrs", "vehicles", "extras")]  # vehicles: test_vehicle_table.py, extras: test_extras.py

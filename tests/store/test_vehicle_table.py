@@ -7,12 +7,11 @@ import dataclasses
 import h5py
 import numpy as np
 import pytest
+from test_shard import make_data  # noqa: E402  (tests/store is on sys.path)
 
 from swarmgen.config.traffic import VEHICLE_KINDS
 from swarmgen.store import read_shard, write_shard
 from swarmgen.store.shard import VEHICLE_SCHEMA
-
-from test_shard import make_data  # noqa: E402  (tests/store is on sys.path)
 
 
 def table(F=3, V=5, seed=1) -> dict:

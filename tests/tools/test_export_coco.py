@@ -12,17 +12,17 @@ import json
 import cv2
 import numpy as np
 import pytest
+from pycocotools import mask as mask_utils  # the `test` and `tools` extras install it
+from pycocotools.coco import COCO
+from pycocotools.cocoeval import COCOeval
 
 from swarmgen.config import SwarmgenError
 from swarmgen.store import load_manifest, read_shard
 from swarmgen.tools.export import coco as coco_mod
 from swarmgen.tools.export.coco import ANNOTATIONS, export_coco
 from swarmgen.tools.export.target import MARKER, ExportDir
-from pycocotools import mask as mask_utils  # the `test` and `tools` extras install it
-from pycocotools.coco import COCO
-from pycocotools.cocoeval import COCOeval
-from tests.tools._data import LEVELS, TYPES, F, N
 from tests.support import run_cli
+from tests.tools._data import LEVELS, TYPES, F, N
 
 # pycocotools' own decoder under NumPy 2 (not ours)
 pytestmark = pytest.mark.filterwarnings("ignore:__array__ implementation doesn't accept a copy keyword")

@@ -165,9 +165,8 @@ def test_height_map_shows_the_ground_that_vertical_rays_find(made, caster):
 
 
 def test_bad_generator_and_relief_are_one_line_config_errors():
-    from swarmgen.tools.scene_preview import generator_names, preview_config
-
     from swarmgen.scene import build_scene
+    from swarmgen.tools.scene_preview import generator_names, preview_config
 
     names = generator_names()
     assert {"neighborhood", "downtown", "rural"} <= set(names)

@@ -18,14 +18,23 @@ import torch
 from swarmgen.cli.main import main
 from swarmgen.cli.train import FUSION_NAMES
 from swarmgen.config import (
-    CameraConfig, ConfigError, DataConfig, DatasetConfig, ModelConfig, NeighborhoodConfig, PathConfig, RenderConfig,
-    SceneConfig, TrainConfig, TrajectoryConfig,
+    CameraConfig,
+    ConfigError,
+    DataConfig,
+    DatasetConfig,
+    ModelConfig,
+    NeighborhoodConfig,
+    PathConfig,
+    RenderConfig,
+    SceneConfig,
+    TrainConfig,
+    TrajectoryConfig,
 )
 from swarmgen.data import SwarmDataset, SwarmLoader
 from swarmgen.pipeline.corrupt import corrupt_dataset
 from swarmgen.pipeline.render import render_dataset
-from swarmgen.train import evaluate, reproduce_table1, train
 from swarmgen.train import checkpoint as ckpt
+from swarmgen.train import evaluate, reproduce_table1, train
 from swarmgen.train.loop import build_datasets, build_net, forward, loss_terms, train_depth_scale
 
 ROOT = Path(__file__).resolve().parents[2]
