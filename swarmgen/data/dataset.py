@@ -42,6 +42,7 @@ import h5py
 import numpy as np
 import torch
 
+from ..campaign.manifest import load_runs  # a campaign: OUT/campaign.json + OUT/runs/<id>/
 from ..config import ConfigError
 from ..config.labels import LabelConfig
 from ..corrupt import get as get_corruption
@@ -86,8 +87,6 @@ def expand_roots(roots, where: dict | None) -> tuple[list[Path], list[dict]]:
             out.append(r)
             params.append({})
             continue
-        from ..campaign.manifest import load_runs  # a campaign: OUT/campaign.json + OUT/runs/<id>/
-
         runs = load_runs(r)
         keys = sorted({k for run in runs for k in run.params})
         unknown = sorted(set(where or {}) - set(keys))

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import ConfigError
+
 SCENARIOS = ("none", "partial", "full")
 
 
@@ -55,8 +57,6 @@ class EvalPolicy:
 
     def __post_init__(self):
         if self.scenario not in SCENARIOS:
-            from ..config import ConfigError
-
             raise ConfigError(f"unknown scenario {self.scenario!r}; valid: {', '.join(SCENARIOS)}")
 
     def assign(self, n: int, frame: int, epoch: int = 0, stream: int = 0) -> tuple[np.ndarray, np.ndarray]:
