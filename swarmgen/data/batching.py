@@ -29,6 +29,8 @@ import pickle
 import torch
 from torch_geometric.data import Batch
 
+from ..store import ShardError
+
 ALIGN = 64  # bytes: start of each tensor in an arena (SIMD loads, any dtype's alignment)
 
 
@@ -192,5 +194,16 @@ class SwarmLoader(torch.utils.data.DataLoader):
         super().__init__(dataset, batch_size=batch_size, shuffle=shuffle, collate_fn=_worker_collate, **kwargs)
 
     def __iter__(self):
-        for item in super().__iter__():
-            yield item.unpack() if isinstance(item, Packed) else item
+        try:
+            for item in super().__iter__():
+                yield item.unpack() if isinstance(item, Packed) else item
+        except ShardError as e:
+            # a worker's error comes back wrapped in torch's report (its traceback, many
+            # lines); the user gets the one line the reader wrote, naming file and frame
+            raise ShardError(worker_message(str(e))) from None
+
+
+def worker_message(text: str) -> str:
+    """The last ``ShardError: ...`` line of a worker's wrapped traceback, or ``text``."""
+    lines = [line for line in text.splitlines() if "ShardError: " in line and not line.startswith(" ")]
+    return lines[-1].split("ShardError: ", 1)[1] if lines else text

@@ -32,9 +32,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .. import FORMAT_VERSION
 from ..config.dataset import identity_dict
-from ..store import BODY_SCHEMA, EXTRA_SCHEMA, SENSOR_SCHEMA, ShardError
-from ..store.shard import SCHEMA, VEHICLE_SCHEMA
+from ..store import ShardError
+from ..store.shard import REQUIRED_ATTRS
+from ..store.spec import check_dataset_spec, dtype_text
+
+REMAKE = "delete it and rerun the command that makes it"
 
 BLOSC_FILTER = 32001  # the registered HDF5 filter id of blosc (hdf5plugin / hdf5-blosc)
 
@@ -86,8 +90,8 @@ class ViewReader:
         want = (n,) + self.view_shape
         if (out.dtype != self.dset.dtype or tuple(out.shape) != want
                 or out.nbytes != n * self.view_bytes):  # checked before any byte is copied
-            raise ShardError(f"{self.where}: expected a destination of {_dtype_name(self.dset.dtype)} "
-                             f"{want} ({n * self.view_bytes} bytes), found {_dtype_name(out.dtype)} "
+            raise ShardError(f"{self.where}: expected a destination of {dtype_text(self.dset.dtype)} "
+                             f"{want} ({n * self.view_bytes} bytes), found {dtype_text(out.dtype)} "
                              f"{tuple(out.shape)} ({out.nbytes} bytes)")
         bad_drones = drones is not None and len(drones) and not (0 <= int(np.min(drones))
                                                                  and int(np.max(drones)) < self.shape[1])
@@ -120,52 +124,6 @@ class ViewReader:
                 blosc.decompress_ptr(raw, dest.ctypes.data)
             except Exception as e:  # python-blosc raises its own error type (an Exception)
                 raise ShardError(f"{self.where}: chunk ({frame}, {n}) is damaged ({e})") from None
-
-
-def _dtype_name(dt: np.dtype) -> str:
-    return dt.name + (" big-endian" if dt.byteorder == ">" else "")
-
-
-def spec(name: str) -> tuple[tuple[np.dtype, ...], tuple]:
-    """(allowed dtypes, shape template) of shard dataset ``name`` in the store's spec."""
-    if name in SCHEMA:
-        return (SCHEMA[name][0],), SCHEMA[name][1]
-    if name in EXTRA_SCHEMA:
-        return EXTRA_SCHEMA[name][0], EXTRA_SCHEMA[name][1]
-    if name in BODY_SCHEMA:
-        return (BODY_SCHEMA[name][0],), BODY_SCHEMA[name][1]
-    group, _, leaf = name.partition("/")
-    table = {"vehicles": VEHICLE_SCHEMA, "sensors": SENSOR_SCHEMA}.get(group, {})
-    if leaf in table:
-        return (table[leaf][0],), table[leaf][1]
-    raise KeyError(f"{name!r} is not a shard dataset of the store's spec")
-
-
-def check_dataset(path, name: str, dset, dims: dict) -> None:
-    """``dset`` (an h5py dataset of shard ``path``) has the spec's dtype and shape, with
-    symbols bound in ``dims`` (F, N, H, W, and V, Y, X once known); ShardError naming
-    the file, the dataset and expected vs found otherwise.  Symbols not in ``dims`` are
-    bound by this dataset (and stored in ``dims`` for the next)."""
-    if not isinstance(dset, h5py.Dataset):
-        raise ShardError(f"{path}: dataset {name!r}: expected an HDF5 dataset, found "
-                         f"{'nothing' if dset is None else type(dset).__name__}; delete it and rerun the command "
-                         "that makes it")
-    dtypes, template = spec(name)
-    local = dict(dims)
-    shape = tuple(dset.shape)
-    ok = dset.dtype in dtypes and len(shape) == len(template)
-    if ok:
-        for sym, n in zip(template, shape):
-            want = local.setdefault(sym, n) if isinstance(sym, str) else sym
-            ok &= n == want
-    if not ok:
-        bound = ", ".join(f"{k} = {v}" for k, v in dims.items() if k in template)
-        raise ShardError(f"{path}: dataset {name!r}: expected {'/'.join(_dtype_name(d) for d in dtypes)} "
-                         f"({', '.join(str(dims.get(t, t)) if t != 'F' else 'F' for t in template)}), found "
-                         f"{_dtype_name(dset.dtype)} {shape}"
-                         + (f" ({bound} in this shard)" if bound else "")
-                         + "; delete it and rerun the command that makes it")
-    dims.update({k: v for k, v in local.items() if k not in dims})
 
 
 class ShardFiles:
@@ -208,6 +166,16 @@ class ShardFiles:
             except OSError:
                 raise ShardError(f"{path}: not a readable HDF5 file (truncated or foreign); delete it "
                                  "and rerun the command that makes it") from None
+            version = f.attrs.get("format_version")
+            version = version.item() if hasattr(version, "item") else version
+            shard = "corruption" not in f.attrs  # a variant file holds its own attributes
+            missing = [k for k in REQUIRED_ATTRS if k not in f.attrs] if shard else []
+            if missing or not isinstance(version, int) or version > FORMAT_VERSION:
+                f.close()
+                raise ShardError(f"{path}: " + (f"not a complete swarmgen shard (missing attribute {missing[0]!r}); "
+                                                "delete it and rerun the command that makes it" if missing else
+                                                f"format_version {version!r} is not one this swarmgen reads (<= "
+                                                f"{FORMAT_VERSION}); upgrade swarmgen, or delete it and rerun"))
             for k, v in (expect or {}).items():
                 if k == "config":  # compare what decides the arrays: seed, scene, trajectory
                     try:
@@ -237,7 +205,7 @@ class ShardFiles:
         dims = self._checked[str(path)]
         marker = "checked/" + name
         if marker not in dims:
-            check_dataset(path, name, f.get(name), dims)
+            check_dataset_spec(path, name, f.get(name), dims, fix=REMAKE)
             dims[marker] = True
         return f[name]
 

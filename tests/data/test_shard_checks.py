@@ -51,13 +51,13 @@ def read_all(root, **kw):
 
 
 @pytest.mark.parametrize("name, make, expected, found", [
-    ("rgb", lambda a: a[:-1], f"expected uint8 (F, {N}, {H}, {W}, 3)", f"found uint8 ({FPS - 1}, {N}, {H}, {W}, 3)"),
-    ("rgb", lambda a: np.concatenate([a, a], 2), f"expected uint8 (F, {N}, {H}, {W}, 3)",
+    ("rgb", lambda a: a[:-1], f"expected uint8 ({FPS}, {N}, {H}, {W}, 3)", f"found uint8 ({FPS - 1}, {N}, {H}, {W}, 3)"),
+    ("rgb", lambda a: np.concatenate([a, a], 2), f"expected uint8 ({FPS}, {N}, {H}, {W}, 3)",
      f"found uint8 ({FPS}, {N}, {2 * H}, {W}, 3)"),
     ("depth", lambda a: a.astype(np.float64), "expected float32", "found float64"),
     ("depth", lambda a: a.astype(">f4"), "expected float32", "found float32 big-endian"),
     ("segmentation", lambda a: a.astype(np.int64), "expected uint8", "found int64"),
-    ("world_from_camera", lambda a: a[:, :, :3], f"expected float64 (F, {N}, 4, 4)", f"found float64 ({FPS}, {N}, 3, 4)"),
+    ("world_from_camera", lambda a: a[:, :, :3], f"expected float64 ({FPS}, {N}, 4, 4)", f"found float64 ({FPS}, {N}, 3, 4)"),
 ])
 def test_a_dataset_off_the_spec_is_one_error_naming_file_dataset_expected_found(clean, tmp_path, name, make,
                                                                                   expected, found):
@@ -71,7 +71,7 @@ def test_a_dataset_off_the_spec_is_one_error_naming_file_dataset_expected_found(
 
 def test_a_deleted_dataset_names_file_and_dataset(clean, tmp_path):
     root, path = mutated(clean, tmp_path, 2, lambda f: f.__delitem__("quaternion"))
-    with pytest.raises(ShardError, match=r"dataset 'quaternion': expected an HDF5 dataset, found nothing") as e:
+    with pytest.raises(ShardError, match=r"dataset 'quaternion': expected float64 \(\d+, \d+, 4\), found nothing") as e:
         read_all(root)
     assert str(path) in str(e.value)
 
