@@ -4,6 +4,7 @@ configuration references cover every command and key, and the mkdocs site builds
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import importlib.util
 import os
@@ -100,6 +101,8 @@ def test_cli_reference_covers_every_command_and_option():
     for name, sub in commands:
         assert f"`swarmgen {name}`" in text, name
         for a in sub._actions:
+            if a.help == argparse.SUPPRESS:  # an older spelling: docs/cli.md lists those
+                continue
             for opt in a.option_strings:
                 if opt not in ("-h", "--help"):
                     assert f"`{opt}`" in text, (name, opt)
