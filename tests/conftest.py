@@ -119,10 +119,17 @@ SLOW: dict[str, tuple[str, ...]] = {
         "test_same_seed_same_scene_other_seed_other",
         "test_traffic_modes_share_the_rest",
     ),
-    "tests/scene/test_fine_classes.py": ("test_default_scene_unchanged",),
-    "tests/scene/test_mixed_district.py": ("test_depth_and_ids_match_a_ray_cast",),
+    "tests/scene/test_fine_classes.py": (
+        "test_default_scene_unchanged",
+        "test_pixel_fine_ids_against_a_ray_cast",
+    ),
+    "tests/scene/test_mixed_district.py": (
+        "test_depth_and_ids_match_a_ray_cast",
+        "test_deterministic_per_seed",
+    ),
     "tests/scene/test_organic_streets.py": (
         "test_default_is_the_grid_and_the_papers_scene_is_unchanged",
+        "test_depth_and_ids_against_ray_cast",
         "test_on_terrain_depth_and_ids_against_ray_cast",
         "test_same_seed_same_scene_other_seed_other",
     ),
