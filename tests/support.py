@@ -127,3 +127,18 @@ def makefile_var(name: str) -> str:
     if m is None:
         raise KeyError(f"{name} is not set in {ROOT / 'Makefile'}")
     return m.group(1)
+
+
+def leaf_parsers(parser=None, prefix=()):
+    """(command words, parser) of every runnable ``swarmgen`` subcommand."""
+    import argparse
+
+    from swarmgen.cli.main import build_parser
+
+    parser = parser or build_parser()
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        yield prefix, parser
+        return
+    for name, p in subs[0].choices.items():
+        yield from leaf_parsers(p, prefix + (name,))

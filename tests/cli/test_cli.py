@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from swarmgen.cli.main import main
-from tests.support import run_cli
+from tests.support import leaf_parsers, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -281,21 +281,6 @@ def test_module_extras_read_the_installed_metadata_else_the_checkout(monkeypatch
 
 
 # --- conventions: inputs positional, outputs --out --------------------------------------------
-
-def leaf_parsers(parser=None, prefix=()):
-    """(command words, parser) of every runnable subcommand."""
-    import argparse
-
-    from swarmgen.cli.main import build_parser
-
-    parser = parser or build_parser()
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not subs:
-        yield prefix, parser
-        return
-    for name, p in subs[0].choices.items():
-        yield from leaf_parsers(p, prefix + (name,))
-
 
 def test_inputs_are_positional_and_no_option_but_out_is_required():
     required = {(" ".join(words), s) for words, p in leaf_parsers() for a in p._actions

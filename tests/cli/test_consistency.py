@@ -10,6 +10,7 @@ import pytest
 from swarmgen.cli.args import default_workers
 from swarmgen.cli.main import build_parser, main
 from swarmgen.config import SwarmgenError
+from tests.support import leaf_parsers
 
 
 def one_line(err: str) -> str:
@@ -35,16 +36,6 @@ def test_an_unknown_trailing_word_is_still_one_line(capsys):
     with pytest.raises(SystemExit) as e:
         main(["inspect", "d", "extra"])
     assert e.value.code == 2 and "unrecognized arguments: extra" in one_line(capsys.readouterr().err)
-
-
-def leaf_parsers(parser=None, prefix=()):
-    parser = parser or build_parser()
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not subs:
-        yield prefix, parser
-        return
-    for name, p in subs[0].choices.items():
-        yield from leaf_parsers(p, prefix + (name,))
 
 
 def test_every_workers_flag_has_one_default():
