@@ -34,6 +34,7 @@ from swarmgen.config import (
 )
 from swarmgen.flight import camera_rotation, intrinsics, plan_flight, world_from_camera
 from swarmgen.render.culling import gl_frustum_planes, moved_boxes, part_boxes, visible
+from tests.support import requires_module
 
 sys.path.append(str(Path(__file__).resolve().parents[2] / "bench"))  # bench_renderer
 
@@ -317,7 +318,7 @@ def test_downtown_views_are_identical():
 def test_pyrender_takes_the_flag_and_renders_the_same(default_scene):
     """pyrender draws three merged meshes (nothing to cull): the flag is accepted and
     the arrays are the same."""
-    pytest.importorskip("pyrender")
+    requires_module("pyrender", "the pyrender extra: pip install 'swarmgen[pyrender]'")
     camera = CameraConfig(width=64, height=64)
     off, on = _pair("pyrender", default_scene, camera)
     try:

@@ -16,6 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.support import needs
+
 ROOT = Path(__file__).resolve().parents[2]
 QUICKSTART = ROOT / "docs" / "quickstart.md"
 BIN = Path(sys.executable).parent
@@ -127,7 +129,7 @@ def test_config_reference_covers_every_key():
 
 def test_mkdocs_site_builds(tmp_path):
     if importlib.util.find_spec("mkdocs") is None:
-        pytest.skip("mkdocs is not installed (pip install -e '.[docs]', or `make docs`)")
+        pytest.skip(needs("mkdocs", "pip install -e '.[docs]', or `make docs`"))
     r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"),
                         "-d", str(tmp_path / "site")], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]

@@ -26,6 +26,7 @@ from swarmgen.tools.export.ned import airsim_pose
 from swarmgen.tools.export.pfm import pfm_bytes, read_pfm
 from swarmgen.tools.export.target import MARKER, export_identity
 from tests.cli.test_tools_cli import run
+from tests.support import needs
 from tests.tools._data import LEVELS, F, H, N, W
 from tests.tools.test_export_layouts import stored
 
@@ -59,8 +60,7 @@ def airsim():
     environment's msgpack); the functions used here never touch it, so a placeholder module
     stands in for it while the package is imported, when it is not installed."""
     if importlib.util.find_spec("airsim") is None:
-        pytest.skip("the airsim package (AirSim's Python client) is not installed; see the Makefile's "
-                    "install target for its install line")
+        pytest.skip(needs("the airsim package (AirSim's Python client)", "the Makefile's install target installs it"))
     with pytest.MonkeyPatch.context() as mp:
         if importlib.util.find_spec("msgpackrpc") is None:
             mp.setitem(sys.modules, "msgpackrpc", types.ModuleType("msgpackrpc"))

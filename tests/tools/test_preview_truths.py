@@ -4,19 +4,19 @@ count) as extra rows; the flow colours are torchvision's reference colour wheel.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from swarmgen.store import load_manifest, read_shard
 from swarmgen.tools.palette import colorize_count, colorize_flow, colorize_normals
 from swarmgen.tools.preview import contact_sheet, preview
 from swarmgen.tools.sheet import fit_tile
 from swarmgen.tools.views import read_frame
+from tests.support import requires_module
 from tests.tools.test_pictures import png, tile
 from tests.tools.test_verify_truths import DRONES, FPS, truths_dataset  # noqa: F401  (fixture)
 
 
 def test_flow_colours_equal_torchvision():
-    torch = pytest.importorskip("torch")
+    torch = requires_module("torch", "the data extra: pip install 'swarmgen[data]'")
     from torchvision.utils import flow_to_image
 
     rng = np.random.default_rng(0)

@@ -36,6 +36,7 @@ from swarmgen.pipeline.render import render_dataset
 from swarmgen.train import checkpoint as ckpt
 from swarmgen.train import evaluate, reproduce_table1, train
 from swarmgen.train.loop import build_datasets, build_net, forward, loss_terms, train_depth_scale
+from tests.support import requires
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -275,7 +276,7 @@ def test_mixed_precision_on_the_cpu_trains(tiny, tmp_path):
 
 
 @pytest.mark.gpu
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@requires(torch.cuda.is_available(), "a CUDA device", "runs on a GPU machine")
 @pytest.mark.parametrize("amp", [False, True])
 def test_cuda_training_with_and_without_amp(tiny, tmp_path, amp):
     summary = train(small(epochs=1, device="cuda", amp=amp, max_steps_per_epoch=2), [tiny], tmp_path / "cuda",
