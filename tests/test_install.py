@@ -154,4 +154,4 @@ def test_commands_of_missing_extras_say_which_extra(venv, dataset, tmp_path, arg
 def test_the_command_builds_its_parser_without_the_extras(venv, tmp_path):
     res = _run([venv / "bin" / "swarmgen", "corrupt", "--help"], tmp_path, _env(venv), timeout=120)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert "--severities" in res.stdout and "mb+sn" in res.stdout
+    assert "--intensities" in res.stdout and "mb+sn" in res.stdout

@@ -29,8 +29,9 @@ from tests.campaign._helpers import TINY, assert_same_campaign_arrays
 
 ROOT = Path(__file__).resolve().parents[2]
 FILL = Path(__file__).with_name("_fill_disk.py")
+# one worker: the disk fills up after the N-th file the job records, counted in this process
 RENDER = ["--drones", "3", "--frames", "8", "--frames-per-shard", "2", "--width", "64", "--height", "48",
-          "--no-progress"]
+          "--workers", "1", "--no-progress"]
 FIELDS = ("rgb", "depth", "segmentation", "instance", "world_from_camera", "time", "frame_index")
 KEEP = 16 * 1024  # bytes left free by the ballast: less than any shard or variant file here
 
@@ -147,7 +148,7 @@ def test_corrupt_on_a_full_disk_stops_cleanly_and_resumes_bit_identically(small_
     fs = small_fs(4)
     d = fs / "d"
     shutil.copytree(reference / "clean", d)
-    args = ("corrupt", str(d), "--types", "sn", "--intensities", "3", "--no-progress")
+    args = ("corrupt", str(d), "--types", "sn", "--intensities", "3", "--workers", "1", "--no-progress")
     r = cli_filling(fs, "variant", 1, *args)
     check_disk_full_line(r, d, "swarmgen corrupt")
     assert temps(fs) == []

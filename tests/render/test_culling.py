@@ -364,7 +364,7 @@ def test_a_dataset_rendered_with_and_without_culling_is_identical(tmp_path, monk
     """Every dataset of every shard file, rendered by a job whose renderer culls and by
     one whose renderer does not (the renderers are made with the flag forced and
     checked, whatever the job passes)."""
-    import swarmgen.render as render
+    import swarmgen.pipeline.resources as render  # where the job's resources make their renderer
     from swarmgen.pipeline.render import close_renderers, render_dataset
 
     made, original = [], render.make_renderer
@@ -387,7 +387,7 @@ def test_a_dataset_rendered_with_and_without_culling_is_identical(tmp_path, monk
 
 
 def test_the_render_job_passes_render_culling_to_its_renderer(tmp_path, monkeypatch):
-    import swarmgen.render as render
+    import swarmgen.pipeline.resources as render  # where the job's resources make their renderer
     from swarmgen.pipeline.render import close_renderers, render_dataset
 
     made, original = [], render.make_renderer
