@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import DatasetConfig, SwarmgenError
-from ..pipeline.pool import run_tasks
+from ..pipeline.pool import default_workers, run_tasks
 from ..pipeline.render import ensure_shard
 from .manifest import RUNS_DIR
 
@@ -48,7 +48,7 @@ def shard_memory(cfg: DatasetConfig) -> int:
 
 def run_local(tasks: list[ShardTask], progress, workers: int | None, address: str | None) -> None:
     env = {k: os.environ[k] for k in ("SWARMGEN_GL", "EGL_PLATFORM") if k in os.environ}
-    run_tasks(ensure_shard, [(t.config, t.out, t.index) for t in tasks], workers or os.cpu_count() or 1,
+    run_tasks(ensure_shard, [(t.config, t.out, t.index) for t in tasks], workers or default_workers(),
               progress, env, done=lambda i: progress.shard_done(tasks[i].run_id))
 
 
@@ -85,7 +85,7 @@ def _connect(address: str | None, workers: int | None) -> bool:
         else:
             # Ray runs workers at niceness 15 by default: on a machine shared with other work
             # that makes rendering many times slower than local processes (nice 0)
-            ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, include_dashboard=False,
+            ray.init(address="local", num_cpus=workers or default_workers(), include_dashboard=False,
                      object_store_memory=LOCAL_RAY_OBJECT_STORE, logging_level=logging.WARNING,
                      _system_config={"worker_niceness": 0})
     except (ConnectionError, RuntimeError, ValueError) as e:

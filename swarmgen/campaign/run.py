@@ -14,6 +14,7 @@ from pathlib import Path
 
 from ..config import SwarmgenError, rng_for
 from ..flight import plan_flight
+from ..pipeline.pool import default_workers
 from ..pipeline.render import check_memory, check_space, disk_full, identity, pending_shards, remove_claims, shard_bytes
 from ..render.gl import configure
 from ..store import clean_stale_temps, init_dataset, load_manifest, missing_shards, shard_frames
@@ -82,7 +83,7 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
     if executor == "local":
         biggest = max(spec.runs, key=lambda r: r.config.trajectory.drones * r.config.trajectory.camera.width
                       * r.config.trajectory.camera.height * min(r.config.render.frames_per_shard, r.config.trajectory.frames))
-        check_memory(biggest.config, workers or os.cpu_count() or 1)
+        check_memory(biggest.config, workers or default_workers())
     from ..scene.terrain import FLAT
 
     for r in spec.runs:  # the flight's parameters are checked before anything is written (over flat

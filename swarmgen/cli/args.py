@@ -78,17 +78,3 @@ def require(*modules: str) -> None:
     for module in modules:
         if importlib.util.find_spec(module) is None:
             raise ModuleNotFoundError(f"No module named {module!r}", name=module)
-
-
-def default_workers() -> int:
-    """The default of every ``--workers``: the CPUs this process may run on (its affinity
-    mask, which a container or ``taskset`` narrows; ``os.cpu_count()`` where there is none)."""
-    import os
-
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # no affinity masks on this platform
-        return os.cpu_count() or 1
-
-
-WORKERS_DEFAULT_TEXT = "default: the CPUs this process may use"

@@ -30,10 +30,11 @@ from ..config import (
 )
 from ..config.render import BACKENDS, BASE_MODALITIES, GL_PLATFORMS, SHADOW_MODES, TRUTH_MODALITIES
 from ..config.trajectory import SWARM_MODES
+from ..pipeline.pool import default_workers
 from . import campaign as _campaign
 from . import tools as _tools
 from . import train as _train
-from .args import RENDER_MODULES, Parser, default_workers, nonneg_float, positive_int, require, seed_int
+from .args import RENDER_MODULES, Parser, nonneg_float, positive_int, require, seed_int
 from .extras import module_extras
 
 # modules that add more subcommands: ``add_commands(subparsers)``; each imports its

@@ -9,11 +9,11 @@ from pathlib import Path
 
 from ..config import ConfigError, TrainConfig, load_yaml
 from ..config.train import COMPRESSIONS, SWEEP_AXES, parse_sweep
+from ..pipeline.pool import default_workers
 from .args import (
     RENDER_MODULES,
     TRAIN_MODULES,
     Parser,
-    default_workers,
     finite_float,
     nonneg_float,
     positive_float,

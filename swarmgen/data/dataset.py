@@ -236,7 +236,9 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
         self.split, self.stride = split, stride
         self.index = self._frames(split, frames, stride, fractions, block, gap, split_seed, split_by)
         self._epoch = torch.zeros(1, dtype=torch.int64).share_memory_()  # seen by workers
-        self._max_class_id = max((int(c["id"]) for c in self.classes), default=255)
+        self._class_ids = sorted(int(c["id"]) for c in self.classes) or list(range(256))
+        self._max_class_id = self._class_ids[-1]
+        self._class_ids_contiguous = self._class_ids == list(range(len(self._class_ids)))
         self.files = ShardFiles(self._dims)
 
     def _check_truths(self) -> tuple[str, ...]:

@@ -25,6 +25,7 @@ from ..corrupt import corrupt_view
 from ..corrupt import get as get_corruption
 from ..store import BODY_SCHEMA, SENSOR_SCHEMA, ShardError, variant_path
 from ..store.shard import sensor_window
+from ..store.spec import POSE_TOL, class_id_mask, pose_problems
 from .batching import arena, in_worker
 from .sample import SwarmData
 
@@ -41,7 +42,6 @@ TRUTHS = {"normals": (("normals",), "normals"),
                      "truncation"), "boxes"),
           "bev": (("bev_fine", "bev_vehicle", "bev_origin"), "bev")}
 COVIS_MAX_DRONES = 64  # larger swarms store only the overlap (bits do not fit an integer)
-RIGID_TOL = 1e-4  # |R^T R - I|, |det R - 1| and the bottom row of a stored pose (float64 math)
 
 
 @dataclass
@@ -301,11 +301,12 @@ class FrameReader:
                "truncation": views("truncation", 1, np.float32)}
         out["box_visible"] = out["visible_pixels"] > 0
         classes = self._vehicle_classes(a)
-        if classes.size and int(classes.max()) > self._max_class_id:
-            k = int(np.argmax(classes))
-            raise ShardError(f"{path}: vehicle table: vehicle {k} has class id {int(classes[k])}, outside the class "
-                             f"table (ids 0..{self._max_class_id}); delete the shard and rerun `swarmgen render` "
-                             "with the options that made it")
+        bad = class_id_mask(classes, self._class_ids) if classes.size else classes.astype(bool)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise ShardError(f"{path}: vehicle table: vehicle {k} has class id {int(classes[k])}, not in the class "
+                             f"table (ids {self._class_table_text()}); delete the shard and rerun "
+                             "`swarmgen render` with the options that made it")
         box3d = np.concatenate([a["vehicles/position"][local], a["vehicles/size"],
                                 a["vehicles/heading"][local][:, None]], 1)
         out.update(vehicle_id=rows(a["vehicles/instance_id"], 0, np.int64),
@@ -380,32 +381,36 @@ class FrameReader:
         """The drones' stored poses at ``local`` are finite rigid transforms (judged once per
         shard for all its frames, looked up per sample)."""
         if "bad_pose" not in meta:
-            T = meta["world_from_camera"]
-            finite = (np.isfinite(T).all((-1, -2)) & np.isfinite(meta["position"]).all(-1)
-                      & np.isfinite(meta["quaternion"]).all(-1))
-            with np.errstate(invalid="ignore", over="ignore"):
-                R = T[..., :3, :3]
-                ortho = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max((-1, -2)) <= RIGID_TOL
-                det = np.abs(np.linalg.det(np.where(np.isfinite(R), R, 0.0)) - 1.0) <= RIGID_TOL
-                bottom = np.abs(T[..., 3, :] - [0.0, 0.0, 0.0, 1.0]).max(-1) <= RIGID_TOL
-            meta["bad_pose"] = ~finite, ~(ortho & det & bottom)
+            # the store's rigidity test (as ShardReader, export and verify judge poses)
+            (_, nonfinite), *rigid = pose_problems(meta["world_from_camera"])
+            nonfinite = (nonfinite | ~np.isfinite(meta["position"]).all(-1)
+                         | ~np.isfinite(meta["quaternion"]).all(-1))
+            meta["bad_pose"] = nonfinite, np.logical_or.reduce([mask for _, mask in rigid])
         nonfinite, nonrigid = meta["bad_pose"]
         for bad, what in ((nonfinite, "is not finite (NaN or inf in world_from_camera, position or quaternion)"),
                           (nonrigid, f"is not a rigid transform (world_from_camera's rotation not orthonormal "
-                                     f"with det 1, or its last row not (0, 0, 0, 1), within {RIGID_TOL:g})")):
+                                     f"with det 1 within {POSE_TOL:g}, or its last row not (0, 0, 0, 1))")):
             row = bad[local][drones]
             if row.any():
                 k = int(drones[int(np.flatnonzero(row)[0])])
                 raise ShardError(f"{path}: frame {frame} drone {k}: the stored camera pose {what}; delete the "
                                  "shard and rerun `swarmgen render` with the options that made it")
 
+    def _class_table_text(self) -> str:
+        ids = self._class_ids
+        return f"0..{ids[-1]}" if self._class_ids_contiguous else ", ".join(map(str, ids))
+
     def _check_classes(self, path: Path, frame: int, drones: np.ndarray, seg: np.ndarray) -> None:
         """Every class id of ``seg`` (n, H, W) is in the served class table."""
         top = self._max_class_id
-        if seg.size and int(seg.max()) > top:
-            i = int(np.flatnonzero(seg.reshape(len(seg), -1).max(1) > top)[0])
+        if not seg.size or (int(seg.max()) <= top and self._class_ids_contiguous):
+            return  # the usual case: one max over the views
+        bad = class_id_mask(seg, self._class_ids)
+        if bad.any():
+            i = int(np.flatnonzero(bad.reshape(len(seg), -1).any(1))[0])
             raise ShardError(f"{path}: frame {frame} drone {int(drones[i])}: segmentation holds class id "
-                             f"{int(seg[i].max())}, outside the class table (ids 0..{top}); delete the shard and "
+                             f"{int(seg[i][bad[i]][0])}, not in the class table (ids "
+                             f"{self._class_table_text()}); delete the shard and "
                              "rerun `swarmgen render` with the options that made it")
 
     def _shard_meta(self, path: Path, expect: dict) -> dict:

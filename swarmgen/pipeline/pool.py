@@ -62,3 +62,13 @@ def run_tasks(fn, tasks: list[tuple], workers: int, bar, env: dict | None = None
                 done(i)
         while not queue.empty():
             bar.update(queue.get())
+
+
+def default_workers() -> int:
+    """The default worker count of every job (``--workers``): the CPUs this process may
+    run on (its affinity mask, which a container or ``taskset`` narrows;
+    ``os.cpu_count()`` where there is none)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no affinity masks on this platform
+        return os.cpu_count() or 1

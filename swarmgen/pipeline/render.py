@@ -46,11 +46,10 @@ from ..store.space import DiskFullError, InsufficientSpaceError, free_bytes, is_
 from .pool import run_tasks
 from .progress import progress_bar
 from .resources import ShardResources
-from .shard_task import (  # noqa: F401  (identity, physical_records, shard_config, vehicle_table: this module's API too)
+from .shard_task import (  # noqa: F401  (identity, shard_config, vehicle_table: this module's API too)
     ArrayPool,
     frame_views,
     identity,
-    physical_records,
     render_shard_arrays,
     shard_config,
     vehicle_table,
@@ -104,11 +103,6 @@ def render_shard_data(cfg: DatasetConfig, index: int, progress=None, arrays: Arr
     ``resources`` (default :data:`SHARED`, this process's).  ``arrays`` as there."""
     res = SHARED if resources is None else resources
     return render_shard_arrays(cfg, index, res.scene(cfg), res.renderer(cfg), progress, arrays)
-
-
-def render_frame(cfg: DatasetConfig, g: int):
-    """:func:`~.shard_task.frame_views` of global frame ``g`` with this process's job renderer."""
-    return frame_views(cfg, SHARED.renderer(cfg), g, SHARED.ground(cfg))
 
 
 def _adopt(cfg: DatasetConfig, out: Path, index: int) -> bool:

@@ -59,11 +59,6 @@ class ShardResources:
                                                  r.gl, r.msaa, culling=r.culling))
         return self._renderer[1]
 
-    @property
-    def live_renderer(self):
-        """The renderer made last and not closed yet, or None."""
-        return None if self._renderer is None else self._renderer[1]
-
     def close_renderer(self) -> None:
         """Close the live renderer (its GL context), if any."""
         if self._renderer is not None:
@@ -71,8 +66,3 @@ class ShardResources:
             self._renderer = None
             r.close()
 
-    def clear(self) -> None:
-        """Close the renderer and drop the scenes and arrays."""
-        self.close_renderer()
-        self._geometry = self._scene = None
-        self.arrays.clear()

@@ -68,7 +68,7 @@ def shard_config(cfg: DatasetConfig) -> str:
     """The config JSON a shard records: the dataset's identity (optional keys left out at
     their defaults, so a default dataset's shards compare equal to the manifest's scene
     and trajectory whichever version of swarmgen reads them) plus the GL platform."""
-    d = identity_dict(to_dict(cfg))
+    d = identity(cfg)
     d["render"]["gl"] = cfg.render.gl
     return json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
 

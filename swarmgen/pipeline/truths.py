@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config.render import TRUTH_MODALITIES
 from ..render.truth.flow import instance_motion, optical_flow
 from ..render.truth.visibility import bits_dtype, covisibility
 from . import labels  # noqa: F401  (registers segmentation_fine, boxes, bev)
@@ -30,9 +29,9 @@ __all__ = ["TRUTHS", "Truth", "TruthContext", "compute_truths", "frame_faces", "
 
 
 def compute_truths(names, ctx: TruthContext, progress=None) -> dict[str, np.ndarray]:
-    """The arrays of truths ``names`` (in :data:`TRUTH_MODALITIES` order) for one shard."""
+    """The arrays of truths ``names`` (in registry order) for one shard."""
     out: dict[str, np.ndarray] = {}
-    for name in TRUTH_MODALITIES:
+    for name in TRUTHS:  # TRUTH_MODALITIES' order (truth_base keeps the registry in it)
         if name in names:
             arrays = TRUTHS[name].compute(ctx)
             assert set(arrays) <= set(TRUTHS[name].datasets), (name, sorted(arrays))

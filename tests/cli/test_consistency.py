@@ -7,9 +7,9 @@ import argparse
 
 import pytest
 
-from swarmgen.cli.args import default_workers
 from swarmgen.cli.main import build_parser, main
 from swarmgen.config import SwarmgenError
+from swarmgen.pipeline.pool import default_workers
 from tests.support import leaf_parsers
 
 
