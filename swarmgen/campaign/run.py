@@ -15,10 +15,10 @@ from pathlib import Path
 from ..config import SwarmgenError, rng_for
 from ..flight import plan_flight
 from ..pipeline.pool import default_workers
-from ..pipeline.render import check_memory, check_space, disk_full, identity, pending_shards, remove_claims, shard_bytes
+from ..pipeline.render import check_memory, check_space, identity, pending_shards, remove_claims, shard_bytes
 from ..render.gl import configure
 from ..store import clean_stale_temps, init_dataset, load_manifest, missing_shards, shard_frames
-from ..store.space import is_disk_full
+from ..store.space import disk_full, is_disk_full
 from .executors import EXECUTORS, ShardTask, open_executor, run_dir, shard_memory
 from .manifest import check_compatible, record_campaign
 from .progress import CampaignProgress
@@ -108,7 +108,7 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
                             raise
                         left = sum(shard_bytes(r.config, i) for r in spec.runs
                                    for i in pending_shards(r.config, run_dir(out, r.id)))
-                        raise disk_full(e, out, left, "swarmgen campaign") from None
+                        raise disk_full(e, out, left, "swarmgen campaign", "finished shards") from None
             finally:
                 done_views = bar.n
                 bar.close()

@@ -30,7 +30,7 @@ from ..store import (
     variant_path,
     write_variant,
 )
-from ..store.space import DiskFullError, InsufficientSpaceError, free_bytes, is_disk_full, mb, stored_bytes
+from ..store.space import InsufficientSpaceError, disk_full, free_bytes, is_disk_full, mb, stored_bytes
 from .pool import run_tasks
 from .progress import progress_bar
 from .render import flight_ground
@@ -172,10 +172,8 @@ def corrupt_dataset(directory: str | Path, types: list[str], intensities: list[i
     except Exception as e:
         if not is_disk_full(e):
             raise
-        where = e.directory if isinstance(e, DiskFullError) else directory
-        raise DiskFullError(where, variant_bytes(load_manifest(directory), _missing(directory, types, intensities)),
-                            "free space there and rerun the same `swarmgen corrupt` command to resume "
-                            "(finished variants are kept)") from None
+        needed = variant_bytes(load_manifest(directory), _missing(directory, types, intensities))
+        raise disk_full(e, directory, needed, "swarmgen corrupt", "finished variants") from None
     finally:
         bar.close()
         clean_stale_temps(directory)

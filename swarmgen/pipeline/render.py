@@ -42,7 +42,7 @@ from ..store import (
     shard_name,
     write_shard,
 )
-from ..store.space import DiskFullError, InsufficientSpaceError, free_bytes, is_disk_full, mb, stored_bytes
+from ..store.space import InsufficientSpaceError, disk_full, free_bytes, is_disk_full, mb, stored_bytes
 from .pool import run_tasks
 from .progress import progress_bar
 from .resources import ShardResources
@@ -280,13 +280,6 @@ def check_space(jobs: list[tuple[DatasetConfig, list[int]]], out: str | os.PathL
     return need
 
 
-def disk_full(e: BaseException, out: Path, needed: float, command: str) -> DiskFullError:
-    """The one-line error of a job whose writes found ``out``'s disk full (``e``)."""
-    where = e.directory if isinstance(e, DiskFullError) else out
-    return DiskFullError(where, needed, f"free space there and rerun the same `{command}` command to "
-                                        "resume (finished shards are kept)")
-
-
 def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
                    progress: bool = True, space_check: bool = True) -> RenderSummary:
     """Render every missing shard of ``cfg`` into ``out`` (resumable, see module doc).
@@ -326,7 +319,7 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
         if not is_disk_full(e):
             raise
         needed = sum(shard_bytes(cfg, i) for i in pending_shards(cfg, out))
-        raise disk_full(e, out, needed, "swarmgen render") from None
+        raise disk_full(e, out, needed, "swarmgen render", "finished shards") from None
     finally:
         done_views = bar.n
         bar.close()

@@ -98,3 +98,12 @@ class DiskFullError(SwarmgenError):
 
 class InsufficientSpaceError(SwarmgenError):
     """A job refused before writing: its estimated size exceeds the free space."""
+
+
+def disk_full(e: BaseException, directory, needed: float | None, command: str, kept: str) -> DiskFullError:
+    """The one-line error of a job (``command``, e.g. ``swarmgen render``) whose writes
+    found the disk full (``e``; its directory when it says one, else ``directory``):
+    how much it still needs and how to resume, keeping ``kept`` (e.g. "finished shards")."""
+    where = e.directory if isinstance(e, DiskFullError) else directory
+    return DiskFullError(where, needed, f"free space there and rerun the same `{command}` command to resume "
+                                        f"({kept} are kept)")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ...config import SwarmgenError
 from ...store import load_manifest
-from ...store.space import DiskFullError, is_disk_full
+from ...store.space import disk_full, is_disk_full
 from .airsim import export_airsim
 from .coco import export_coco
 from .opencood import export_opencood
@@ -73,8 +73,7 @@ def export_dataset(directory: str | os.PathLike, out: str | os.PathLike, fmt: st
         m = load_manifest(directory)
         left = m.n_frames * m.n_drones - views
         needed = size / views * left if views else sum(r["bytes"] for r in m.shards.values())
-        raise DiskFullError(out, max(needed, 0.0), "free space there and rerun the same `swarmgen export` "
-                            "command to resume (files already written are kept)") from None
+        raise disk_full(e, out, max(needed, 0.0), "swarmgen export", "files already written") from None
     finally:
         if bar is not None:
             bar.close()
