@@ -16,15 +16,27 @@ the worker's resource-sharer thread (file_descriptor sharing).  A PyG ``Batch`` 
 tensors (its keys and their slice records), ~60 such round trips per batch, each
 waiting for the worker's busy thread.  So in a worker :class:`SwarmLoader` collates
 and returns a :class:`Packed` batch: the same ``Batch``, its big tensors sent as their
-(shared) storages and every small tensor copied into one shared byte arena, a few
-descriptors per batch; the main process only unpickles it.
+(shared) storages and every small tensor copied into one byte arena that travels inside
+the message, one descriptor per buffer; the main process only unpickles it.
+
+Shared memory is also slow to *write* the first time: every 4 KiB page of a new
+segment faults and is zeroed by the kernel, which for ~30 MB per batch doubles what a
+worker spends reading it.  So a worker draws its shared buffers from a
+:class:`SharedPool`: segments it keeps mapped and refills, each lent to the main
+process with a batch and returned when the main process has dropped every tensor that
+views it (a ``weakref.finalize`` on the received storage sets the segment's flag in a
+small shared control array the worker reads).  A segment still held, however long the
+user keeps the batch, is never refilled: the worker takes a new one.
 """
 
 from __future__ import annotations
 
 import io
 import math
+import os
 import pickle
+import secrets
+import weakref
 
 import torch
 from torch_geometric.data import Batch
@@ -34,13 +46,114 @@ from ..store import ShardError
 ALIGN = 64  # bytes: start of each tensor in an arena (SIMD loads, any dtype's alignment)
 
 
+class SharedPool:
+    """The shared-memory segments of one DataLoader worker (see the module docstring).
+
+    ``take(nbytes)`` gives a segment of at least ``nbytes``: a free one of the pool (the
+    smallest that fits), else a new one while the pool has fewer than ``SLOTS``, else
+    an unpooled new one.  A segment taken belongs to the batch being made; at hand-over
+    (:class:`Packed`) the segments the batch views are lent to the main process and the
+    rest return to the pool (a transform's scratch).
+
+    ``control`` : (SLOTS,) int64, shared with the main process (the loader's row for this
+    worker): 0 = free, -1 = taken for the batch being made, else the lend id of the
+    batch that holds it.  Lend ids are unique to this process (pid in the high bits), so
+    a release arriving late from a batch of an earlier worker with the same row clears
+    nothing of this one's (the main process clears a slot only while it holds that id)."""
+
+    SLOTS = 12  # per worker: prefetched batches x segments per batch, with room
+    TAKEN = -1
+
+    def __init__(self, control: torch.Tensor, loader: str, worker: int):
+        self.pid = os.getpid()
+        self.control, self.loader, self.worker = control, loader, worker
+        self.slots: list[torch.UntypedStorage | None] = [None] * len(control)
+        self.taken: set[int] = set()  # taken for the batch being made
+        self.lends = (self.pid & 0x7FFFFFFF) << 32
+
+    def take(self, nbytes: int) -> torch.UntypedStorage:
+        nbytes = max(1, nbytes)
+        flags = self.control.numpy()
+        free = [i for i, st in enumerate(self.slots) if st is not None and flags[i] == 0 and st.nbytes() >= nbytes]
+        if free:
+            i = min(free, key=lambda j: self.slots[j].nbytes())
+        else:
+            empty_slots = [i for i, st in enumerate(self.slots) if st is None or flags[i] == 0]
+            if not empty_slots:
+                return torch.UntypedStorage._new_shared(nbytes)
+            i = empty_slots[0]
+            self.slots[i] = None  # a free segment too small for this one: replaced
+            self.slots[i] = torch.UntypedStorage._new_shared(nbytes)
+        flags[i] = self.TAKEN
+        self.taken.add(i)
+        return self.slots[i]
+
+    def slot_of(self, storage: torch.UntypedStorage) -> int:
+        """The pool index of ``storage``, or -1."""
+        ptr = storage.data_ptr()
+        for i, st in enumerate(self.slots):
+            if st is not None and st.data_ptr() == ptr:
+                return i
+        return -1
+
+    def hand_over(self, lent: list[int]) -> list[int]:
+        """The batch is made: ``lent`` go to the main process (their lend ids, returned),
+        the other segments taken for it return to the pool."""
+        flags = self.control.numpy()
+        ids = []
+        for i in lent:
+            self.lends += 1
+            flags[i] = self.lends
+            ids.append(self.lends)
+        for i in self.taken - set(lent):
+            flags[i] = 0
+        self.taken.clear()
+        return ids
+
+
+_POOL: SharedPool | None = None
+
+
+def worker_pool() -> SharedPool | None:
+    """This worker's pool: set up by :class:`SwarmLoader`'s workers, None elsewhere (a
+    dataset read by another loader's workers allocates fresh segments)."""
+    return _POOL if _POOL is not None and _POOL.pid == os.getpid() else None
+
+
+class _WorkerInit:
+    """SwarmLoader's ``worker_init_fn``: the worker's pool on its row of the loader's
+    control array, then the user's ``worker_init_fn``."""
+
+    def __init__(self, controls: torch.Tensor, key: str, user):
+        self.controls, self.key, self.user = controls, key, user
+
+    def __call__(self, worker_id: int) -> None:
+        global _POOL
+        _POOL = SharedPool(self.controls[worker_id], self.key, worker_id)
+        if self.user is not None:
+            self.user(worker_id)
+
+
+# the main process: each SwarmLoader's control array, by the loader's key (batches name it)
+_CONTROLS: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
+def _release(control, slot: int, lend: int) -> None:
+    """``control``: a worker's row (a NumPy view of the shared array, or the tensor)."""
+    if control[slot] == lend:  # still this batch's (see SharedPool)
+        control[slot] = 0
+
+
 def empty(shape: tuple[int, ...], dtype: torch.dtype, shared: bool) -> torch.Tensor:
     """An uninitialised tensor, allocated in shared memory when ``shared`` (in a
-    DataLoader worker, so sending it to the main process copies nothing)."""
+    DataLoader worker, so sending it to the main process copies nothing), from the
+    worker's :class:`SharedPool`: valid until the batch being made is handed over."""
     if not shared:
         return torch.empty(shape, dtype=dtype)
     itemsize = torch.empty(0, dtype=dtype).element_size()
-    storage = torch.UntypedStorage._new_shared(max(1, math.prod(shape)) * itemsize)
+    nbytes = max(1, math.prod(shape)) * itemsize
+    pool = worker_pool()
+    storage = pool.take(nbytes) if pool is not None else torch.UntypedStorage._new_shared(nbytes)
     return torch.empty(0, dtype=dtype).set_(storage, 0, shape)
 
 
@@ -114,63 +227,111 @@ def collate(frames) -> Batch:
     return Batch.from_data_list(frames)
 
 
+# (module-level classes: a class made per call is a reference cycle, and would keep the
+# batch's tensors, and so its segments, alive until the garbage collector runs)
+class _TensorPickler(pickle.Pickler):
+    """Pickles an object with its tensors taken out (``tensors``, by index)."""
+
+    def __init__(self, file):
+        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
+        self.tensors: list[torch.Tensor] = []
+
+    def persistent_id(self, obj):
+        if torch.is_tensor(obj):
+            self.tensors.append(obj)
+            return len(self.tensors) - 1
+        return None
+
+
+class _TensorUnpickler(pickle.Unpickler):
+    def __init__(self, file, tensors: list[torch.Tensor]):
+        super().__init__(file)
+        self.tensors = tensors
+
+    def persistent_load(self, pid):
+        return self.tensors[pid]
+
+
 class Packed:
     """A batch as it crosses from a DataLoader worker to the main process.
 
     The ``Batch`` is pickled with Python's ``persistent_id`` hook, which takes every
-    tensor out of the pickle: tensors of 64 KiB or more travel as they are (the
-    reader's buffers, already in shared memory; one descriptor per storage, however
-    many tensors view it), every smaller one is copied into one shared byte arena.
-    So a batch costs a few descriptors instead of one per tensor (see the module
-    docstring); ``unpack()`` gives the ``Batch`` back, its tensors views of those."""
+    tensor out of the pickle: tensors of 64 KiB or more in shared memory travel as
+    they are (the reader's buffers; one descriptor per storage, however many tensors
+    view it), other big ones are copied into a shared segment, and the small ones into
+    one byte arena sent as bytes.  So a batch costs one descriptor per buffer instead
+    of one per tensor (see the module docstring); ``unpack()``
+    gives the ``Batch`` back, its tensors views of those.  In a worker the storages come
+    from its :class:`SharedPool` and are lent: the main process returns each when the
+    last tensor viewing it is gone.  (Sending such a batch on to a further process
+    returns the segments when the main process drops them, not when that process does:
+    copy the tensors first, or ``.clone()`` the batch.)"""
 
     BIG = 1 << 16  # bytes
 
     def __init__(self, batch: Batch):
-        tensors: list[torch.Tensor] = []
-
-        class _Pickler(pickle.Pickler):
-            def persistent_id(self, obj):
-                if torch.is_tensor(obj):
-                    tensors.append(obj)
-                    return len(tensors) - 1
-                return None
-
         out = io.BytesIO()
-        _Pickler(out, protocol=pickle.HIGHEST_PROTOCOL).dump(batch)
-        self.pickled = out.getvalue()
+        pickler = _TensorPickler(out)
+        pickler.dump(batch)
+        self.pickled, tensors = out.getvalue(), pickler.tensors
+        shared = in_worker()
         small = [i for i, t in enumerate(tensors) if t.numel() * t.element_size() < self.BIG]
-        slots = arena([(tuple(tensors[i].shape), tensors[i].dtype) for i in small], in_worker())
-        for i, slot in zip(small, slots):
-            slot.copy_(tensors[i])
-            tensors[i] = slot
-        self.tensors = tensors
-
-    def __getstate__(self):
-        # each storage once, tensors as (storage, offset, shape, stride, dtype)
-        bases, index, meta = [], {}, []
-        for t in self.tensors:
+        chosen = set(small)
+        big = [i for i, t in enumerate(tensors) if i not in chosen and shared and not t.is_shared()]
+        # small tensors travel as bytes inside the pickle (no descriptor, no segment); big
+        # ones not yet in shared memory are copied into a pooled segment
+        arenas = []
+        for idx, into in ((small, False), (big, shared)):
+            slots = arena([(tuple(tensors[i].shape), tensors[i].dtype) for i in idx], into)
+            for i, slot in zip(idx, slots):
+                slot.copy_(tensors[i])
+                tensors[i] = slot
+            arenas.append(slots[0].untyped_storage().data_ptr() if slots else None)
+        # each storage once, tensors as (storage, offset, shape, stride, dtype); the pool
+        # slot of each storage (-1: not pooled).  The hand-over happens here, in the
+        # worker's thread: the queue pickles in a thread of its own, while the worker
+        # already makes the next batch.
+        pool = worker_pool() if shared else None
+        bases, index, meta, lent = [], {}, [], []
+        for t in tensors:
             st = t.untyped_storage()
             if st.data_ptr() not in index:
                 index[st.data_ptr()] = len(bases)
-                bases.append(torch.empty(0, dtype=torch.uint8).set_(st, 0, (st.nbytes(),)))
+                whole = torch.empty(0, dtype=torch.uint8).set_(st, 0, (st.nbytes(),))
+                bases.append(whole.numpy().tobytes() if st.data_ptr() == arenas[0] else whole)
+                lent.append(pool.slot_of(st) if pool is not None else -1)
             meta.append((index[st.data_ptr()], t.storage_offset(), tuple(t.shape), t.stride(), t.dtype))
-        return {"pickled": self.pickled, "bases": bases, "meta": meta}
+        self.state = {"pickled": self.pickled, "bases": bases, "meta": meta, "lent": [], "loader": None}
+        if pool is not None:
+            slots = [i for i in lent if i >= 0]
+            ids = iter(pool.hand_over(slots))
+            self.state["lent"] = [(i, next(ids)) if i >= 0 else None for i in lent]
+            self.state["loader"] = (pool.loader, pool.worker)
+        self.tensors = tensors
+
+    def __getstate__(self):
+        return self.state
 
     def __setstate__(self, state):
-        bases = state["bases"]
-        self.pickled = state["pickled"]
+        bases = [torch.frombuffer(bytearray(b), dtype=torch.uint8) if isinstance(b, bytes) else b
+                 for b in state["bases"]]
+        self.pickled, self.state = state["pickled"], None
+        if state["loader"] is not None:
+            key, worker = state["loader"]
+            controls = _CONTROLS.get(key)
+            if controls is not None:  # (None: the loader is gone, and its workers)
+                for base, lend in zip(bases, state["lent"]):
+                    if lend is not None:  # fires when the storage's last view is gone
+                        weakref.finalize(base.untyped_storage(), _release, controls[worker].numpy(), *lend)
         self.tensors = [torch.empty(0, dtype=dtype).set_(bases[i].untyped_storage(), offset, shape, stride)
                         for i, offset, shape, stride, dtype in state["meta"]]
 
     def unpack(self) -> Batch:
-        tensors = self.tensors
+        return _TensorUnpickler(io.BytesIO(self.pickled), self.tensors).load()
 
-        class _Unpickler(pickle.Unpickler):
-            def persistent_load(self, pid):
-                return tensors[pid]
-
-        return _Unpickler(io.BytesIO(self.pickled)).load()
+    def pin_memory(self, device=None) -> Batch:
+        """What DataLoader's ``pin_memory=True`` calls: the batch, in pinned memory."""
+        return self.unpack().pin_memory()
 
 
 def _worker_collate(frames) -> Packed | Batch:
@@ -183,14 +344,22 @@ class SwarmLoader(torch.utils.data.DataLoader):
 
     Same arguments as torch's DataLoader (``batch_size``, ``shuffle``, ``sampler`` e.g.
     ``DistributedSampler``, ``num_workers``, ``persistent_workers``, ``worker_init_fn``,
-    ...); ``collate_fn`` is fixed.  Workers hand batches over as :class:`Packed` (a few
-    shared-memory descriptors per batch); torch runs each worker's own thread pool at
-    one thread, and the reader's c-blosc decodes on one thread.
+    ...); ``collate_fn`` is fixed.  Workers hand batches over as :class:`Packed` (one
+    shared-memory descriptor per buffer) and draw their buffers from a
+    :class:`SharedPool` (``worker_init_fn`` wraps the user's, which still runs); torch
+    runs each worker's own thread pool at one thread, and the reader's c-blosc decodes
+    on one thread.
     """
 
     def __init__(self, dataset, batch_size: int = 1, shuffle: bool = False, **kwargs):
         if "collate_fn" in kwargs:
             raise TypeError("SwarmLoader fixes collate_fn; use torch.utils.data.DataLoader for your own")
+        if kwargs.get("num_workers", 0) > 0:
+            # the workers' segment flags (SharedPool), one row per worker, made before they fork
+            self._controls = torch.zeros((kwargs["num_workers"], SharedPool.SLOTS), dtype=torch.int64).share_memory_()
+            key = secrets.token_hex(8)
+            _CONTROLS[key] = self._controls
+            kwargs["worker_init_fn"] = _WorkerInit(self._controls, key, kwargs.get("worker_init_fn"))
         super().__init__(dataset, batch_size=batch_size, shuffle=shuffle, collate_fn=_worker_collate, **kwargs)
 
     def __iter__(self):

@@ -82,3 +82,48 @@ def test_swarmgen_data_touches_no_private_pyg_attribute():
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Attribute) and node.attr in ("_slice_dict", "_inc_dict", "_store", "_num_graphs"):
                 raise AssertionError(f"{path.name}:{node.lineno} uses PyG's private {node.attr}")
+
+
+# --- the workers' shared-memory pool --------------------------------------------------------
+
+class _Buffers(torch.utils.data.Dataset):
+    """Frames whose node tensor is a worker's pooled buffer, filled with the frame's index;
+    ``where`` records the buffer's address in the worker (to see segments reused)."""
+
+    def __len__(self):
+        return 24
+
+    def __getitem__(self, i):
+        from swarmgen.data.batching import empty, in_worker
+
+        x = empty((4, 64, 64), torch.float32, in_worker())  # 64 KiB: pooled, not copied
+        x.fill_(float(i))
+        return Data(num_nodes=4, x=x, where=torch.tensor([x.untyped_storage().data_ptr()]))
+
+
+def test_a_held_batch_is_never_overwritten_and_a_dropped_one_is_reused():
+    from swarmgen.data import SwarmLoader
+
+    loader = SwarmLoader(_Buffers(), batch_size=1, num_workers=2)
+    held = list(loader)  # every batch kept: no segment may be refilled under it
+    assert [float(b.x.mean()) for b in held] == [float(i) for i in range(24)]
+    assert all(bool((b.x == i).all()) for i, b in enumerate(held))
+    assert len({(int(b.where), i % 2) for i, b in enumerate(held)}) == 24  # all distinct segments
+    del held
+    seen = set()
+    for i, b in enumerate(loader):  # each batch dropped before the next: segments come back
+        assert bool((b.x == i).all())
+        seen.add(int(b.where))
+        del b
+    assert len(seen) < 24
+    assert int(loader._controls.count_nonzero()) == 0  # everything released
+
+
+def test_a_late_release_of_an_earlier_lend_clears_nothing():
+    from swarmgen.data.batching import _release
+
+    control = torch.tensor([7, 9], dtype=torch.int64)
+    _release(control, 0, 6)  # an earlier worker's lend of slot 0
+    assert control.tolist() == [7, 9]
+    _release(control, 0, 7)
+    assert control.tolist() == [0, 9]
