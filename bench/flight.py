@@ -16,7 +16,7 @@ rotor thrust (N) and its limit.
 Then the issue's goal, "the whole 1400-frame flight of 16 drones simulates in < 2 %
 of its render time": ``--render-frames`` frames of the default dataset (16 drones,
 224 x 224, default scene and backend) are rendered with
-``swarmgen.pipeline.render.render_frame`` (16 View records each, after one warm-up
+``swarmgen.pipeline.shard_task.frame_views`` with a job's renderer (16 View records each, after one warm-up
 frame that builds the scene and the renderer), in the same run; the flight's render
 time is 1400 x the median frame time, its simulation time the wall time of the
 whole 16-drone calm flight (90 simulated s; simulated for this when the runs above
@@ -101,9 +101,15 @@ def main(argv=None) -> int:
     rep.print(f"kinematic plan of the default flight (16 drones, 1400 frames): {time.perf_counter() - t0:.3f} s")
 
     if rate16 is not None and a.render_frames > 0:
-        from swarmgen.pipeline.render import render_frame
+        from swarmgen.pipeline.resources import ShardResources
+        from swarmgen.pipeline.shard_task import frame_views
 
         cfg = DatasetConfig()
+        res = ShardResources()  # the scene and renderer a render job's process keeps
+
+        def render_frame(cfg, g):
+            return frame_views(cfg, res.renderer(cfg), g, res.ground(cfg))
+
         t0 = time.perf_counter()
         render_frame(cfg, 0)                                   # builds the scene and the renderer
         setup = time.perf_counter() - t0

@@ -283,8 +283,8 @@ def _merge_experiment(scene, camera, pick, args, order):
                                           faces=np.concatenate([p.faces + o for p, o in zip(ps, offs)]),
                                           uv=np.concatenate([p.uv for p in ps])))
     mscene = dataclasses.replace(scene, parts=tuple(merged), traffic=None)
-    part_r = make_renderer("mujoco", scene, camera, "baked", args.gl, 0, culling=True)
-    merged_r = make_renderer("mujoco", mscene, camera, "baked", args.gl, 0, culling=True)
+    part_r = bench_renderer(scene, camera, "baked", args.gl, 0, culling=True)
+    merged_r = bench_renderer(mscene, camera, "baked", args.gl, 0, culling=True)
     t = {0: [], 1: []}
     diffs, drawn = [], []
     for k, T in enumerate(pick):

@@ -15,7 +15,7 @@ from pathlib import Path
 from ..config import SwarmgenError, rng_for
 from ..flight import plan_flight
 from ..pipeline.pool import default_workers
-from ..pipeline.render import check_memory, check_space, identity, pending_shards, remove_claims, shard_bytes
+from ..pipeline.render import check_memory, check_space, identity, pending_bytes, pending_shards, remove_claims
 from ..render.gl import configure
 from ..store import clean_stale_temps, init_dataset, load_manifest, missing_shards, shard_frames
 from ..store.space import disk_full, is_disk_full
@@ -106,8 +106,7 @@ def run_campaign(spec: CampaignSpec, out: str | os.PathLike, executor: str = "lo
                     except Exception as e:
                         if not is_disk_full(e):
                             raise
-                        left = sum(shard_bytes(r.config, i) for r in spec.runs
-                                   for i in pending_shards(r.config, run_dir(out, r.id)))
+                        left = pending_bytes([(r.config, run_dir(out, r.id)) for r in spec.runs])
                         raise disk_full(e, out, left, "swarmgen campaign", "finished shards") from None
             finally:
                 done_views = bar.n

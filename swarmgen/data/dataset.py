@@ -245,14 +245,8 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
         """The optional truths every dataset holds (its first shard's arrays); asking for
         one that some dataset lacks is an error naming the render option."""
         held = set(TRUTHS) | {"segmentation_fine"}
-        for r, m in zip(self.roots, self.manifests):
-            path = r / m.shards[min(m.shards)]["file"]
-            try:
-                with h5py.File(path, "r") as f:
-                    arrays = {k for k in f.keys() if isinstance(f.get(k), h5py.Dataset)}
-            except OSError:
-                raise ShardError(f"{path}: missing or not a readable HDF5 file; delete it and rerun "
-                                 f"`swarmgen render --out {r}` with the options that made it") from None
+        for s, (r, m) in enumerate(zip(self.roots, self.manifests)):
+            arrays = self._first_shard_facts(s)["arrays"]
             have = {t for t, (names, _) in TRUTHS.items() if set(names) <= arrays}
             have |= {"segmentation_fine"} & arrays
             for t in self.modalities:
@@ -269,8 +263,8 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
         for s, r in enumerate(self.roots):
             if not want:
                 return
-            with h5py.File(self._first_shard(s), "r") as f:
-                held = {t for t in want if FLIGHT[t] in f}
+            members = self._first_shard_facts(s)["members"]
+            held = {t for t in want if FLIGHT[t] in members}
             for t in want:
                 if t not in held:
                     raise ConfigError(self._no_flight(r, t))
@@ -286,6 +280,23 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
         m = self.manifests[s]
         return self.roots[s] / m.shards[min(m.shards)]["file"]
 
+    def _first_shard_facts(self, s: int) -> dict:
+        """What the constructor learns from dataset ``s``'s first shard, read in one open:
+        ``arrays`` (its datasets), ``members`` (datasets and groups), ``fine_classes``
+        (the attribute's text or None), ``vehicles`` (V of ``box2d``, or None)."""
+        facts = self.__dict__.setdefault("_facts", {})
+        if s not in facts:
+            path = self._first_shard(s)
+            try:
+                with h5py.File(path, "r") as f:
+                    arrays = {k for k in f.keys() if isinstance(f.get(k), h5py.Dataset)}
+                    facts[s] = {"arrays": arrays, "members": set(f.keys()), "fine_classes": f.attrs.get("fine_classes"),
+                                "vehicles": int(f["box2d"].shape[2]) if "box2d" in arrays else None}
+            except OSError:
+                raise ShardError(f"{path}: missing or not a readable HDF5 file; delete it and rerun "
+                                 f"`swarmgen render --out {self.roots[s]}` with the options that made it") from None
+        return facts[s]
+
     def _fine_table(self) -> list[dict] | None:
         """The fine class table (shard attribute ``fine_classes``), needed for
         ``classes="fine"`` and for the coarse ``bev``; the same in every dataset."""
@@ -293,10 +304,9 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
             return None
         tables = []
         for s, r in enumerate(self.roots):
-            path = self._first_shard(s)
-            with h5py.File(path, "r") as f:
-                has = "segmentation_fine" in f or self.class_table != "fine"
-                text = f.attrs.get("fine_classes")
+            facts = self._first_shard_facts(s)
+            has = "segmentation_fine" in facts["members"] or self.class_table != "fine"
+            text = facts["fine_classes"]
             if not has or text is None:
                 raise ConfigError(f"{r}: rendered without fine classes (its shards hold no 'segmentation_fine'); "
                                   "render it with `swarmgen render --modalities segmentation_fine` (or 'all'), "
@@ -310,11 +320,7 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
 
     def _count_vehicles(self) -> list[int]:
         """V (vehicles of the scene) of every dataset, from its first shard's table."""
-        out = []
-        for s in range(len(self.roots)):
-            with h5py.File(self._first_shard(s), "r") as f:
-                out.append(int(f["box2d"].shape[2]))
-        return out
+        return [self._first_shard_facts(s)["vehicles"] for s in range(len(self.roots))]
 
     @property
     def max_vehicles(self) -> int:
@@ -420,9 +426,7 @@ class SwarmDataset(FrameReader, torch.utils.data.Dataset):
 
     # --- files ----------------------------------------------------------------------------
     def _shard_expect(self, m, shard: int) -> dict:
-        rec = m.shards[shard]
-        return {"shard_index": shard, "frame_start": rec["frame_start"], "frame_stop": rec["frame_stop"],
-                "seed": m.seed, "config": {k: m.config.get(k) for k in ("seed", "scene", "trajectory")}}
+        return {**m.shard_identity(shard), "config": {k: m.config.get(k) for k in ("seed", "scene", "trajectory")}}
 
     def _dims(self, path: Path) -> dict:
         """The symbols of shard (or variant) file ``path``'s shape templates: F frames, N

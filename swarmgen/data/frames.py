@@ -29,6 +29,7 @@ from ..store.spec import POSE_TOL, class_id_mask, pose_problems
 from .batching import arena, in_worker
 from .sample import SwarmData
 
+BEV_CELL_DEFAULT = LabelConfig().bev_cell  # metres: what a dataset without a recorded bev_cell used
 MODALITIES = ("rgb", "depth", "segmentation", "instance", "normals", "flow", "covisibility", "overlap", "boxes",
               "bev", "body", "gnss")
 # the physical flight's records (trajectory.dynamics: quadrotor): loader modality -> what the shards need
@@ -322,13 +323,12 @@ class FrameReader:
         """The frame's BEV keys: ``bev`` (Y, X) uint8 in the served class table,
         ``bev_vehicle`` (Y, X) int64, ``bev_origin`` (1, 2) float64, ``bev_cell`` (1,)."""
         origin = self._label_arrays(path, m, "bev")["bev_origin"]
-        f = self.files.file(path)
-        if "bev_fine" not in f or "bev_vehicle" not in f:
+        if not (self.files.has(path, "bev_fine") and self.files.has(path, "bev_vehicle")):
             raise ConfigError(self._lacks(path, m, "bev"))
         fine = self.files.dataset(path, "bev_fine")[local]
         cls = fine if self.class_table == "fine" else self._coarse_lut()[fine]
         veh = self.files.dataset(path, "bev_vehicle")[local].astype(np.int64)
-        cell = float(((m.config.get("render") or {}).get("labels") or {}).get("bev_cell", LabelConfig().bev_cell))
+        cell = float(((m.config.get("render") or {}).get("labels") or {}).get("bev_cell", BEV_CELL_DEFAULT))
         return {"bev": torch.from_numpy(np.ascontiguousarray(cls)), "bev_vehicle": torch.from_numpy(veh),
                 "bev_origin": torch.from_numpy(np.asarray(origin[local], np.float64).reshape(1, 2)),
                 "bev_cell": torch.tensor([cell], dtype=torch.float64)}

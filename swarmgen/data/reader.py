@@ -197,7 +197,12 @@ class ShardFiles:
         return self._files[key]
 
     def has(self, path: Path, name: str) -> bool:
-        return isinstance(self.file(path).get(name), h5py.Dataset)
+        """Whether ``path`` holds dataset ``name`` (looked up once per process and file)."""
+        f = self.file(path)
+        held = self.cache[str(path)].setdefault("has", {})
+        if name not in held:
+            held[name] = isinstance(f.get(name), h5py.Dataset)
+        return held[name]
 
     def dataset(self, path: Path, name: str, expect: dict | None = None) -> h5py.Dataset:
         """Dataset ``name`` of ``path``, checked against the spec (once per process)."""

@@ -218,9 +218,8 @@ def available_memory(meminfo: str = "/proc/meminfo") -> int | None:
 def check_memory(cfg: DatasetConfig, workers: int) -> None:
     """Refuse shard sizes that cannot fit in memory (a shard is assembled in RAM)."""
     t = cfg.trajectory
-    per_pixel = 10 + sum(TRUTHS[m].cost_bytes + 4 * (m == "normals")  # + the cached face index
-                         for m in cfg.render.modalities if m in TRUTHS)
-    per_view = t.camera.width * t.camera.height * per_pixel  # rgb 3 + depth 4 + seg 1 + instance 2 bytes + truths
+    per_pixel = pixel_bytes(cfg) + 4 * ("normals" in cfg.render.modalities)  # + the cached face index
+    per_view = t.camera.width * t.camera.height * per_pixel
     need = 2.2 * per_view * t.drones * min(cfg.render.frames_per_shard, t.frames) * max(1, workers)
     have = available_memory()
     if have is not None and need > 0.8 * have:
@@ -230,6 +229,12 @@ def check_memory(cfg: DatasetConfig, workers: int) -> None:
 
 
 VIEW_TABLE_BYTES = 1024  # per view: poses, times, intrinsics and vehicle rows (an upper figure)
+
+
+def pixel_bytes(cfg: DatasetConfig) -> int:
+    """Stored bytes per pixel of a view of ``cfg`` (uncompressed): rgb 3 + depth 4 +
+    segmentation 1 + instance 2, plus each rendered truth's ``cost_bytes``."""
+    return 10 + sum(TRUTHS[m].cost_bytes for m in cfg.render.modalities if m in TRUTHS)
 
 
 def shard_bytes(cfg: DatasetConfig, index: int) -> float:
@@ -242,8 +247,7 @@ def shard_bytes(cfg: DatasetConfig, index: int) -> float:
     over the shard's frames."""
     t = cfg.trajectory
     a, b = shard_frames(t.frames, cfg.render.frames_per_shard, index)
-    per_pixel = 10 + sum(TRUTHS[m].cost_bytes for m in cfg.render.modalities if m in TRUTHS)
-    raw = (b - a) * t.drones * (t.camera.width * t.camera.height * per_pixel + VIEW_TABLE_BYTES)
+    raw = (b - a) * t.drones * (t.camera.width * t.camera.height * pixel_bytes(cfg) + VIEW_TABLE_BYTES)
     size = stored_bytes(raw, cfg.render.compression)
     if t.dynamics == "quadrotor":
         q = t.quadrotor
@@ -264,6 +268,12 @@ def pending_shards(cfg: DatasetConfig, out: str | os.PathLike) -> list[int]:
     if m.config_hash != config_hash(identity(cfg)):
         return list(range(n))
     return [i for i in range(n) if i not in m.shards]
+
+
+def pending_bytes(jobs: list[tuple[DatasetConfig, str | os.PathLike]]) -> float:
+    """Estimated bytes (:func:`shard_bytes`) of the shards each ``(config, dataset
+    directory)`` pair still lacks (:func:`pending_shards`)."""
+    return sum(shard_bytes(cfg, i) for cfg, d in jobs for i in pending_shards(cfg, d))
 
 
 def check_space(jobs: list[tuple[DatasetConfig, list[int]]], out: str | os.PathLike, what: str) -> float:
@@ -318,8 +328,7 @@ def render_dataset(cfg: DatasetConfig, out: str | os.PathLike, workers: int = 1,
     except Exception as e:
         if not is_disk_full(e):
             raise
-        needed = sum(shard_bytes(cfg, i) for i in pending_shards(cfg, out))
-        raise disk_full(e, out, needed, "swarmgen render", "finished shards") from None
+        raise disk_full(e, out, pending_bytes([(cfg, out)]), "swarmgen render", "finished shards") from None
     finally:
         done_views = bar.n
         bar.close()

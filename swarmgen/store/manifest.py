@@ -130,6 +130,14 @@ class Manifest:
         except (ValueError, TypeError, AttributeError) as e:
             raise DatasetError(f"{where}: corrupt manifest ({e}); {fix}") from None
 
+    def shard_identity(self, index: int) -> dict:
+        """The attributes that tie recorded shard ``index`` to this dataset: ``seed``,
+        ``shard_index``, ``frame_start``, ``frame_stop`` (what every reader compares with the
+        file's attributes before trusting it: :func:`identity_difference`)."""
+        rec = self.shards[index]
+        return {"seed": self.seed, "shard_index": index, "frame_start": rec["frame_start"],
+                "frame_stop": rec["frame_stop"]}
+
     def shard_path(self, directory: str | os.PathLike, index: int) -> Path:
         """Path of recorded shard ``index`` (KeyError if not recorded)."""
         return Path(directory) / self.shards[index]["file"]
@@ -137,6 +145,18 @@ class Manifest:
 
 def manifest_path(directory: str | os.PathLike) -> Path:
     return Path(directory) / MANIFEST_NAME
+
+
+def identity_difference(attrs: dict, want: dict) -> str | None:
+    """The first of ``want``'s keys whose value in a file's ``attrs`` differs, as
+    ``"KEY is GOT, the manifest says WANT"``; None when all agree (NumPy scalars compare
+    as Python values)."""
+    for key, value in want.items():
+        got = attrs.get(key)
+        got = got.item() if hasattr(got, "item") else got
+        if got != value:
+            return f"{key} is {got!r}, the manifest says {value!r}"
+    return None
 
 
 def load_manifest(directory: str | os.PathLike) -> Manifest:

@@ -51,12 +51,15 @@ def big_data(seed=0):
 
 def test_a_shard_too_big_for_the_disk_raises_disk_full_and_leaves_nothing(tiny_fs):
     data = big_data()
+    # (files other tests of this process hold open, e.g. a dataset's cached handles, are not ours)
+    open_before = {i.name for i in h5py.h5f.get_obj_ids(types=h5py.h5f.OBJ_FILE)}
     with pytest.raises(DiskFullError) as e:
         write_shard(tiny_fs / "shard-00000.h5", data, "none")
     assert e.value.directory == str(tiny_fs) and e.value.exit_code == 1
     assert "\n" not in str(e.value) and str(e.value).startswith(f"{tiny_fs}: no space left on device")
     assert list(tiny_fs.iterdir()) == []  # no temporary file, no partial shard
-    assert h5py.h5f.get_obj_ids(types=h5py.h5f.OBJ_FILE) == []  # no HDF5 file left open for a deallocator to flush
+    open_after = {i.name for i in h5py.h5f.get_obj_ids(types=h5py.h5f.OBJ_FILE)}
+    assert open_after <= open_before  # no HDF5 file of ours left open for a deallocator to flush
     small = make_data()
     write_shard(tiny_fs / "small.h5", small, "none")  # the process writes on once there is room
     assert read_shard(tiny_fs / "small.h5").rgb.tobytes() == small.rgb.tobytes()

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from ...config import SwarmgenError
-from ...store import Manifest, ShardData, ShardError, ShardReader, read_variant
+from ...store import Manifest, ShardData, ShardError, ShardReader, identity_difference, read_variant
 
 BLOCK = 8  # frames decoded at once (bounded memory whatever the shard size)
 
@@ -44,13 +44,10 @@ def complete_manifest(m: Manifest, directory) -> None:
     for i, rec in sorted(m.shards.items()):
         path = Path(directory) / rec["file"]
         with ShardReader(path) as r:
-            want = {"seed": m.seed, "shard_index": i, "frame_start": rec["frame_start"],
-                    "frame_stop": rec["frame_stop"]}
-            for key, value in want.items():
-                if r.attrs.get(key) != value:
-                    raise ShardError(f"{path}: attribute {key} is {r.attrs.get(key)!r}, the manifest says {value!r} "
-                                     "(a shard of another dataset?); delete it and rerun `swarmgen render` with "
-                                     "the same --out")
+            differs = identity_difference(r.attrs, m.shard_identity(i))
+            if differs is not None:
+                raise ShardError(f"{path}: attribute {differs} (a shard of another dataset?); delete it and rerun "
+                                 "`swarmgen render` with the same --out")
 
 
 def blocks(directory: str | Path, m: Manifest) -> Iterator[Block]:

@@ -11,7 +11,15 @@ from scipy.spatial.transform import Rotation
 from ... import FORMAT_VERSION
 from ...config.dataset import identity_dict
 from ...config.render import TRUTH_DATASETS
-from ...store import BODY_SCHEMA, EXTRA_SCHEMA, REQUIRED_ATTRS, SENSOR_SCHEMA, pose_problems, spec_problem
+from ...store import (
+    BODY_SCHEMA,
+    EXTRA_SCHEMA,
+    REQUIRED_ATTRS,
+    SENSOR_SCHEMA,
+    identity_difference,
+    pose_problems,
+    spec_problem,
+)
 from ...store.shard import SCHEMA, VEHICLE_SCHEMA
 from .context import ShardContext
 
@@ -69,7 +77,7 @@ def check_attributes(ctx: ShardContext) -> Iterator[str]:
 def check_identity(ctx: ShardContext) -> Iterator[str]:
     """Made by this dataset: the same seed and config as the manifest."""
     config = ctx.json_attr("config", {})
-    if identity_dict(config) != ctx.m.config or ctx.attrs.get("seed") != ctx.m.seed:
+    if identity_dict(config) != ctx.m.config or identity_difference(ctx.attrs, {"seed": ctx.m.seed}) is not None:
         yield (f"foreign (made by another dataset: seed {ctx.attrs.get('seed')} / config differ from the "
                f"manifest's seed {ctx.m.seed})")
 
@@ -77,8 +85,8 @@ def check_identity(ctx: ShardContext) -> Iterator[str]:
 def check_shard_range(ctx: ShardContext) -> Iterator[str]:
     """The shard index and global frame range the manifest records for this file."""
     a, rec = ctx.attrs, ctx.rec
-    if (a.get("shard_index"), a.get("frame_start"), a.get("frame_stop")) != \
-            (ctx.index, rec["frame_start"], rec["frame_stop"]):
+    want = {k: v for k, v in ctx.m.shard_identity(ctx.index).items() if k != "seed"}  # (seed: check_identity)
+    if identity_difference(a, want) is not None:
         yield (f"foreign (it is shard {a.get('shard_index')} with frames [{a.get('frame_start')}, "
                f"{a.get('frame_stop')}), the manifest expects shard {ctx.index} with "
                f"[{rec['frame_start']}, {rec['frame_stop']}))")
