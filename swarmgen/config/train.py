@@ -13,6 +13,7 @@ from .base import ConfigError, require
 SCENARIOS = ("none", "partial", "full")
 COMPRESSIONS = ("none", "fp16", "int8")   # swarmgen.models.messages (restated: no torch import here)
 SPLIT_BY = ("frames", "runs")
+GRAPHS = ("radius", "overlap")      # data.graph
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,8 @@ class CommConfig:
     range_loss: tuple[float, float] | None = None  # (d50 metres, width metres)
     seed: int = 0
     position_error: str = "gaussian"   # or "gnss": the stored GNSS error of quadrotor datasets
+    shuffle_poses: bool = False        # a control: every sent pose replaced by another drone's of the frame
+                                       # (swarmgen.data.transforms.ShufflePoses, seeded by ``seed``)
 
     def __post_init__(self):
         for name in ("xyz_std", "rpy_std", "xyz_bias"):
@@ -48,13 +51,16 @@ class CommConfig:
         require(self.seed >= 0, f"data.comm.seed: must be >= 0, got {self.seed}")
         require(self.position_error in ("gaussian", "gnss"),
                 f"data.comm.position_error: must be gaussian or gnss, got {self.position_error!r}")
+        require(isinstance(self.shuffle_poses, bool),
+                f"data.comm.shuffle_poses: must be true or false, got {self.shuffle_poses!r}")
         require(self.position_error != "gnss" or (self.xyz_std == 0 and self.xyz_bias == 0),
                 "data.comm.position_error: gnss takes the position error from the stored GNSS fixes; "
                 "set xyz_std and xyz_bias to 0 (or use gaussian)")
 
     @property
     def active(self) -> bool:
-        """Whether any effect is configured (else the loader runs without a CommModel)."""
+        """Whether any effect of the CommModel is configured (else the loader runs without
+        one); ``shuffle_poses`` is a transform of its own and does not count."""
         return bool(self.xyz_std or self.rpy_std or self.xyz_bias or self.latency or self.latency_ms
                     or self.drop or self.range_loss is not None or self.position_error != "gaussian")
 
@@ -89,6 +95,14 @@ class DataConfig:
     """How training samples are made from a swarmgen dataset."""
 
     threshold: float | None = 25.0     # communication radius in metres; null = complete graph
+    graph: str = "radius"              # radius: drones within ``threshold``; overlap: j -> i when j sees at least
+                                       # ``overlap_threshold`` of i's view (the stored overlap matrix, an oracle;
+                                       # needs datasets rendered with --modalities covisibility)
+    overlap_threshold: float = 0.05    # graph overlap: the fraction of the receiver's valid pixels, in [0, 1]
+    edge_overlap: bool = False         # read the stored overlap and give every edge its weight (edge_weight =
+                                       # overlap[i, j], a gate's supervision); always on with graph overlap
+    eval_cap_m: float = 200.0          # metres: the split metrics (all / covisible / rest) count valid pixels
+                                       # with true depth <= this (swarmgen.train.loop.evaluate_loader)
     pose_scale: float | None = None    # metres that divide the edge features' translations (rotation entries are
                                        # unit-scale); null = the threshold (50 m for a complete graph)
     size: tuple[int, int] | None = None  # (H, W) resize, multiples of 32; null = as stored (224 x 224)
@@ -113,6 +127,14 @@ class DataConfig:
         require(self.classes in ("coarse", "fine"), f"data.classes: 'coarse' or 'fine', got {self.classes!r}")
         require(self.threshold is None or self.threshold > 0,
                 f"data.threshold: must be > 0 metres or null (complete graph), got {self.threshold}")
+        require(self.graph in GRAPHS, f"data.graph: must be radius or overlap, got {self.graph!r}")
+        require(not isinstance(self.overlap_threshold, bool) and isinstance(self.overlap_threshold, (int, float))
+                and 0.0 <= self.overlap_threshold <= 1.0,
+                f"data.overlap_threshold: must be a fraction of a view in [0, 1], got {self.overlap_threshold!r}")
+        require(isinstance(self.edge_overlap, bool), f"data.edge_overlap: must be true or false, got {self.edge_overlap!r}")
+        require(not isinstance(self.eval_cap_m, bool) and isinstance(self.eval_cap_m, (int, float))
+                and 0 < self.eval_cap_m < float("inf"),
+                f"data.eval_cap_m: must be a finite number of metres > 0, got {self.eval_cap_m!r}")
         require(self.pose_scale is None or (self.pose_scale > 0 and self.pose_scale != float("inf")),
                 f"data.pose_scale: must be > 0 metres (finite) or null (the threshold), got {self.pose_scale}")
         if self.size is not None:
@@ -178,6 +200,7 @@ SWEEP_AXES = {
     "pose_noise": "metres and degrees: xyz_std = v m and rpy_std = v deg",
     "drop": "probability a directed message is lost, in [0, 1]",
     "latency": "frames of delay of every message, an integer >= 0",
+    "shuffle": "0 or 1: 1 replaces every sent pose by another drone's of the frame (no drone keeps its own)",
 }
 
 
@@ -203,14 +226,17 @@ def parse_sweep(text: str) -> tuple[str, tuple[float, ...]]:
             raise ConfigError(f"--sweep {text!r}: {part.strip()} is not a probability in [0, 1]")
         if axis == "latency" and v != int(v):
             raise ConfigError(f"--sweep {text!r}: {part.strip()} is not a whole number of frames")
-        values.append(int(v) if axis == "latency" else v)
+        if axis == "shuffle" and v not in (0, 1):
+            raise ConfigError(f"--sweep {text!r}: {part.strip()} is not 0 or 1 (1 = shuffled poses)")
+        values.append(int(v) if axis in ("latency", "shuffle") else v)
     if len(set(values)) != len(values):
         raise ConfigError(f"--sweep {text!r}: a value is repeated; give each once")
     return axis, tuple(values)
 
 
 def sweep_comm(base: CommConfig, axis: str, value: float) -> CommConfig:
-    """``base`` with the sweep ``axis`` set to ``value`` (pose_noise sets xyz_std and rpy_std)."""
+    """``base`` with the sweep ``axis`` set to ``value`` (pose_noise sets xyz_std and rpy_std,
+    shuffle 0 / 1 sets shuffle_poses)."""
     import dataclasses
 
     if axis == "pose_noise":
@@ -219,4 +245,8 @@ def sweep_comm(base: CommConfig, axis: str, value: float) -> CommConfig:
         return dataclasses.replace(base, drop=float(value))
     if axis == "latency":
         return dataclasses.replace(base, latency=int(value), latency_ms=None)
+    if axis == "shuffle":
+        if value not in (0, 1):
+            raise ValueError(f"sweep axis shuffle takes 0 or 1, got {value!r}")
+        return dataclasses.replace(base, shuffle_poses=bool(value))
     raise ValueError(f"unknown sweep axis {axis!r}")

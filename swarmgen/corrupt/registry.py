@@ -54,7 +54,7 @@ def register(name: str, help: str, params: tuple[str, ...] = (), needs_context: 
 
 
 def _load_all() -> None:
-    from . import blur, noise, blur_defocus, photometric, weather, compression, ego_motion  # noqa: F401, I001
+    from . import blur, noise, blur_defocus, photometric, weather, compression, ego_motion, blackout  # noqa: F401, I001
 
 
 FIRST = ("mb", "sn", "mb+sn")  # the paper's corruptions lead every listing

@@ -9,7 +9,10 @@ An assignment is a pair of (N,) int arrays: ``kind`` (index into the policy's
   DataLoader worker counts.
 - :class:`EvalPolicy`: ``none``, ``partial`` (round(fraction*N) drones, 33 % by default)
   or ``full`` (all), with a fixed seeded choice per frame (epoch-independent), so every
-  model is tested on identical inputs.
+  model is tested on identical inputs; ``blind`` (one blind drone in 8): max(1,
+  round(N/8)) drones of each frame (halves rounded up) lose their image, ``blackout`` at
+  intensity 5, whatever types and levels the policy was given, so every model is tested
+  on the same blind drones and must predict them from their neighbours' messages.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ import numpy as np
 
 from ..config import ConfigError
 
-SCENARIOS = ("none", "partial", "full")
+SCENARIOS = ("none", "partial", "full", "blind")
+BLIND = ("blackout", 5)  # the blind scenario's corruption and intensity: the image lost
 
 
 def _rng(seed: int, *key: int) -> np.random.Generator:
@@ -58,6 +62,14 @@ class EvalPolicy:
     def __post_init__(self):
         if self.scenario not in SCENARIOS:
             raise ConfigError(f"unknown scenario {self.scenario!r}; valid: {', '.join(SCENARIOS)}")
+        if self.scenario == "blind":  # independent of the run's corruptions (module docstring)
+            object.__setattr__(self, "types", (BLIND[0],))
+            object.__setattr__(self, "levels", (BLIND[1],))
+
+    @staticmethod
+    def blind_count(n: int) -> int:
+        """Blind drones of an ``n``-drone frame: max(1, round(n / 8)), halves rounded up."""
+        return max(1, int(np.floor(n / 8 + 0.5))) if n > 0 else 0
 
     def assign(self, n: int, frame: int, epoch: int = 0, stream: int = 0) -> tuple[np.ndarray, np.ndarray]:
         kind = np.full(n, -1, np.int64)
@@ -65,7 +77,8 @@ class EvalPolicy:
         if self.scenario == "none":
             return kind, level
         rng = _rng(self.seed, zlib.crc32(b"eval"), zlib.crc32(self.scenario.encode()), frame, stream)
-        m = n if self.scenario == "full" else int(round(self.fraction * n))
+        m = (n if self.scenario == "full" else self.blind_count(n) if self.scenario == "blind"
+             else int(round(self.fraction * n)))
         who = np.sort(rng.choice(n, m, replace=False))
         kind[who] = rng.integers(0, len(self.types), m)
         level[who] = np.asarray(self.levels)[rng.integers(0, len(self.levels), m)]

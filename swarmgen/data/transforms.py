@@ -11,6 +11,8 @@
     ]))
     # or edges where views share content (needs the stored "overlap", read automatically):
     #   T.OverlapGraph(0.2)              # j -> i where j sees >= 20 % of i's view, edge_weight = that share
+    # a control, after a CommModel and before PoseFeatures: every sent pose another drone's
+    #   T.ShufflePoses(seed=0)
 
 A transform is a callable ``t(data) -> data`` on one frame (a :class:`SwarmData`, keys
 in swarmgen/data/sample.py), as in PyG; what is *read* (files, frames, drones,
@@ -29,6 +31,7 @@ a batch (one allocation per key instead of one per frame), the rest frame by fra
 from __future__ import annotations
 
 import math
+import zlib
 from typing import Callable, Sequence
 
 import cv2
@@ -482,6 +485,55 @@ class OverlapWeight(BaseTransform):
         return data
 
 
+def derangement(n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n,) int64 permutation with no fixed point (perm[j] != j for every j), uniform
+    over such permutations (rejection: a uniform permutation is one with probability
+    ~1/e); n = 1 -> [0] (a lone drone has no other pose to take), n = 0 -> []."""
+    if n < 2:
+        return np.arange(n, dtype=np.int64)
+    while True:
+        perm = rng.permutation(n)
+        if not np.any(perm == np.arange(n)):
+            return perm.astype(np.int64)
+
+
+class ShufflePoses(BaseTransform):
+    """A control: every drone's *sent* pose replaced by another drone's of the same frame.
+
+    ``pose_comm[j]`` (what drone j sent, :class:`CommModel <swarmgen.data.CommModel>`)
+    becomes ``pose_comm[perm[j]]`` for a seeded derangement ``perm`` of the frame's
+    drones (no drone keeps its own; a pure function of ``seed``, the dataset index
+    ``source`` and the frame, the same for every model and epoch).  The receiver's own
+    estimate ``pose_est`` is untouched, and so are the images: each message arrives
+    with a wrong but plausible pose, which is what a fusion that uses geometry must be
+    hurt by.  Without a CommModel the exact poses are what was sent: ``pose_est`` and
+    ``pose_comm`` are created from ``pose`` (then ``PoseFeatures`` and
+    ``swarmgen.models.context_from_batch`` read them).  A frame of one drone is
+    unchanged.  Put it after the CommModel and before ``PoseFeatures``."""
+
+    def __init__(self, seed: int = 0):
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ConfigError(f"ShufflePoses seed must be an integer >= 0, got {seed!r}")
+        self.seed = int(seed)
+
+    def permutation(self, n: int, frame: int, source: int = 0) -> np.ndarray:
+        """(n,) the derangement of frame ``frame`` of dataset ``source``."""
+        key = (zlib.crc32(b"shuffle-poses"), int(source), int(frame))
+        return derangement(n, np.random.Generator(np.random.PCG64(np.random.SeedSequence(self.seed, spawn_key=key))))
+
+    def forward(self, data):
+        if "pose_est" not in data:
+            data.pose_est = data.pose.clone()
+        sent = data.pose_comm if "pose_comm" in data else data.pose_est
+        source = int(data.source[0]) if "source" in data else 0
+        perm = torch.from_numpy(self.permutation(len(sent), int(data.frame[0]), source))
+        data.pose_comm = sent[perm].clone()
+        return data
+
+    def _args(self) -> str:
+        return f"seed={self.seed}"
+
+
 class PoseFeatures(BaseTransform):
     """``edge_attr`` (E, 10): the pose of source j in target i's camera frame,
     ``[t / scale (3), r1 (3), r2 (3), |t| / scale (1)]`` (see graph.py).
@@ -516,4 +568,5 @@ class PoseFeatures(BaseTransform):
 
 
 __all__ = ["BaseTransform", "Compose", "CompleteGraph", "DEPTH_RULES", "DepthCap", "EDGE_DIM", "KNNGraph",
-           "LongLabels", "Normalize", "OverlapGraph", "OverlapWeight", "PoseFeatures", "RadiusGraph", "Resize"]
+           "LongLabels", "Normalize", "OverlapGraph", "OverlapWeight", "PoseFeatures", "RadiusGraph", "Resize",
+           "ShufflePoses", "derangement"]

@@ -2,7 +2,13 @@
 
 Scenarios (swarmgen.data.EvalPolicy): ``none`` (clean), ``partial`` (a fixed, seeded
 33 % of the drones corrupted), ``full`` (all), with the run's corruption types and
-intensities; every model sees identical inputs.  Beside the model, the trivial
+intensities; ``blind`` (one blind drone in 8: max(1, round(N/8)) drones of each frame
+lose their image, ``blackout`` at intensity 5, whatever the run's corruptions), where a
+blind drone can only predict from its neighbours' messages.  Every model sees identical
+inputs.  ``all`` names the paper's three (none, partial, full); ``blind`` is asked for
+by name (or in a list of names).  Every result also holds ``split``: the metrics within
+``data.eval_cap_m`` metres, on all, co-visible and the other pixels
+(:func:`swarmgen.train.loop.evaluate_loader`).  Beside the model, the trivial
 baselines on the same pixels: a constant depth (the mean valid training depth) and
 the majority training class, so "learning" has a floor to beat.
 
@@ -11,7 +17,9 @@ Sweeps (``swarmgen eval CKPT --sweep pose_noise=0,0.1,0.5,1.0 --sweep drop=0,0.2
 ``data.comm`` (all zero unless it was trained under a communication model):
 ``pose_noise`` v sets ``xyz_std = v`` metres and ``rpy_std = v`` degrees, ``drop`` the
 message-loss probability, ``latency`` the delay in frames (neighbours' messages are
-then encoded from the views they sent, ``rgb_comm``).  Every point reports the metrics
+then encoded from the views they sent, ``rgb_comm``), ``shuffle`` 1 replaces every
+sent pose by another drone's of the frame (``swarmgen.data.transforms.ShufflePoses``,
+a control: a fusion that uses geometry should lose its gain), 0 keeps them.  Every point reports the metrics
 and the bandwidth (bytes per message and per frame, ``swarmgen.models.messages``).
 The test split follows the run's ``data.split_by`` and ``result["split_protocol"]``
 says which (scene-held-out or within-scene).
@@ -31,15 +39,26 @@ from . import checkpoint as ckpt
 from .loop import build_datasets, build_net, evaluate_loader, run_split
 from .metrics import Metrics
 
-SCENARIOS = ("none", "partial", "full")
+SCENARIOS = ("none", "partial", "full", "blind")
+PAPER_SCENARIOS = ("none", "partial", "full")   # what ``all`` names
 
 
-def scenarios_of(name: str) -> tuple[str, ...]:
-    if name == "all":
-        return SCENARIOS
-    if name not in SCENARIOS:
-        raise ConfigError(f"unknown scenario {name!r}; valid: {', '.join(SCENARIOS + ('all',))}")
-    return (name,)
+def scenarios_of(name: str | Sequence[str]) -> tuple[str, ...]:
+    """The scenarios named by ``name``: one of :data:`SCENARIOS`, ``all`` (the paper's
+    three), or a sequence of names (each once, in the given order)."""
+    names = [name] if isinstance(name, str) else list(name)
+    out: list[str] = []
+    for n in names:
+        if n == "all":
+            got = PAPER_SCENARIOS
+        elif n in SCENARIOS:
+            got = (n,)
+        else:
+            raise ConfigError(f"unknown scenario {n!r}; valid: {', '.join(SCENARIOS + ('all',))}")
+        out += [g for g in got if g not in out]
+    if not out:
+        raise ConfigError(f"no scenario given; name one of {', '.join(SCENARIOS + ('all',))}")
+    return tuple(out)
 
 
 @torch.no_grad()
@@ -68,7 +87,8 @@ def baselines(cfg: TrainConfig, roots, n_classes: int, max_batches: int | None =
     return out
 
 
-def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, scenario: str = "all", *,
+def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None,
+             scenario: str | Sequence[str] = "all", *,
              device: str | None = None, workers: int = 0, max_batches: int | None = None,
              with_baselines: bool = True, visualize: int = 0, vis_dir: str | Path | None = None,
              sweeps: dict[str, Sequence[float]] | None = None, sweep_scenarios: Sequence[str] | None = None,
@@ -77,11 +97,13 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
     "checkpoint": str, "epoch": int, "figures": [paths], "split_protocol": str,
     "fusion": str, "compression": str, "sweeps": [rows]} on the test split.
 
+    ``scenario``: a name, ``all`` or a sequence of names (:func:`scenarios_of`).
     ``sweeps``: {axis: values} (module docstring); each row is {"scenario", "axis",
     "value", **metrics}.  ``compression``: evaluate with this message compression
     instead of the run's (none, fp16, int8)."""
     from ..data import EvalPolicy, SwarmLoader
 
+    names = scenarios_of(scenario)
     state, cfg = ckpt.load(checkpoint)
     if roots is None:
         roots = [d["path"] for d in state.get("data", [])]
@@ -108,7 +130,7 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None, 
               "fusion": cfg.model.fusion, "compression": net.fusion.compression,
               "split_protocol": run_split(cfg, roots)["protocol"],
               "scenarios": {}, "baseline": None, "figures": [], "sweeps": []}
-    for name in scenarios_of(scenario):
+    for name in names:
         policy = EvalPolicy(name, types=cfg.data.corruption_types, levels=cfg.data.corruption_levels, seed=cfg.seed)
         test = build_datasets(cfg, roots, splits=("test",), policy=policy)["test"]
         if test.classes != classes:

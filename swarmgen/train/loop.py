@@ -39,7 +39,7 @@ from ..store import load_manifest
 from ..store.atomic import write_text_atomic
 from . import checkpoint as ckpt
 from .distributed import Dist
-from .metrics import Metrics
+from .metrics import Metrics, covisible_pixels
 
 
 def comm_model(cfg: TrainConfig, comm=None):
@@ -98,36 +98,66 @@ def build_datasets(cfg: TrainConfig, roots: Sequence[str | Path], splits=("train
     """SwarmDatasets of ``splits`` with the run's protocol (uint8 images, normalised on
     the device; :func:`run_split` for which runs serve which split).  ``policy``
     overrides the corruption policy of non-train splits; without rgb in ``modalities``
-    no split is corrupted.  ``comm`` (CommConfig or CommModel) replaces ``data.comm``."""
+    no split is corrupted.  ``comm`` (CommConfig or CommModel) replaces ``data.comm``.
+
+    The chain (:func:`transform_chain`): depth cap, resize, the graph (``data.graph``:
+    radius, or the stored overlap), the CommModel, shuffled sent poses when
+    ``comm.shuffle_poses``, the overlap edge weights when the overlap is read, pose
+    features.  The ``test`` split of a model evaluation (rgb and depth read) also reads
+    ``covisibility`` when every test run stores it, for the co-visible / rest metrics
+    of :func:`evaluate_loader`."""
     from ..data import SwarmDataset, TrainPolicy
-    from ..data import transforms as T
 
     d = cfg.data
     plan = run_split(cfg, roots)
-    chain = T.Compose([T.DepthCap(d.depth_cap) if d.depth_cap is not None else None,
-                       T.Resize(d.size) if d.size is not None else None,
-                       T.RadiusGraph(math.inf if d.threshold is None else d.threshold),
-                       comm_model(cfg, comm), T.PoseFeatures(pose_scale(cfg))])
-    common = dict(block=d.block, gap=d.gap, split_seed=cfg.seed, variants=d.variants,
-                  modalities=tuple(modalities), classes=d.classes, transform=chain)
+    chain = transform_chain(cfg, comm)
+    common = dict(block=d.block, gap=d.gap, split_seed=cfg.seed, variants=d.variants, classes=d.classes,
+                  transform=chain)
     out = {}
     for split in splits:
         corruption = (TrainPolicy(types=d.corruption_types, levels=d.corruption_levels,
                                   max_fraction=d.max_corrupt_fraction, seed=cfg.seed)
                       if split == "train" else policy) if "rgb" in modalities else None
         if plan["train_fractions"] is None:
-            out[split] = SwarmDataset(list(plan[split]), split=split, corruption=corruption,
-                                      fractions=d.fractions, **common)
+            make = dict(root=list(plan[split]), split=split, corruption=corruption, fractions=d.fractions)
         elif split == "test":
-            out[split] = SwarmDataset(list(plan[split]), split="all", corruption=corruption, **common)
+            make = dict(root=list(plan[split]), split="all", corruption=corruption)
         else:
-            out[split] = SwarmDataset(list(plan[split]), split=split, corruption=corruption,
-                                      fractions=plan["train_fractions"], **common)
+            make = dict(root=list(plan[split]), split=split, corruption=corruption, fractions=plan["train_fractions"])
+        out[split] = SwarmDataset(modalities=tuple(modalities), **make, **common)
+        if split == "test" and {"rgb", "depth"} <= set(modalities) and "covisibility" in out[split].truths \
+                and "covisibility" not in modalities:
+            out[split] = SwarmDataset(modalities=tuple(modalities) + ("covisibility",), **make, **common)
         out[split].protocol = plan["protocol"]
         if len(out[split]) == 0:
             raise ConfigError(f"the {split} split of {', '.join(map(str, roots))} is empty; render more frames "
                               "or change data.fractions / data.block")
     return out
+
+
+def transform_chain(cfg: TrainConfig, comm=None):
+    """The run's transform chain (:func:`build_datasets`).  With the defaults (radius
+    graph, no edge overlap, no shuffle) it is exactly DepthCap?, Resize?, RadiusGraph,
+    CommModel?, PoseFeatures; ``comm`` (CommConfig or CommModel) replaces ``data.comm``."""
+    from ..data import transforms as T
+
+    d = cfg.data
+    c = d.comm if comm is None else comm
+    graph = (T.OverlapGraph(d.overlap_threshold) if d.graph == "overlap"
+             else T.RadiusGraph(math.inf if d.threshold is None else d.threshold))
+    shuffle = T.ShufflePoses(c.seed) if getattr(c, "shuffle_poses", False) else None
+    # edge weights for a gate's supervision (SwarmContext.overlap); OverlapGraph weighs its own edges
+    weights = T.OverlapWeight() if d.graph == "radius" and reads_overlap(cfg) else None
+    return T.Compose([T.DepthCap(d.depth_cap) if d.depth_cap is not None else None,
+                      T.Resize(d.size) if d.size is not None else None,
+                      graph, comm_model(cfg, comm), shuffle, weights, T.PoseFeatures(pose_scale(cfg))])
+
+
+def reads_overlap(cfg: TrainConfig) -> bool:
+    """Whether the run reads the stored overlap matrix: the overlap graph, ``data.edge_overlap``,
+    or a model whose neighbour gate is supervised by it (``model.gate_weight`` > 0)."""
+    d = cfg.data
+    return d.graph == "overlap" or d.edge_overlap or float(getattr(cfg.model, "gate_weight", 0.0) or 0.0) > 0
 
 
 def pose_scale(cfg: TrainConfig) -> float:
@@ -242,12 +272,29 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
                     on_batch: Callable | None = None) -> dict:
     """Loss, metrics (pooled and per-image) and bandwidth of ``net`` over ``loader`` (eval mode).
 
+    The top-level metrics are those of :class:`Metrics` on every valid pixel (the
+    paper's protocol).  ``result["split"]`` holds the same metrics where collaboration
+    can be seen: ``cap_m`` = ``data.eval_cap_m`` (metres), and :meth:`Metrics.compute`
+    dicts over the valid pixels with true depth <= ``cap_m`` (sky is never valid),
+    segmentation counted on those pixels only: ``all``; and, when the batches hold the
+    ``covisibility`` modality, ``covisible`` (pixels of receiver i that a sender j != i
+    of a delivered edge j -> i of the batch's graph sees, :func:`covisible_pixels`)
+    and ``rest`` (the other capped valid pixels).  The pixel sets depend on the data
+    and the graph after message loss only, never on a model's gate, so every model is
+    scored on the same pixels.  Without the modality ``split`` holds ``all`` and
+    ``unavailable`` (why).
+
     Bandwidth (``swarmgen.models.messages``): ``bytes_per_message`` (one directed message,
     from the tensors the fusion sent), ``messages_per_frame`` (directed non-self edges of a
-    frame's graph, after any CommModel losses) and ``bytes_per_frame`` = their product
-    summed per frame, averaged over the frames evaluated."""
+    frame's graph, after any CommModel losses, and only those the fusion really sent when
+    it exposes ``last_edge_mask``, an (E,) bool over the batch's edges or None = all) and
+    ``bytes_per_frame`` = their product summed per frame, averaged over the frames evaluated."""
     net.eval()
     metrics = Metrics(n_classes, device)
+    cap = float(cfg.data.eval_cap_m)
+    parts = {"all": Metrics(n_classes, device), "covisible": Metrics(n_classes, device),
+             "rest": Metrics(n_classes, device)}
+    covis = None  # every batch held covisibility
     total = n = 0.0
     sent_bytes = messages = 0
     per_message = 0
@@ -256,12 +303,22 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
             break
         out, depth, valid, seg = forward(net, batch, device, cfg.amp)
         per_message = net.fusion.message_bytes()
-        edges = int(message_edges(batch.edge_index, batch.batch, batch.num_graphs).sum())
+        sent = getattr(net.fusion, "last_edge_mask", None)
+        edge_index = batch.edge_index if sent is None else batch.edge_index[:, sent.to("cpu", torch.bool)]
+        edges = int(message_edges(edge_index, batch.batch, batch.num_graphs).sum())
         messages += edges
         sent_bytes += per_message * edges
         loss, _, _ = loss_terms(out, depth, valid, seg, cfg)
         pred_class = out.logits.argmax(1)
-        metrics.update(out.depth.float()[:, 0], depth[:, 0], valid[:, 0], pred_class, seg)
+        pred, true, ok = out.depth.float()[:, 0], depth[:, 0], valid[:, 0]
+        metrics.update(pred, true, ok, pred_class, seg)
+        region = ok & (true <= cap)
+        parts["all"].update(pred, true, region, pred_class, seg, region=region)
+        covis = ("covisibility" in batch) if covis is None else covis and "covisibility" in batch
+        if covis:
+            seen = covisible_pixels(batch.covisibility, batch.edge_index, batch.batch).to(device)
+            parts["covisible"].update(pred, true, region, pred_class, seg, region=region & seen)
+            parts["rest"].update(pred, true, region, pred_class, seg, region=region & ~seen)
         total += loss.item() * batch.num_graphs
         n += batch.num_graphs
         if on_batch is not None:
@@ -272,6 +329,13 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
     result["bytes_per_message"] = int(per_message)
     result["messages_per_frame"] = messages / max(n, 1)
     result["bytes_per_frame"] = sent_bytes / max(n, 1)
+    split = {"cap_m": cap, "all": parts["all"].compute()}
+    if covis:
+        split.update(covisible=parts["covisible"].compute(), rest=parts["rest"].compute())
+    else:
+        split["unavailable"] = ("covisible / rest need the covisibility modality: evaluate on data rendered with "
+                                "`swarmgen render --modalities covisibility` (at most 64 drones)")
+    result["split"] = split
     return result
 
 

@@ -33,6 +33,7 @@ hand-computed cases in tests/train/test_metrics.py.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 DEPTH_KEYS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "delta1", "delta2", "delta3")
@@ -51,15 +52,21 @@ class Metrics:
 
     @torch.no_grad()
     def update(self, pred_depth: torch.Tensor, gt_depth: torch.Tensor, valid: torch.Tensor,
-               pred_class: torch.Tensor, gt_class: torch.Tensor) -> None:
+               pred_class: torch.Tensor, gt_class: torch.Tensor, region: torch.Tensor | None = None) -> None:
         """pred_depth, gt_depth : (..., H, W) metres; valid : (..., H, W) bool;
-        pred_class, gt_class : (..., H, W) integer class ids.  Each (H, W) slice is one image."""
+        pred_class, gt_class : (..., H, W) integer class ids.  Each (H, W) slice is one image.
+        ``region`` (..., H, W) bool or None: count only these pixels, for depth (with
+        ``valid``) and for segmentation (None: depth on ``valid``, segmentation on every pixel)."""
         k = self.n_classes
         t, p = gt_class.reshape(-1).long(), pred_class.reshape(-1).long()
         if t.numel() and (int(t.min()) < 0 or int(t.max()) >= k):
             raise ValueError(f"ground-truth class ids outside 0..{k - 1}")
         if p.numel() and (int(p.min()) < 0 or int(p.max()) >= k):
             raise ValueError(f"predicted class ids outside 0..{k - 1} (a model with another class count?)")
+        if region is not None:
+            keep = region.reshape(-1)
+            t, p = t[keep], p[keep]
+            valid = valid & region
         h, w = valid.shape[-2:]
         v = valid.reshape(-1, h, w)
         g = gt_depth.reshape(-1, h, w).double()
@@ -117,3 +124,30 @@ class Metrics:
         total = c.sum()
         out["pixel_acc"] = float(tp.sum() / total) if total > 0 else float("nan")
         return out
+
+
+def covisible_pixels(covisibility: torch.Tensor, edge_index: torch.Tensor, batch: torch.Tensor) -> torch.Tensor:
+    """(M, H, W) bool: pixels of each receiver that some neighbour of the graph sees.
+
+    covisibility : (M, H, W) int64, bit k = node k of the pixel's own frame sees the
+                   pixel's surface point (the loader's ``covisibility``)
+    edge_index   : (2, E) int64, column (j, i) = j sends to i (block-diagonal over frames)
+    batch        : (M,) int64, frame of each node (nodes of a frame contiguous, as PyG
+                   batches them)
+
+    Pixel (i, r, c) is True when bit ``j - first(frame of j)`` is set for some edge
+    j -> i with j != i.  CPU tensors."""
+    M = covisibility.shape[0]
+    src, dst = edge_index.cpu()
+    keep = src != dst
+    src, dst = src[keep], dst[keep]
+    batch = batch.cpu()
+    counts = torch.bincount(batch, minlength=int(batch.max()) + 1 if M else 0)
+    first = torch.cumsum(counts, 0) - counts
+    local = (src - first[batch[src]]).numpy()
+    if local.size and (local.min() < 0 or local.max() >= 64):
+        raise ValueError("covisibility bits cover at most 64 drones per frame; a sender's index lies outside them")
+    words = np.zeros(M, np.uint64)
+    np.bitwise_or.at(words, dst.numpy(), np.left_shift(np.uint64(1), local.astype(np.uint64)))
+    heard = torch.from_numpy(words.view(np.int64))
+    return (covisibility.cpu() & heard[:, None, None]) != 0
