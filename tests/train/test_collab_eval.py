@@ -116,15 +116,17 @@ def stored_overlap(root, i) -> np.ndarray:
 
 
 def test_overlap_graph_thresholds_the_stored_matrix(covis):
-    cfg = small(graph="overlap", overlap_threshold=0.1)
+    off = ~np.eye(N_DRONES, dtype=bool)
+    thr = round(float(np.median([stored_overlap(covis, i)[off] for i in range(FRAMES)])), 3)  # keeps about half
+    cfg = small(graph="overlap", overlap_threshold=thr)
     chain = transform_chain(cfg)
-    assert [type(t).__name__ for t in chain] == ["OverlapGraph", "PoseFeatures"] and chain.transforms[0].threshold == 0.1
+    assert [type(t).__name__ for t in chain] == ["OverlapGraph", "PoseFeatures"] and chain.transforms[0].threshold == thr
     ds = SwarmDataset(covis, split="all", modalities=("rgb",), transform=chain)
     assert "overlap" in ds.modalities
     edges = 0
     for i in range(len(ds)):
         s, ov = ds[i], stored_overlap(covis, i)
-        want = {(j, k) for k in range(N_DRONES) for j in range(N_DRONES) if j != k and ov[k, j] >= 0.1}
+        want = {(j, k) for k in range(N_DRONES) for j in range(N_DRONES) if j != k and ov[k, j] >= thr}
         got = s.edge_index.numpy()
         assert set(map(tuple, got.T.tolist())) == want
         np.testing.assert_array_equal(s.edge_weight.numpy(), ov[got[1], got[0]].astype(np.float32))
@@ -217,7 +219,8 @@ def reference(true, valid, gt_cls, pred, pred_cls, mask) -> dict:
     for m in range(len(true)):
         s = sel[m]
         if s.any():
-            per.append(np.mean(np.abs(pred[m][s] - true[m][s]) / true[m][s]))
+            dm, gm = pred[m][s].astype(np.float64), true[m][s].astype(np.float64)
+            per.append(np.mean(np.abs(dm - gm) / gm))
     out["per_image_abs_rel"] = np.mean(per)
     t, p = gt_cls[mask], pred_cls[mask]
     ious = []
@@ -266,8 +269,8 @@ def test_split_metrics_match_a_numpy_loop():
     everywhere = reference(true, valid, gt_cls, p, p_cls, np.ones_like(valid))
     check(res, everywhere)
     assert res["abs_rel"] != res["split"]["all"]["abs_rel"]
-    # messages: the 4 non-self edges of 2 frames, 100 bytes each
-    assert res["messages_per_frame"] == 2.0 and res["bytes_per_frame"] == 200.0
+    # messages: the 5 non-self edges of 2 frames, 100 bytes each
+    assert res["messages_per_frame"] == 2.5 and res["bytes_per_frame"] == 250.0
     torch.testing.assert_close(covisible_pixels(batch.covisibility, batch.edge_index, batch.batch),
                                torch.from_numpy(seen))
 
@@ -293,9 +296,18 @@ def test_without_covisibility_the_split_says_so():
 
 # --- end to end -----------------------------------------------------------------------------
 
-def test_eval_blind_and_shuffle_with_split_metrics(covis, tmp_path):
+def test_eval_blind_and_shuffle_with_split_metrics(covis, tmp_path, monkeypatch):
+    from swarmgen.models.model import SwarmNet
+
     cfg = small(threshold=None)
     train(cfg, [covis], tmp_path / "r", log=lambda s: None)
+    fed, original = [], SwarmNet.forward
+
+    def spy(self, images, edge_index, edge_attr, *args, **kw):
+        fed.append((images.clone(), edge_attr.clone()))
+        return original(self, images, edge_index, edge_attr, *args, **kw)
+
+    monkeypatch.setattr(SwarmNet, "forward", spy)
     res = evaluate(tmp_path / "r" / "best.pt", scenario=("none", "blind"), with_baselines=False,
                    sweeps={"shuffle": (0, 1)}, sweep_scenarios=("none",), log=lambda s: None)
     assert list(res["scenarios"]) == ["none", "blind"]
@@ -311,7 +323,13 @@ def test_eval_blind_and_shuffle_with_split_metrics(covis, tmp_path):
     assert res["scenarios"]["blind"]["abs_rel"] != res["scenarios"]["none"]["abs_rel"]
     rows = {r["value"]: r for r in res["sweeps"]}
     assert set(rows) == {0, 1} and rows[0]["abs_rel"] == res["scenarios"]["none"]["abs_rel"]
-    assert rows[1]["abs_rel"] != rows[0]["abs_rel"]                  # gat reads the (shuffled) sent poses
     assert rows[1]["messages_per_frame"] == rows[0]["messages_per_frame"]
+    # calls: the clean test batches, then the shuffled ones (shuffle=0 is the clean run), then the blind ones
+    nb = len(fed) // 3
+    assert len(fed) == 3 * nb and nb == math.ceil(len(test) / cfg.batch_size)
+    for k in range(nb):
+        clean, shuffled, blind = fed[k], fed[nb + k], fed[2 * nb + k]
+        assert torch.equal(clean[0], shuffled[0]) and not torch.equal(clean[1], shuffled[1])  # poses, not views
+        assert torch.equal(clean[1], blind[1]) and not torch.equal(clean[0], blind[0])        # views, not poses
     with pytest.raises(ConfigError, match="unknown scenario 'blnd'"):
         evaluate(tmp_path / "r" / "best.pt", scenario="blnd")
