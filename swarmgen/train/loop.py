@@ -333,8 +333,9 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
     if covis:
         split.update(covisible=parts["covisible"].compute(), rest=parts["rest"].compute())
     else:
-        split["unavailable"] = ("covisible / rest need the covisibility modality: evaluate on data rendered with "
-                                "`swarmgen render --modalities covisibility` (at most 64 drones)")
+        split["unavailable"] = ("covisible / rest need the covisibility modality in the batches: the test split "
+                                "reads it from data rendered with `swarmgen render --modalities covisibility` "
+                                "(at most 64 drones)")
     result["split"] = split
     return result
 
