@@ -13,6 +13,7 @@ from .base import ConfigError, require
 SCENARIOS = ("none", "partial", "full")
 COMPRESSIONS = ("none", "fp16", "int8")   # swarmgen.models.messages (restated: no torch import here)
 SPLIT_BY = ("frames", "runs")
+SWEEP_STRIDES = (2, 4, 8, 16)             # the encoder skips (swarmgen.models.encoder.STRIDES without 32)
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,14 @@ class ModelConfig:
                                       # it; null = the mean valid depth of the training split (measured)
     backbone_weights: str | None = None  # a torchvision MobileNetV2 state dict (no download, ever)
     compression: str = "none"    # quantisation of the sent features: none | fp16 | int8 (swarmgen.models.messages)
+    # feature-map fusion (sweep, swarmgen.models.sweep); ignored by the other fusions
+    sweep_planes: int = 16       # depth hypotheses, uniform in inverse depth from sweep_near to sweep_far
+    sweep_near: float = 10.0     # metres, nearest plane
+    sweep_far: float = 400.0     # metres, farthest plane
+    sweep_stride: int = 8        # encoder skip fused: 2, 4, 8 or 16
+    sweep_channels: int = 16     # channels of the sent map (C_msg; bytes = C_msg x H/s x W/s x element size)
+    gate: bool = False           # learned per-neighbour gate (sweep): messages it scores < 0.5 are not sent at eval
+    gate_weight: float = 0.1     # weight of the gate's BCE against the stored overlap (when the data has it)
 
     def __post_init__(self):
         for name in ("hidden", "heads", "out_dim"):
@@ -82,6 +91,16 @@ class ModelConfig:
                 f"model.depth_scale: must be > 0 metres or null, got {self.depth_scale}")
         require(self.compression in COMPRESSIONS,
                 f"model.compression: must be one of {', '.join(COMPRESSIONS)}, got {self.compression!r}")
+        require(self.sweep_planes >= 2, f"model.sweep_planes: must be >= 2, got {self.sweep_planes}")
+        require(0 < self.sweep_near < self.sweep_far < float("inf"),
+                f"model.sweep_near, sweep_far: must be metres with 0 < near < far, got {self.sweep_near}, "
+                f"{self.sweep_far}")
+        require(self.sweep_stride in SWEEP_STRIDES,
+                f"model.sweep_stride: must be one of {', '.join(map(str, SWEEP_STRIDES))}, got {self.sweep_stride}")
+        require(self.sweep_channels >= 1, f"model.sweep_channels: must be >= 1, got {self.sweep_channels}")
+        require(isinstance(self.gate, bool), f"model.gate: must be true or false, got {self.gate!r}")
+        require(self.gate_weight >= 0 and self.gate_weight != float("inf"),
+                f"model.gate_weight: must be >= 0 (finite), got {self.gate_weight}")
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,8 @@ class SwarmContext:
     overlap    : (E,) float32 in [0, 1] or None: the stored fraction of receiver i's
                  pixels that sender j sees (``T.OverlapWeight``'s edge weight), the
                  supervision of a learned neighbour gate
+    edge_attr  : (E, 10) float or None: the edge features (``swarmgen.models.pose``);
+                 SwarmNet fills it in from its ``edge_attr`` argument
     """
 
     edge_index: torch.Tensor
@@ -56,6 +58,7 @@ class SwarmContext:
     depth_true: torch.Tensor | None = None
     depth_valid: torch.Tensor | None = None
     overlap: torch.Tensor | None = None
+    edge_attr: torch.Tensor | None = None
 
     def to(self, device) -> "SwarmContext":
         def move(t):
@@ -63,7 +66,7 @@ class SwarmContext:
 
         return SwarmContext(move(self.edge_index), move(self.batch), move(self.pose_own), move(self.pose_sent),
                             move(self.intrinsics), self.image_size, move(self.depth_true), move(self.depth_valid),
-                            move(self.overlap))
+                            move(self.overlap), move(self.edge_attr))
 
 
 def scaled_intrinsics(K: torch.Tensor, stride: int | float) -> torch.Tensor:

@@ -24,18 +24,32 @@ STRIDES = (2, 4, 8, 16, 32)
 class MobileNetV2Encoder(nn.Module):
     """MobileNetV2 feature extractor returning the features at strides 2, 4, 8, 16, 32.
 
-    forward(images (M, 3, H, W), ImageNet-normalised, H and W multiples of 32)
+    forward(images (M, in_channels, H, W), ImageNet-normalised, H and W multiples of 32)
         -> list of 5 maps (M, C_s, H/s, W/s) with C_s = SKIP_CHANNELS, s = STRIDES.
+
+    ``in_channels`` (default 3, RGB): the input planes.  Another count widens only the
+    first 3x3 convolution (a new ``Conv2d(in_channels, 32)``, initialised as torchvision
+    initialises its convolutions: Kaiming normal, fan out), for inputs that stack RGB
+    with other per-pixel planes (``early_oracle``'s reprojected neighbours).  With 3 the
+    module, its parameters and their initialisation are torchvision's, untouched.
     """
 
     channels = SKIP_CHANNELS
     strides = STRIDES
 
-    def __init__(self) -> None:
+    def __init__(self, in_channels: int = 3) -> None:
         super().__init__()
         from torchvision.models import mobilenet_v2
 
+        if isinstance(in_channels, bool) or not isinstance(in_channels, int) or in_channels < 1:
+            raise ValueError(f"in_channels must be a positive integer, got {in_channels!r}")
+        self.in_channels = in_channels
         self.features = mobilenet_v2(weights=None).features
+        if in_channels != 3:
+            old = self.features[0][0]
+            conv = nn.Conv2d(in_channels, old.out_channels, old.kernel_size, old.stride, old.padding, bias=False)
+            nn.init.kaiming_normal_(conv.weight, mode="fan_out")
+            self.features[0][0] = conv
 
     def forward(self, images: torch.Tensor) -> list[torch.Tensor]:
         out = []
@@ -58,7 +72,9 @@ def load_backbone(encoder: MobileNetV2Encoder, path: str | Path) -> str:
     Accepts the whole classifier's state dict (``torch.save(mobilenet_v2().state_dict(), p)``:
     keys ``features.*`` and ``classifier.*``, the classifier is ignored) or one holding
     only the features (keys ``0.0.weight`` ...).  Loads with ``weights_only=True`` (no
-    code runs).  Returns the path as a string; ValueError (one line) when the file is
+    code runs).  An encoder with a widened first convolution (``in_channels`` > 3) takes
+    the file's RGB filters on its first three inputs and keeps its initialisation on the
+    others.  Returns the path as a string; ValueError (one line) when the file is
     missing or unreadable or its tensors do not fit MobileNetV2.
     """
     p = Path(path)
@@ -79,6 +95,13 @@ def load_backbone(encoder: MobileNetV2Encoder, path: str | Path) -> str:
         state = {k.removeprefix("features."): v
                  for k, v in state.items() if not k.startswith("classifier.")}
     expected = encoder.features.state_dict()
+    first = state.get("0.0.weight")
+    if (isinstance(first, torch.Tensor) and first.dim() == 4 and first.shape[1] == 3
+            and expected["0.0.weight"].shape[1] != 3 and first.shape[0] == expected["0.0.weight"].shape[0]):
+        # a widened first convolution takes the RGB filters on its first 3 inputs, keeps its own on the rest
+        widened = expected["0.0.weight"].clone()
+        widened[:, :3] = first
+        state = {**state, "0.0.weight": widened}
     missing = sorted(set(expected) - set(state))
     unexpected = sorted(set(state) - set(expected))
     if missing or unexpected:

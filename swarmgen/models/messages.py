@@ -23,6 +23,14 @@ defaults (hidden 128): round 1 sends 128 floats, round 2 the 128-wide first-laye
 output, so a ``gat`` or ``ca`` message is 2 x 512 + 28 = 1052 bytes uncompressed,
 2 x 256 + 28 = 540 in fp16, 2 x 132 + 28 = 292 in int8.
 
+**Feature-map messages** (fusion kind ``map``: ``sweep``): one round, the sender's
+projected skip map of C_msg channels at h x w (stride s), sent as one row of
+C_msg * h * w elements, so ``bytes = feature_bytes(C_msg * h * w, compression) +
+POSE_BYTES`` (:func:`map_bytes`): with the defaults (C_msg 16, stride 8) at 96 x 96
+input that is 16 x 12 x 12 x 4 + 28 = 9244 bytes, 4636 in fp16.  A fusion with a
+learned gate exposes ``last_edge_mask`` (E,) bool after an eval forward: the edges
+whose message was really sent; the others cost nothing.
+
 The byte counts are taken from the tensors a fusion really sends
 (:meth:`MessageLog.send` encodes them, records ``element_size() x numel`` per row, and
 returns the decoded floats the receivers compute with, so compression changes the
@@ -42,6 +50,8 @@ from __future__ import annotations
 import torch
 
 COMPRESSIONS = ("none", "fp16", "int8")
+#: bytes of one float32 element
+FP32_BYTES = 4
 #: bytes of the sender's pose estimate in a message: position (3) + unit quaternion (4), float32
 POSE_BYTES = 7 * 4
 
@@ -76,6 +86,12 @@ def encode(x: torch.Tensor, mode: str) -> tuple[torch.Tensor, int]:
     return x + (dec - x).detach(), codes.element_size() * codes.shape[1] + scale.element_size() * scale.shape[1]
 
 
+def map_bytes(channels: int, height: int, width: int, mode: str) -> int:
+    """Bytes of one feature-map message: ``channels x height x width`` elements under
+    ``mode`` + POSE_BYTES (module docstring)."""
+    return feature_bytes(int(channels) * int(height) * int(width), mode) + POSE_BYTES
+
+
 class MessageLog:
     """The rounds a fusion sent in its last forward: bytes per row of each sent tensor."""
 
@@ -101,12 +117,29 @@ class Messaging:
 
     ``sends_pose``: the receiver needs the sender's pose (POSE_BYTES per message);
     ``extra_bytes``: other per-message scalars; ``communicates``: False for ``none``.
+
+    The fusion interface (``swarmgen.models.model.SwarmNet`` reads these):
+    ``kind`` -- ``"vector"`` (node vectors over the graph), ``"map"`` (``fuse_map`` on an
+    encoder skip), ``"late"`` (``merge`` of the decoded outputs) or ``"early"``
+    (``prepare`` of the input images); ``oracle`` -- needs the true depth in its
+    context; ``options`` -- the keyword arguments beyond the common ones its constructor
+    takes (``build_model(..., options=)`` passes only those); ``last_edge_mask`` -- (E,)
+    bool of the edges whose message was sent in the last forward, None = all;
+    ``aux_loss()`` -- an auxiliary training loss of the last forward, or None.
     """
 
     sends_pose = True
     extra_bytes = 0
     communicates = True
     compression = "none"
+    kind = "vector"
+    oracle = False
+    options: tuple[str, ...] = ()
+    last_edge_mask = None
+
+    def aux_loss(self):
+        """Auxiliary loss (scalar tensor) of the last forward, or None (none here)."""
+        return None
 
     def _log(self) -> MessageLog:
         log = self.__dict__.get("_message_log")

@@ -1,12 +1,19 @@
 """The fusion registry: one name per communication module, errors list the valid names.
 
-A fusion maps per-drone node vectors to fused vectors over the swarm's graph::
+Every fusion is built ``cls(in_dim, hidden, out_dim, heads=, dropout=, edge_dim=, **options)``
+and has a ``kind`` (``swarmgen.models.model``).  A ``vector`` fusion maps per-drone node
+vectors to fused vectors over the swarm's graph::
 
     forward(x (N, D), edge_index (2, E), edge_attr (E, 10), batch (N,)) -> (N, out_dim)
 
+a ``map`` fusion also fuses feature maps aligned by pose (``fuse_map``), a ``late`` one
+merges decoded outputs (``merge``), an ``early`` one prepares the input images
+(``prepare``).
+
 Classes register themselves with ``@register_fusion("name", rank=k)``; ``fusion_names()``
 lists them by rank: the paper's comparison first (gat, ca, none), then the alternatives
-its future work asks for (gatv2, gcn, sage), whatever order their modules load in.
+its future work asks for (gatv2, gcn, sage), then the spatial fusions (sweep ...),
+whatever order their modules load in.
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ import torch
 import torch.nn.functional as F
 
 from ..config import ConfigError, TrainConfig, to_dict
-from ..models import build_model, message_edges
+from ..models import build_model, context_from_batch, message_edges
 from ..store import load_manifest
 from ..store.atomic import write_text_atomic
 from . import checkpoint as ckpt
@@ -159,11 +159,15 @@ def train_depth_scale(dataset, samples: int = 64) -> float:
 
 
 def build_net(cfg: TrainConfig, n_classes: int, depth_scale: float):
+    """The run's SwarmNet (``model`` config; the sweep_* and gate fields reach the fusions that
+    take them, ``swarmgen.models.build_model``'s ``options``); ConfigError for a bad combination."""
     m = cfg.model
+    options = {"planes": m.sweep_planes, "near": m.sweep_near, "far": m.sweep_far, "stride": m.sweep_stride,
+               "channels": m.sweep_channels, "gate": m.gate}
     try:
         return build_model(m.fusion, n_classes, hidden=m.hidden, heads=m.heads, out_dim=m.out_dim,
                            dropout=m.dropout, depth_scale=depth_scale, backbone_weights=m.backbone_weights,
-                           compression=m.compression)
+                           compression=m.compression, options=options)
     except ValueError as e:
         raise ConfigError(str(e)) from None
 
@@ -174,6 +178,10 @@ def forward(net, batch, device, amp: bool):
     Returns (out, depth (B*N, 1, H, W), valid (B*N, 1, H, W) bool, seg (B*N, H, W) int64).
     With ``rgb_comm`` in the batch (a CommModel with latency) the network receives the
     views the drones sent as ``images_comm``: neighbours' messages are encoded from them.
+    A fusion of a kind other than ``vector`` also receives the batch's geometry,
+    ``context_from_batch(batch, oracle=fusion.oracle)`` (communicated poses, K, graph,
+    the overlap edge weights when the batch has them; true depth for oracles only).
+    ``net`` may be wrapped in DistributedDataParallel.
     """
     from ..data import normalize
 
@@ -182,8 +190,13 @@ def forward(net, batch, device, amp: bool):
     edge_attr = batch.edge_attr.to(device, non_blocking=True)          # (E, 10)
     nodes = batch.batch.to(device, non_blocking=True)                  # (B*N,)
     sent = normalize(batch.rgb_comm.to(device, non_blocking=True)) if "rgb_comm" in batch else None
+    fusion = getattr(net, "module", net).fusion
+    extra = {}
+    if getattr(fusion, "kind", "vector") != "vector":
+        extra["context"] = context_from_batch(batch, oracle=bool(getattr(fusion, "oracle", False))).to(device)
     with autocast(device, amp):
-        out = net(x, edge_index, edge_attr, nodes) if sent is None else net(x, edge_index, edge_attr, nodes, sent)
+        out = (net(x, edge_index, edge_attr, nodes, **extra) if sent is None
+               else net(x, edge_index, edge_attr, nodes, sent, **extra))
     depth = batch.depth.to(device, non_blocking=True)                  # (B*N, 1, H, W) metres
     valid = batch.depth_valid.to(device, non_blocking=True)
     seg = batch.segmentation.to(device, non_blocking=True).long()      # (B*N, H, W)
@@ -197,11 +210,17 @@ def autocast(device: torch.device, amp: bool):
 
 
 def loss_terms(out, depth, valid, seg, cfg: TrainConfig):
-    """(total, L1 depth on valid pixels in metres, cross-entropy); float32."""
+    """(total, L1 depth on valid pixels in metres, cross-entropy); float32.  The total adds
+    ``model.gate_weight`` x the fusion's auxiliary loss (``out.aux``, a learned gate's BCE
+    against the stored overlap) when the forward produced one."""
     pred = out.depth.float()
     l1 = (pred[valid] - depth[valid]).abs().mean() if bool(valid.any()) else pred.sum() * 0.0
     ce = F.cross_entropy(out.logits.float(), seg)
-    return cfg.depth_weight * l1 + cfg.seg_weight * ce, l1, ce
+    total = cfg.depth_weight * l1 + cfg.seg_weight * ce
+    aux = getattr(out, "aux", None)
+    if aux is not None:
+        total = total + cfg.model.gate_weight * aux.float()
+    return total, l1, ce
 
 
 class FusionTimer:

@@ -11,6 +11,8 @@ from swarmgen.models.messages import encode, feature_bytes
 from tests.models._graphs import batch_graphs, complete
 
 IN, HIDDEN, OUT = 16, 32, 8
+#: fusions whose messages are node vectors (a feature-map fusion's bytes: tests/models/test_sweep.py)
+VECTOR = tuple(n for n in fusion_names() if fusion_class(n).kind == "vector")
 
 
 def make(name: str, compression: str = "none"):
@@ -34,7 +36,7 @@ HAND = {
 
 
 @pytest.mark.parametrize("compression", ["none", "fp16", "int8"])
-@pytest.mark.parametrize("name", fusion_names())
+@pytest.mark.parametrize("name", VECTOR)
 def test_bytes_per_message_equal_hand_computed_sizes(name, compression):
     n = 5
     ei = complete(n)
@@ -71,7 +73,7 @@ def test_int8_and_fp16_decode_like_an_independent_quantiser():
     torch.testing.assert_close(x.grad, torch.ones_like(x))
 
 
-@pytest.mark.parametrize("name", fusion_names())
+@pytest.mark.parametrize("name", VECTOR)
 def test_compression_changes_outputs_a_little(name):
     n = 6
     ei = complete(n)
@@ -87,7 +89,7 @@ def test_compression_changes_outputs_a_little(name):
         assert 0 < err < 0.05 * ref.abs().max()
 
 
-@pytest.mark.parametrize("name", fusion_names())
+@pytest.mark.parametrize("name", VECTOR)
 def test_sent_vectors_equal_to_own_give_the_plain_outputs(name):
     n = 5
     ei, batch = batch_graphs([(n, complete(n)), (3, complete(3))])
@@ -99,7 +101,7 @@ def test_sent_vectors_equal_to_own_give_the_plain_outputs(name):
         torch.testing.assert_close(f(x, ei, ea, batch, x_sent=x.clone()), f(x, ei, ea, batch), rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("name", fusion_names())
+@pytest.mark.parametrize("name", VECTOR)
 def test_receivers_use_the_sent_vector_the_sender_keeps_its_own(name):
     # 0 -> 1 and 0 -> 2 only (drone 0 receives nothing, so nothing can echo back to it); 3 isolated
     n = 4

@@ -12,7 +12,7 @@ import torch.nn.functional as F
 from torchvision.models import mobilenet_v2
 
 from swarmgen.models import IDENTITY_EDGE, ModelOutput, build_model, fusion_names
-from tests.models._graphs import batch_graphs, complete, sparse_with_isolated
+from tests.models._graphs import batch_graphs, complete, looking_down, sparse_with_isolated
 from tests.support import requires
 
 
@@ -42,7 +42,7 @@ def test_shapes_and_positive_depth(name):
     torch.manual_seed(0)
     net = build_model(name, n_classes=4, hidden=32, heads=4, out_dim=16)
     images, ei, ea, batch = inputs([(3, complete(3)), (2, complete(2))])
-    out = net(images, ei, ea, batch)
+    out = net(images, ei, ea, batch, context=looking_down(ei, batch))   # vector fusions ignore it
     assert isinstance(out, ModelOutput)
     assert out.depth.shape == (5, 1, 64, 64) and out.depth.dtype == torch.float32
     assert out.logits.shape == (5, 4, 64, 64)
@@ -87,7 +87,7 @@ def test_cpu_bf16_autocast_forward_and_backward(name):
     images, ei, ea, batch = inputs([(3, complete(3)), sparse_with_isolated()])
     images = images.contiguous(memory_format=torch.channels_last)
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        out = net(images, ei, ea, batch)
+        out = net(images, ei, ea, batch, context=looking_down(ei, batch))
         loss = out.depth.mean() + F.cross_entropy(out.logits, torch.zeros(8, 64, 64, dtype=torch.long))
     loss.backward()
     assert out.depth.dtype == torch.float32 and (out.depth > 0).all()
@@ -104,14 +104,15 @@ def test_cuda_autocast_forward_and_backward(name, dtype):
     torch.manual_seed(0)
     net = build_model(name, n_classes=3, hidden=32, heads=4, out_dim=16).cuda().eval()
     images, ei, ea, batch = (t.cuda() for t in inputs([(3, complete(3)), sparse_with_isolated()]))
+    ctx = looking_down(ei, batch).to("cuda")
     with torch.no_grad():
-        ref = net(images, ei, ea, batch)
+        ref = net(images, ei, ea, batch, context=ctx)
         with torch.autocast("cuda", dtype=dtype):
-            low = net(images.contiguous(memory_format=torch.channels_last), ei, ea, batch)
+            low = net(images.contiguous(memory_format=torch.channels_last), ei, ea, batch, context=ctx)
     torch.testing.assert_close(low.logits.float(), ref.logits, rtol=0.05, atol=0.1)
     net.train()
     with torch.autocast("cuda", dtype=dtype):
-        out = net(images.contiguous(memory_format=torch.channels_last), ei, ea, batch)
+        out = net(images.contiguous(memory_format=torch.channels_last), ei, ea, batch, context=ctx)
         loss = out.depth.mean() + F.cross_entropy(out.logits, torch.zeros(8, 64, 64, dtype=torch.long).cuda())
     loss.backward()
     assert out.depth.dtype == torch.float32 and (out.depth > 0).all() and torch.isfinite(out.logits).all()
