@@ -24,9 +24,10 @@ k is the point ``X_i = d_k K_i^-1 (u, v, 1)`` (planar depth d_k), in j's camera
 ``X_j = R_ji X_i + t_ji``, at pixel ``(u_j, v_j) = (K_j X_j)_{xy} / z_j`` -- the plane's
 homography ``K_j (R_ji + t_ji n^T / d_k) K_i^-1`` with n = (0, 0, 1), applied pixel by
 pixel.  The sender's message is sampled there with ``grid_sample`` (bilinear,
-``align_corners=False``: x_norm = (2 u_j + 1) / w - 1; border padding).  A sample is
-valid when z_j > Z_MIN (in front of the sender) and (u_j, v_j) lies in the sender's
-image, [-0.5, w - 0.5] x [-0.5, h - 0.5].
+``align_corners=False``: x_norm = (2 u_j + 1) / w - 1).  A sample is
+valid when z_j > Z_MIN (in front of the sender) and (u_j, v_j) lies within the sender's
+pixel centres, [0, w - 1] x [0, h - 1] (so bilinear sampling reads only real pixels);
+an invalid sample is read far outside the map, where zero padding makes it exactly 0.
 
 **Aggregation** (MVSNet's variance cost, with the receiver as the reference view).  Per
 receiver i, plane k, pixel p, over its neighbours' valid samples f_j (C_msg) with weight
@@ -38,8 +39,8 @@ convolution of its own skip, not sent)::
     var    = (f_i^2 + sum_j w_j f_j^2) / (1 + n) - ((f_i + sum_j w_j f_j) / (1 + n))^2
     cost   = [var, f_i * mean, n]                       (2 C_msg + 1 channels)
 
-(sums by ``index_add`` over the edges' receivers).  A small 3-D convolution scores each
-plane from the cost volume (M, 2 C_msg + 1, D, h, w); planes with n = 0 score -inf; one
+(sums by ``index_add`` over the edges' receivers).  A small 3-D convolution (1x1x1 to 8
+channels, ReLU, 3x3x3 to 1) scores each plane from the cost volume (M, 2 C_msg + 1, D, h, w); planes with n = 0 score -inf; one
 more score, from f_i alone, stands for "no neighbour explains this pixel".  A softmax
 over the D + 1 scores gives p_k and p_own, and the fused channels are::
 
@@ -171,19 +172,18 @@ def sample_planes(maps_src: torch.Tensor, uv: torch.Tensor, z: torch.Tensor) -> 
     maps_src : (E, C, h, w) the sender's map of each edge
     uv, z    : (E, D, n, 2), (E, D, n) of :func:`plane_coordinates` (n receiver pixels)
     returns (samples (E, C, D, n) float32, 0 where invalid; valid (E, D, n) bool: in
-             front of the sender (z > Z_MIN) and inside its image)
+             front of the sender (z > Z_MIN) and within its pixel centres [0, w-1] x [0, h-1])
     """
     h, w = maps_src.shape[2:]
     if maps_src.shape[0] == 0:
         return maps_src.new_zeros(0, maps_src.shape[1], *z.shape[1:]).float(), z.new_zeros(z.shape, dtype=torch.bool)
     u, v = uv[..., 0], uv[..., 1]
-    valid = ((z > Z_MIN) & (u >= -0.5) & (u <= w - 0.5) & (v >= -0.5) & (v <= h - 0.5)
-             & torch.isfinite(u) & torch.isfinite(v))
+    valid = (z > Z_MIN) & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)           # NaN compares False
     grid = torch.stack([(2.0 * u + 1.0) / w - 1.0, (2.0 * v + 1.0) / h - 1.0], dim=-1)   # (E, D, hw, 2)
-    grid = torch.where(valid[..., None], grid, torch.full_like(grid, -1.0))
-    samples = F.grid_sample(maps_src.float(), grid, mode="bilinear", padding_mode="border",
-                            align_corners=False)                                          # (E, C, D, hw)
-    return torch.where(valid[:, None], samples, torch.zeros_like(samples)), valid
+    # invalid samples read far outside the map: zero padding makes them exactly 0
+    grid = grid.masked_fill(~valid[..., None], -4.0)
+    return F.grid_sample(maps_src.float(), grid, mode="bilinear", padding_mode="zeros",
+                         align_corners=False), valid                                      # (E, C, D, hw)
 
 
 class Warp(NamedTuple):
@@ -192,8 +192,8 @@ class Warp(NamedTuple):
     pick    (E',) int64 their columns in ``ctx.edge_index``;  src, dst (E',) sender, receiver
     ok      (E',) bool: both poses rigid and finite, both K good
     uv      (E', D, h*w, 2) float32 sender pixel of each receiver pixel on each plane
-    samples (E', C, D, h*w) float32 the sender's map there (0 where not valid)
-    valid   (E', D, h*w) bool: ``ok``, in front of the sender, inside its image
+    samples (E', C, D, h*w) float32 the sender's map there (0 where the sample falls outside it)
+    valid   (E', D, h*w) bool: ``ok``, in front of the sender, inside its image (only these count)
     """
 
     pick: torch.Tensor
@@ -233,7 +233,7 @@ class SweepFusion(NoFusion):
         self.stride, self.planes, self.near, self.far, self.channels = stride, planes, float(near), float(far), channels
         self.register_buffer("inv_depth", inverse_depth_planes(planes, near, far), persistent=False)
         self.send_proj = nn.Conv2d(skip, channels, 1)
-        self.score = nn.Sequential(nn.Conv3d(2 * channels + 1, 8, 3, padding=1), nn.ReLU(inplace=True),
+        self.score = nn.Sequential(nn.Conv3d(2 * channels + 1, 8, 1), nn.ReLU(inplace=True),
                                    nn.Conv3d(8, 1, 3, padding=1))
         self.own_score = nn.Conv2d(channels, 1, 1)
         self.out = nn.Conv2d(channels + 3, skip, 1)
@@ -277,8 +277,7 @@ class SweepFusion(NoFusion):
             rel = relative_poses(pose_sent[src], pose_own[dst])
             uv, z = plane_coordinates(Ks[dst], Ks[src], rel, self.inv_depth, (h, w))
             samples, valid = sample_planes(maps[src].float(), uv, z)
-        valid = valid & ok[:, None, None]
-        samples = torch.where(valid[:, None], samples, torch.zeros_like(samples))
+        valid = valid & ok[:, None, None]        # a bad edge's samples are finite (identity geometry), unweighted
         return Warp(pick, src, dst, ok, uv, samples, valid)
 
     def fuse_map(self, fmap_own: torch.Tensor, fmap_sent: torch.Tensor, ctx: SwarmContext) -> torch.Tensor:

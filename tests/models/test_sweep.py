@@ -111,7 +111,7 @@ def test_sampling_the_true_plane_reproduces_the_receivers_view_and_a_wrong_plane
     maps[1, :3] = torch.as_tensor(other, dtype=torch.float32)
     wp = f.warp(maps, context(T[:2], K, torch.tensor([[1], [0]])))
     truth = own.reshape(3, -1)
-    # co-visible receiver pixels, away from the sender's border (border padding there)
+    # co-visible receiver pixels (numpy: they land within the sender's pixel centres)
     uv, _ = numpy_reprojection(T[0], T[1], K, HEIGHT, h, w)
     inner = (uv >= 0).all(1) & (uv[:, 0] <= w - 1) & (uv[:, 1] <= h - 1)
     assert 150 < inner.sum() < h * w                    # a real but partial overlap
@@ -135,8 +135,8 @@ def test_validity_is_in_front_of_the_sender_and_inside_its_image():
     for e, j in enumerate((1, 2)):
         for k, depth in enumerate((30.0, 40.0, 60.0, 120.0)):
             uv, z = numpy_reprojection(T[0], T[j], K, depth, h, w)
-            inside = (z > 0) & (uv >= -0.5).all(1) & (uv[:, 0] <= w - 0.5) & (uv[:, 1] <= h - 0.5)
-            margin = np.minimum.reduce([uv[:, 0] + 0.5, w - 0.5 - uv[:, 0], uv[:, 1] + 0.5, h - 0.5 - uv[:, 1]])
+            inside = (z > 0) & (uv >= 0).all(1) & (uv[:, 0] <= w - 1) & (uv[:, 1] <= h - 1)   # pixel centres
+            margin = np.minimum.reduce([uv[:, 0], w - 1 - uv[:, 0], uv[:, 1], h - 1 - uv[:, 1]])
             clear = np.abs(margin) > 1e-3                # not on the boundary itself (rounding)
             np.testing.assert_array_equal(wp.valid[e, k].numpy()[clear], inside[clear])
     assert wp.valid[0].any() and not wp.valid[1].any()   # drone 2 looks away: all its planes fall outside
