@@ -51,10 +51,14 @@ class MobileNetV2Encoder(nn.Module):
             nn.init.kaiming_normal_(conv.weight, mode="fan_out")
             self.features[0][0] = conv
 
-    def forward(self, images: torch.Tensor) -> list[torch.Tensor]:
+    def forward(self, images: torch.Tensor, upto: int | None = None) -> list[torch.Tensor]:
+        """``upto``: a stride of STRIDES; the maps up to it only (the later blocks do not run)."""
+        last = SKIP_BLOCKS[STRIDES.index(upto)] if upto is not None else SKIP_BLOCKS[-1]
         out = []
         x = images
         for k, block in enumerate(self.features):
+            if k > last:
+                break
             x = block(x)
             if k in SKIP_BLOCKS:
                 out.append(x)

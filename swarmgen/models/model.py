@@ -24,7 +24,8 @@ Fusion kinds (``fusion.kind``; the geometry comes in ``context``, a
     vector  the data flow above; ``context`` is ignored (outputs bit-identical without it)
     map     the vector path of ``none`` (node -> MLP), and at the fusion's stride s
             skip_s += fusion.fuse_map(skip_s own view, skip_s sent view, context)
-            (M, C_s, H/s, W/s): both decoders see the fused skip
+            (M, C_s, H/s, W/s): both decoders see the fused skip (the sent views, when
+            given, go through the encoder only up to stride s)
     late    runs as ``none``, then depth, logits = fusion.merge(depth, logits, context)
     early   images = fusion.prepare(images, context) (M, fusion.in_channels, H, W) before
             the encoder, whose first convolution takes ``fusion.in_channels`` planes;
@@ -119,15 +120,18 @@ class SwarmNet(nn.Module):
         if comm and images_comm.shape != images.shape:
             raise ValueError(f"images_comm must have the shape of images {tuple(images.shape)}, "
                              f"got {tuple(images_comm.shape)}")
+        sent_map = None
+        if comm and kind == "map":                                        # the sent views up to the fused stride
+            sent_map = self.encoder(images_comm.to(images.dtype), upto=self.fusion.stride)[-1]
+            comm = False
         if comm:
             m = images.shape[0]
-            *both_skips, bottleneck = self.encoder(torch.cat([images, images_comm.to(images.dtype)]))
-            skips = [s[:m] for s in both_skips]
+            *skips, bottleneck = self.encoder(torch.cat([images, images_comm.to(images.dtype)]))
+            skips = [s[:m] for s in skips]
             both = self.project(bottleneck)
             fmap = both[:m]                                               # (M, hidden, h, w) own view
             node = fmap.mean(dim=(2, 3))                                  # (M, hidden)
         else:
-            both_skips = None
             *skips, bottleneck = self.encoder(images)
             fmap = self.project(bottleneck)                               # (M, hidden, h, w)
             node = fmap.mean(dim=(2, 3))                                  # (M, hidden)
@@ -139,8 +143,7 @@ class SwarmNet(nn.Module):
         if kind == "map":
             k = STRIDES.index(self.fusion.stride)
             own = skips[k]
-            sent_map = both_skips[k][m:] if both_skips is not None else own
-            skips[k] = own + self.fusion.fuse_map(own, sent_map, context).to(own.dtype)
+            skips[k] = own + self.fusion.fuse_map(own, own if sent_map is None else sent_map, context).to(own.dtype)
         fused = fused.to(fmap.dtype)[:, :, None, None].expand(-1, -1, *fmap.shape[2:])
         combined = self.combine(torch.cat([fmap, fused], dim=1))
         raw = self.depth_decoder(combined, skips)

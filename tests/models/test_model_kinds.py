@@ -317,3 +317,17 @@ def test_a_gate_on_gat_is_a_config_error():
 
     with pytest.raises(ConfigError, match="has no learned gate"):
         build_net(TrainConfig(model=ModelConfig(fusion="gat", gate=True)), 3, 30.0)
+
+
+def test_encoder_upto_a_stride_gives_the_same_maps_without_the_later_blocks():
+    torch.manual_seed(0)
+    enc = MobileNetV2Encoder().eval()
+    x = torch.randn(2, 3, 64, 64)
+    calls = []
+    enc.features[7].register_forward_hook(lambda *a: calls.append(1))
+    with torch.no_grad():
+        full = enc(x)
+        part = enc(x, upto=8)
+    assert len(part) == 3 and len(calls) == 1                                # block 7 ran for the full pass only
+    for a, b in zip(part, full):
+        assert torch.equal(a, b)
