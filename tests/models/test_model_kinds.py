@@ -331,3 +331,22 @@ def test_encoder_upto_a_stride_gives_the_same_maps_without_the_later_blocks():
     assert len(part) == 3 and len(calls) == 1                                # block 7 ran for the full pass only
     for a, b in zip(part, full):
         assert torch.equal(a, b)
+
+
+def test_trainer_forward_gives_an_oracle_fusion_the_true_depth_and_others_not():
+    from swarmgen.train.loop import forward
+
+    batch = fake_batch()
+    seen = {}
+
+    class Spy(DepthEarly):
+        def prepare(self, images, ctx):
+            seen["depth"] = ctx.depth_true
+            return torch.cat([images, images[:, :2]], dim=1)
+
+    net = SwarmNet(Spy(32, 32, 16), 3, hidden=32, out_dim=16)
+    out = forward(net, batch, torch.device("cpu"), False)[0]
+    assert out.depth.shape == (6, 1, 64, 64) and torch.equal(seen["depth"], batch.depth)
+    Spy.oracle = False                      # not an oracle: no true depth in its context
+    forward(net, batch, torch.device("cpu"), False)
+    assert seen["depth"] is None
