@@ -24,8 +24,8 @@ k is the point ``X_i = d_k K_i^-1 (u, v, 1)`` (planar depth d_k), in j's camera
 ``X_j = R_ji X_i + t_ji``, at pixel ``(u_j, v_j) = (K_j X_j)_{xy} / z_j`` -- the plane's
 homography ``K_j (R_ji + t_ji n^T / d_k) K_i^-1`` with n = (0, 0, 1), applied pixel by
 pixel.  The sender's message is sampled there with ``grid_sample`` (bilinear,
-``align_corners=False``: x_norm = (2 u_j + 1) / w - 1).  A sample is
-valid when z_j > Z_MIN (in front of the sender) and (u_j, v_j) lies within the sender's
+``align_corners=False``: x_norm = (2 u_j + 1) / w - 1).  A sample is valid when
+z_j > Z_MIN (in front of the sender) and (u_j, v_j) lies within the sender's
 pixel centres, [0, w - 1] x [0, h - 1] (so bilinear sampling reads only real pixels);
 an invalid sample is read far outside the map, where zero padding makes it exactly 0.
 
@@ -40,9 +40,10 @@ convolution of its own skip, not sent)::
     cost   = [var, f_i * mean, n]                       (2 C_msg + 1 channels)
 
 (sums by ``index_add`` over the edges' receivers).  A small 3-D convolution (1x1x1 to 8
-channels, ReLU, 3x3x3 to 1) scores each plane from the cost volume (M, 2 C_msg + 1, D, h, w); planes with n = 0 score -inf; one
-more score, from f_i alone, stands for "no neighbour explains this pixel".  A softmax
-over the D + 1 scores gives p_k and p_own, and the fused channels are::
+channels, ReLU, 3x3x3 to 1) scores each plane from the cost volume (M, 2 C_msg + 1, D,
+h, w); planes with n = 0 score -inf; one more score, from f_i alone (1x1 convolution),
+stands for "no neighbour explains this pixel".  A softmax over the D + 1 scores gives
+p_k and p_own, and the fused channels are::
 
     F    = sum_k p_k mean_k               (C_msg) expected neighbour features
     idep = sum_k p_k (1/d_k) / (1/near)   expected inverse depth, in units of 1/near
