@@ -26,7 +26,9 @@ Fusion kinds (``fusion.kind``; the geometry comes in ``context``, a
             skip_s += fusion.fuse_map(skip_s own view, skip_s sent view, context)
             (M, C_s, H/s, W/s): both decoders see the fused skip (the sent views, when
             given, go through the encoder only up to stride s)
-    late    runs as ``none``, then depth, logits = fusion.merge(depth, logits, context)
+    late    runs as ``none``, then depth, logits = fusion.merge(depth, logits, context);
+            with ``images_comm`` the sent views are decoded too (one pass over both) and
+            merge(..., depth_sent=, logits_sent=) receives their predictions
     early   images = fusion.prepare(images, context) (M, fusion.in_channels, H, W) before
             the encoder, whose first convolution takes ``fusion.in_channels`` planes;
             otherwise as ``none`` (``fusion.oracle``: the context carries the true depth)
@@ -116,16 +118,19 @@ class SwarmNet(nn.Module):
         if kind == "early":
             images = self.fusion.prepare(images, context)
         # the sent views are encoded for the fusions that read encoder features of them
-        comm = images_comm is not None and kind in ("vector", "map") and getattr(self.fusion, "communicates", True)
+        comm = (images_comm is not None and kind in ("vector", "map", "late")
+                and getattr(self.fusion, "communicates", True))
         if comm and images_comm.shape != images.shape:
             raise ValueError(f"images_comm must have the shape of images {tuple(images.shape)}, "
                              f"got {tuple(images_comm.shape)}")
-        sent_map = None
+        sent_map, late_sent, m = None, False, images.shape[0]
         if comm and kind == "map":                                        # the sent views up to the fused stride
             sent_map = self.encoder(images_comm.to(images.dtype), upto=self.fusion.stride)[-1]
             comm = False
+        if comm and kind == "late":                                       # predictions of the sent views too
+            images = torch.cat([images, images_comm.to(images.dtype)])
+            comm, late_sent = False, True
         if comm:
-            m = images.shape[0]
             *skips, bottleneck = self.encoder(torch.cat([images, images_comm.to(images.dtype)]))
             skips = [s[:m] for s in skips]
             both = self.project(bottleneck)
@@ -149,7 +154,10 @@ class SwarmNet(nn.Module):
         raw = self.depth_decoder(combined, skips)
         depth = self.depth_scale * F.softplus(raw.float()) + MIN_DEPTH
         logits = self.seg_decoder(combined, skips)
-        if kind == "late":
+        if late_sent:
+            depth, logits = self.fusion.merge(depth[:m], logits[:m], context, depth_sent=depth[m:],
+                                              logits_sent=logits[m:])
+        elif kind == "late":
             depth, logits = self.fusion.merge(depth, logits, context)
         return ModelOutput(depth, logits, self.fusion.aux_loss() if hasattr(self.fusion, "aux_loss") else None)
 

@@ -83,6 +83,14 @@ class DoubleLate(NoFusion):
         return depth * 2.0, logits + ctx.batch[:, None, None, None].to(logits.dtype)
 
 
+class SentLate(NoFusion):
+    kind = "late"
+    communicates = True
+
+    def merge(self, depth, logits, ctx, *, depth_sent=None, logits_sent=None):
+        return depth + depth_sent, logits - logits_sent
+
+
 class DepthEarly(NoFusion):
     kind = "early"
     oracle = True
@@ -163,6 +171,18 @@ def test_late_merges_the_decoded_outputs():
         none = b(images, ei, ea, batch)
     torch.testing.assert_close(got.depth, 2 * none.depth)
     torch.testing.assert_close(got.logits, none.logits + batch[:, None, None, None].float())
+
+
+def test_late_merges_the_predictions_of_the_sent_views_under_latency():
+    a, b = twin(SentLate)
+    images, ei, ea, batch = inputs([(3, complete(3))])
+    comm = torch.randn_like(images)
+    ctx = looking_down(ei, batch)
+    with torch.no_grad():
+        got = a(images, ei, ea, batch, comm, context=ctx)
+        own, sent = b(images, ei, ea, batch), b(comm, ei, ea, batch)
+    torch.testing.assert_close(got.depth, own.depth + sent.depth, rtol=1e-5, atol=1e-4)
+    torch.testing.assert_close(got.logits, own.logits - sent.logits, rtol=1e-5, atol=1e-4)
 
 
 def test_early_widens_the_encoder_and_prepares_the_images():
