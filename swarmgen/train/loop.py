@@ -155,9 +155,9 @@ def transform_chain(cfg: TrainConfig, comm=None):
 
 def reads_overlap(cfg: TrainConfig) -> bool:
     """Whether the run reads the stored overlap matrix: the overlap graph, ``data.edge_overlap``,
-    or a model whose neighbour gate is supervised by it (``model.gate_weight`` > 0)."""
-    d = cfg.data
-    return d.graph == "overlap" or d.edge_overlap or float(getattr(cfg.model, "gate_weight", 0.0) or 0.0) > 0
+    or a model with a neighbour gate supervised by it (``model.gate`` and ``model.gate_weight`` > 0)."""
+    d, m = cfg.data, cfg.model
+    return d.graph == "overlap" or d.edge_overlap or (m.gate and m.gate_weight > 0)
 
 
 def pose_scale(cfg: TrainConfig) -> float:
