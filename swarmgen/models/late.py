@@ -144,9 +144,9 @@ class LateFusion(NoFusion):
         K_s = scaled_intrinsics(ctx.intrinsics.float(), self.stride)
         values = torch.stack([c_dec, cls.float()], dim=1)                           # (M, 2, h, w)
         valid = torch.ones_like(d_dec, dtype=torch.bool)
-        sp = splat_edges(values, d_dec, valid, ctx.edge_index, ctx.pose_own.float(), ctx.pose_sent.float(), K_s,
-                         append_depth=True)
-        vals, hit = sp.values, sp.hit.float()                                      # (M, 3, h, w), (M, 1, h, w)
+        sp = splat_edges(values, d_dec, valid, ctx.edge_index, ctx.pose_own.float(), ctx.pose_sent.float(), K_s)
+        vals = torch.cat([sp.values, sp.z], dim=1)                                  # (M, 3, h, w): c, k, z_j
+        hit = sp.hit.float()                                                        # (M, 1, h, w)
         if self.stride > 1:
             vals = F.interpolate(vals, scale_factor=self.stride, mode="nearest")
             hit = F.interpolate(hit, scale_factor=self.stride, mode="nearest")

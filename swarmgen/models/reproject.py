@@ -31,7 +31,6 @@ image (:func:`intrinsics_ok`), or a self-loop (a drone's own pixels never travel
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import torch
@@ -46,7 +45,8 @@ class Splat(NamedTuple):
     """What :func:`splat` returns, at the receiver resolution (M receivers, H x W).
 
     values : (M, C, H, W), the winning source pixel's values (0 where no hit), differentiable in the values
-    z      : (M, 1, H, W) float32 metres, receiver-frame planar depth of the winner (0 where no hit), no gradient
+    z      : (M, 1, H, W) metres, receiver-frame planar depth of the winner (0 where no hit), with the
+             gradient of the z given to :func:`splat`
     hit    : (M, 1, H, W) bool, a source pixel landed here
     source : (M, H, W) int64, the winning edge e (index into the E edges), -1 where no hit
     """
@@ -115,47 +115,18 @@ def relative_pose(world_from_dst: torch.Tensor, world_from_src: torch.Tensor) ->
     return (invert_rigid(world_from_dst.double()) @ world_from_src.double()).float()
 
 
-def backproject(depth: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
-    """Camera-frame points of every pixel.
-
-    depth : (E, h, w) float, metres, planar depth (camera-frame z)
-    K     : (E, 3, 3) float, intrinsics of that (h, w) grid
-    returns (E, h, w, 3) float32, metres, camera frame (x right, y down, z forward)
-    """
-    e, h, w = depth.shape
-    u, v = pixel_centres(h, w, device=depth.device)
-    ones = torch.ones_like(u)
-    pix = torch.stack([u, v, ones], dim=-1).reshape(1, h * w, 3)                 # (1, h*w, 3)
-    rays = pix @ torch.linalg.inv(K.double()).float().transpose(-1, -2)         # (E, h*w, 3), z = 1
-    return rays.reshape(e, h, w, 3) * depth.float()[..., None]
-
-
-def transform_points(T: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
-    """(E, ..., 3): ``points`` (E, ..., 3) mapped by ``T`` (E, 4, 4) (R p + t)."""
-    e = points.shape[0]
-    flat = points.reshape(e, math.prod(points.shape[1:-1]), 3)
-    out = flat @ T[:, :3, :3].transpose(-1, -2) + T[:, None, :3, 3]
-    return out.reshape(points.shape)
-
-
-def project(points: torch.Tensor, K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Pixel coordinates of camera-frame points.
-
-    points : (E, ..., 3) float metres, camera frame
-    K      : (E, 3, 3)
-    returns uv (E, ..., 2) continuous pixel coordinates (u = column, v = row; meaningless
-    where z <= 0) and z (E, ...) metres, planar depth
-    """
-    e = points.shape[0]
-    flat = points.reshape(e, math.prod(points.shape[1:-1]), 3)
-    z = flat[..., 2]
-    zs = torch.where(z.abs() > 1e-12, z, torch.full_like(z, 1e-12))
-    x, y = flat[..., 0] / zs, flat[..., 1] / zs
-    Kf = K.float()
-    u = Kf[:, None, 0, 0] * x + Kf[:, None, 0, 1] * y + Kf[:, None, 0, 2]
-    v = Kf[:, None, 1, 1] * y + Kf[:, None, 1, 2]
-    shape = points.shape[:-1]
-    return torch.stack([u, v], dim=-1).reshape(*shape, 2), z.reshape(shape)
+def pixel_transfer(K_src: torch.Tensor, K_dst: torch.Tensor,
+                   dst_from_src: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The per-edge matrices of reprojection: ``A = K_dst R K_src^-1`` (E, 3, 3) and ``b = K_dst t``
+    (E, 3), float32, composed in float64 ([R | t] = ``dst_from_src``; both K with last row
+    [0, 0, 1]).  A sender pixel (u, v) of planar depth d lands at ``q = d A [u, v, 1]^T + b``:
+    receiver pixel (q_0 / q_2, q_1 / q_2) at planar depth q_2 (the module docstring's
+    backproject, transform, project, in one 3 x 3 product)."""
+    T = dst_from_src.double()
+    Kd = K_dst.double()
+    A = Kd @ T[:, :3, :3] @ torch.linalg.inv(K_src.double())
+    b = (Kd @ T[:, :3, 3:])[..., 0]
+    return A.float(), b.float()
 
 
 def reproject(depth: torch.Tensor, K_src: torch.Tensor, K_dst: torch.Tensor,
@@ -163,13 +134,21 @@ def reproject(depth: torch.Tensor, K_src: torch.Tensor, K_dst: torch.Tensor,
     """Where each sender pixel lands in the receiver's image.
 
     depth        : (E, h, w) metres, the sender's planar depth on its (h, w) grid
-    K_src        : (E, 3, 3) sender intrinsics of that grid
-    K_dst        : (E, 3, 3) receiver intrinsics of its grid
+    K_src        : (E, 3, 3) sender intrinsics of that grid (last row [0, 0, 1])
+    K_dst        : (E, 3, 3) receiver intrinsics of its grid (last row [0, 0, 1])
     dst_from_src : (E, 4, 4) rigid, sender camera -> receiver camera (:func:`relative_pose`)
-    returns uv (E, h, w, 2) receiver pixel coordinates and z (E, h, w) receiver-frame planar
-    depth in metres (differentiable in ``depth``)
+    returns uv (E, h, w, 2) receiver pixel coordinates (u = column, v = row; meaningless where
+    z <= 0) and z (E, h, w) receiver-frame planar depth in metres, both differentiable in ``depth``
     """
-    return project(transform_points(dst_from_src.float(), backproject(depth, K_src)), K_dst)
+    e, h, w = depth.shape
+    A, b = pixel_transfer(K_src, K_dst, dst_from_src)
+    u, v = pixel_centres(h, w, device=depth.device)
+    d = depth.float()
+    A = A[:, :, :, None, None]                                                   # (E, 3, 3, 1, 1)
+    q = [d * (A[:, k, 0] * u + A[:, k, 1] * v + A[:, k, 2]) + b[:, k, None, None] for k in range(3)]
+    z = q[2]
+    zs = torch.where(z.abs() > 1e-12, z, torch.full_like(z, 1e-12))
+    return torch.stack([q[0] / zs, q[1] / zs], dim=-1), z
 
 
 def edge_ok(edge_index: torch.Tensor, pose_dst: torch.Tensor, pose_src: torch.Tensor, K: torch.Tensor,
@@ -185,52 +164,56 @@ def edge_ok(edge_index: torch.Tensor, pose_dst: torch.Tensor, pose_src: torch.Te
 
 
 def splat(values: torch.Tensor, uv: torch.Tensor, z: torch.Tensor, valid: torch.Tensor, receiver: torch.Tensor,
-          n_receivers: int, size: tuple[int, int], *, z_min: float = Z_MIN) -> Splat:
+          n_receivers: int, size: tuple[int, int], *, sender: torch.Tensor | None = None,
+          z_min: float = Z_MIN) -> Splat:
     """Forward-splat E edges' source pixels into their receivers' grids, nearest pixel, z-buffer.
 
-    values      : (E, C, h, w) per source pixel, any float dtype (gradient flows to the winners)
+    values      : (E, C, h, w) per source pixel, any float dtype (gradient flows to the winners);
+                  or, with ``sender``, (S, C, h, w) per sending drone, edge e carrying ``values[sender[e]]``
     uv          : (E, h, w, 2) receiver pixel coordinates of each source pixel (u = column, v = row)
-    z           : (E, h, w) receiver-frame planar depth, metres
+    z           : (E, h, w) receiver-frame planar depth, metres (the winners' z keep its gradient)
     valid       : (E, h, w) bool, source pixels that may be splatted (e.g. depth known, edge usable)
     receiver    : (E,) int64 in [0, n_receivers), the receiving drone of each edge
     n_receivers : M
     size        : (H, W) of the receiver grid
+    sender      : None, or (E,) int64 rows of ``values``
     returns :class:`Splat` (M receivers; see there)
     """
-    e, c, h, w = values.shape
+    e, h, w = z.shape
+    c = values.shape[1]
     H, W = size
-    device = values.device
-    zf = z.detach().float().reshape(-1)
+    device = z.device
+    zd = z.detach().float().reshape(-1)
     col = torch.floor(uv[..., 0].detach().float() + 0.5).reshape(-1)
     row = torch.floor(uv[..., 1].detach().float() + 0.5).reshape(-1)
-    inside = (valid.reshape(-1) & torch.isfinite(zf) & (zf > z_min) & torch.isfinite(col) & torch.isfinite(row)
+    inside = (valid.reshape(-1) & torch.isfinite(zd) & (zd > z_min) & torch.isfinite(col) & torch.isfinite(row)
               & (col >= 0) & (col < W) & (row >= 0) & (row < H))
-    recv = receiver.to(device=device, dtype=torch.int64)[:, None].expand(e, h * w).reshape(-1)
-    src_idx = torch.nonzero(inside).squeeze(1)                                   # (P,) flat source index
-    lin = recv[src_idx] * (H * W) + row[src_idx].long() * W + col[src_idx].long()  # (P,) flat receiver pixel
-    zin = zf[src_idx]
+    src_idx = torch.nonzero(inside).squeeze(1)                                   # (P,) flat source pixel e*h*w + p
+    edge_of = torch.div(src_idx, h * w, rounding_mode="floor")
+    recv = receiver.to(device=device, dtype=torch.int64)[edge_of]
+    lin = recv * (H * W) + row[src_idx].long() * W + col[src_idx].long()         # (P,) flat receiver pixel
+    zin = zd[src_idx]
     n_pix = n_receivers * H * W
     zbuf = torch.full((n_pix,), float("inf"), device=device).scatter_reduce(0, lin, zin, "amin", include_self=True)
     win = zin == zbuf[lin]
     best = torch.full((n_pix,), -1, dtype=torch.int64, device=device).scatter_reduce(
-        0, lin[win], src_idx[win], "amax", include_self=True)                    # (M*H*W,) winning flat source, -1
+        0, lin[win], src_idx[win], "amax", include_self=True)                    # (M*H*W,) winning source, -1
     hit = best >= 0
     hit_pix = torch.nonzero(hit).squeeze(1)
     winners = best[hit_pix]
-    flat_values = values.permute(0, 2, 3, 1).reshape(e * h * w, c)
-    out = values.new_zeros((n_pix, c))
-    out = out.index_copy(0, hit_pix, flat_values[winners])
-    zout = torch.zeros(n_pix, device=device)
-    zout[hit_pix] = zf[winners]
+    win_edge = torch.div(winners, h * w, rounding_mode="floor")
+    rows = winners if sender is None else sender.to(device)[win_edge] * (h * w) + winners % (h * w)
+    flat_values = values.permute(0, 2, 3, 1).reshape(-1, c)
+    out = values.new_zeros((n_pix, c)).index_copy(0, hit_pix, flat_values[rows])
+    zout = z.new_zeros(n_pix).index_copy(0, hit_pix, z.reshape(-1)[winners])
     source = torch.full((n_pix,), -1, dtype=torch.int64, device=device)
-    source[hit_pix] = winners // (h * w)
+    source[hit_pix] = win_edge
     return Splat(out.reshape(n_receivers, H, W, c).permute(0, 3, 1, 2), zout.reshape(n_receivers, 1, H, W),
                  hit.reshape(n_receivers, 1, H, W), source.reshape(n_receivers, H, W))
 
 
 def splat_edges(values: torch.Tensor, depth: torch.Tensor, valid: torch.Tensor, edge_index: torch.Tensor,
-                pose_own: torch.Tensor, pose_sent: torch.Tensor, K: torch.Tensor, *,
-                append_depth: bool = False) -> Splat:
+                pose_own: torch.Tensor, pose_sent: torch.Tensor, K: torch.Tensor) -> Splat:
     """Every drone's per-pixel ``values`` forward-splatted into each of its receivers' views.
 
     values     : (M, C, h, w) what each drone sends, per pixel of its (h, w) grid
@@ -240,25 +223,20 @@ def splat_edges(values: torch.Tensor, depth: torch.Tensor, valid: torch.Tensor, 
     pose_own   : (M, 4, 4) world_from_camera each receiver uses for itself
     pose_sent  : (M, 4, 4) world_from_camera each sender sent
     K          : (M, 3, 3) intrinsics of the (h, w) grid (every drone's view has the same size)
-    append_depth : also splat the receiver-frame depth z_i as a last value channel (C + 1),
-                 differentiable in ``depth`` (``Splat.z`` is the same number without gradient)
-    returns :class:`Splat` over the M receivers on the (h, w) grid; ``source`` indexes the E
-    columns of ``edge_index``.  Edges failing :func:`edge_ok` contribute nothing; so does every
-    source pixel that lands outside, behind, or has no finite positive depth.
+    returns :class:`Splat` over the M receivers on the (h, w) grid (``z`` differentiable in
+    ``depth``); ``source`` indexes the E columns of ``edge_index``.  Edges failing
+    :func:`edge_ok` contribute nothing; so does every source pixel that lands outside, behind,
+    or has no finite positive depth.
     """
     m, c, h, w = values.shape
     ok = edge_ok(edge_index, pose_own, pose_sent, K, (h, w))
     kept = torch.nonzero(ok).squeeze(1)
     src, dst = edge_index[0, kept], edge_index[1, kept]
+    good = valid & torch.isfinite(depth) & (depth > 0)                          # (M, h, w)
+    d = torch.where(good, depth, torch.ones_like(depth))        # placeholder, never splatted: keeps NaN out of grads
     T = relative_pose(pose_own[dst], pose_sent[src])
-    d = depth[src]
-    good = valid[src] & torch.isfinite(d) & (d > 0)
-    d = torch.where(good, d, torch.ones_like(d))                # placeholder, never splatted: keeps NaN out of grads
-    uv, z = reproject(d, K[src], K[dst], T)
-    vals = values[src]
-    if append_depth:
-        vals = torch.cat([vals, z[:, None].to(vals.dtype)], dim=1)
-    out = splat(vals, uv, z, good, dst, m, (h, w))
+    uv, z = reproject(d[src], K[src], K[dst], T)
+    out = splat(values, uv, z, good[src], dst, m, (h, w), sender=src)
     if kept.numel() == 0:
         return out
     source = torch.where(out.source >= 0, kept[out.source.clamp_min(0)], out.source)

@@ -184,8 +184,7 @@ def test_bad_edges_contribute_nothing(case):
     elif case == "outside":
         poses[1] = camera((0.0, 0.0, 40.0), 180.0, 30.0)       # looks up and backwards: nothing in i's view
     vals = torch.ones(2, 2, h, w)
-    out = splat_edges(vals, depth, torch.ones(2, h, w, dtype=torch.bool), ei, _t(poses), _t(poses), _t(Ks),
-                      append_depth=True)
+    out = splat_edges(vals, depth, torch.ones(2, h, w, dtype=torch.bool), ei, _t(poses), _t(poses), _t(Ks))
     assert not out.hit.any()
     assert (out.values == 0).all() and (out.z == 0).all() and (out.source == -1).all()
     ok = edge_ok(ei, _t(poses), _t(poses), _t(Ks), (h, w))
