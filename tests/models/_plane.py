@@ -130,3 +130,41 @@ def context(edge_index, poses, K, size, *, pose_sent=None, depth=None, depth_val
 #: a receiver and a neighbour 8 m apart over the ground plane, both looking down and forward
 RECEIVER = dict(position=(0.0, 0.0, 40.0), yaw=0.0, pitch=-60.0)
 NEIGHBOUR = dict(position=(6.0, 5.0, 42.0), yaw=12.0, pitch=-55.0, roll=3.0)
+
+
+def render_tiny(out):
+    """4 drones x 2 frames at 64 x 64 over a 200 m neighbourhood, with the stored co-visibility (the
+    renderer's depth and the project's NumPy co-visibility: a second, independent geometry)."""
+    from swarmgen.config import (
+        CameraConfig,
+        DatasetConfig,
+        NeighborhoodConfig,
+        PathConfig,
+        RenderConfig,
+        SceneConfig,
+        TrajectoryConfig,
+    )
+    from swarmgen.pipeline.render import render_dataset
+
+    cfg = DatasetConfig(seed=5, scene=SceneConfig(neighborhood=NeighborhoodConfig(size=(200.0, 200.0))),
+                        trajectory=TrajectoryConfig(drones=4, frames=2, path=PathConfig(amplitude=(30.0, 30.0)),
+                                                    camera=CameraConfig(width=64, height=64)),
+                        render=RenderConfig(frames_per_shard=2, modalities=("covisibility",)))
+    render_dataset(cfg, out, progress=False)
+    return out
+
+
+def rendered_pairs(root):
+    """(sample, j, i, covisible (H, W) bool: receiver i's valid pixels whose surface sender j sees) for
+    every ordered pair of every frame of :func:`render_tiny`'s dataset."""
+    from swarmgen.data import SwarmDataset
+
+    ds = SwarmDataset(root, split="all", modalities=("rgb", "depth", "segmentation", "covisibility"))
+    for f in range(len(ds)):
+        s = ds[f]
+        n = s.pose.shape[0]
+        for j in range(n):
+            for i in range(n):
+                if i != j:
+                    cov = ((s.covisibility[i] >> j) & 1).bool().numpy() & s.depth_valid[i, 0].numpy()
+                    yield s, j, i, cov

@@ -7,10 +7,22 @@ import numpy as np
 import pytest
 import torch
 
+from swarmgen.models.context import SwarmContext
 from swarmgen.models.early import DEPTH_REF, EarlyOracleFusion
 from swarmgen.models.messages import POSE_BYTES
 from swarmgen.models.registry import fusion_class
-from tests.models._plane import NEIGHBOUR, RECEIVER, K_of, camera, context, ground_point, plane_depth, window_range
+from tests.models._plane import (
+    NEIGHBOUR,
+    RECEIVER,
+    K_of,
+    camera,
+    context,
+    ground_point,
+    plane_depth,
+    render_tiny,
+    rendered_pairs,
+    window_range,
+)
 
 H = W = 32
 
@@ -120,3 +132,31 @@ def test_bad_input_leaves_the_receiver_its_own_image(case):
     out = _fusion().prepare(images, ctx)
     assert torch.isfinite(out).all()
     assert torch.equal(out[:, :3], images) and (out[:, 3:] == 0).all()
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return render_tiny(tmp_path_factory.mktemp("early") / "tiny")
+
+
+def test_on_rendered_frames_the_splat_agrees_with_the_renderers_depth_and_co_visibility(tiny):
+    """Each ordered pair alone: the neighbour's pixels land on receiver pixels whose surface it sees
+    (stored co-visibility), at the receiver's rendered depth and colour."""
+    recalls = []
+    for s, j, i, cov in rendered_pairs(tiny):
+        n, (h, w) = s.pose.shape[0], s.depth.shape[-2:]
+        ctx = SwarmContext(torch.tensor([[j], [i]]), torch.zeros(n, dtype=torch.long), s.pose, s.pose,
+                           s.intrinsics, (h, w), s.depth, s.depth_valid)
+        img = s.rgb.float() / 255.0
+        out = _fusion().prepare(img, ctx)
+        hit = out[i, 7].bool().numpy()
+        both = hit & cov
+        assert hit.sum() > 500 and both.sum() / hit.sum() > 0.95, (j, i)
+        recalls.append(both.sum() / cov.sum())
+        z = DEPTH_REF / out[i, 6].numpy()[both]
+        d = s.depth[i, 0].numpy()[both]
+        rel = np.abs(z - d) / d
+        assert np.median(rel) < 0.015 and np.quantile(rel, 0.9) < 0.04, (j, i)
+        colour = np.abs(out[i, 3:6].numpy() - img[i].numpy()).max(0)[both]
+        assert np.median(colour) < 0.03, (j, i)
+    assert len(recalls) == 24 and min(recalls) > 0.5 and np.mean(recalls) > 0.7   # forward splats leave holes

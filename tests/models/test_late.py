@@ -7,10 +7,21 @@ import numpy as np
 import pytest
 import torch
 
+from swarmgen.models.context import SwarmContext
 from swarmgen.models.late import LateFusion
 from swarmgen.models.messages import POSE_BYTES
 from swarmgen.models.registry import fusion_class
-from tests.models._plane import NEIGHBOUR, RECEIVER, K_of, camera, context, plane_depth, window_range
+from tests.models._plane import (
+    NEIGHBOUR,
+    RECEIVER,
+    K_of,
+    camera,
+    context,
+    plane_depth,
+    render_tiny,
+    rendered_pairs,
+    window_range,
+)
 
 H = W = 32
 N_CLASSES = 5
@@ -183,3 +194,34 @@ def test_shape_errors():
         _fusion().merge(depth[:, :, :-2], logits, ctx)
     with pytest.raises(ValueError, match="at most 256 classes"):
         _fusion().merge(depth, torch.zeros(2, 300, H, W), ctx)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return render_tiny(tmp_path_factory.mktemp("late") / "tiny")
+
+
+def test_on_rendered_frames_a_perfect_neighbour_gives_the_receiver_its_true_depth_and_classes(tiny):
+    """Sender j predicts its rendered depth and classes (sure of them), receiver i knows nothing:
+    where j's message replaces i's prediction, it is i's rendered depth and class (stored
+    co-visibility says which of i's pixels j sees)."""
+    recalls = []
+    for s, j, i, cov in rendered_pairs(tiny):
+        n, (h, w) = s.pose.shape[0], s.depth.shape[-2:]
+        ctx = SwarmContext(torch.tensor([[j], [i]]), torch.zeros(n, dtype=torch.long), s.pose, s.pose,
+                           s.intrinsics, (h, w))
+        seg = s.segmentation.long()
+        depth = torch.where(s.depth_valid, s.depth, torch.zeros_like(s.depth))   # sky: nothing to place
+        depth[i] = 1234.0
+        logits = torch.zeros(n, N_CLASSES, h, w)
+        logits[j] = torch.nn.functional.one_hot(seg[j], N_CLASSES).permute(2, 0, 1).float() * 8.0
+        d, lg = _fusion().merge(depth, logits, ctx)
+        took = (d[i, 0] != 1234.0).numpy()
+        both = took & cov
+        assert took.sum() > 500 and both.sum() / took.sum() > 0.93, (j, i)
+        recalls.append(both.sum() / cov.sum())
+        truth = s.depth[i, 0].numpy()[both]
+        rel = np.abs(d[i, 0].numpy()[both] - truth) / truth
+        assert np.median(rel) < 0.04 and np.quantile(rel, 0.9) < 0.15, (j, i)      # half-resolution message
+        assert (lg[i].argmax(0) == seg[i]).numpy()[both].mean() > 0.8, (j, i)
+    assert len(recalls) == 24 and min(recalls) > 0.5 and np.mean(recalls) > 0.7
