@@ -10,6 +10,13 @@ planar depth d (metres, the camera-frame z)::
     p_i = R_ij p_j + t_ij,  [R_ij | t_ij] = (world_from_cam_i)^-1 world_from_cam_j
     [u', v'] = (K_i p_i)_xy / z_i,  z_i = (p_i)_z        (project, receiver pixels; planar depth z_i)
 
+composed per edge into one 3 x 3 matrix and a vector (:func:`pixel_transfer`:
+``q = d K_i R_ij K_j^-1 [u, v, 1]^T + K_i t_ij``, then u' = q_0 / q_2, v' = q_1 / q_2,
+z_i = q_2), applied elementwise to the pixel grid, so no per-pixel point cloud is kept.
+Cost: O(E h w) time and memory for E edges of h x w pixels (a few dozen passes over the
+E h w source pixels, one scatter per z-buffer), values gathered per sender only for the
+winning pixels.
+
 Forward splatting then writes each sender pixel into the receiver pixel nearest to
 (u', v') (the pixel (floor(v' + 0.5), floor(u' + 0.5)), whose square [c - 0.5, c + 0.5)
 x [r - 0.5, r + 0.5) holds the point) with a z-buffer over *all* incoming edges of that
