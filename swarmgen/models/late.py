@@ -14,12 +14,12 @@ per pixel of the prediction at ``stride`` s (default 2, half resolution)::
     4 bytes / pixel x (H / s) x (W / s)  + POSE_BYTES (28: the sender's pose estimate)
 
 so 9,244 bytes at 96 x 96 input and 50,204 at 224 x 224 (s = 2); s = 1 sends 4x the
-pixels.  Half resolution is the default because it costs exactly what a stride-8,
-32-channel float16 feature map costs (32 x 2 x (H / 8)(W / 8) = 4 x (H / 2)(W / 2) bytes),
-so ``late`` and a map fusion can be compared at equal bandwidth; nearest splatting
-from a half-resolution grid into the receiver's half-resolution grid leaves few holes
-between views of similar scale, and the merged result is upsampled (nearest) to the
-full grid.  The payload is already quantised, so ``compression`` does not change it;
+pixels.  Half resolution is the default because it costs exactly what ``sweep``'s default
+message costs, a stride-8 map of 16 float32 channels (16 x 4 x (H / 8)(W / 8) =
+4 x (H / 2)(W / 2) bytes, equally 32 float16 channels), so ``late`` and the map fusion are
+compared at equal bandwidth; nearest splatting from a half-resolution grid into the
+receiver's half-resolution grid leaves few holes between views of similar scale, and
+the merged result is upsampled (nearest) to the full grid.  The payload is already quantised, so ``compression`` does not change it;
 the receiver computes with exactly the decoded values (float16 depth, confidence in
 steps of 1/255), and gradients pass straight through the rounding.
 
