@@ -21,7 +21,9 @@ all of the receiver's incoming edges (the nearest surface wins).  Poses are the
 *communicated* ones (``pose_own[i]`` and ``pose_sent[j]``): exact without a
 ``CommModel``, so the oracle is perfect in the clean rows, while the study's pose-noise,
 shuffled-pose and latency rows act on it as on every other fusion (only the depth is
-oracle).  The images and depths are the current frame's.
+oracle).  The images and depths are the current frame's (the batch holds no depth of
+the frame a drone sent under latency), so under latency the sent pose is older than the
+pixels it places: latency acts on the oracle as a pose error.
 
 **The message** per directed edge: RGB as uint8 (3 bytes / pixel: the stored image
 before normalisation, so sending it is lossless) + depth as float16 (2 bytes / pixel;

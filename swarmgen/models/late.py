@@ -27,9 +27,11 @@ steps of 1/255), and gradients pass straight through the rounding.
 K at stride s, is moved by the *communicated* relative pose ``pose_own[i]^-1
 pose_sent[j]`` (a ``CommModel``'s pose noise, loss and latency act on it) and splatted
 nearest-pixel with a z-buffer over all of i's incoming edges (the nearest surface
-wins).  The predictions sent are of each drone's current view (``merge`` takes the
-sent predictions separately when the caller decodes the views the drones sent, e.g.
-under latency; otherwise the current ones), with the pose the drone sent.
+wins).  The predictions sent are each drone's prediction of its current view, with the
+pose it sent; ``merge`` takes the predictions of the views the drones sent separately
+(``depth_sent``, ``logits_sent``) when the caller decodes those (under latency: then
+prediction and pose are of the same, older frame); without them, under latency the
+sent pose is older than the prediction it places, and latency acts as a pose error.
 
 **Merge**, per receiver pixel where a neighbour's splat landed (confidence c_j, class
 k_j, receiver-frame depth z_j) and c_j > c_i (c_i = the receiver's own softmax max):

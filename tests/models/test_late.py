@@ -225,3 +225,21 @@ def test_on_rendered_frames_a_perfect_neighbour_gives_the_receiver_its_true_dept
         assert np.median(rel) < 0.04 and np.quantile(rel, 0.9) < 0.15, (j, i)      # half-resolution message
         assert (lg[i].argmax(0) == seg[i]).numpy()[both].mean() > 0.8, (j, i)
     assert len(recalls) == 24 and min(recalls) > 0.5 and np.mean(recalls) > 0.7
+
+
+def test_sent_predictions_are_placed_and_the_own_ones_kept():
+    """Under latency the caller passes the predictions of the views the drones sent: those travel,
+    each receiver's own part stays its current prediction."""
+    K, Ti, Tj, di, dj = _scene()
+    ctx = context([[1], [0]], [Ti, Tj], K, (H, W))
+    sent_depth, logits = _predictions(np.full_like(di, 77.0), dj)
+    current = sent_depth.clone()
+    current[1] = 500.0
+    current_logits = logits.clone()
+    current_logits[1] = 0.0
+    ref_d, ref_lg = _fusion().merge(sent_depth, logits, ctx)
+    d, lg = _fusion().merge(current, current_logits, ctx, depth_sent=sent_depth, logits_sent=logits)
+    assert torch.equal(d[0], ref_d[0]) and torch.equal(lg[0], ref_lg[0])
+    assert torch.equal(d[1], current[1]) and torch.equal(lg[1], current_logits[1])
+    moved, _ = _fusion().merge(current, current_logits, ctx)
+    assert not torch.equal(moved[0], ref_d[0])
