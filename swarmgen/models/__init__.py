@@ -12,7 +12,7 @@ alone stays light).  Depends on no other swarmgen subpackage.
 
 from __future__ import annotations
 
-from . import cross_attention, graph_fusion, sweep  # noqa: F401  (register the fusions)
+from . import cross_attention, early, graph_fusion, late, sweep  # noqa: F401  (register the fusions)
 from .context import SwarmContext, context_from_batch, scaled_intrinsics
 from .messages import COMPRESSIONS, POSE_BYTES, feature_bytes, map_bytes, message_edges
 from .model import FUSION_KINDS, ModelOutput, SwarmNet, build_model

@@ -18,9 +18,9 @@ def make(name: str, seed: int = 0):
 
 
 def test_registry_order_and_errors():
-    assert fusion_names() == ("gat", "ca", "none", "gatv2", "gcn", "sage", "sweep")
+    assert fusion_names() == ("gat", "ca", "none", "gatv2", "gcn", "sage", "sweep", "late", "early_oracle")
     assert tuple(FUSIONS) == fusion_names()
-    with pytest.raises(ValueError, match="unknown fusion 'gta': choose one of gat, ca, none, gatv2, gcn, sage, sweep"):
+    with pytest.raises(ValueError, match="unknown fusion 'gta': choose one of gat, ca, none, gatv2, gcn, sage, sweep, late, early_oracle"):
         fusion_class("gta")
 
 

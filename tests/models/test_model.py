@@ -49,7 +49,9 @@ def test_shapes_and_positive_depth(name):
     assert (out.depth > 0).all() and torch.isfinite(out.logits).all()
     assert net.backbone_source == "random initialisation"
     assert net.fusion is net.get_submodule("fusion") and net.fusion.fusion_name == name
-    torch.testing.assert_close(out.depth, torch.full_like(out.depth, 50.0 + 1e-3))   # starts at depth_scale
+    # starts at depth_scale (late: a neighbour's depth arrives as float16, 50.0)
+    torch.testing.assert_close(out.depth, torch.full_like(out.depth, 50.0 + 1e-3), rtol=0,
+                               atol=2e-3 if name == "late" else 1e-5)
 
 
 def test_isolated_drone_prediction_ignores_the_other_drones_images():
