@@ -24,9 +24,14 @@ segment faults and is zeroed by the kernel, which for ~30 MB per batch doubles w
 worker spends reading it.  So a worker draws its shared buffers from a
 :class:`SharedPool`: segments it keeps mapped and refills, each lent to the main
 process with a batch and returned when the main process has dropped every tensor that
-views it (a ``weakref.finalize`` on the received storage sets the segment's flag in a
+views it (a ``weakref.finalize`` on the batch's storage clears the segment's flag in a
 small shared control array the worker reads).  A segment still held, however long the
-user keeps the batch, is never refilled: the worker takes a new one.
+user keeps the batch, is never refilled: the worker takes a new one.  The main process
+keeps each segment mapped once it has received it (the control array says which), so
+a segment crosses as a file descriptor once, not with every batch (each descriptor is
+a round trip to the worker's resource-sharer thread, ~1.3 ms); a batch gets its own
+storage over the mapped memory, not shared, so forwarding it to a further process
+copies it as any private tensor is copied.
 """
 
 from __future__ import annotations
@@ -55,10 +60,13 @@ class SharedPool:
     (:class:`Packed`) the segments the batch views are lent to the main process and the
     rest return to the pool (a transform's scratch).
 
-    ``control`` : (SLOTS,) int64, shared with the main process (the loader's row for this
-    worker): 0 = free, -1 = taken for the batch being made, else the lend id of the
-    batch that holds it.  Lend ids are unique to this process (pid in the high bits), so
-    a release arriving late from a batch of an earlier worker with the same row clears
+    ``control`` : (2, SLOTS) int64, shared with the main process (the loader's rows for
+    this worker).  Row 0, per segment: 0 = free, -1 = taken for the batch being made,
+    else the lend id of the batch that holds it.  Row 1: the generation of the segment
+    the main process has mapped (it keeps a mapping of each segment once received, so a
+    segment crosses as a file descriptor only the first time; later batches name it).
+    Lend ids and generations are unique to this process (pid in the high bits), so a
+    release arriving late from a batch of an earlier worker with the same row clears
     nothing of this one's (the main process clears a slot only while it holds that id)."""
 
     SLOTS = 12  # per worker: prefetched batches x segments per batch, with room
@@ -67,13 +75,14 @@ class SharedPool:
     def __init__(self, control: torch.Tensor, loader: str, worker: int):
         self.pid = os.getpid()
         self.control, self.loader, self.worker = control, loader, worker
-        self.slots: list[torch.UntypedStorage | None] = [None] * len(control)
+        self.slots: list[torch.UntypedStorage | None] = [None] * control.shape[1]
+        self.gens = [0] * control.shape[1]  # generation of each slot's segment
         self.taken: set[int] = set()  # taken for the batch being made
-        self.lends = (self.pid & 0x7FFFFFFF) << 32
+        self.lends = self.made = (self.pid & 0x7FFFFFFF) << 32
 
     def take(self, nbytes: int) -> torch.UntypedStorage:
         nbytes = max(1, nbytes)
-        flags = self.control.numpy()
+        flags = self.control[0].numpy()
         free = [i for i, st in enumerate(self.slots) if st is not None and flags[i] == 0 and st.nbytes() >= nbytes]
         if free:
             i = min(free, key=lambda j: self.slots[j].nbytes())
@@ -84,6 +93,8 @@ class SharedPool:
             i = empty_slots[0]
             self.slots[i] = None  # a free segment too small for this one: replaced
             self.slots[i] = torch.UntypedStorage._new_shared(nbytes)
+            self.made += 1
+            self.gens[i] = self.made
         flags[i] = self.TAKEN
         self.taken.add(i)
         return self.slots[i]
@@ -96,10 +107,14 @@ class SharedPool:
                 return i
         return -1
 
+    def mapped(self, slot: int) -> bool:
+        """Whether the main process holds segment ``slot`` (its current generation) mapped."""
+        return int(self.control[1, slot]) == self.gens[slot]
+
     def hand_over(self, lent: list[int]) -> list[int]:
         """The batch is made: ``lent`` go to the main process (their lend ids, returned),
         the other segments taken for it return to the pool."""
-        flags = self.control.numpy()
+        flags = self.control[0].numpy()
         ids = []
         for i in lent:
             self.lends += 1
@@ -134,12 +149,21 @@ class _WorkerInit:
             self.user(worker_id)
 
 
-# the main process: each SwarmLoader's control array, by the loader's key (batches name it)
-_CONTROLS: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+class _LoaderState:
+    """The main process's side of one SwarmLoader's pools: the control array and the
+    segments it holds mapped, ``(worker, slot) -> (generation, uint8 tensor)``."""
+
+    def __init__(self, controls: torch.Tensor):
+        self.controls = controls
+        self.segments: dict[tuple[int, int], tuple[int, torch.Tensor]] = {}
+
+
+# the main process: each SwarmLoader's state, by the loader's key (batches name it)
+_LOADERS: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 
 
 def _release(control, slot: int, lend: int) -> None:
-    """``control``: a worker's row (a NumPy view of the shared array, or the tensor)."""
+    """``control``: a worker's lend flags (a NumPy view of the shared row, or a tensor)."""
     if control[slot] == lend:  # still this batch's (see SharedPool)
         control[slot] = 0
 
@@ -263,9 +287,7 @@ class Packed:
     of one per tensor (see the module docstring); ``unpack()``
     gives the ``Batch`` back, its tensors views of those.  In a worker the storages come
     from its :class:`SharedPool` and are lent: the main process returns each when the
-    last tensor viewing it is gone.  (Sending such a batch on to a further process
-    returns the segments when the main process drops them, not when that process does:
-    copy the tensors first, or ``.clone()`` the batch.)"""
+    last tensor viewing it is gone."""
 
     BIG = 1 << 16  # bytes
 
@@ -298,14 +320,18 @@ class Packed:
             if st.data_ptr() not in index:
                 index[st.data_ptr()] = len(bases)
                 whole = torch.empty(0, dtype=torch.uint8).set_(st, 0, (st.nbytes(),))
-                bases.append(whole.numpy().tobytes() if st.data_ptr() == arenas[0] else whole)
-                lent.append(pool.slot_of(st) if pool is not None else -1)
+                slot = pool.slot_of(st) if pool is not None else -1
+                if st.data_ptr() == arenas[0]:
+                    whole = whole.numpy().tobytes()
+                elif slot >= 0 and pool.mapped(slot):
+                    whole = None  # the main process holds this segment: named, not sent
+                bases.append(whole)
+                lent.append(slot)
             meta.append((index[st.data_ptr()], t.storage_offset(), tuple(t.shape), t.stride(), t.dtype))
         self.state = {"pickled": self.pickled, "bases": bases, "meta": meta, "lent": [], "loader": None}
         if pool is not None:
-            slots = [i for i in lent if i >= 0]
-            ids = iter(pool.hand_over(slots))
-            self.state["lent"] = [(i, next(ids)) if i >= 0 else None for i in lent]
+            ids = iter(pool.hand_over([i for i in lent if i >= 0]))
+            self.state["lent"] = [(i, next(ids), pool.gens[i]) if i >= 0 else None for i in lent]
             self.state["loader"] = (pool.loader, pool.worker)
         self.tensors = tensors
 
@@ -318,11 +344,25 @@ class Packed:
         self.pickled, self.state = state["pickled"], None
         if state["loader"] is not None:
             key, worker = state["loader"]
-            controls = _CONTROLS.get(key)
-            if controls is not None:  # (None: the loader is gone, and its workers)
-                for base, lend in zip(bases, state["lent"]):
-                    if lend is not None:  # fires when the storage's last view is gone
-                        weakref.finalize(base.untyped_storage(), _release, controls[worker].numpy(), *lend)
+            loader = _LOADERS.get(key)
+            if loader is None:
+                raise RuntimeError("a SwarmLoader batch arrived after its loader was deleted")
+            flags = loader.controls[worker, 0].numpy()
+            for k, lend in enumerate(state["lent"]):
+                if lend is None:
+                    continue
+                slot, lend_id, gen = lend
+                if bases[k] is not None:  # first sight of this segment: keep it mapped
+                    loader.segments[(worker, slot)] = (gen, bases[k])
+                    loader.controls[worker, 1, slot] = gen
+                held_gen, segment = loader.segments[(worker, slot)]
+                if held_gen != gen:
+                    raise RuntimeError(f"SwarmLoader worker {worker} named segment {slot} generation {gen}, "
+                                       f"the main process holds {held_gen}")
+                # the batch's own view of the segment (a new storage over the same memory),
+                # whose end returns the segment to the worker
+                bases[k] = torch.from_numpy(segment.numpy())
+                weakref.finalize(bases[k].untyped_storage(), _release, flags, slot, lend_id)
         self.tensors = [torch.empty(0, dtype=dtype).set_(bases[i].untyped_storage(), offset, shape, stride)
                         for i, offset, shape, stride, dtype in state["meta"]]
 
@@ -356,9 +396,11 @@ class SwarmLoader(torch.utils.data.DataLoader):
             raise TypeError("SwarmLoader fixes collate_fn; use torch.utils.data.DataLoader for your own")
         if kwargs.get("num_workers", 0) > 0:
             # the workers' segment flags (SharedPool), one row per worker, made before they fork
-            self._controls = torch.zeros((kwargs["num_workers"], SharedPool.SLOTS), dtype=torch.int64).share_memory_()
+            self._controls = torch.zeros((kwargs["num_workers"], 2, SharedPool.SLOTS), dtype=torch.int64)
+            self._controls.share_memory_()
+            self._pools = _LoaderState(self._controls)
             key = secrets.token_hex(8)
-            _CONTROLS[key] = self._controls
+            _LOADERS[key] = self._pools
             kwargs["worker_init_fn"] = _WorkerInit(self._controls, key, kwargs.get("worker_init_fn"))
         super().__init__(dataset, batch_size=batch_size, shuffle=shuffle, collate_fn=_worker_collate, **kwargs)
 

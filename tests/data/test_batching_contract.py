@@ -12,7 +12,7 @@ import torch
 from torch_geometric.data import Batch, Data
 
 from swarmgen.data import collate
-from swarmgen.data.batching import Packed, arena
+from swarmgen.data.batching import Packed, SharedPool, arena
 
 
 def frames(shared_rows: bool):
@@ -116,13 +116,15 @@ def test_a_held_batch_is_never_overwritten_and_a_dropped_one_is_reused():
         seen.add(int(b.where))
         del b
     assert len(seen) < 24
-    assert int(loader._controls.count_nonzero()) == 0  # everything released
+    # the main process keeps each segment it received mapped (a descriptor crosses once)
+    assert 0 < len(loader._pools.segments) <= 2 * SharedPool.SLOTS
+    assert int(loader._controls[:, 0].count_nonzero()) == 0  # everything released (row 0: lend flags)
 
 
 def test_a_late_release_of_an_earlier_lend_clears_nothing():
     from swarmgen.data.batching import _release
 
-    control = torch.tensor([7, 9], dtype=torch.int64)
+    control = torch.tensor([7, 9], dtype=torch.int64)  # a worker's lend flags
     _release(control, 0, 6)  # an earlier worker's lend of slot 0
     assert control.tolist() == [7, 9]
     _release(control, 0, 7)
