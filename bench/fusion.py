@@ -30,6 +30,23 @@ interleaved so machine noise hits all alike):
   square, so the share of the step spent in fusion is visible.
 
 The growth ratio is t(4N) / t(N): 4 is linear in the swarm size, 16 quadratic.
+
+Spatial fusions (``--map-drones``, default 8 16 64; ``--map-size`` input pixels, default
+96): the fusions whose messages are feature maps or predictions, alone, forward +
+backward, on ``--map-frames`` frames of the same random swarms with the same mean
+degree, every drone's intrinsics those of a 90-degree camera at ``--map-size``:
+
+* ``sweep`` (kind ``map``): ``fuse_map`` of (M, 32, S/8, S/8) encoder maps (the stride-8
+  skip) with the swarm's poses as sent;
+* ``late`` (kind ``late``): ``merge`` of full-resolution depth (M, 1, S, S) and logits
+  (M, 5, S, S);
+
+per frame: milliseconds, the megabytes autograd saves for the backward pass (every
+tensor packed by ``saved_tensors_hooks``, a device-independent memory figure; on CUDA
+also the peak allocated), bytes per message (``message_bytes()``), messages and bytes
+per frame.  ``sweep`` is also timed at 8 / 16 / 32 depth planes (16 drones) when its
+constructor takes a planes argument, so the cost per plane is visible.  A fusion that
+is not registered in ``swarmgen.models`` is named on a ``skipped`` line.
 """
 
 from __future__ import annotations
@@ -52,7 +69,11 @@ sys.path.append(str(ROOT / "bench"))
 from benchlib import Report, add_common_args, rotated  # noqa: E402
 
 from swarmgen.data.graph import edge_features, radius_graph  # noqa: E402
-from swarmgen.models import build_model  # noqa: E402
+from swarmgen.models import build_model, fusion_class, fusion_names, message_edges  # noqa: E402
+from swarmgen.models.context import SwarmContext  # noqa: E402
+
+MAP_FUSIONS = ("sweep", "late")
+N_CLASSES = 5
 
 
 def random_poses(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -75,14 +96,17 @@ def threshold_for_degree(pos: np.ndarray, degree: float) -> float:
     return float(np.sort(d)[k - 1])
 
 
-def swarm_batch(n: int, frames: int, degree: float | None, rng: np.random.Generator, device):
+def swarm_batch(n: int, frames: int, degree: float | None, rng: np.random.Generator, device, poses: list | None = None):
     """Block-diagonal batch of ``frames`` random frames of n drones. degree None = complete graph.
 
-    Returns (edge_index, edge_attr, batch, mean in-degree, median threshold in metres).
+    Returns (edge_index, edge_attr, batch, mean in-degree, median threshold in metres);
+    ``poses``, when given, receives each frame's (n, 4, 4) world_from_camera.
     """
     eis, eas, thresholds, offset = [], [], [], 0
     for _ in range(frames):
         T = random_poses(n, rng)
+        if poses is not None:
+            poses.append(T)
         r = np.inf if degree is None else threshold_for_degree(T[:, :3, 3], degree)
         ei = radius_graph(T[:, :3, 3], r)
         eis.append(ei + offset)
@@ -132,6 +156,77 @@ class ModelStep:
         (F.l1_loss(out.depth, self.depth) + F.cross_entropy(out.logits, self.labels)).backward()
 
 
+def camera_K(size: int) -> np.ndarray:
+    """(3, 3) intrinsics of a 90-degree square camera of ``size`` pixels (pixel centres at integers)."""
+    f = size / 2.0
+    return np.array([[f, 0.0, (size - 1) / 2.0], [0.0, f, (size - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def swarm_context(n: int, frames: int, degree: float, size: int, rng, device) -> tuple[SwarmContext, float]:
+    """The SwarmContext of ``frames`` random frames of n drones (poses as sent = true), and the mean degree."""
+    poses: list = []
+    ei, _, batch, deg, _ = swarm_batch(n, frames, degree, rng, device, poses)
+    T = torch.from_numpy(np.concatenate(poses)).float().to(device)
+    K = torch.from_numpy(camera_K(size)).float().expand(n * frames, 3, 3).contiguous().to(device)
+    return SwarmContext(ei, batch, T, T.clone(), K, (size, size)), deg
+
+
+def plane_argument(cls) -> str | None:
+    """The name of the constructor argument that sets a fusion's number of depth planes, if any."""
+    import inspect
+
+    for name, p in inspect.signature(cls.__init__).parameters.items():
+        if "plane" in name and isinstance(p.default, int):
+            return name
+    return None
+
+
+class SpatialStep:
+    """Forward + backward of a spatial fusion alone (``fuse_map`` or ``merge``) on one swarm batch."""
+
+    def __init__(self, name: str, ctx: SwarmContext, size: int, device, seed: int, **extra):
+        torch.manual_seed(seed)
+        cls = fusion_class(name)
+        self.module = cls(128, 128, 64, heads=8, dropout=0.1, edge_dim=10, **extra).to(device).train()
+        self.kind = getattr(self.module, "kind", "vector")
+        self.ctx = ctx
+        m = ctx.batch.numel()
+        g = torch.Generator().manual_seed(seed)
+        if self.kind == "map":
+            h = size // self.module.stride
+            self.inputs = [torch.randn(m, 32, h, h, generator=g).to(device).requires_grad_()]
+        elif self.kind == "late":
+            self.inputs = [(20 + 40 * torch.rand(m, 1, size, size, generator=g)).to(device).requires_grad_(),
+                           torch.randn(m, N_CLASSES, size, size, generator=g).to(device).requires_grad_()]
+        else:
+            raise ValueError(f"{name}: kind {self.kind!r}, not a spatial fusion")
+        self.saved_bytes = 0
+
+    def forward(self):
+        if self.kind == "map":
+            x = self.inputs[0]
+            return [self.module.fuse_map(x, x, self.ctx)]
+        return list(self.module.merge(self.inputs[0], self.inputs[1], self.ctx))
+
+    def __call__(self) -> None:
+        self.module.zero_grad(set_to_none=True)
+        for x in self.inputs:
+            x.grad = None
+        total = [0]
+
+        def pack(t):
+            total[0] += t.numel() * t.element_size()
+            return t
+
+        with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+            outs = self.forward()
+        self.saved_bytes = total[0]
+        loss = sum((o.float() * torch.linspace(0.5, 1.5, o.numel(), device=o.device).view_as(o)).sum()
+                   for o in outs if o.requires_grad)
+        if isinstance(loss, torch.Tensor):
+            loss.backward()
+
+
 def timed(fn, device) -> float:
     if device.type == "cuda":
         torch.cuda.synchronize(device)
@@ -161,6 +256,12 @@ def main(argv=None) -> int:
     ap.add_argument("--model-drones", type=int, nargs="*", default=[16, 64])
     ap.add_argument("--model-size", type=int, default=64, help="image side for the whole-model step (multiple of 32)")
     ap.add_argument("--no-complete", action="store_true", help="skip ca on the complete graph")
+    ap.add_argument("--map-drones", type=int, nargs="*", default=[8, 16, 64],
+                    help="swarm sizes for the spatial fusions (sweep, late)")
+    ap.add_argument("--map-frames", type=int, default=1, help="frames per batch for the spatial fusions")
+    ap.add_argument("--map-size", type=int, default=96, help="input image side for the spatial fusions")
+    ap.add_argument("--planes", type=int, nargs="*", default=[8, 16, 32],
+                    help="depth-plane counts to time sweep at (16 drones, or the nearest --map-drones)")
     ap.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     ap.add_argument("--threads", type=int, default=1,
                     help="CPU threads for torch (default 1: on a shared 2-core machine two OpenMP threads "
@@ -243,10 +344,87 @@ def main(argv=None) -> int:
         for a, b in itertools.pairwise(sizes):
             if b == 4 * a:
                 rep.figure(f"growth.{col.replace(' ', '_')}.{a}_{b}", ms[(col, b)] / ms[(col, a)], ".2f")
+    spatial(args, rep, rng, device)
     rep.figure("frames", args.frames)
     rep.figure("repeats", args.repeats)
     rep.save(args.json)
     return 0
+
+
+def spatial(args, rep: Report, rng: np.random.Generator, device) -> None:
+    """The spatial fusions' table, growth and plane lines (module docstring)."""
+    registered = fusion_names()
+    names = []
+    for name in MAP_FUSIONS:
+        if name in registered:
+            names.append(name)
+        else:
+            rep.print(f"{name}: not registered in swarmgen.models (registered: {', '.join(registered)}); skipped")
+    sizes = sorted(args.map_drones)
+    if not names or not sizes:
+        return
+    runs: dict[tuple, SpatialStep] = {}
+    info: dict[int, tuple] = {}
+    for n in sizes:
+        ctx, deg = swarm_context(n, args.map_frames, args.degree, args.map_size, rng, device)
+        messages = float(message_edges(ctx.edge_index.cpu(), ctx.batch.cpu(), args.map_frames).double().mean())
+        info[n] = (deg, messages)
+        for name in names:
+            runs[(name, n, None)] = SpatialStep(name, ctx, args.map_size, device, args.seed)
+    plane_n = min(sizes, key=lambda n: abs(n - 16))
+    arg = plane_argument(fusion_class("sweep")) if "sweep" in names else None
+    if "sweep" in names and arg is None:
+        rep.print("sweep: its constructor takes no depth-plane argument; the cost per plane is not measured")
+    elif arg is not None:
+        ctx = runs[("sweep", plane_n, None)].ctx
+        for p in args.planes:
+            runs[("sweep", plane_n, p)] = SpatialStep("sweep", ctx, args.map_size, device, args.seed, **{arg: p})
+    keys = list(runs)
+    times: dict[tuple, list[float]] = {k: [] for k in keys}
+    peak: dict[tuple, float] = {}
+    for rep_i in range(args.repeats + 1):
+        for key in rotated(keys, rep_i):
+            if device.type == "cuda":
+                torch.cuda.reset_peak_memory_stats(device)
+            dt = timed(runs[key], device)
+            if device.type == "cuda":
+                peak[key] = max(peak.get(key, 0.0), torch.cuda.max_memory_allocated(device) / 2**20)
+            if rep_i > 0:
+                times[key].append(dt * 1000)
+    ms = {k: statistics.median(v) / args.map_frames for k, v in times.items()}
+    rep.print()
+    rep.print(f"spatial fusions alone, {args.map_size} x {args.map_size} input, {args.map_frames} frame(s) per batch; "
+              "per frame: median ms (forward + backward), MB saved for backward, message sizes")
+    header = ["map fusion", "drones", "mean degree", "ms per frame", "saved MB per frame", "bytes/message",
+              "messages/frame", "bytes/frame"] + (["peak CUDA MB"] if device.type == "cuda" else [])
+    rows = []
+    for name in names:
+        for n in sizes:
+            step = runs[(name, n, None)]
+            deg, messages = info[n]
+            per_msg = step.module.message_bytes()
+            row = [name, n, rep.figure(f"map.{name}.{n}.degree", deg, ".2f"),
+                   rep.figure(f"map.{name}.{n}.ms", ms[(name, n, None)], ".2f"),
+                   rep.figure(f"map.{name}.{n}.saved_mb", step.saved_bytes / args.map_frames / 2**20, ".1f"),
+                   rep.figure(f"map.{name}.{n}.bytes_per_message", int(per_msg), ","),
+                   rep.figure(f"map.{name}.{n}.messages", messages, ".1f"),
+                   rep.figure(f"map.{name}.{n}.bytes_per_frame", int(round(per_msg * messages)), ",")]
+            if device.type == "cuda":
+                row.append(f"{peak[(name, n, None)]:.0f}")
+            rows.append(row)
+    rep.table(header, rows)
+    for name in names:
+        per = {n: ms[(name, n, None)] for n in sizes}
+        rep.print(f"growth {name:6s} per frame: {growth(sizes, per)}")
+    if arg is not None:
+        base_p = min(args.planes)
+        line = ", ".join(f"{p}: {rep.figure(f'map.sweep.planes{p}.ms', ms[('sweep', plane_n, p)], '.2f')} ms"
+                         for p in args.planes)
+        rep.print(f"sweep at {plane_n} drones by depth planes ({arg}): {line}; x"
+                  f"{ms[('sweep', plane_n, max(args.planes))] / ms[('sweep', plane_n, base_p)]:.2f} from "
+                  f"{base_p} to {max(args.planes)} planes")
+    rep.print("(messages/frame: directed neighbour edges of a frame; a spatial message's bytes do not depend on the "
+              "swarm size, so bytes per frame grow with the edges)")
 
 
 if __name__ == "__main__":

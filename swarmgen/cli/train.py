@@ -1,4 +1,5 @@
-"""``swarmgen train``, ``swarmgen eval`` (``--sweep``), ``swarmgen reproduce table1`` and ``reproduce robustness``."""
+"""``swarmgen train``, ``swarmgen eval`` (``--sweep``), ``swarmgen reproduce table1``, ``reproduce robustness``
+and ``reproduce collaboration``."""
 
 from __future__ import annotations
 
@@ -26,7 +27,9 @@ _metres = finite_float(0.0, False, "a positive distance in metres or 'inf'")
 
 # the names of swarmgen.models.fusion_names(), listed here so building the parser does not
 # import torch (tests/cli check the two agree)
-FUSION_NAMES = ("gat", "ca", "none", "gatv2", "gcn", "sage")
+FUSION_NAMES = ("gat", "ca", "none", "gatv2", "gcn", "sage", "sweep", "late", "early_oracle")
+# the models of `reproduce collaboration` (swarmgen.train.collaboration.MODELS, restated: no torch import)
+COLLABORATION_MODELS = ("none", "gat", "ca", "sweep", "late", "early_oracle")
 
 
 def _threshold(text: str) -> float | None:
@@ -173,9 +176,33 @@ def add_commands(sub) -> None:
     rb.add_argument("--models", nargs="+", choices=FUSION_NAMES, default=["gat", "ca", "none"],
                     help="fusions to compare (default gat ca none)")
     rb.add_argument("--sweep", action="append", default=[], metavar="AXIS=V,V,...",
-                    help="replace the default sweeps (pose_noise=0,0.1,0.5,1 drop=0,0.25,0.5 latency=0,1,3)")
+                    help="replace the default sweeps (pose_noise=0,0.1,0.5,1,2 drop=0,0.25,0.5 latency=0,1,3)")
     _add_device(rb)
     rb.set_defaults(func=cmd_robustness)
+
+    co = rsub.add_parser("collaboration", help="none / gat / ca / sweep / late / early_oracle on an unseen scene: "
+                         "clean, one blind drone, pose noise, shuffled poses, message loss, latency; co-visible vs "
+                         "other pixels; PASS/FAIL criteria",
+                         description="Train every model x seed scene-held-out, evaluate each under the conditions "
+                         "and write OUT/collaboration.csv, .json, .md and -curves.png (mean ± std over seeds, "
+                         "co-visible / rest split, bytes per frame, criteria (a)-(f)). Rerun to resume.")
+    co.add_argument("data", type=Path, nargs="*", metavar="DIR", help="a campaign rendered with --modalities "
+                    "covisibility (>= 2 runs: the last is the test scene; default: render 4 scenes x 8 drones x "
+                    "48 frames at 96x96 into OUT/data)")
+    co.add_argument("--out", type=Path, required=True, help="output directory (runs, collaboration.csv/.json/.md)")
+    co.add_argument("--quick", action="store_true", help="tiny 3-scene campaign, one seed, 2 steps: a smoke test")
+    co.add_argument("--config", type=Path, help="training YAML for every run")
+    co.add_argument("--epochs", type=positive_int, help="epochs per run (default 3, or the --config file's; "
+                    "--quick: 1)")
+    co.add_argument("--batch-size", type=positive_int)
+    co.add_argument("--size", type=_size, help="resize inputs to HxW (multiples of 32)")
+    co.add_argument("--max-steps-per-epoch", type=positive_int)
+    co.add_argument("--max-val-batches", type=positive_int)
+    co.add_argument("--seeds", type=seed_int, nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
+    co.add_argument("--models", nargs="+", choices=FUSION_NAMES, default=list(COLLABORATION_MODELS),
+                    help=f"fusions to compare (default {' '.join(COLLABORATION_MODELS)})")
+    _add_device(co)
+    co.set_defaults(func=cmd_collaboration)
 
 
 def train_config(args) -> TrainConfig:
@@ -318,6 +345,9 @@ def cmd_table1(args) -> int:
 
 
 
+STUDY_EPOCHS = 3  # reproduce robustness / collaboration without --epochs or --config
+
+
 def cmd_robustness(args) -> int:
     sweeps = sweeps_of(args.sweep) or None
     require(*TRAIN_MODULES, "matplotlib", *(RENDER_MODULES if not _data_dirs(args) else ()))
@@ -325,8 +355,21 @@ def cmd_robustness(args) -> int:
 
     cfg = train_config(args)
     if args.epochs is None and args.config is None:   # the study's default length (docs/results.md)
-        cfg = dataclasses.replace(cfg, epochs=3)
+        cfg = dataclasses.replace(cfg, epochs=STUDY_EPOCHS)
     reproduce_robustness(args.out, _data_dirs(args) or None, base=cfg, models=tuple(args.models),
                          seeds=tuple(args.seeds), sweeps=sweeps, quick=args.quick)
     print((args.out / "robustness.md").read_text())
+    return 0
+
+
+def cmd_collaboration(args) -> int:
+    require(*TRAIN_MODULES, "matplotlib", *(RENDER_MODULES if not args.data else ()))
+    from ..train.collaboration import reproduce_collaboration
+
+    cfg = train_config(args)
+    if args.epochs is None and args.config is None:   # the study's default length (docs/results.md)
+        cfg = dataclasses.replace(cfg, epochs=STUDY_EPOCHS)
+    reproduce_collaboration(args.out, args.data or None, base=cfg, models=tuple(args.models),
+                            seeds=tuple(args.seeds), quick=args.quick)
+    print((args.out / "collaboration.md").read_text())
     return 0

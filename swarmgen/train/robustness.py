@@ -33,6 +33,7 @@ import dataclasses
 import io
 import json
 import math
+import time
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -42,7 +43,7 @@ from ..store.atomic import write_text_atomic
 from .evaluate import evaluate
 from .loop import train
 
-DEFAULT_SWEEPS = {"pose_noise": (0.0, 0.1, 0.5, 1.0), "drop": (0.0, 0.25, 0.5), "latency": (0, 1, 3)}
+DEFAULT_SWEEPS = {"pose_noise": (0.0, 0.1, 0.5, 1.0, 2.0), "drop": (0.0, 0.25, 0.5), "latency": (0, 1, 3)}
 #: (key in an evaluate_loader result, column label); ``per_image.x`` reads the nested dict
 METRICS = (("abs_rel", "AbsRel (pooled)"), ("per_image.abs_rel", "AbsRel (per image)"), ("rmse", "RMSE m (pooled)"),
            ("per_image.rmse", "RMSE m (per image)"), ("delta1", "δ<1.25 (pooled)"), ("log10", "log10 (pooled)"),
@@ -52,9 +53,12 @@ LOWER_IS_BETTER = {"abs_rel", "per_image.abs_rel", "rmse", "per_image.rmse", "lo
 
 
 def metric(result: dict, key: str) -> float:
-    if key.startswith("per_image."):
-        return float(result["per_image"][key.split(".", 1)[1]])
-    return float(result[key])
+    """The number under ``key`` in an evaluate_loader result; dots walk nested dicts
+    (``per_image.abs_rel``, ``split.covisible.miou``)."""
+    value = result
+    for part in key.split("."):
+        value = value[part]
+    return float(value)
 
 
 # --- one checkpoint's sweep ---------------------------------------------------------------------
@@ -64,7 +68,7 @@ def sweep_rows(result: dict) -> list[dict]:
              **{k: metric(r, k) for k, _ in METRICS}} for r in result["sweeps"]]
 
 
-def _csv(rows: list[dict], fields: Sequence[str]) -> str:
+def csv_text(rows: list[dict], fields: Sequence[str]) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(fields))
     w.writeheader()
@@ -72,7 +76,7 @@ def _csv(rows: list[dict], fields: Sequence[str]) -> str:
     return buf.getvalue()
 
 
-def _fmt(v: float) -> str:
+def fmt(v: float) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "-"
     return f"{v:.0f}" if abs(v) >= 100 else f"{v:.3f}"
@@ -88,10 +92,10 @@ def write_sweep(result: dict, out_dir: str | Path, stem: str = "sweep") -> list[
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         lines.append(f"| {r['scenario']} | {r['axis']} | {r['value']:g} | "
-                     + " | ".join(_fmt(r[k]) for k, _ in METRICS) + " |")
+                     + " | ".join(fmt(r[k]) for k, _ in METRICS) + " |")
     paths = [out_dir / f"{stem}.md", out_dir / f"{stem}.csv", out_dir / f"{stem}.png"]
     write_text_atomic(paths[0], "\n".join(lines) + "\n")
-    write_text_atomic(paths[1], _csv(rows, ["scenario", "axis", "value"] + [k for k, _ in METRICS]))
+    write_text_atomic(paths[1], csv_text(rows, ["scenario", "axis", "value"] + [k for k, _ in METRICS]))
     curves = {(result["fusion"], r["scenario"]): [] for r in rows}
     for r in rows:
         curves[(result["fusion"], r["scenario"])].append(r)
@@ -111,12 +115,14 @@ def plot_curves(series: dict[str, list[tuple[str, float, dict]]], path: Path, ti
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    axes = sorted({a for pts in series.values() for a, _, _ in pts}, key=list(DEFAULT_SWEEPS).index
-                  if all(a in DEFAULT_SWEEPS for pts in series.values() for a, _, _ in pts) else str)
+    order = [*DEFAULT_SWEEPS, "shuffle"]
+    axes = sorted({a for pts in series.values() for a, _, _ in pts},
+                  key=lambda a: (order.index(a) if a in order else len(order), a))
     labels = dict(METRICS)
     fig, grid = plt.subplots(len(keys), max(len(axes), 1), figsize=(4.0 * max(len(axes), 1), 3.2 * len(keys)),
                              squeeze=False)
-    units = {"pose_noise": "pose noise (m and deg)", "drop": "message loss probability", "latency": "latency (frames)"}
+    units = {"pose_noise": "pose noise (m and deg)", "drop": "message loss probability", "latency": "latency (frames)",
+             "shuffle": "neighbours' poses shuffled (1) or not (0)"}
     for r, key in enumerate(keys):
         for c, axis in enumerate(axes):
             ax = grid[r][c]
@@ -145,15 +151,18 @@ def plot_curves(series: dict[str, list[tuple[str, float, dict]]], path: Path, ti
 
 # --- the study ----------------------------------------------------------------------------------
 def quick_campaign(out: Path, log: Callable[[str], None] = print, frames: int = 16, drones: int = 4,
-                   size: int = 32, scenes: int = 4) -> Path:
-    """Render (or resume) a campaign of ``scenes`` scenes (scene seeds 0..scenes-1) into ``out``."""
+                   size: int = 32, scenes: int = 4, modalities: Sequence[str] = (), name: str = "robustness") -> Path:
+    """Render (or resume) a campaign of ``scenes`` scenes (scene seeds 0..scenes-1) into ``out``;
+    ``modalities``: optional truths stored beside the base ones (e.g. ``("covisibility",)``)."""
+    render = {"frames_per_shard": 8, **({"modalities": list(modalities)} if modalities else {})}
     spec = campaign_from_dict({
-        "name": "robustness", "seed": 0,
+        "name": name, "seed": 0,
         "scene": {"neighborhood": {"size": [200.0, 200.0]}},
         "base": {"frames": frames, "drones": drones, "resolution": [size, size], "amplitude": 40.0},
-        "render": {"frames_per_shard": 8},
-        "vary": [{"product": {"scene_seed": list(range(scenes))}}]}, "<robustness>")
-    log(f"robustness: rendering {scenes} scenes x {drones} drones x {frames} frames at {size}x{size} into {out}")
+        "render": render,
+        "vary": [{"product": {"scene_seed": list(range(scenes))}}]}, f"<{name}>")
+    extra = f" (+ {', '.join(modalities)})" if modalities else ""
+    log(f"rendering {scenes} scenes x {drones} drones x {frames} frames at {size}x{size}{extra} into {out}")
     run_campaign(spec, out, workers=1, progress=False)
     return out
 
@@ -174,13 +183,46 @@ def study_config(base: TrainConfig, quick: bool) -> TrainConfig:
     return dataclasses.replace(base, data=data)
 
 
-def _aggregate(values: list[float]) -> tuple[float, float]:
+def aggregate(values: list[float]) -> tuple[float, float]:
     import numpy as np
 
     a = np.asarray([v for v in values if not math.isnan(v)], dtype=np.float64)
     if a.size == 0:
         return float("nan"), float("nan")
     return float(a.mean()), float(a.std(ddof=1)) if a.size > 1 else 0.0
+
+
+def train_and_evaluate(out: Path, data: Sequence[str | Path], base: TrainConfig, models: Sequence[str],
+                       seeds: Sequence[int], evaluate_run: Callable[[Path], dict], spec: dict,
+                       log: Callable[[str], None] = print) -> dict[tuple[str, int], dict]:
+    """Train every ``model x seed`` as an ordinary run under ``out/runs/<model>-s<seed>/``
+    and evaluate its ``best.pt`` with ``evaluate_run``; returns {(model, seed): result}.
+
+    Resumable: :func:`train` continues an unfinished run (and returns at once for a
+    finished one), and ``runs/<name>/eval.json`` is reused when it was written for the
+    same number of trained epochs and the same evaluation ``spec`` (a JSON-able dict
+    naming what ``evaluate_run`` computes).  Each result gains ``train_s`` (the run's
+    training time), ``train_steps`` and ``eval_s`` (the evaluation's wall time).  Seed-major order: a
+    study cut off early has every model at the first seeds."""
+    spec = json.loads(json.dumps(spec))            # tuples -> lists: compared with what eval.json holds
+    per_run: dict[tuple[str, int], dict] = {}
+    for seed in seeds:
+        for model in models:
+            cfg = dataclasses.replace(base, seed=seed, model=dataclasses.replace(base.model, fusion=model))
+            name = f"{model}-s{seed}"
+            run = out / "runs" / name
+            log(f"--- {name}")
+            summary = train(cfg, data, run, log=log)
+            ev_path = run / "eval.json"
+            ev = json.loads(ev_path.read_text()) if ev_path.exists() else None
+            if ev is None or ev.get("trained_epochs") != summary["epochs"] or ev.get("study") != spec:
+                t0 = time.perf_counter()
+                ev = evaluate_run(run / "best.pt")
+                ev.update(train_s=summary["total_s"], train_steps=summary["steps"], eval_s=time.perf_counter() - t0,
+                          trained_epochs=summary["epochs"], study=spec)
+                write_text_atomic(ev_path, json.dumps(ev, indent=1, allow_nan=True) + "\n")
+            per_run[(model, seed)] = ev
+    return per_run
 
 
 def reproduce_robustness(out: str | Path, data: Sequence[str | Path] | None = None, *,
@@ -198,22 +240,14 @@ def reproduce_robustness(out: str | Path, data: Sequence[str | Path] | None = No
             data = [quick_campaign(out / "data", log)]
     if not data:
         data = [study_campaign(out / "data", log)]
-    per_run: dict[tuple[str, int], dict] = {}
-    for seed in seeds:          # seed-major: a cut-off study has every model at the first seeds
-        for model in models:
-            cfg = dataclasses.replace(base, seed=seed, model=dataclasses.replace(base.model, fusion=model))
-            name = f"{model}-s{seed}"
-            run = out / "runs" / name
-            log(f"--- {name}")
-            summary = train(cfg, data, run, log=log)
-            ev_path = run / "eval.json"
-            ev = json.loads(ev_path.read_text()) if ev_path.exists() else None
-            if ev is None or ev.get("epoch") != summary["epochs"]:
-                ev = evaluate(run / "best.pt", data, "all", max_batches=2 if quick else None,
-                              with_baselines=False, sweeps=sweeps, sweep_scenarios=("none",), log=log)
-                ev["train_s"] = summary["total_s"]
-                write_text_atomic(ev_path, json.dumps(ev, indent=1, allow_nan=True) + "\n")
-            per_run[(model, seed)] = ev
+    spec = {"scenarios": ["none", "partial", "full"], "sweeps": sweeps, "sweep_scenarios": ["none"],
+            "max_batches": 2 if quick else None}
+
+    def evaluate_run(checkpoint: Path) -> dict:
+        return evaluate(checkpoint, data, "all", max_batches=spec["max_batches"], with_baselines=False,
+                        sweeps=sweeps, sweep_scenarios=("none",), log=log)
+
+    per_run = train_and_evaluate(out, data, base, models, seeds, evaluate_run, spec, log)
     rows = []
     protocol = next(iter(per_run.values()))["split_protocol"]
     conditions = [("scenario", sc, None) for sc in ("none", "partial", "full")]
@@ -231,10 +265,10 @@ def reproduce_robustness(out: str | Path, data: Sequence[str | Path] | None = No
             row = {"model": model, "condition": kind if kind != "scenario" else "corruption",
                    "value": sc if kind == "scenario" else value, "seeds": len(results)}
             for key, _ in METRICS:
-                row[key], row[key + "_std"] = _aggregate([metric(r, key) for r in results])
+                row[key], row[key + "_std"] = aggregate([metric(r, key) for r in results])
             rows.append(row)
     fields = ["model", "condition", "value", "seeds"] + [f for k, _ in METRICS for f in (k, k + "_std")]
-    write_text_atomic(out / "robustness.csv", _csv(rows, fields))
+    write_text_atomic(out / "robustness.csv", csv_text(rows, fields))
     write_text_atomic(out / "robustness.md", study_markdown(rows, protocol, base, seeds))
     series = {m: [(r["condition"], r["value"], {k: (r[k], r[k + "_std"]) for k, _ in METRICS})
                   for r in rows if r["model"] == m and r["condition"] != "corruption"] for m in models}
@@ -255,7 +289,7 @@ def study_markdown(rows: list[dict], protocol: str, cfg: TrainConfig, seeds: Seq
         for key, label in METRICS:
             if label.startswith("bytes/m"):
                 continue
-            cells.append(f"{_fmt(r[key])} ± {_fmt(r[key + '_std'])}" if key != "bytes_per_frame"
-                         else _fmt(r[key]))
+            cells.append(f"{fmt(r[key])} ± {fmt(r[key + '_std'])}" if key != "bytes_per_frame"
+                         else fmt(r[key]))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
