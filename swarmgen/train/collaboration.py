@@ -110,7 +110,7 @@ def check_parts(models: Sequence[str]) -> None:
     from ..config.train import SWEEP_AXES
     from ..corrupt import names as corruption_names
     from ..models import fusion_names
-    from . import evaluate as ev
+    from .evaluate import SCENARIOS
 
     if not models:
         raise ConfigError("reproduce collaboration: give at least one model (--models)")
@@ -121,9 +121,9 @@ def check_parts(models: Sequence[str]) -> None:
                               f"(registered: {', '.join(known)}); give --models from those")
     if len(set(models)) != len(models):
         raise ConfigError("reproduce collaboration: a model is named twice in --models; name each once")
-    if "blind" not in ev.SCENARIOS:
+    if "blind" not in SCENARIOS:
         raise ConfigError("reproduce collaboration: the evaluation scenario 'blind' is not available "
-                          f"(swarmgen.train.evaluate.SCENARIOS: {', '.join(ev.SCENARIOS)})")
+                          f"(swarmgen.train.evaluate.SCENARIOS: {', '.join(SCENARIOS)})")
     if "shuffle" not in SWEEP_AXES:
         raise ConfigError("reproduce collaboration: the sweep axis 'shuffle' is not available "
                           f"(swarmgen.config.train.SWEEP_AXES: {', '.join(SWEEP_AXES)})")
@@ -180,10 +180,13 @@ def reproduce_collaboration(out: str | Path, data: Sequence[str | Path] | None =
         raise ConfigError("reproduce collaboration: give at least one seed (--seeds)")
     base = collaboration_config(base or TrainConfig(), quick)
     render_s = None
-    if not data:
+    if not data:                 # rendering time summed over the calls that rendered (or resumed) the campaign
         t0 = time.perf_counter()
         data = [collaboration_campaign(out / "data", log, quick)]
-        render_s = time.perf_counter() - t0
+        stamp = out / "render-time.json"
+        before = json.loads(stamp.read_text())["render_s"] if stamp.exists() else 0.0
+        render_s = before + time.perf_counter() - t0
+        write_text_atomic(stamp, json.dumps({"render_s": render_s}) + "\n")
     data = [Path(d) for d in data]
     size = _input_size(base, data)
     if not quick and min(size) < 96:

@@ -162,8 +162,10 @@ def test_write_doc_and_check_catch_an_edit(tmp_path):
 
 
 def test_missing_parts_are_refused_by_name_before_anything_is_written(tmp_path, monkeypatch):
-    from swarmgen.config import train as train_config
-    from swarmgen.train import evaluate
+    import importlib
+
+    train_config = importlib.import_module("swarmgen.config.train")
+    evaluate = importlib.import_module("swarmgen.train.evaluate")   # the module (the package exports a function)
 
     out = tmp_path / "study"
     with pytest.raises(ConfigError, match="fusion 'no_such' is not registered"):
@@ -192,7 +194,7 @@ def test_quick_study_end_to_end_and_resumed(tmp_path):
     out = tmp_path / "quick"
     rows = co.reproduce_collaboration(out, quick=True, log=lambda _: None)
     assert {p.name for p in out.iterdir()} >= {"collaboration.csv", "collaboration.json", "collaboration.md",
-                                               "collaboration-curves.png", "data", "runs"}
+                                               "collaboration-curves.png", "data", "runs", "render-time.json"}
     assert len(rows) == len(co.MODELS) * len(co.CONDITIONS) * 2           # one seed: mean row + its row
     mean = {(r["model"], r["condition"], r["value"]): r for r in rows if r["seed"] == "mean"}
     for m in co.MODELS:
