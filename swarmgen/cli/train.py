@@ -190,7 +190,7 @@ def add_commands(sub) -> None:
                     "covisibility (>= 2 runs: the last is the test scene; default: render 4 scenes x 8 drones x "
                     "48 frames at 96x96 into OUT/data)")
     co.add_argument("--out", type=Path, required=True, help="output directory (runs, collaboration.csv/.json/.md)")
-    co.add_argument("--quick", action="store_true", help="tiny 3-scene campaign, one seed, 2 steps: a smoke test")
+    co.add_argument("--quick", action="store_true", help="tiny 3-scene campaign, 2 seeds, 2 steps: a smoke test")
     co.add_argument("--config", type=Path, help="training YAML for every run")
     co.add_argument("--epochs", type=positive_int, help="epochs per run (default 3, or the --config file's; "
                     "--quick: 1)")

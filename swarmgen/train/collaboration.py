@@ -40,9 +40,9 @@ the blind drone alone shows diluted in them.
 
 Without ``data`` the study renders its campaign into ``OUT/data``
 (:func:`collaboration_campaign`: 4 scenes x 8 drones x 48 frames at 96 x 96, with the
-``covisibility`` truth).  ``quick=True``: 3 scenes x 4 drones x 16 frames at 32 x 32, one
-seed, 2 training steps, one test batch per condition: a smoke test of the pipeline, not
-a result.
+``covisibility`` truth).  ``quick=True``: 3 scenes x 4 drones x 16 frames at 32 x 32, the
+first two seeds, 2 training steps, one test batch per condition: a smoke test of the
+pipeline, not a result.
 
 docs/results.md's collaboration section is generated from a study's CSV and JSON::
 
@@ -175,7 +175,7 @@ def reproduce_collaboration(out: str | Path, data: Sequence[str | Path] | None =
     out = Path(out)
     models = tuple(models)
     check_parts(models)
-    seeds = tuple(seeds)[:1] if quick else tuple(seeds)
+    seeds = tuple(seeds)[:2] if quick else tuple(seeds)
     if not seeds:
         raise ConfigError("reproduce collaboration: give at least one seed (--seeds)")
     base = collaboration_config(base or TrainConfig(), quick)
@@ -446,6 +446,8 @@ def _cell(r: dict | None, key: str, std: bool = True) -> str:
     if r is None:
         return "-"
     v = r[key]
+    if key.startswith("bytes"):
+        return "-" if math.isnan(v) else f"{v:,.0f}"
     if not std or r["seeds"] < 2:
         return fmt(v)
     return f"{fmt(v)} ± {fmt(r[key + '_std'])}"
@@ -456,6 +458,10 @@ def _share(r: dict) -> str:
     return "-" if not n or math.isnan(n) or math.isnan(m) else f"{100 * m / n:.0f} %"
 
 
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
+
+
 def study_markdown(rows: list[dict], meta: dict) -> str:
     """The study's page (tables and criteria) from the CSV rows and the JSON meta."""
     cap = meta.get("cap_m")
@@ -463,7 +469,7 @@ def study_markdown(rows: list[dict], meta: dict) -> str:
     seeds = meta["seeds"]
     h, w = meta["size"]
     lines = [f"Test split: {meta['protocol']}. {'Mean ± std over seeds' if len(seeds) > 1 else 'Seed'} "
-             f"{', '.join(map(str, seeds))}; {meta['epochs']} epochs"
+             f"{', '.join(map(str, seeds))}; {meta['epochs']} epoch{'s' if meta['epochs'] != 1 else ''}"
              + (f" of at most {meta['max_steps_per_epoch']} steps" if meta.get("max_steps_per_epoch") else "")
              + f", batch {meta['batch_size']}, {h} × {w} input, graph radius "
              f"{'complete' if meta['threshold_m'] is None else format(meta['threshold_m'], 'g') + ' m'}; trained with "
@@ -507,10 +513,10 @@ def study_markdown(rows: list[dict], meta: dict) -> str:
                     + [_cell(r, "bytes_per_frame", False)]) + " |")
     t = meta.get("train_s", {})
     e = meta.get("eval_s", {})
-    lines += ["", f"Compute: training {sum(t.values()) / 60:.0f} min and evaluation {sum(e.values()) / 60:.0f} min "
+    lines += ["", f"Compute: training {_duration(sum(t.values()))} and evaluation {_duration(sum(e.values()))} "
               f"summed over the {len(t)} runs"
-              + (f", rendering {meta['render_s'] / 60:.0f} min" if meta.get("render_s") else "")
-              + f"; this invocation's wall time {meta['wall_s'] / 60:.0f} min; machine: {meta['machine']['cores']} CPU "
+              + (f", rendering {_duration(meta['render_s'])}" if meta.get("render_s") else "")
+              + f"; this invocation's wall time {_duration(meta['wall_s'])}; machine: {meta['machine']['cores']} CPU "
               f"cores ({meta['machine']['cpu']}), device {meta['machine']['device']}, torch {meta['machine']['torch']}, "
               f"{meta['machine']['date']}."]
     return "\n".join(lines) + "\n"

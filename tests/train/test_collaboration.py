@@ -195,7 +195,7 @@ def test_quick_study_end_to_end_and_resumed(tmp_path):
     rows = co.reproduce_collaboration(out, quick=True, log=lambda _: None)
     assert {p.name for p in out.iterdir()} >= {"collaboration.csv", "collaboration.json", "collaboration.md",
                                                "collaboration-curves.png", "data", "runs", "render-time.json"}
-    assert len(rows) == len(co.MODELS) * len(co.CONDITIONS) * 2           # one seed: mean row + its row
+    assert len(rows) == len(co.MODELS) * len(co.CONDITIONS) * 3           # two seeds: the mean row + one each
     mean = {(r["model"], r["condition"], r["value"]): r for r in rows if r["seed"] == "mean"}
     for m in co.MODELS:
         clean = mean[(m, "clean", "")]
@@ -211,7 +211,7 @@ def test_quick_study_end_to_end_and_resumed(tmp_path):
         assert f"({cid}) **PASS**" in page or f"({cid}) **FAIL**" in page
     assert "smoke test" in page and "scene-held-out" in page
     kept = [p for p in out.glob("runs/*/*") if p.suffix == ".pt" or p.name == "eval.json"]
-    assert len(kept) == 3 * len(co.MODELS)
+    assert len(kept) == 3 * len(co.MODELS) * 2
     stamp = {p: p.stat().st_mtime_ns for p in kept}
     co.reproduce_collaboration(out, quick=True, log=lambda _: None)       # resumed: nothing retrained or re-evaluated
     assert {p: p.stat().st_mtime_ns for p in kept} == stamp
