@@ -66,7 +66,12 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from ..config import ConfigError, TrainConfig
+from ..config.train import SWEEP_AXES
+from ..corrupt import names as corruption_names
+from ..models import fusion_names
 from ..store.atomic import write_text_atomic
+from .evaluate import SCENARIOS, evaluate
+from .loop import build_datasets
 from .robustness import (
     METRICS,
     aggregate,
@@ -107,11 +112,6 @@ def check_parts(models: Sequence[str]) -> None:
     """ConfigError (one line) naming the first part of the study this install lacks: a
     fusion, the ``blind`` scenario, the ``shuffle`` sweep axis or the ``blackout``
     corruption.  Called before anything is rendered or trained."""
-    from ..config.train import SWEEP_AXES
-    from ..corrupt import names as corruption_names
-    from ..models import fusion_names
-    from .evaluate import SCENARIOS
-
     if not models:
         raise ConfigError("reproduce collaboration: give at least one model (--models)")
     known = fusion_names()
@@ -156,8 +156,6 @@ def collaboration_config(base: TrainConfig, quick: bool) -> TrainConfig:
 def _input_size(cfg: TrainConfig, data) -> tuple[int, int]:
     """(H, W) of the network input on the test split; a one-line error if the test runs
     lack the covisibility truth (the co-visible / rest split needs it)."""
-    from .loop import build_datasets
-
     test = build_datasets(cfg, data, splits=("test",), modalities=("depth", "covisibility"))["test"]
     return tuple(int(s) for s in test[0].depth.shape[-2:])
 
@@ -169,8 +167,6 @@ def reproduce_collaboration(out: str | Path, data: Sequence[str | Path] | None =
                             log: Callable[[str], None] = print) -> list[dict]:
     """Train, evaluate and aggregate every model x seed (module docstring); returns the rows
     of OUT/collaboration.csv (as read back from it)."""
-    from .evaluate import evaluate
-
     t_start = time.perf_counter()
     out = Path(out)
     models = tuple(models)

@@ -162,20 +162,19 @@ def test_write_doc_and_check_catch_an_edit(tmp_path):
 
 
 def test_missing_parts_are_refused_by_name_before_anything_is_written(tmp_path, monkeypatch):
-    import importlib
-
-    train_config = importlib.import_module("swarmgen.config.train")
-    evaluate = importlib.import_module("swarmgen.train.evaluate")   # the module (the package exports a function)
-
     out = tmp_path / "study"
     with pytest.raises(ConfigError, match="fusion 'no_such' is not registered"):
         co.reproduce_collaboration(out, base=TrainConfig(), models=("none", "no_such"), log=lambda _: None)
-    monkeypatch.setattr(evaluate, "SCENARIOS", ("none", "partial", "full"))
+    monkeypatch.setattr(co, "SCENARIOS", ("none", "partial", "full"))
     with pytest.raises(ConfigError, match="scenario 'blind' is not available"):
         co.reproduce_collaboration(out, base=TrainConfig(), models=("none",), log=lambda _: None)
-    monkeypatch.setattr(evaluate, "SCENARIOS", ("none", "partial", "full", "blind"))
-    monkeypatch.setattr(train_config, "SWEEP_AXES", {"pose_noise": "", "drop": "", "latency": ""})
+    monkeypatch.setattr(co, "SCENARIOS", ("none", "partial", "full", "blind"))
+    monkeypatch.setattr(co, "SWEEP_AXES", {"pose_noise": "", "drop": "", "latency": ""})
     with pytest.raises(ConfigError, match="sweep axis 'shuffle' is not available"):
+        co.reproduce_collaboration(out, base=TrainConfig(), models=("none",), log=lambda _: None)
+    monkeypatch.setattr(co, "SWEEP_AXES", {"shuffle": ""})
+    monkeypatch.setattr(co, "corruption_names", lambda: ["mb", "mb+sn"])
+    with pytest.raises(ConfigError, match="corruption 'blackout' is not registered"):
         co.reproduce_collaboration(out, base=TrainConfig(), models=("none",), log=lambda _: None)
     assert not out.exists()                                          # nothing rendered, nothing half-written
 
