@@ -107,6 +107,15 @@ class SwarmNet(nn.Module):
         nn.init.zeros_(self.depth_decoder.head.weight)
         nn.init.constant_(self.depth_decoder.head.bias, math.log(math.e - 1.0))
 
+    def channels_last(self) -> "SwarmNet":
+        """Every 4-D parameter and buffer (the 2-D convolutions) in channels-last memory
+        format, which CPU and cuDNN convolutions run fastest in; 5-D ones (``sweep``'s
+        3-D convolutions) keep theirs (``Module.to(memory_format=...)`` refuses them)."""
+        for t in list(self.parameters()) + list(self.buffers()):
+            if t.dim() == 4:
+                t.data = t.data.contiguous(memory_format=torch.channels_last)
+        return self
+
     def forward(self, images: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor,
                 batch: torch.Tensor, images_comm: torch.Tensor | None = None, *,
                 context: SwarmContext | None = None) -> ModelOutput:

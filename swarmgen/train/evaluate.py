@@ -120,7 +120,7 @@ def evaluate(checkpoint: str | Path, roots: Sequence[str | Path] | None = None,
         raise ConfigError(f"{checkpoint}: has no depth scale (written by an older swarmgen); retrain it")
     net = build_net(cfg, len(classes), scale)
     net.load_state_dict(state["model"])
-    net.to(dev).to(memory_format=torch.channels_last)
+    net.to(dev).channels_last()
     if compression is not None:
         try:
             net.fusion.set_compression(compression)

@@ -392,7 +392,7 @@ def train(cfg: TrainConfig, roots: Sequence[str | Path], out: str | Path, *,
     depth_scale = cfg.model.depth_scale or (saved["depth_scale"] if saved else train_depth_scale(
         build_datasets(cfg, roots, splits=("train",), modalities=("depth",))["train"]))
     torch.manual_seed(cfg.seed)  # the same initial weights on every rank
-    net = build_net(cfg, n_classes, depth_scale).to(device).to(memory_format=torch.channels_last)
+    net = build_net(cfg, n_classes, depth_scale).to(device).channels_last()
     torch.manual_seed(cfg.seed + 1 + dist.rank)  # then one dropout stream per process
     if dist.rank == 0:
         log(f"backbone: {net.backbone_source}; depth scale {depth_scale:.2f} m")
