@@ -113,7 +113,7 @@ class SwarmNet(nn.Module):
         3-D convolutions) keep theirs (``Module.to(memory_format=...)`` refuses them)."""
         for t in list(self.parameters()) + list(self.buffers()):
             if t.dim() == 4:
-                t.data = t.data.contiguous(memory_format=torch.channels_last)
+                t.data = t.data.to(memory_format=torch.channels_last)  # as Module.to sets it (strides of size-1 dims too)
         return self
 
     def forward(self, images: torch.Tensor, edge_index: torch.Tensor, edge_attr: torch.Tensor,

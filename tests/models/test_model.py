@@ -211,3 +211,14 @@ def test_bad_input_shapes_are_value_errors():
         net(images, ei, ea[:, :9], batch)
     with pytest.raises(ValueError, match="one frame index per image"):
         net(images, ei, ea, batch[:1])
+
+
+def test_channels_last_sets_what_module_to_sets_and_keeps_3d_convolutions():
+    torch.manual_seed(0)
+    a = build_model("gat", n_classes=4).to(memory_format=torch.channels_last)
+    torch.manual_seed(0)
+    b = build_model("gat", n_classes=4).channels_last()
+    for p, q in zip(list(a.parameters()) + list(a.buffers()), list(b.parameters()) + list(b.buffers())):
+        assert p.stride() == q.stride() and torch.equal(p, q)   # the default model's numbers stay bit-identical
+    s = build_model("sweep", n_classes=4).channels_last()        # Module.to(memory_format=...) refuses its Conv3d
+    assert all(p.is_contiguous(memory_format=torch.channels_last) for p in s.parameters() if p.dim() == 4)
