@@ -21,7 +21,7 @@ nav:
   - Loading for training: loader.md
   - Campaigns (many runs, Ray): campaigns.md
   - Training and evaluation: training.md
-  - "Results: robustness study": results.md
+  - "Results: robustness and collaboration studies": results.md
   - CLI reference: cli.md
   - Configuration reference: configuration.md
   - Extending swarmgen: extending.md

@@ -34,9 +34,10 @@ timings, machine, criteria), ``OUT/collaboration.md`` (the tables and the criter
 
 The criteria (:func:`criteria`) are the issue's (a)-(f), each evaluated from the CSV
 rows and written as a PASS / FAIL line with the numbers; a criterion whose model is not
-in the study is NOT EVALUATED.  ``blind`` metrics cover every drone of the blind
-frames (the 1 blind drone in 8 and its 7 seeing neighbours alike), so a recovery on
-the blind drone alone shows diluted in them.
+in the study is NOT EVALUATED.  ``blind`` rows' all / covisible / rest metrics cover
+every drone of the blind frames (the 1 blind drone in 8 and its 7 seeing neighbours
+alike); criterion (e) reads ``corrupted_covisible``, the blind drones' co-visible
+pixels alone.
 
 Without ``data`` the study renders its campaign into ``OUT/data``
 (:func:`collaboration_campaign`: 4 scenes x 8 drones x 48 frames at 96 x 96, with the
@@ -92,7 +93,7 @@ SWEEPS = {"pose_noise": (0.0, 0.1, 0.5, 1.0, 2.0), "shuffle": (0, 1), "drop": (0
 #: condition name -> evaluation scenario (``swarmgen.train.evaluate``)
 SCENARIO_OF = {"clean": "none", "blind": "blind"}
 CONDITIONS = [(c, "") for c in SCENARIO_OF] + [(axis, v) for axis, vs in SWEEPS.items() for v in vs]
-SPLITS = ("all", "covisible", "rest")
+SPLITS = ("all", "covisible", "rest", "corrupted_covisible")
 SPLIT_METRICS = ("abs_rel", "rmse", "delta1", "miou", "pixel_acc", "valid_pixels")
 METRIC_KEYS = ([k for k, _ in METRICS] + ["messages_per_frame"]
                + [f"split.{s}.{k}" for s in SPLITS for k in SPLIT_METRICS])
@@ -200,7 +201,7 @@ def reproduce_collaboration(out: str | Path, data: Sequence[str | Path] | None =
         clean["scenarios"]["blind"] = blind["scenarios"]["blind"]
         for name, r in [*clean["scenarios"].items(), *((f"{s['axis']}={s['value']}", s) for s in clean["sweeps"])]:
             split = r.get("split")
-            if not isinstance(split, dict) or not all(s in split for s in SPLITS):
+            if not isinstance(split, dict) or not all(s in split for s in SPLITS if s != "corrupted_covisible"):
                 raise ConfigError(f"{checkpoint}: the {name} evaluation reports no co-visible / rest split "
                                   f"(result['split'] has {sorted(split) if isinstance(split, dict) else 'nothing'}); "
                                   "the test runs need the covisibility truth (render with --modalities covisibility)")
@@ -276,12 +277,23 @@ def study_rows(per_run: dict[tuple[str, int], dict], models: Sequence[str], seed
             results = [(seed, _result_of(per_run[(model, seed)], condition, value)) for seed in seeds]
             row = {"model": model, "condition": condition, "value": value, "seed": "mean", "seeds": len(results)}
             for key in METRIC_KEYS:
-                row[key], row[key + "_std"] = aggregate([metric(r, key) for _, r in results])
+                row[key], row[key + "_std"] = aggregate([_metric(r, key) for _, r in results])
             rows.append(row)
             for seed, r in results:
                 rows.append({"model": model, "condition": condition, "value": value, "seed": seed, "seeds": 1,
-                             **{key: metric(r, key) for key in METRIC_KEYS}})
+                             **{key: _metric(r, key) for key in METRIC_KEYS}})
     return rows
+
+
+def _metric(result: dict, key: str) -> float:
+    """``metric``, NaN where the result has no such split (``corrupted_covisible`` exists
+    only where some drone's own view was corrupted)."""
+    try:
+        return metric(result, key)
+    except KeyError:
+        if key.startswith("split.corrupted_covisible."):
+            return float("nan")
+        raise
 
 
 def read_rows(text: str) -> list[dict]:
@@ -352,6 +364,7 @@ def criteria(rows: list[dict], subject: str = SUBJECT) -> list[dict]:
     cov_a, cov_m = "split.covisible.abs_rel", "split.covisible.miou"
     rest_a, rest_m = "split.rest.abs_rel", "split.rest.miou"
     all_a, all_m = "split.all.abs_rel", "split.all.miou"
+    blind_a, blind_m = "split.corrupted_covisible.abs_rel", "split.corrupted_covisible.miou"
 
     def gain_a(model, key, condition="clean", value="", seed="mean", base_condition=None):
         return (t.get("none", base_condition or condition, key, seed=seed)
@@ -406,10 +419,11 @@ def criteria(rows: list[dict], subject: str = SUBJECT) -> list[dict]:
         for m in ("sweep", "late"):
             if m not in have:
                 continue
-            ra, rm = gain_a(m, cov_a, "blind"), gain_m(m, cov_m, "blind")
+            ra, rm = gain_a(m, blind_a, "blind"), gain_m(m, blind_m, "blind")
             ok = ok or (ra >= 0.05 and rm >= 0.10)
             parts.append(f"{m} recovers {_n(rm)} mIoU and {_n(ra)} AbsRel")
-        return ok, (f"blind scenario, co-visible pixels, over none: {'; '.join(parts)} (need >= 0.10 mIoU and "
+        return ok, (f"blind scenario, the blind drones' co-visible pixels, over none: {'; '.join(parts)} "
+                    "(need >= 0.10 mIoU and "
                     ">= 0.05 AbsRel for one of them)")
 
     def f():

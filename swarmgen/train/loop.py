@@ -298,7 +298,11 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
     segmentation counted on those pixels only: ``all``; and, when the batches hold the
     ``covisibility`` modality, ``covisible`` (pixels of receiver i that a sender j != i
     of a delivered edge j -> i of the batch's graph sees, :func:`covisible_pixels`)
-    and ``rest`` (the other capped valid pixels).  The pixel sets depend on the data
+    and ``rest`` (the other capped valid pixels), and where some drone's own view was
+    corrupted (``corruption`` >= 0: the blind drone of scenario ``blind``)
+    ``corrupted_covisible``, the co-visible pixels of those drones alone (what a drone
+    that cannot see recovers from its neighbours, undiluted by the drones that can).
+    The pixel sets depend on the data
     and the graph after message loss only, never on a model's gate, so every model is
     scored on the same pixels.  Without the modality ``split`` holds ``all`` and
     ``unavailable`` (why).
@@ -312,8 +316,9 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
     metrics = Metrics(n_classes, device)
     cap = float(cfg.data.eval_cap_m)
     parts = {"all": Metrics(n_classes, device), "covisible": Metrics(n_classes, device),
-             "rest": Metrics(n_classes, device)}
+             "rest": Metrics(n_classes, device), "corrupted_covisible": Metrics(n_classes, device)}
     covis = None  # every batch held covisibility
+    corrupted_any = False  # some drone's own view was corrupted (e.g. the blind scenario)
     total = n = 0.0
     sent_bytes = messages = 0
     per_message = 0
@@ -338,6 +343,11 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
             seen = covisible_pixels(batch.covisibility, batch.edge_index, batch.batch).to(device)
             parts["covisible"].update(pred, true, region, pred_class, seg, region=region & seen)
             parts["rest"].update(pred, true, region, pred_class, seg, region=region & ~seen)
+            if "corruption" in batch and bool((batch.corruption >= 0).any()):
+                corrupted_any = True
+                own = (batch.corruption >= 0).to(device)[:, None, None]      # (M, 1, 1): its own view corrupted
+                parts["corrupted_covisible"].update(pred, true, region, pred_class, seg,
+                                                    region=region & seen & own)
         total += loss.item() * batch.num_graphs
         n += batch.num_graphs
         if on_batch is not None:
@@ -351,6 +361,8 @@ def evaluate_loader(net, loader, device, cfg: TrainConfig, n_classes: int, max_b
     split = {"cap_m": cap, "all": parts["all"].compute()}
     if covis:
         split.update(covisible=parts["covisible"].compute(), rest=parts["rest"].compute())
+        if corrupted_any:  # the corrupted drones alone (the blind drone of the blind scenario)
+            split["corrupted_covisible"] = parts["corrupted_covisible"].compute()
     else:
         split["unavailable"] = ("covisible / rest need the covisibility modality in the batches: the test split "
                                 "reads it from data rendered with `swarmgen render --modalities covisibility` "

@@ -275,6 +275,30 @@ def test_split_metrics_match_a_numpy_loop():
                                torch.from_numpy(seen))
 
 
+def test_the_corrupted_drones_co_visible_pixels_are_scored_alone():
+    rng = np.random.default_rng(5)
+    batch, graphs = hand_batch(rng)
+    M = 2 * N
+    corrupted = np.array([-1, 0, -1, 0, -1, -1])       # drone 1 of frame 0 and drone 0 of frame 1 are blind
+    batch.corruption = torch.from_numpy(corrupted)
+    pred = torch.from_numpy(rng.uniform(1.0, 300.0, (M, 1, H, W)).astype(np.float32))
+    logits = torch.from_numpy(rng.normal(size=(M, K, H, W)).astype(np.float32))
+    res = evaluate_loader(StubNet(pred, logits), [batch], torch.device("cpu"), TrainConfig(), K)
+    true, valid, bits = batch.depth[:, 0].numpy(), batch.depth_valid[:, 0].numpy(), batch.covisibility.numpy()
+    seen = np.zeros((M, H, W), bool)
+    for f, ei in enumerate(graphs):
+        for li in range(N):
+            for j in {int(j) for j, i in ei.T if i == li and j != li}:
+                seen[f * N + li] |= ((bits[f * N + li] >> j) & 1).astype(bool)
+    own = (corrupted >= 0)[:, None, None]
+    want = reference(true, valid, batch.segmentation.numpy(), pred[:, 0].numpy(), logits.argmax(1).numpy(),
+                     valid & (true <= 200.0) & seen & own)
+    check(res["split"]["corrupted_covisible"], want)
+    clean = evaluate_loader(StubNet(pred, logits), [hand_batch(np.random.default_rng(5))[0]], torch.device("cpu"),
+                            TrainConfig(), K)
+    assert "corrupted_covisible" not in clean["split"]   # no drone corrupted: no such split
+
+
 def test_only_sent_messages_are_counted():
     rng = np.random.default_rng(2)
     batch, _ = hand_batch(rng)

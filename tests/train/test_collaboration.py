@@ -34,6 +34,10 @@ def _result(v: dict, bytes_per_message: float) -> dict:
          "log10": 0.1, "miou": v["all_m"], "pixel_acc": 0.8, "bytes_per_message": bytes_per_message,
          "messages_per_frame": 44.0, "bytes_per_frame": 44.0 * bytes_per_message, "split": split}
     r["split"]["cap_m"] = 200.0
+    if "blind_a" in v:  # the blind drones' co-visible pixels (only where a drone is blind)
+        r["split"]["corrupted_covisible"] = {"abs_rel": v["blind_a"], "rmse": 10 * v["blind_a"],
+                                             "delta1": 1 - v["blind_a"], "miou": v["blind_m"], "pixel_acc": 0.7,
+                                             "valid_pixels": 75}
     return r
 
 
@@ -49,9 +53,11 @@ def _condition(model: str, condition: str, value, seed: int) -> dict:
         if condition == "pose_noise":
             v["cov_a"] = {0.0: 0.25, 0.1: 0.252, 0.5: 0.265, 1.0: 0.28, 2.0: 0.30}[value]
         if condition == "blind":
-            v.update(cov_a=0.33, cov_m=0.32)
+            v.update(cov_a=0.26, cov_m=0.45, blind_a=0.33, blind_m=0.32)
     if model == "none" and condition == "blind":
-        v.update(cov_a=0.40, cov_m=0.20)
+        v.update(cov_a=0.31, cov_m=0.39, blind_a=0.40, blind_m=0.20)
+    if model == "early_oracle" and condition == "blind":
+        v.update(blind_a=0.25, blind_m=0.45)
     return _result(v, 0.0 if model == "none" else 4636.0)
 
 
