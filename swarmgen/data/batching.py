@@ -65,7 +65,7 @@ class SharedPool:
     else the lend id of the batch that holds it.  Row 1: the generation of the segment
     the main process has mapped (it keeps a mapping of each segment once received, so a
     segment crosses as a file descriptor only the first time; later batches name it).
-    Lend ids and generations are unique to this process (pid in the high bits), so a
+    Lend ids and generations are unique to this process (a random base), so a
     release arriving late from a batch of an earlier worker with the same row clears
     nothing of this one's (the main process clears a slot only while it holds that id)."""
 
@@ -78,7 +78,9 @@ class SharedPool:
         self.slots: list[torch.UntypedStorage | None] = [None] * control.shape[1]
         self.gens = [0] * control.shape[1]  # generation of each slot's segment
         self.taken: set[int] = set()  # taken for the batch being made
-        self.lends = self.made = (self.pid & 0x7FFFFFFF) << 32
+        # a random base: no two worker processes share ids, even a later one given a reused pid
+        self.lends = self.made = secrets.randbits(31) << 32
+        control[1].zero_()  # what the main process holds mapped was an earlier worker's
 
     def take(self, nbytes: int) -> torch.UntypedStorage:
         nbytes = max(1, nbytes)
