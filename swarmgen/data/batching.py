@@ -300,17 +300,20 @@ class Packed:
         self.pickled, tensors = out.getvalue(), pickler.tensors
         shared = in_worker()
         small = [i for i, t in enumerate(tensors) if t.numel() * t.element_size() < self.BIG]
-        chosen = set(small)
-        big = [i for i, t in enumerate(tensors) if i not in chosen and shared and not t.is_shared()]
+        big = [i for i, t in enumerate(tensors)
+               if shared and not t.is_shared() and t.numel() * t.element_size() >= self.BIG]
+
+        def copy_into(idx: list[int], into_shared: bool) -> int | None:
+            """Copy tensors ``idx`` into one arena; its storage's address (None: no tensor)."""
+            slots = arena([(tuple(tensors[i].shape), tensors[i].dtype) for i in idx], into_shared)
+            for i, slot in zip(idx, slots):
+                tensors[i] = slot.copy_(tensors[i])
+            return slots[0].untyped_storage().data_ptr() if slots else None
+
         # small tensors travel as bytes inside the pickle (no descriptor, no segment); big
         # ones not yet in shared memory are copied into a pooled segment
-        arenas = []
-        for idx, into in ((small, False), (big, shared)):
-            slots = arena([(tuple(tensors[i].shape), tensors[i].dtype) for i in idx], into)
-            for i, slot in zip(idx, slots):
-                slot.copy_(tensors[i])
-                tensors[i] = slot
-            arenas.append(slots[0].untyped_storage().data_ptr() if slots else None)
+        small_arena = copy_into(small, False)
+        copy_into(big, shared)
         # each storage once, tensors as (storage, offset, shape, stride, dtype); the pool
         # slot of each storage (-1: not pooled).  The hand-over happens here, in the
         # worker's thread: the queue pickles in a thread of its own, while the worker
@@ -323,7 +326,7 @@ class Packed:
                 index[st.data_ptr()] = len(bases)
                 whole = torch.empty(0, dtype=torch.uint8).set_(st, 0, (st.nbytes(),))
                 slot = pool.slot_of(st) if pool is not None else -1
-                if st.data_ptr() == arenas[0]:
+                if st.data_ptr() == small_arena:
                     whole = whole.numpy().tobytes()
                 elif slot >= 0 and pool.mapped(slot):
                     whole = None  # the main process holds this segment: named, not sent
